@@ -1,0 +1,64 @@
+"""Plain-Python closed loop: controller and plant stepped together, with no FMU in between.
+
+It runs the same Gauss-Seidel sequence as the FMU master (controller, then
+plant) at a fixed step, so it is both a reference for the co-simulation and the
+baseline of the FMI-overhead benchmark.
+"""
+from __future__ import annotations
+
+from typing import Callable, Mapping
+
+from .controller import GrindingControllerModel
+from .plant import PneumaticPlantModel
+
+#: experiment inputs a signal function may return (missing ones are 0)
+INPUTS = ("force_ref", "angle", "surface_offset", "disturbance_force", "valve_disturbance")
+#: recorded series, besides the inputs
+OUTPUTS = ("pressure_ref", "cylinder_force_ref", "voltage", "pressure", "force", "position", "cylinder_force")
+
+
+def run_closed_loop(signals: Callable[[float], Mapping[str, float]], stop_time: float, *,
+                    step: float = 1e-3, controller: GrindingControllerModel | None = None,
+                    plant: PneumaticPlantModel | None = None) -> dict[str, list[float]]:
+    """Simulate planner + tracker + plant from t = 0 to ``stop_time``.
+
+    At each step k the controller reads the plant's outputs at t_k and the
+    experiment inputs at t_k, then the plant integrates from t_k to t_k + step
+    with the new voltage held. The plant starts in equilibrium at the inputs of t = 0.
+
+    Parameters
+    ----------
+    signals : callable
+        ``signals(t)`` returns a mapping with any of :data:`INPUTS` [N, rad, m, N, bar/s^2].
+    stop_time : float
+        End of the simulation [s].
+    step : float
+        Fixed step, the controller's period [s].
+    controller, plant : optional
+        Models to run; defaults if omitted. They are reset here.
+
+    Returns
+    -------
+    dict of list of float
+        ``time`` and every name of :data:`INPUTS` and :data:`OUTPUTS`, one value per step.
+    """
+    controller = controller if controller is not None else GrindingControllerModel()
+    plant = plant if plant is not None else PneumaticPlantModel()
+    n = int(round(stop_time / step)) + 1
+    first = signals(0.0)
+    plant.reset(first.get("angle", 0.0), first.get("surface_offset", 0.0))
+    controller.reset()
+    out: dict[str, list[float]] = {name: [] for name in ("time",) + INPUTS + OUTPUTS}
+    for k in range(n):
+        t = k * step
+        s = signals(t)
+        u = [s.get(name, 0.0) for name in INPUTS]
+        force, cylinder_force = plant.output_forces()
+        voltage = controller.step(u[0], plant.pressure, u[1], force)
+        row = (t, *u, controller.pressure_ref, controller.cylinder_force_ref, voltage,
+               plant.pressure, force, plant.position, cylinder_force)
+        for series, value in zip(out.values(), row):
+            series.append(value)
+        if k < n - 1:
+            plant.step(step, voltage, u[1], u[2], u[3], u[4])
+    return out

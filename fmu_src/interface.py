@@ -1,0 +1,199 @@
+"""Interface specs of the two FMUs: the one list of ports that drives everything.
+
+The slaves register their variables from these specs, :mod:`modeldescription`
+writes modelDescription.xml from them, and the docs and tests read them.
+Value references are the positions in :attr:`ModelSpec.variables`, in order
+(pythonfmu numbers variables in registration order); they are never written by hand.
+
+Parameters are not listed here: they come from the parameter dataclasses
+(:class:`~fmu_src.plant.PlantParams`, :class:`~fmu_src.trackers.TrackerParams`,
+:class:`~fmu_src.planner.PlannerParams`), so each is declared exactly once.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from .parameters import fmi_name
+from .planner import PlannerParams
+from .plant import PlantParams
+from .trackers import TrackerParams
+
+#: Units used by the FMUs: name -> SI base-unit exponents, plus ``factor`` (value in SI =
+#: factor * value) and optional display units {name: (factor, offset)} where
+#: display = factor * value + offset.
+UNITS: dict[str, dict[str, Any]] = {
+    "bar": {"kg": 1, "m": -1, "s": -2, "factor": 1e5},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "m": {"m": 1},
+    "m2": {"m": 2},
+    "kg": {"kg": 1},
+    "s": {"s": 1},
+    "rad": {"rad": 1, "display": {"deg": (57.29577951308232, 0.0)}},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "1/s": {"s": -1},
+    "1/s2": {"s": -2},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "N/m": {"kg": 1, "s": -2},
+    "N.s/m": {"kg": 1, "s": -1},
+    "bar/s2": {"kg": 1, "m": -1, "s": -4, "factor": 1e5},
+    "bar/V": {"m": -3, "s": 1, "A": 1, "factor": 1e5},
+    "bar/(V.s2)": {"m": -3, "s": -1, "A": 1, "factor": 1e5},
+    "V/bar": {"m": 3, "s": -1, "A": -1, "factor": 1e-5},
+    "V/(bar.s)": {"m": 3, "s": -2, "A": -1, "factor": 1e-5},
+    "V.s/bar": {"m": 3, "A": -1, "factor": 1e-5},
+}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMI 2.0 scalar variable.
+
+    Attributes
+    ----------
+    name : str
+        FMI name; also the slave attribute (or parameter field) it maps to.
+    type : str
+        ``Real``, ``Integer``, ``Boolean``, ``String`` or ``Enumeration``.
+    causality, variability : str
+        FMI 2.0 causality and variability.
+    start : float, int, bool or str
+        Start value.
+    unit : str or None
+        A key of :data:`UNITS`.
+    description : str
+        One line for the XML and the docs.
+    initial : str or None
+        FMI 2.0 ``initial`` attribute (None = the standard's default).
+    min, max : float or None
+        Declared bounds.
+    enum : tuple of str or None
+        Item names of an Enumeration, for the values 0, 1, 2, ...
+    depends_on : tuple of str
+        For outputs: inputs with direct feedthrough (none here: outputs change only in doStep).
+    initial_depends_on : tuple of str or None
+        For outputs with ``initial="calculated"``: the inputs and parameters their
+        initial value is computed from.
+    """
+
+    name: str
+    type: str
+    causality: str
+    variability: str
+    start: Any
+    unit: str | None
+    description: str
+    initial: str | None = None
+    min: float | None = None
+    max: float | None = None
+    enum: tuple[str, ...] | None = None
+    depends_on: tuple[str, ...] = ()
+    initial_depends_on: tuple[str, ...] | None = None
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """Interface spec of one FMU: identity, default experiment and variables in value-reference order."""
+
+    model_name: str
+    description: str
+    variables: tuple[Variable, ...]
+    step_size: float = 0.001
+    stop_time: float = 2.0
+
+    def variable(self, name: str) -> Variable:
+        """The variable called ``name`` (KeyError naming it otherwise)."""
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise KeyError(f"{self.model_name} has no variable {name!r}")
+
+    def value_reference(self, name: str) -> int:
+        """Value reference of ``name``: its position in :attr:`variables`."""
+        return self.variables.index(self.variable(name))
+
+    def names(self, causality: str) -> tuple[str, ...]:
+        """Names of the variables of one causality, in order."""
+        return tuple(v.name for v in self.variables if v.causality == causality)
+
+
+def parameters_of(params_class, exclude: tuple[str, ...] = ()) -> tuple[Variable, ...]:
+    """Parameter variables declared by a parameter dataclass (see :func:`fmu_src.parameters.param`)."""
+    out = []
+    for f in dataclasses.fields(params_class):
+        if f.name in exclude:
+            continue
+        meta = f.metadata
+        if meta.get("enum"):
+            vtype = "Enumeration"
+        elif isinstance(f.default, bool):
+            vtype = "Boolean"
+        elif isinstance(f.default, int):
+            vtype = "Integer"
+        elif isinstance(f.default, str):
+            vtype = "String"
+        else:
+            vtype = "Real"
+        out.append(Variable(
+            name=fmi_name(f.name), type=vtype, causality="parameter",
+            variability="tunable" if meta.get("tunable") else "fixed",
+            start=f.default, unit=meta.get("unit"), description=meta["description"],
+            initial="exact", min=meta.get("min"), max=meta.get("max"), enum=meta.get("enum")))
+    return tuple(out)
+
+
+def _input(name, unit, start, description, **kw) -> Variable:
+    return Variable(name, "Real", "input", "continuous", start, unit, description, **kw)
+
+
+def _output(name, unit, start, description, initial_depends_on, **kw) -> Variable:
+    return Variable(name, "Real", "output", "discrete" if kw.pop("discrete", False) else "continuous",
+                    start, unit, description, initial="calculated",
+                    initial_depends_on=initial_depends_on, **kw)
+
+
+CONTROLLER_INPUTS = (
+    _input("force_ref", "N", 0.0, "desired contact force"),
+    _input("pressure", "bar", 0.0, "measured valve pressure"),
+    _input("angle", "rad", 0.0, "angle between the tool axis and gravity (0 = tool points down)"),
+    _input("force", "N", 0.0, "measured contact force (used by the optional force trim)"),
+)
+
+CONTROLLER = ModelSpec(
+    model_name="GrindingController",
+    description="Open-loop grinding force planner (force balance + inverse hysteresis) "
+                "with a proxy-based sliding mode pressure tracker",
+    variables=CONTROLLER_INPUTS + (
+        _output("voltage", "V", 0.0, "valve command voltage", ("pressure",), discrete=True,
+                min=TrackerParams.u_min, max=TrackerParams.u_max),
+        _output("pressure_ref", "bar", 0.0, "planned (desired) pressure", ("force_ref", "angle"),
+                discrete=True),
+        _output("cylinder_force_ref", "N", 0.0, "planned cylinder force", ("force_ref", "angle"),
+                discrete=True),
+        Variable("planner_model", "String", "parameter", "fixed", "", None,
+                 "inverse hysteresis model: a JSON file in the FMU resources, empty = static line",
+                 initial="exact"),
+    ) + parameters_of(TrackerParams) + parameters_of(PlannerParams),
+)
+
+PLANT = ModelSpec(
+    model_name="PneumaticPlant",
+    description="Proportional pressure valve, line, cylinder with LuGre seal friction "
+                "and load end on a workpiece or a load cell",
+    variables=(
+        _input("voltage", "V", 0.0, "valve command voltage (saturated to u_min..u_max)"),
+        _input("angle", "rad", 0.0, "angle between the tool axis and gravity (0 = tool points down)"),
+        _input("surface_offset", "m", 0.0, "workpiece surface position (burrs are bumps toward the tool)"),
+        _input("disturbance_force", "N", 0.0, "external force on the load end, positive toward the work"),
+        _input("valve_disturbance", "bar/s2", 0.0, "valve disturbance d_m of the valve equation"),
+        _output("pressure", "bar", 0.0, "valve pressure, as the valve measures it", ("angle",)),
+        _output("force", "N", 0.0, "contact force (>= 0 on a workpiece, signed on a load cell)",
+                ("angle", "surface_offset")),
+        _output("position", "m", 0.0, "position of the moving end", ("surface_offset",)),
+        _output("cylinder_force", "N", 0.0, "cylinder rod force A p_c - F_0 - f_seal", ("angle",)),
+    ) + parameters_of(PlantParams),
+)
+
+SPECS = {spec.model_name: spec for spec in (CONTROLLER, PLANT)}

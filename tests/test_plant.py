@@ -1,0 +1,104 @@
+"""Plant: static gain, equilibrium start, rate-dependent hysteresis, load cell, state and substeps."""
+import math
+
+import pytest
+
+from fmu_src.plant import LOAD_CELL, PlantParams, PneumaticPlantModel
+
+
+@pytest.mark.parametrize("voltage", [2.0, 5.0, 8.0])
+def test_static_valve_gain_is_0_6_bar_per_volt(voltage):
+    plant = PneumaticPlantModel(PlantParams(contact_mode=LOAD_CELL))
+    for _ in range(3000):
+        plant.step(1e-3, voltage)
+    assert plant.pressure / voltage == pytest.approx(0.6, abs=1e-6)
+
+
+@pytest.mark.parametrize("angle", [0.0, 0.6])
+def test_equilibrium_start_holds_zero_contact_force_for_1s(angle):
+    plant = PneumaticPlantModel()
+    plant.reset(angle=angle, surface_offset=0.003)
+    p0 = plant.pressure
+    assert p0 == pytest.approx((60.0 - 3.5 * 9.81 * math.cos(angle)) / 35.0, rel=1e-12)
+    u0 = plant.holding_voltage(p0)
+    forces = []
+    for _ in range(1000):
+        plant.step(1e-3, u0, angle=angle, surface_offset=0.003)
+        forces.append(plant.force)
+    assert max(abs(f) for f in forces) <= 0.01
+    assert plant.position == pytest.approx(0.003, abs=1e-6)
+
+
+def loop_width_at_3bar(frequency, cycles=3, settle=4.0):
+    """Width of the contact-force/pressure loop at 3 bar under a 3 +- 2 bar voltage sine [N]."""
+    plant = PneumaticPlantModel()
+    T = 1e-3
+    rising, falling = [], []
+    p_prev = f_prev = None
+    for k in range(int((settle + cycles / frequency) / T)):
+        t = k * T
+        plant.step(T, (3.0 + 2.0 * math.sin(2 * math.pi * frequency * t)) / 0.6)
+        p, f = plant.pressure, plant.force
+        if t > settle and (p_prev - 3.0) * (p - 3.0) < 0.0:
+            f_cross = f_prev + (3.0 - p_prev) / (p - p_prev) * (f - f_prev)
+            (rising if p > p_prev else falling).append(f_cross)
+        p_prev, f_prev = p, f
+    assert len(rising) >= cycles - 1 and len(falling) >= cycles - 1
+    return sum(falling) / len(falling) - sum(rising) / len(rising)
+
+
+def test_force_pressure_loop_widens_with_frequency():
+    widths = [loop_width_at_3bar(f) for f in (0.5, 2.0, 5.0)]
+    assert 5.0 < widths[0] < widths[1] < widths[2]
+    assert widths[2] > 2.5 * widths[0]
+
+
+def test_load_cell_force_is_signed():
+    plant = PneumaticPlantModel(PlantParams(contact_mode=LOAD_CELL))
+    assert plant.force == pytest.approx(0.0, abs=1e-9)
+    for _ in range(2000):
+        plant.step(1e-3, 0.0)
+    pulled = plant.force
+    for _ in range(2000):
+        plant.step(1e-3, 6.0)
+    pushed = plant.force
+    # at 0 bar the preload pulls: -(F_0 - m g) plus at most the friction
+    assert -27.0 < pulled < -20.0
+    # at 3.6 bar it pushes: A p - F_0 + m g = 126 - 60 + 34.3, less the friction
+    assert 95.0 < pushed < 101.0
+
+
+def test_workpiece_force_is_never_negative():
+    plant = PneumaticPlantModel()
+    for _ in range(1500):
+        plant.step(1e-3, 0.0)
+        assert plant.force >= 0.0
+    assert plant.position < -0.005  # retracted, away from the work
+
+
+def test_state_round_trip_is_bit_identical():
+    plant = PneumaticPlantModel()
+    drive = [3.0 + 2.0 * math.sin(k / 50.0) for k in range(600)]
+    for u in drive[:300]:
+        plant.step(1e-3, u)
+    saved = plant.get_state()
+    first = []
+    for u in drive[300:]:
+        plant.step(1e-3, u)
+        first.append((plant.pressure, plant.force, plant.position, plant.cylinder_force))
+    plant.set_state(saved)
+    again = []
+    for u in drive[300:]:
+        plant.step(1e-3, u)
+        again.append((plant.pressure, plant.force, plant.position, plant.cylinder_force))
+    assert again == first
+
+
+def test_any_positive_step_is_substepped_to_the_internal_step():
+    coarse, fine = PneumaticPlantModel(), PneumaticPlantModel()
+    coarse.step(0.0137, 4.0)          # one call: ceil(137) substeps
+    for _ in range(137):
+        fine.step(0.0001, 4.0)
+    assert coarse.pressure == pytest.approx(fine.pressure, rel=1e-9)
+    with pytest.raises(ValueError, match="step size"):
+        coarse.step(0.0, 4.0)
