@@ -161,11 +161,23 @@ CONTROLLER_INPUTS = (
     _input("force", "N", 0.0, "measured contact force (used by the optional force trim)"),
 )
 
-CONTROLLER = ModelSpec(
-    model_name="GrindingController",
-    description="Open-loop grinding force planner (force balance + inverse hysteresis) "
+def _spec(model_name: str, description: str, variables: tuple[Variable, ...]) -> ModelSpec:
+    """A spec whose calculated outputs also depend, at initialization, on every parameter.
+
+    The initial outputs are computed from the listed inputs and the model's
+    parameters; listing all parameters is a safe superset of the exact set.
+    """
+    params = tuple(v.name for v in variables if v.causality == "parameter")
+    variables = tuple(dataclasses.replace(v, initial_depends_on=v.initial_depends_on + params)
+                      if v.initial_depends_on is not None else v for v in variables)
+    return ModelSpec(model_name, description, variables)
+
+
+CONTROLLER = _spec(
+    "GrindingController",
+    "Open-loop grinding force planner (force balance + inverse hysteresis) "
                 "with a proxy-based sliding mode pressure tracker",
-    variables=CONTROLLER_INPUTS + (
+    CONTROLLER_INPUTS + (
         _output("voltage", "V", 0.0, "valve command voltage", ("pressure",), discrete=True,
                 min=TrackerParams.u_min, max=TrackerParams.u_max),
         _output("pressure_ref", "bar", 0.0, "planned (desired) pressure", ("force_ref", "angle"),
@@ -178,11 +190,11 @@ CONTROLLER = ModelSpec(
     ) + parameters_of(TrackerParams) + parameters_of(PlannerParams),
 )
 
-PLANT = ModelSpec(
-    model_name="PneumaticPlant",
-    description="Proportional pressure valve, line, cylinder with LuGre seal friction "
+PLANT = _spec(
+    "PneumaticPlant",
+    "Proportional pressure valve, line, cylinder with LuGre seal friction "
                 "and load end on a workpiece or a load cell",
-    variables=(
+    (
         _input("voltage", "V", 0.0, "valve command voltage (saturated to u_min..u_max)"),
         _input("angle", "rad", 0.0, "angle between the tool axis and gravity (0 = tool points down)"),
         _input("surface_offset", "m", 0.0, "workpiece surface position (burrs are bumps toward the tool)"),

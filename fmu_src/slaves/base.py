@@ -1,0 +1,139 @@
+"""The spec-driven pythonfmu slave that both FMUs build on.
+
+It registers one FMI variable per :class:`~fmu_src.interface.Variable`, in the
+spec's order (so value references are spec positions), keeps every value as an
+attribute of the same name, and saves the complete internal state, not only the
+registered variables, for ``fmi2GetFMUstate``/``fmi2SerializeFMUstate``.
+
+Instantiation errors (a missing or corrupt resource) are written to stderr and
+to the FMI logger before they are raised, so they are visible even with logging off.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Integer, Real, String
+from pythonfmu.enums import Fmi2Initial, Fmi2Status, Fmi2Variability
+
+from ..interface import ModelSpec
+from ..parameters import check_bounds, fmi_name
+
+#: resource file with start values that the build overrides (optional)
+START_VALUES_FILE = "start_values.json"
+
+_FMI_TYPES = {"Real": Real, "Integer": Integer, "Enumeration": Integer, "Boolean": Boolean, "String": String}
+_PY_TYPES = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool, "String": str}
+
+
+class InitializationError(ValueError):
+    """Parameters or resources that make no sense; the message names the culprit."""
+
+
+class SpecSlave(Fmi2Slave):
+    """A pythonfmu slave whose variables come from :attr:`spec`."""
+
+    spec: ModelSpec
+    author = "grindfmu"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.modelName = self.spec.model_name
+        self.description = self.spec.description
+        self.model = None
+        self.params_changed = False
+        try:
+            starts = self._read_start_values()
+            for v in self.spec.variables:
+                setattr(self, v.name, _PY_TYPES[v.type](starts.get(v.name, v.start)))
+        except Exception as exc:
+            self.report(f"{self.spec.model_name} instance {self.instance_name!r} cannot be instantiated: {exc}",
+                        Fmi2Status.fatal)
+            raise
+        for v in self.spec.variables:
+            self.register_variable(self._fmi_variable(v))
+
+    # ---------------------------------------------------------------- set-up
+    def _read_start_values(self) -> dict:
+        path = os.path.join(self.resources or "", START_VALUES_FILE)
+        if not os.path.exists(path):
+            return {}
+        with open(path, encoding="utf-8") as f:
+            values = json.load(f)
+        unknown = sorted(set(values) - {v.name for v in self.spec.variables})
+        if unknown:
+            raise InitializationError(f"{START_VALUES_FILE} names unknown variables: {', '.join(unknown)}")
+        return values
+
+    def _fmi_variable(self, v):
+        kwargs = dict(causality=Fmi2Causality[v.causality], variability=Fmi2Variability[v.variability],
+                      description=v.description)
+        if v.initial is not None:
+            kwargs["initial"] = Fmi2Initial[v.initial]
+        if v.causality == "parameter" or v.causality == "input":
+            convert, name = _PY_TYPES[v.type], v.name
+            kwargs["setter"] = lambda value: self._set_value(name, convert(value))
+        return _FMI_TYPES[v.type](v.name, **kwargs)
+
+    def _set_value(self, name: str, value) -> None:
+        setattr(self, name, value)
+        if self.model is not None and name not in self._input_names:
+            self.params_changed = True
+
+    @property
+    def _input_names(self) -> tuple[str, ...]:
+        return self.spec.names("input")
+
+    def params_of(self, params_class):
+        """A parameter dataclass filled from this slave's current values, checked.
+
+        Raises
+        ------
+        InitializationError
+            Naming every parameter that is out of its bounds or inconsistent.
+        """
+        params = params_class(**{f.name: getattr(self, fmi_name(f.name)) for f in dataclasses.fields(params_class)})
+        problems = check_bounds(params) + params.problems()
+        if problems:
+            raise InitializationError("; ".join(problems))
+        return params
+
+    def report(self, message: str, status: Fmi2Status = Fmi2Status.error) -> None:
+        """Log through the FMI logger and, for errors, also on stderr."""
+        self.log(message, status)
+        if status >= Fmi2Status.error:
+            print(f"[{self.spec.model_name}] {message}", file=sys.stderr, flush=True)
+
+    # --------------------------------------------------------- FMI call hooks
+    def exit_initialization_mode(self):
+        try:
+            self.start()
+        except Exception as exc:
+            self.report(f"initialization failed: {exc}", Fmi2Status.error)
+            raise
+        self.params_changed = False
+
+    def start(self) -> None:
+        """Build the model from the parameters and compute the initial outputs."""
+        raise NotImplementedError
+
+    def apply_params(self) -> None:
+        """Take over changed tunable parameters."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ state
+    def _get_fmu_state(self):
+        return {"values": {v.name: getattr(self, v.name) for v in self.spec.variables},
+                "model": None if self.model is None else self.model.get_state()}
+
+    def _set_fmu_state(self, state):
+        for name, value in state["values"].items():
+            setattr(self, name, value)
+        if state["model"] is not None:
+            if self.model is None:
+                self.start()
+            self.apply_params()
+            self.model.set_state(state["model"])
+        self.params_changed = False
