@@ -10,9 +10,12 @@ from fmu_src.controller import GrindingControllerModel
 from fmu_src.trackers import TrackerParams, tracker_index
 
 from .cases import Case, get_case
+from .cosim import cosimulate
+from .export import ensure_fmus
 from .files import write_csv
 from .metrics import tracking_metrics
 from .plots import plot_tracking
+from .system import CONTROLLER, PLANT
 
 
 @dataclass(frozen=True)
@@ -26,12 +29,16 @@ class SimulationSettings:
     step : float
         Communication step [s].
     engine : str
-        ``python`` runs the plain-Python closed loop (no FMU).
+        ``fmu`` co-simulates the two FMUs with fmpy; ``python`` runs the
+        plain-Python closed loop (same models, no FMU).
+    fmu_dir : path
+        Cache of built FMUs for the ``fmu`` engine (rebuilt when stale).
     """
 
     stop_time: float | None = None
     step: float = 1e-3
-    engine: str = "python"
+    engine: str = "fmu"
+    fmu_dir: Path = Path("out/fmus")
 
 
 @dataclass
@@ -59,11 +66,18 @@ def run_case(case_name: str, tracker: str, settings: SimulationSettings = Simula
         raise ValueError(f"stop time {stop} must be positive")
     if not settings.step > 0.0:
         raise ValueError(f"step {settings.step} must be positive")
-    if settings.engine != "python":
-        raise ValueError(f"unknown engine {settings.engine!r}; choose python")
-    wall = time.perf_counter()
-    controller = GrindingControllerModel(TrackerParams(tracker=index, T=settings.step))
-    series = run_closed_loop(case.signals, stop, step=settings.step, controller=controller)
+    if settings.engine == "fmu":
+        fmus = ensure_fmus(settings.fmu_dir)
+        wall = time.perf_counter()
+        series = cosimulate({CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},
+                            case.signals, stop, step=settings.step,
+                            start_values={CONTROLLER: {"tracker": index, "T": settings.step}})
+    elif settings.engine == "python":
+        wall = time.perf_counter()
+        controller = GrindingControllerModel(TrackerParams(tracker=index, T=settings.step))
+        series = run_closed_loop(case.signals, stop, step=settings.step, controller=controller)
+    else:
+        raise ValueError(f"unknown engine {settings.engine!r}; choose fmu or python")
     wall = time.perf_counter() - wall
     metrics = tracking_metrics(series, is_step=case.is_step, disturbances=case.disturbances)
     metrics.update(sim_time_s=stop, wall_time_s=wall)
