@@ -64,6 +64,118 @@ class Component:
             shutil.rmtree(self.unzipdir, ignore_errors=True)
 
 
+class ClosedLoop:
+    """The connected FMUs of :mod:`build_tools.system`, stepped one communication step at a time.
+
+    Parameters
+    ----------
+    fmus : mapping
+        Component name (``controller``, ``plant``) -> FMU path.
+    step : float
+        Communication step [s].
+    start_values : mapping, optional
+        Component name -> {variable: value}, set before initialization.
+    """
+
+    def __init__(self, fmus: Mapping[str, str | Path], *, step: float = 1e-3,
+                 start_values: Mapping[str, Mapping[str, object]] | None = None):
+        missing = set(COMPONENTS) - set(fmus)
+        if missing:
+            raise SimulationError(f"no FMU given for {', '.join(sorted(missing))}")
+        if not step > 0.0:
+            raise SimulationError(f"communication step {step} must be positive")
+        self.step_size = step
+        self.start_values = start_values or {}
+        self.components: dict[str, Component] = {}
+        try:
+            for name in STEP_ORDER:
+                self.components[name] = Component(name, fmus[name])
+        except Exception:
+            self.free()
+            raise
+        comps = self.components
+        shared = set.intersection(*(set(c.outputs) for c in comps.values()))
+        #: column names of a row: time, the experiment inputs, then each component's outputs
+        self.columns = ["time", *EXPERIMENT_INPUTS] + [
+            f"{name}.{o}" if o in shared else o for name in STEP_ORDER for o in comps[name].outputs]
+        self._plan = []
+        for name in STEP_ORDER:
+            comp = comps[name]
+            feeds = [(signal, comp.vr(var)) for signal, targets in EXPERIMENT_INPUTS.items()
+                     for target, var in targets if target == name]
+            links = [(comps[c.source].slave, comps[c.source].vr(c.source_variable), comp.vr(c.target_variable))
+                     for c in CONNECTIONS if c.target == name]
+            self._plan.append((comp, [f for f, _ in feeds], links,
+                               [vr for _, vr in feeds] + [t for _, _, t in links]))
+
+    def _set_inputs(self, entry, signals):
+        comp, feed_names, links, in_vrs = entry
+        values = [signals.get(f, 0.0) for f in feed_names] + [src.getReal([vr])[0] for src, vr, _ in links]
+        comp.slave.setReal(in_vrs, values)
+
+    def initialize(self, signals: Mapping[str, float]) -> None:
+        """Set up, initialize with the experiment inputs at t = 0, and let the outputs settle.
+
+        The plant initializes first (its initial outputs depend only on its parameters
+        and the experiment inputs); the controller then reads them.
+        """
+        for comp in self.components.values():
+            comp.slave.setupExperiment(startTime=0.0)
+            comp.set(self.start_values.get(comp.name, {}))
+            comp.slave.enterInitializationMode()
+        for entry in reversed(self._plan):
+            self._set_inputs(entry, signals)
+            entry[0].slave.exitInitializationMode()
+
+    def step(self, t: float, signals: Mapping[str, float], *, advance_last: bool = True) -> list[float]:
+        """One Gauss-Seidel communication step from ``t``; returns the row recorded at ``t``.
+
+        Each component reads its inputs, then steps. A row holds the plant's outputs at
+        ``t`` and the controller's outputs computed at ``t`` (the voltage applied over
+        ``[t, t + step)``). With ``advance_last=False`` the last component records but
+        does not step (the final row of a run).
+        """
+        row = [t] + [signals.get(name, 0.0) for name in EXPERIMENT_INPUTS]
+        last = len(self._plan) - 1
+        for i, entry in enumerate(self._plan):
+            comp = entry[0]
+            self._set_inputs(entry, signals)
+            if i == last:
+                row += comp.slave.getReal(comp.output_vrs)
+                if advance_last:
+                    comp.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.step_size)
+            else:
+                comp.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.step_size)
+                row += comp.slave.getReal(comp.output_vrs)
+        return row
+
+    def run(self, signals: Callable[[float], Mapping[str, float]], start_step: int, stop_time: float,
+            out: dict[str, list[float]]) -> None:
+        """Step from step index ``start_step`` through ``stop_time``, appending rows to ``out``."""
+        n = int(round(stop_time / self.step_size)) + 1
+        series = [out.setdefault(c, []) for c in self.columns]
+        for k in range(start_step, n):
+            t = k * self.step_size
+            row = self.step(t, signals(t), advance_last=k < n - 1)
+            for col, value in zip(series, row):
+                col.append(value)
+
+    def get_state(self) -> dict:
+        """fmi2GetFMUstate of every component."""
+        return {name: c.slave.getFMUstate() for name, c in self.components.items()}
+
+    def set_state(self, state: Mapping) -> None:
+        """fmi2SetFMUstate of every component."""
+        for name, s in state.items():
+            self.components[name].slave.setFMUstate(s)
+
+    def free(self) -> None:
+        """Terminate and free every instance, and remove the extracted FMUs."""
+        for comp in self.components.values():
+            comp.free()
+        self.components = {}
+
+
 def cosimulate(fmus: Mapping[str, str | Path], signals: Callable[[float], Mapping[str, float]],
                stop_time: float, *, step: float = 1e-3,
                start_values: Mapping[str, Mapping[str, object]] | None = None) -> dict[str, list[float]]:
@@ -88,63 +200,11 @@ def cosimulate(fmus: Mapping[str, str | Path], signals: Callable[[float], Mappin
         ``time``, the experiment inputs and every output of both FMUs, one row per step.
         Names: the output's own name, or ``component.name`` if both FMUs have it.
     """
-    missing = set(COMPONENTS) - set(fmus)
-    if missing:
-        raise SimulationError(f"no FMU given for {', '.join(sorted(missing))}")
-    comps: dict[str, Component] = {}
+    loop = ClosedLoop(fmus, step=step, start_values=start_values)
     try:
-        for name in COMPONENTS:
-            comps[name] = Component(name, fmus[name])
-        return _run(comps, signals, stop_time, step, start_values or {})
+        loop.initialize(signals(0.0))
+        out: dict[str, list[float]] = {}
+        loop.run(signals, 0, stop_time, out)
+        return out
     finally:
-        for comp in comps.values():
-            comp.free()
-
-
-def _run(comps, signals, stop_time, step, start_values):
-    n = int(round(stop_time / step)) + 1
-    first = signals(0.0)
-    feeds = {name: [] for name in comps}      # component -> [(experiment input, vr)]
-    for signal, targets in EXPERIMENT_INPUTS.items():
-        for comp, var in targets:
-            feeds[comp].append((signal, comps[comp].vr(var)))
-    links = {name: [] for name in comps}      # target component -> [(source comp, source vr, target vr)]
-    for c in CONNECTIONS:
-        links[c.target].append((comps[c.source], comps[c.source].vr(c.source_variable),
-                                comps[c.target].vr(c.target_variable)))
-    for comp in comps.values():
-        comp.slave.setupExperiment(startTime=0.0)
-        comp.set(start_values.get(comp.name, {}))
-        comp.slave.enterInitializationMode()
-    # initialization in step order: experiment inputs, then the upstream outputs
-    for name in reversed(STEP_ORDER):
-        comp = comps[name]
-        comp.slave.setReal([vr for _, vr in feeds[name]], [first.get(s, 0.0) for s, _ in feeds[name]])
-    for name in reversed(STEP_ORDER):
-        comps[name].slave.exitInitializationMode()
-    shared = set(comps["controller"].outputs) & set(comps["plant"].outputs)
-    columns = ["time", *EXPERIMENT_INPUTS]
-    for name in STEP_ORDER:
-        columns += [f"{name}.{o}" if o in shared else o for o in comps[name].outputs]
-    out = {c: [] for c in columns}
-    plan = []
-    for name in STEP_ORDER:
-        comp = comps[name]
-        in_vrs = [vr for _, vr in feeds[name]] + [t for _, _, t in links[name]]
-        plan.append((comp.slave, [s for s, _ in feeds[name]], links[name], in_vrs, comp.output_vrs))
-    series = list(out.values())
-    for k in range(n):
-        t = k * step
-        s = signals(t)
-        row = [t] + [s.get(name, 0.0) for name in EXPERIMENT_INPUTS]
-        for slave, feed_names, link, in_vrs, out_vrs in plan:
-            values = [s.get(f, 0.0) for f in feed_names] + [src.slave.getReal([vr])[0] for src, vr, _ in link]
-            slave.setReal(in_vrs, values)
-            row += slave.getReal(out_vrs) if slave is plan[-1][0] else []
-            if slave is not plan[-1][0] or k < n - 1:
-                slave.doStep(currentCommunicationPoint=t, communicationStepSize=step)
-            if slave is not plan[-1][0]:
-                row += slave.getReal(out_vrs)
-        for col, value in zip(series, row):
-            col.append(value)
-    return out
+        loop.free()

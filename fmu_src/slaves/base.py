@@ -24,6 +24,22 @@ from ..parameters import check_bounds, fmi_name
 #: resource file with start values that the build overrides (optional)
 START_VALUES_FILE = "start_values.json"
 
+#: Namespaces of executed slave scripts (see :func:`hold_slave_namespace`).
+_SLAVE_NAMESPACES: list[dict] = []
+
+
+def hold_slave_namespace(namespace: dict) -> None:
+    """Keep one reference to the slave script's module namespace per execution of the script.
+
+    pythonfmu 0.7.0's binary (``findClass``) re-executes the slave script on every
+    ``fmi2Instantiate`` and then releases a *borrowed* reference to the module's
+    ``__dict__``. After a few instantiations in one process the dict is freed and the
+    host crashes. The generated script calls this once per execution, so the
+    reference count stays balanced (one list slot per instantiation).
+    """
+    _SLAVE_NAMESPACES.append(namespace)
+
+
 _FMI_TYPES = {"Real": Real, "Integer": Integer, "Enumeration": Integer, "Boolean": Boolean, "String": String}
 _PY_TYPES = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool, "String": str}
 

@@ -1,0 +1,193 @@
+"""The built FMUs: validation, units, isolation, reload, full state, stdlib-only bundles, errors."""
+import ast
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+
+from build_tools.cases import get_case
+from build_tools.cli import main
+from build_tools.cosim import ClosedLoop, Component, cosimulate
+from build_tools.export import build_fmu
+from fmu_src.closed_loop import run_closed_loop
+from fmu_src.controller import GrindingControllerModel
+from fmu_src.interface import SPECS
+from fmu_src.trackers import TrackerParams
+
+pytestmark = pytest.mark.integration
+FMPY = [sys.executable, "-m", "fmpy.cli"]
+
+
+@pytest.mark.parametrize("model", ["GrindingController", "PneumaticPlant"])
+def test_fmpy_validate_reports_no_problems(fmus, model):
+    result = subprocess.run(FMPY + ["validate", str(fmus[model])], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "No problems found" in result.stdout
+
+
+def test_grindfmu_validate_passes_and_fails_on_a_broken_fmu(fmus, tmp_path, capsys):
+    assert main(["validate", str(fmus["GrindingController"]), str(fmus["PneumaticPlant"])]) == 0
+    broken = tmp_path / "broken.fmu"
+    with zipfile.ZipFile(fmus["PneumaticPlant"]) as src, zipfile.ZipFile(broken, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'causality="output"', b'causality="outptu"', 1)
+            dst.writestr(item, data)
+    assert main(["validate", str(broken)]) == 1
+    assert "outptu" in capsys.readouterr().out
+
+
+def test_units_appear_in_fmpy_info(fmus):
+    result = subprocess.run(FMPY + ["info", str(fmus["PneumaticPlant"])], capture_output=True, text=True)
+    lines = {line.split()[0]: line for line in result.stdout.splitlines() if line.strip()}
+    assert " bar " in lines["pressure"] + " "
+    assert " N " in lines["force"] + " "
+    assert " rad " in lines["angle"] + " "
+    md = read_model_description(str(fmus["GrindingController"]))
+    assert {v.name: v.unit for v in md.modelVariables}["voltage"] == "V"
+    assert any(u.name == "rad" and [d.name for d in u.displayUnits] == ["deg"] for u in md.unitDefinitions)
+
+
+def test_model_description_matches_the_spec_the_slave_registers(fmus):
+    for model, path in fmus.items():
+        md = read_model_description(str(path))
+        assert [(v.name, v.valueReference, v.causality) for v in md.modelVariables] == [
+            (v.name, i, v.causality) for i, v in enumerate(SPECS[model].variables)]
+        assert md.defaultExperiment.stepSize == "0.001" or float(md.defaultExperiment.stepSize) == 0.001
+
+
+def test_builds_are_reproducible(fmus, tmp_path):
+    again = build_fmu("PneumaticPlant", tmp_path)
+    assert again.read_bytes() == Path(fmus["PneumaticPlant"]).read_bytes()
+
+
+def _drive(controllers, plant, steps):
+    """Step one plant from the first controller; feed every controller the same inputs."""
+    voltages = [[] for _ in controllers]
+    for comp in controllers + [plant]:
+        comp.slave.setupExperiment(startTime=0.0)
+        comp.slave.enterInitializationMode()
+    plant.slave.exitInitializationMode()
+    p_vr, f_vr = plant.vr("pressure"), plant.vr("force")
+    for c in controllers:
+        c.slave.setReal([c.vr("force_ref"), c.vr("pressure")], [0.0, plant.slave.getReal([p_vr])[0]])
+        c.slave.exitInitializationMode()
+    inputs = []
+    for k in range(steps):
+        p, f = plant.slave.getReal([p_vr, f_vr])
+        force_ref = 40.0 if k > 0 else 0.0
+        inputs.append((force_ref, p, 0.0, f))
+        for c, vs in zip(controllers, voltages):
+            c.slave.setReal([c.vr("force_ref"), c.vr("pressure"), c.vr("angle"), c.vr("force")], list(inputs[-1]))
+            c.slave.doStep(currentCommunicationPoint=k * 1e-3, communicationStepSize=1e-3)
+            vs.append(c.slave.getReal([c.vr("voltage")])[0])
+        plant.slave.setReal([plant.vr("voltage")], [voltages[0][-1]])
+        plant.slave.doStep(currentCommunicationPoint=k * 1e-3, communicationStepSize=1e-3)
+    return inputs, voltages
+
+
+def test_two_controllers_and_a_plant_in_one_process_each_return_their_own_outputs(fmus, tmp_path):
+    other = build_fmu("GrindingController", tmp_path, start_values={"kp": 5.0})
+    comps = [Component("a", fmus["GrindingController"]), Component("b", other),
+             Component("plant", fmus["PneumaticPlant"])]
+    try:
+        inputs, (va, vb) = _drive(comps[:2], comps[2], 400)
+    finally:
+        for c in comps:
+            c.free()
+    loaded = {m.split(".")[0] for m in sys.modules if m.startswith("_grindfmu_GrindingController_")}
+    assert len(loaded) == 2  # each controller FMU runs its own copy of the modules
+    for gains, volts in ((TrackerParams(), va), (TrackerParams(kp=5.0), vb)):
+        model = GrindingControllerModel(gains)
+        expected = [model.step(*u) for u in inputs]
+        assert volts == expected
+    assert max(abs(x - y) for x, y in zip(va, vb)) > 0.1
+    # the plant followed controller a: its pressure matches the plain-Python closed loop
+    reference = run_closed_loop(get_case("step").signals, 0.399)
+    assert [u[1] for u in inputs] == reference["pressure"]
+
+
+def test_three_rounds_of_instantiate_simulate_free_give_identical_results(loop_fmus):
+    signals = get_case("step").signals
+    runs = [cosimulate(loop_fmus, signals, 0.1) for _ in range(3)]
+    assert runs[0] == runs[1] == runs[2]
+    assert runs[0]["force"][-1] > 1.0  # it did something
+
+
+@pytest.mark.parametrize("serialized", [False, True])
+def test_fmu_state_round_trip_is_bit_identical(loop_fmus, serialized):
+    case = get_case("disturbance")  # inputs change after 0.5 s, so a lost state would show
+    loop = ClosedLoop(loop_fmus)
+    try:
+        loop.initialize(case.signals(0.0))
+        prefix = {}
+        loop.run(case.signals, 0, 0.499, prefix)
+        state = loop.get_state()
+        if serialized:
+            blobs = {n: loop.components[n].slave.serializeFMUstate(s) for n, s in state.items()}
+            state = {n: loop.components[n].slave.deSerializeFMUstate(b) for n, b in blobs.items()}
+        first, second = {}, {}
+        loop.run(case.signals, 500, 1.6, first)
+        loop.set_state(state)
+        loop.run(case.signals, 500, 1.6, second)
+    finally:
+        loop.free()
+    assert first == second
+    assert max(first["force"]) - min(first["force"]) > 10.0  # the disturbances happened in the window
+
+
+def _imports(source: str):
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield alias.name.split(".")[0], 0
+        elif isinstance(node, ast.ImportFrom):
+            yield (node.module or "").split(".")[0], node.level
+
+
+@pytest.mark.parametrize("model", ["GrindingController", "PneumaticPlant"])
+def test_bundled_python_imports_only_the_standard_library_and_pythonfmu(fmus, model):
+    with zipfile.ZipFile(fmus[model]) as z:
+        files = {n: z.read(n).decode() for n in z.namelist() if n.endswith(".py")}
+    own = {n.split("/")[1] for n in files if n.count("/") >= 2} | {Path(n).stem for n in files}
+    allowed = set(sys.stdlib_module_names) | {"pythonfmu", "__future__"} | own
+    offenders = {(name, mod) for name, src in files.items() for mod, level in _imports(src)
+                 if level == 0 and mod not in allowed}
+    # pythonfmu's own builder tools are bundled by pythonfmu but never imported by the FMU
+    offenders = {o for o in offenders if not o[0].startswith("resources/pythonfmu/")}
+    assert offenders == set()
+    assert any("hysteresis.py" in n for n in files) and any("plant.py" in n for n in files)
+
+
+CORRUPT = r'''
+import sys
+from pathlib import Path
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+fmu = sys.argv[1]
+md = read_model_description(fmu)
+d = extract(fmu)
+Path(d, "resources", "start_values.json").write_text("{not json")
+s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="c")
+try:
+    s.instantiate(loggingOn=False)
+except Exception as e:
+    print("refused:", e)
+'''
+
+
+def test_a_corrupt_resource_is_reported_on_stderr_with_logging_off(fmus):
+    result = subprocess.run([sys.executable, "-c", CORRUPT, str(fmus["GrindingController"])],
+                            capture_output=True, text=True)
+    assert "refused" in result.stdout
+    assert "cannot be instantiated" in result.stderr and "Expecting property name" in result.stderr
+
+
+def test_a_bad_parameter_is_rejected_at_initialization_naming_it(loop_fmus, capfd):
+    with pytest.raises(Exception):
+        cosimulate(loop_fmus, get_case("step").signals, 0.01, start_values={"controller": {"lambda": 0.0}})
+    assert "parameter lambda = 0.0 is below its minimum" in capfd.readouterr().err
