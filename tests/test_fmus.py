@@ -191,3 +191,37 @@ def test_a_bad_parameter_is_rejected_at_initialization_naming_it(loop_fmus, capf
     with pytest.raises(Exception):
         cosimulate(loop_fmus, get_case("step").signals, 0.01, start_values={"controller": {"lambda": 0.0}})
     assert "parameter lambda = 0.0 is below its minimum" in capfd.readouterr().err
+
+
+def _drnn_planner():
+    """A dRNN-PI planner near the static line, with live play operators and hidden state."""
+    from fmu_src.hysteresis import DRNNPIModel
+    return DRNNPIModel(
+        w0=1.0 / 35.0, thresholds=[5.0, 15.0], w_hx=[[0.8, 0.3], [-0.5, 0.6]], alpha=[0.9, 0.7],
+        beta=[0.1, -0.2], W=[[0.002, -0.001], [0.001, 0.002]], b_g=[0.001, 0.0005],
+        bias=60.0 / 35.0 - 0.0, sample_period=1e-3, input_scale=50.0, rate_scale=200.0, input_offset=20.0)
+
+
+def test_state_round_trip_covers_the_drnn_planner_inside_the_fmu(fmus, tmp_path):
+    import json
+    model = _drnn_planner()
+    controller = build_fmu("GrindingController", tmp_path, start_values={"planner_model": "planner.json"},
+                           resources={"planner.json": json.dumps(model.to_dict()).encode()})
+    case = get_case("multisine")
+    loop = ClosedLoop({"controller": controller, "plant": fmus["PneumaticPlant"]})
+    try:
+        loop.initialize(case.signals(0.0))
+        prefix = {}
+        loop.run(case.signals, 0, 0.499, prefix)
+        state = loop.get_state()
+        first, second = {}, {}
+        loop.run(case.signals, 500, 1.0, first)
+        loop.set_state(state)
+        loop.run(case.signals, 500, 1.0, second)
+    finally:
+        loop.free()
+    assert first == second
+    # the FMU really planned with the dRNN-PI: same plan as the model fed the same forces
+    model.reset(prefix["cylinder_force_ref"][0])
+    planned = [model.step(f) for f in prefix["cylinder_force_ref"] + first["cylinder_force_ref"]]
+    assert planned == prefix["pressure_ref"] + first["pressure_ref"]
