@@ -183,14 +183,29 @@ except Exception as e:
 def test_a_corrupt_resource_is_reported_on_stderr_with_logging_off(fmus):
     result = subprocess.run([sys.executable, "-c", CORRUPT, str(fmus["GrindingController"])],
                             capture_output=True, text=True)
+    assert result.returncode == 0  # the host survives
     assert "refused" in result.stdout
     assert "cannot be instantiated" in result.stderr and "Expecting property name" in result.stderr
 
 
-def test_a_bad_parameter_is_rejected_at_initialization_naming_it(loop_fmus, capfd):
-    with pytest.raises(Exception):
-        cosimulate(loop_fmus, get_case("step").signals, 0.01, start_values={"controller": {"lambda": 0.0}})
-    assert "parameter lambda = 0.0 is below its minimum" in capfd.readouterr().err
+BAD_PARAMETER = r'''
+import sys
+from build_tools.cases import get_case
+from build_tools.cosim import cosimulate
+try:
+    cosimulate({"controller": sys.argv[1], "plant": sys.argv[2]}, get_case("step").signals, 0.01,
+               start_values={"controller": {"lambda": 0.0}})
+except Exception as e:
+    print("refused:", e)
+'''
+
+
+def test_a_bad_parameter_is_rejected_at_initialization_naming_it_and_the_host_survives(fmus):
+    result = subprocess.run([sys.executable, "-c", BAD_PARAMETER, str(fmus["GrindingController"]),
+                             str(fmus["PneumaticPlant"])], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "refused" in result.stdout
+    assert "initialization failed: parameter lambda = 0.0 is below its minimum" in result.stderr
 
 
 def _drnn_planner():
@@ -225,3 +240,11 @@ def test_state_round_trip_covers_the_drnn_planner_inside_the_fmu(fmus, tmp_path)
     model.reset(prefix["cylinder_force_ref"][0])
     planned = [model.step(f) for f in prefix["cylinder_force_ref"] + first["cylinder_force_ref"]]
     assert planned == prefix["pressure_ref"] + first["pressure_ref"]
+
+
+def test_a_missing_planner_resource_is_reported_naming_the_parameter(loop_fmus, capfd):
+    with pytest.raises(Exception):
+        cosimulate(loop_fmus, get_case("step").signals, 0.01,
+                   start_values={"controller": {"planner_model": "missing.json"}})
+    err = capfd.readouterr().err
+    assert "planner_model = 'missing.json'" in err and "No such file" in err

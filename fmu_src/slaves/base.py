@@ -59,6 +59,7 @@ class SpecSlave(Fmi2Slave):
         self.modelName = self.spec.model_name
         self.description = self.spec.description
         self.model = None
+        self.failure = None
         self.params_changed = False
         try:
             starts = self._read_start_values()
@@ -123,13 +124,42 @@ class SpecSlave(Fmi2Slave):
             print(f"[{self.spec.model_name}] {message}", file=sys.stderr, flush=True)
 
     # --------------------------------------------------------- FMI call hooks
+    # pythonfmu 0.7.0 turns an exception in any call after instantiation into
+    # fmi2Fatal and then frees the slave's Python objects twice, which crashes the
+    # host later. So no hook below raises: errors are logged (and printed), the
+    # outputs go to a safe state, and doStep refuses with fmi2Discard.
+
     def exit_initialization_mode(self):
         try:
             self.start()
+            self.failure = None
         except Exception as exc:
-            self.report(f"initialization failed: {exc}", Fmi2Status.error)
-            raise
+            self.fail(f"initialization failed: {exc}")
         self.params_changed = False
+
+    def fail(self, message: str) -> None:
+        """Refuse every further step with ``message``; set the outputs to their safe values."""
+        self.failure = message
+        self.model = None
+        self.safe_outputs()
+        self.report(message, Fmi2Status.error)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self.failure is not None or self.model is None:
+            self.report(f"doStep at t = {current_time} refused: "
+                        f"{self.failure or 'exitInitializationMode was not called'}", Fmi2Status.error)
+            return False
+        try:
+            if self.params_changed:
+                self.params_changed = False
+                self.apply_params()
+            return self.advance(current_time, step_size)
+        except InitializationError as exc:
+            self.report(f"doStep at t = {current_time}: {exc}", Fmi2Status.error)
+            return False
+        except Exception as exc:  # a bug must not take the host down
+            self.fail(f"doStep at t = {current_time} failed: {type(exc).__name__}: {exc}")
+            return False
 
     def start(self) -> None:
         """Build the model from the parameters and compute the initial outputs."""
@@ -137,6 +167,14 @@ class SpecSlave(Fmi2Slave):
 
     def apply_params(self) -> None:
         """Take over changed tunable parameters."""
+        raise NotImplementedError
+
+    def advance(self, current_time: float, step_size: float) -> bool:
+        """One communication step of the model; False (fmi2Discard) to refuse it."""
+        raise NotImplementedError
+
+    def safe_outputs(self) -> None:
+        """Put the outputs in their safe state (used when the instance has failed)."""
         raise NotImplementedError
 
     # ------------------------------------------------------------------ state

@@ -21,7 +21,8 @@ class GrindingController(SpecSlave):
 
     The controller runs at its own period ``T``. A communication step of ``n*T``
     runs ``n`` controller samples with the inputs held; a step that is not a
-    multiple of ``T`` is refused (fmi2Discard, with a log message).
+    multiple of ``T`` is refused (fmi2Discard, with a log message). After a failed
+    initialization the voltage stays at ``u_min`` and every step is refused.
     """
 
     spec = CONTROLLER
@@ -51,15 +52,12 @@ class GrindingController(SpecSlave):
         self.model.tracker.params = self.params_of(TrackerParams)
         self.model.planner.params = self.params_of(PlannerParams)
 
-    def do_step(self, current_time: float, step_size: float) -> bool:
+    def safe_outputs(self) -> None:
+        """Voltage at ``u_min``: the valve vents, the tool backs off the work."""
+        self.voltage = min(max(self.u_min, 0.0), 10.0)
+
+    def advance(self, current_time: float, step_size: float) -> bool:
         m = self.model
-        if self.params_changed:
-            try:
-                self.apply_params()
-            except InitializationError as exc:
-                self.report(f"doStep at t = {current_time}: {exc}")
-                return False
-            self.params_changed = False
         period = m.period
         n = int(round(step_size / period))
         if n < 1 or abs(step_size - n * period) > STEP_TOLERANCE * step_size:

@@ -5,7 +5,7 @@ from pythonfmu.enums import Fmi2Status
 
 from ..interface import PLANT
 from ..plant import PlantParams, PneumaticPlantModel
-from .base import InitializationError, SpecSlave
+from .base import SpecSlave
 
 
 class PneumaticPlant(SpecSlave):
@@ -30,14 +30,10 @@ class PneumaticPlant(SpecSlave):
         self.force, self.cylinder_force = m.output_forces()
         self.pressure, self.position = m.p, m.x
 
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        if self.params_changed:
-            try:
-                self.apply_params()
-            except InitializationError as exc:
-                self.report(f"doStep at t = {current_time}: {exc}")
-                return False
-            self.params_changed = False
+    def safe_outputs(self) -> None:
+        """The plant has no safe state of its own; its outputs keep their last values."""
+
+    def advance(self, current_time: float, step_size: float) -> bool:
         if not step_size > 0.0:
             self.report(f"doStep at t = {current_time}: communication step {step_size} s must be positive",
                         Fmi2Status.error)
