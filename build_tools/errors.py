@@ -5,21 +5,9 @@ class GrindfmuError(Exception):
     """Base class of the errors the command line reports without a traceback."""
 
 
-class SpecError(GrindfmuError, ValueError):
-    """An interface spec or a model description is inconsistent."""
-
-
 class BuildError(GrindfmuError):
     """An FMU could not be built or failed validation."""
 
 
-class DataError(GrindfmuError, ValueError):
-    """An input file (CSV, JSON) is missing, corrupt or has the wrong columns."""
-
-
 class SimulationError(GrindfmuError):
     """A co-simulation failed: an FMU returned an error status or a bad value."""
-
-
-class IdentificationError(GrindfmuError):
-    """A hysteresis model could not be fitted."""

@@ -44,14 +44,6 @@ def fmi_name(field_name: str) -> str:
     return FMI_NAME_OF_FIELD.get(field_name, field_name)
 
 
-def field_name(fmi_variable: str) -> str:
-    """Parameter field name of an FMI variable."""
-    for field, fmi in FMI_NAME_OF_FIELD.items():
-        if fmi == fmi_variable:
-            return field
-    return fmi_variable
-
-
 def check_bounds(params: Any) -> list[str]:
     """Return one message per parameter outside its declared bounds or not finite.
 

@@ -18,7 +18,6 @@ Decisions where SYSTEM.md is silent (also in the README's model section):
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -320,7 +319,3 @@ class PneumaticPlantModel:
         """Restore a state exported by :meth:`get_state`."""
         for name in STATE_NAMES + ("time", "surface", "surface_rate"):
             setattr(self, name, float(state[name]))
-
-    def replace_params(self, **changes) -> None:
-        """Replace some parameters (a new :class:`PlantParams`); the state is kept."""
-        self.params = dataclasses.replace(self.params, **changes)
