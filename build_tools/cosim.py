@@ -27,7 +27,7 @@ _SETTERS = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteg
 class Component:
     """One instantiated FMU with its variables looked up by name."""
 
-    def __init__(self, name: str, fmu_path: str | Path, *, logger=None):
+    def __init__(self, name: str, fmu_path: str | Path, *, logging_on: bool = False):
         self.name = name
         self.path = Path(fmu_path)
         if not self.path.exists():
@@ -38,7 +38,11 @@ class Component:
         self.slave = FMU2Slave(guid=self.description.guid, unzipDirectory=self.unzipdir,
                                modelIdentifier=self.description.coSimulation.modelIdentifier,
                                instanceName=name)
-        self.slave.instantiate(loggingOn=logger is not None, callbacks=None)
+        try:
+            self.slave.instantiate(loggingOn=logging_on)
+        except Exception as exc:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)
+            raise SimulationError(f"{name}: cannot instantiate {self.path.name} ({exc}; see stderr)") from exc
         self.outputs = [v.name for v in self.description.modelVariables if v.causality == "output"]
         self.output_vrs = [self.variables[n].valueReference for n in self.outputs]
 
@@ -143,11 +147,18 @@ class ClosedLoop:
             if i == last:
                 row += comp.slave.getReal(comp.output_vrs)
                 if advance_last:
-                    comp.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.step_size)
+                    self._do_step(comp, t)
             else:
-                comp.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.step_size)
+                self._do_step(comp, t)
                 row += comp.slave.getReal(comp.output_vrs)
         return row
+
+    def _do_step(self, comp: Component, t: float) -> None:
+        try:
+            comp.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.step_size)
+        except Exception as exc:
+            raise SimulationError(f"{comp.name}: doStep at t = {t:g} s was refused ({exc}); "
+                                  "its message is on stderr") from exc
 
     def run(self, signals: Callable[[float], Mapping[str, float]], start_step: int, stop_time: float,
             out: dict[str, list[float]]) -> None:
