@@ -107,15 +107,22 @@ class ClosedLoop:
             comp = comps[name]
             feeds = [(signal, comp.vr(var)) for signal, targets in EXPERIMENT_INPUTS.items()
                      for target, var in targets if target == name]
-            links = [(comps[c.source].slave, comps[c.source].vr(c.source_variable), comp.vr(c.target_variable))
-                     for c in CONNECTIONS if c.target == name]
-            self._plan.append((comp, [f for f, _ in feeds], links,
-                               [vr for _, vr in feeds] + [t for _, _, t in links]))
+            links = [(c.source, comps[c.source].outputs.index(c.source_variable)) for c in CONNECTIONS
+                     if c.target == name]
+            in_vrs = [vr for _, vr in feeds] + [comp.vr(c.target_variable) for c in CONNECTIONS if c.target == name]
+            self._plan.append((comp, [f for f, _ in feeds], links, in_vrs))
+        #: each component's outputs as last read (after initialization or its last step)
+        self.latest: dict[str, list[float]] = {}
 
     def _set_inputs(self, entry, signals):
         comp, feed_names, links, in_vrs = entry
-        values = [signals.get(f, 0.0) for f in feed_names] + [src.getReal([vr])[0] for src, vr, _ in links]
+        latest = self.latest
+        values = [signals.get(f, 0.0) for f in feed_names] + [latest[src][i] for src, i in links]
         comp.slave.setReal(in_vrs, values)
+
+    def _read_outputs(self, comp: Component) -> list[float]:
+        values = self.latest[comp.name] = comp.slave.getReal(comp.output_vrs)
+        return values
 
     def initialize(self, signals: Mapping[str, float]) -> None:
         """Set up, initialize with the experiment inputs at t = 0, and let the outputs settle.
@@ -127,9 +134,12 @@ class ClosedLoop:
             comp.slave.setupExperiment(startTime=0.0)
             comp.set(self.start_values.get(comp.name, {}))
             comp.slave.enterInitializationMode()
+        for name in STEP_ORDER:
+            self.latest[name] = [0.0] * len(self.components[name].outputs)
         for entry in reversed(self._plan):
             self._set_inputs(entry, signals)
             entry[0].slave.exitInitializationMode()
+            self._read_outputs(entry[0])
 
     def step(self, t: float, signals: Mapping[str, float], *, advance_last: bool = True) -> list[float]:
         """One Gauss-Seidel communication step from ``t``; returns the row recorded at ``t``.
@@ -145,12 +155,13 @@ class ClosedLoop:
             comp = entry[0]
             self._set_inputs(entry, signals)
             if i == last:
-                row += comp.slave.getReal(comp.output_vrs)
+                row += self.latest[comp.name]
                 if advance_last:
                     self._do_step(comp, t)
+                    self._read_outputs(comp)
             else:
                 self._do_step(comp, t)
-                row += comp.slave.getReal(comp.output_vrs)
+                row += self._read_outputs(comp)
         return row
 
     def _do_step(self, comp: Component, t: float) -> None:
@@ -172,13 +183,15 @@ class ClosedLoop:
                 col.append(value)
 
     def get_state(self) -> dict:
-        """fmi2GetFMUstate of every component."""
-        return {name: c.slave.getFMUstate() for name, c in self.components.items()}
+        """fmi2GetFMUstate of every component, with the master's copy of their outputs."""
+        return {"fmus": {name: c.slave.getFMUstate() for name, c in self.components.items()},
+                "latest": {name: list(v) for name, v in self.latest.items()}}
 
     def set_state(self, state: Mapping) -> None:
-        """fmi2SetFMUstate of every component."""
-        for name, s in state.items():
+        """fmi2SetFMUstate of every component, and the master's copy of their outputs."""
+        for name, s in state["fmus"].items():
             self.components[name].slave.setFMUstate(s)
+        self.latest = {name: list(v) for name, v in state["latest"].items()}
 
     def free(self) -> None:
         """Terminate and free every instance, and remove the extracted FMUs."""

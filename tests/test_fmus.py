@@ -128,8 +128,8 @@ def test_fmu_state_round_trip_is_bit_identical(loop_fmus, serialized):
         loop.run(case.signals, 0, 0.499, prefix)
         state = loop.get_state()
         if serialized:
-            blobs = {n: loop.components[n].slave.serializeFMUstate(s) for n, s in state.items()}
-            state = {n: loop.components[n].slave.deSerializeFMUstate(b) for n, b in blobs.items()}
+            blobs = {n: loop.components[n].slave.serializeFMUstate(s) for n, s in state["fmus"].items()}
+            state["fmus"] = {n: loop.components[n].slave.deSerializeFMUstate(b) for n, b in blobs.items()}
         first, second = {}, {}
         loop.run(case.signals, 500, 1.6, first)
         loop.set_state(state)

@@ -95,10 +95,20 @@ def test_state_round_trip_is_bit_identical():
 
 
 def test_any_positive_step_is_substepped_to_the_internal_step():
-    coarse, fine = PneumaticPlantModel(), PneumaticPlantModel()
-    coarse.step(0.0137, 4.0)          # one call: ceil(137) substeps
+    coarse, fine = PneumaticPlantModel(PlantParams(internal_step=1e-4)), PneumaticPlantModel()
+    coarse.step(0.0137, 4.0)          # one call: ceil(137) substeps of 0.1 ms
     for _ in range(137):
         fine.step(0.0001, 4.0)
     assert coarse.pressure == pytest.approx(fine.pressure, rel=1e-9)
     with pytest.raises(ValueError, match="step size"):
         coarse.step(0.0, 4.0)
+
+
+def test_default_internal_step_is_as_accurate_as_a_25us_reference_within_1mN():
+    from build_tools.cases import get_case
+    from fmu_src.closed_loop import run_closed_loop
+    case = get_case("disturbance")
+    default = run_closed_loop(case.signals, case.stop_time)
+    fine = run_closed_loop(case.signals, case.stop_time, plant=PneumaticPlantModel(PlantParams(internal_step=2.5e-5)))
+    assert max(abs(a - b) for a, b in zip(default["force"], fine["force"])) < 1e-3
+    assert max(abs(a - b) for a, b in zip(default["pressure"], fine["pressure"])) < 1e-6

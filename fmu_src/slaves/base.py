@@ -59,6 +59,7 @@ class SpecSlave(Fmi2Slave):
         self.modelName = self.spec.model_name
         self.description = self.spec.description
         self.model = None
+        self._inputs = frozenset(self.spec.names("input"))
         self.failure = None
         self.params_changed = False
         try:
@@ -96,12 +97,8 @@ class SpecSlave(Fmi2Slave):
 
     def _set_value(self, name: str, value) -> None:
         setattr(self, name, value)
-        if self.model is not None and name not in self._input_names:
+        if self.model is not None and name not in self._inputs:
             self.params_changed = True
-
-    @property
-    def _input_names(self) -> tuple[str, ...]:
-        return self.spec.names("input")
 
     def params_of(self, params_class):
         """A parameter dataclass filled from this slave's current values, checked.
