@@ -99,6 +99,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import benchmark, format_benchmark
+    result = benchmark(args.fmu_dir, stop_time=args.stop, repeats=args.repeats)
+    print(f"40 N step, {args.stop:g} s at 1 ms, median of {args.repeats} interleaved runs")
+    print(format_benchmark(result))
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="grindfmu", description=__doc__)
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -123,6 +133,13 @@ def build_parser() -> argparse.ArgumentParser:
     validate = sub.add_parser("validate", help="check FMUs against the FMI 2.0 schema and with fmpy")
     validate.add_argument("fmu", nargs="+")
     validate.set_defaults(func=cmd_validate)
+
+    bench = sub.add_parser("bench", help="per-step costs: FMU loop vs plain-Python loop, each FMU, real-time factor")
+    bench.add_argument("--fmu-dir", default="out/fmus", help="FMU cache (built when missing or stale)")
+    bench.add_argument("--stop", type=float, default=2.0, help="simulated time per run [s]")
+    bench.add_argument("--repeats", type=int, default=5)
+    bench.add_argument("--json", action="store_true", help="print a JSON object on the last line")
+    bench.set_defaults(func=cmd_bench)
 
     info = sub.add_parser("info", help="print an FMU's ports with their units")
     info.add_argument("fmu")

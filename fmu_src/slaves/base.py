@@ -72,6 +72,7 @@ class SpecSlave(Fmi2Slave):
             raise
         for v in self.spec.variables:
             self.register_variable(self._fmi_variable(v))
+        self._real_names = {vr: v.name for vr, v in enumerate(self.spec.variables) if v.type == "Real"}
 
     # ---------------------------------------------------------------- set-up
     def _read_start_values(self) -> dict:
@@ -94,6 +95,34 @@ class SpecSlave(Fmi2Slave):
             convert, name = _PY_TYPES[v.type], v.name
             kwargs["setter"] = lambda value: self._set_value(name, convert(value))
         return _FMI_TYPES[v.type](v.name, **kwargs)
+
+    # ------------------------------------------------- fast Real get/set paths
+    # pythonfmu's generic get_real/set_real go through a getter and a setter closure
+    # per variable with type checks; these run on every step, so they are direct.
+
+    def get_real(self, vrs):
+        names = self._real_names
+        out = []
+        for vr in vrs:
+            name = names.get(vr)
+            if name is None:
+                self.report(f"getReal: value reference {vr} is not a Real variable of {self.spec.model_name}")
+                out.append(float("nan"))
+            else:
+                out.append(getattr(self, name))
+        return out
+
+    def set_real(self, vrs, values):
+        names, inputs = self._real_names, self._inputs
+        for vr, value in zip(vrs, values):
+            name = names.get(vr)
+            if name is None:
+                self.report(f"setReal: value reference {vr} is not a settable Real variable "
+                            f"of {self.spec.model_name}; ignored")
+                continue
+            setattr(self, name, value)
+            if name not in inputs and self.model is not None:
+                self.params_changed = True
 
     def _set_value(self, name: str, value) -> None:
         setattr(self, name, value)
