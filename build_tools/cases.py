@@ -57,6 +57,10 @@ class Case:
         Signals of time [N], [bar/s^2], [m].
     disturbances : tuple of (start, end)
         Disturbance windows [s], for the recovery metrics.
+    is_step : bool
+        Whether the step metrics (overshoot, rise, settling) apply.
+    signals_function : callable, optional
+        Replaces the signals above (a case read from a CSV file).
     """
 
     name: str
@@ -67,9 +71,12 @@ class Case:
     surface_offset: Callable[[float], float] = field(default=lambda t: 0.0)
     disturbances: tuple[tuple[float, float], ...] = ()
     is_step: bool = False
+    signals_function: Callable[[float], dict[str, float]] | None = None
 
     def signals(self, t: float) -> dict[str, float]:
         """The experiment inputs at time ``t``."""
+        if self.signals_function is not None:
+            return self.signals_function(t)
         return {"force_ref": self.force_ref(t), "angle": 0.0,
                 "surface_offset": self.surface_offset(t), "disturbance_force": 0.0,
                 "valve_disturbance": self.valve_disturbance(t)}

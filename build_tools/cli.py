@@ -12,6 +12,7 @@ from fmu_src.trackers import TRACKERS
 from .cases import CASES
 from .errors import GrindfmuError
 from .experiments import SimulationSettings, run_case
+from .signals import case_from_csv
 
 #: metric key -> (label, format) for the printed table
 METRIC_LABELS = {
@@ -89,13 +90,22 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     settings = SimulationSettings(stop_time=args.stop, step=args.step, engine=args.engine,
                                   fmu_dir=Path(args.out) / "fmus")
-    result = run_case(args.case, args.tracker, settings, out_dir=args.out)
+    case = case_from_csv(args.input, step=args.step) if args.input else args.case
+    result = run_case(case, args.tracker, settings, out_dir=args.out)
     print(f"{result.case.title}, tracker {args.tracker.upper()} ({args.engine} engine)")
     print(format_metrics(result.metrics))
     for path in result.files:
         print(f"wrote {path}")
     if args.json:
         print(json.dumps(_json_safe(result.summary())))
+    return 0
+
+
+def cmd_experiments(args: argparse.Namespace) -> int:
+    from .report import run_experiments
+    settings = SimulationSettings(step=args.step, engine=args.engine, fmu_dir=Path(args.out) / "fmus")
+    report = run_experiments(args.out, settings=settings, progress=not args.quiet)
+    print(f"wrote {report}")
     return 0
 
 
@@ -116,6 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="simulate one tracking case and print its metrics")
     run.add_argument("--case", choices=list(CASES), default="step")
+    run.add_argument("--input", metavar="CSV", help="experiment inputs from a CSV with a time column "
+                     "(force_ref, angle, surface_offset, disturbance_force, valve_disturbance); replaces --case")
     run.add_argument("--tracker", choices=TRACKERS, default="psmc")
     run.add_argument("--stop", type=float, default=None, help="simulated time [s] (default: the case's)")
     run.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
@@ -125,6 +137,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default="out", help="folder for the CSV and PNG files")
     run.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     run.set_defaults(func=cmd_run)
+
+    exp = sub.add_parser("experiments", help="run the 4 cases x 3 trackers and write OUT/report.md")
+    exp.add_argument("--out", default="out/experiments")
+    exp.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
+    exp.add_argument("--engine", choices=["fmu", "python"], default="fmu")
+    exp.add_argument("--quiet", action="store_true", help="no progress bar")
+    exp.set_defaults(func=cmd_experiments)
 
     build = sub.add_parser("build", help="build and validate GrindingController.fmu and PneumaticPlant.fmu")
     build.add_argument("--out", default="out/fmus", help="folder for the FMUs")

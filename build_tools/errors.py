@@ -11,3 +11,7 @@ class BuildError(GrindfmuError):
 
 class SimulationError(GrindfmuError):
     """A co-simulation failed: an FMU returned an error status or a bad value."""
+
+
+class DataError(GrindfmuError, ValueError):
+    """An input file (CSV, JSON) is missing, corrupt, or lacks a column."""

@@ -1,12 +1,15 @@
 """Run the tracking cases and collect their metrics, with or without FMUs."""
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from fmu_src.closed_loop import run_closed_loop
 from fmu_src.controller import GrindingControllerModel
+from fmu_src.parameters import fmi_name
+from fmu_src.planner import PlannerParams
 from fmu_src.trackers import TrackerParams, tracker_index
 
 from .cases import Case, get_case
@@ -56,26 +59,40 @@ class RunResult:
         return {"case": self.case.name, "tracker": self.tracker, **self.metrics}
 
 
-def run_case(case_name: str, tracker: str, settings: SimulationSettings = SimulationSettings(), *,
-             out_dir: str | Path | None = None) -> RunResult:
-    """Simulate one case with one tracker; write CSV and PNG to ``out_dir`` if given."""
-    case = get_case(case_name)
+def run_case(case: Case | str, tracker: str, settings: SimulationSettings = SimulationSettings(), *,
+             out_dir: str | Path | None = None,
+             controller_values: dict[str, object] | None = None) -> RunResult:
+    """Simulate one case with one tracker; write CSV and PNG to ``out_dir`` if given.
+
+    Parameters
+    ----------
+    case : Case or str
+        A case, or the name of one of :data:`build_tools.cases.CASES`.
+    tracker : str
+        ``psmc``, ``pid`` or ``pd``.
+    settings : SimulationSettings
+        Stop time, step, engine and FMU cache.
+    out_dir : path, optional
+        Where ``<case>_<tracker>.csv`` and ``.png`` go.
+    controller_values : dict, optional
+        Further controller parameters by FMI name (e.g. ``{"force_trim_gain": 5.0}``).
+    """
+    case = get_case(case) if isinstance(case, str) else case
     index = tracker_index(tracker)
     stop = case.stop_time if settings.stop_time is None else settings.stop_time
     if not stop > 0.0:
         raise ValueError(f"stop time {stop} must be positive")
     if not settings.step > 0.0:
         raise ValueError(f"step {settings.step} must be positive")
+    values = {"tracker": index, "T": settings.step, **(controller_values or {})}
     if settings.engine == "fmu":
         fmus = ensure_fmus(settings.fmu_dir)
         wall = time.perf_counter()
         series = cosimulate({CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},
-                            case.signals, stop, step=settings.step,
-                            start_values={CONTROLLER: {"tracker": index, "T": settings.step}})
+                            case.signals, stop, step=settings.step, start_values={CONTROLLER: values})
     elif settings.engine == "python":
         wall = time.perf_counter()
-        controller = GrindingControllerModel(TrackerParams(tracker=index, T=settings.step))
-        series = run_closed_loop(case.signals, stop, step=settings.step, controller=controller)
+        series = run_closed_loop(case.signals, stop, step=settings.step, controller=controller_model(values))
     else:
         raise ValueError(f"unknown engine {settings.engine!r}; choose fmu or python")
     wall = time.perf_counter() - wall
@@ -87,3 +104,17 @@ def run_case(case_name: str, tracker: str, settings: SimulationSettings = Simula
         result.files.append(write_csv(stem.with_suffix(".csv"), series))
         result.files.append(plot_tracking({tracker.upper(): series}, stem.with_suffix(".png"), case.title))
     return result
+
+
+def controller_model(values: dict[str, object]) -> GrindingControllerModel:
+    """The plain-Python controller with parameters given by FMI name, as the FMU takes them."""
+    known = {fmi_name(f.name): (cls, f.name) for cls in (TrackerParams, PlannerParams)
+             for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise ValueError(f"unknown controller parameter {', '.join(unknown)}")
+    kwargs = {TrackerParams: {}, PlannerParams: {}}
+    for name, value in values.items():
+        cls, field = known[name]
+        kwargs[cls][field] = value
+    return GrindingControllerModel(TrackerParams(**kwargs[TrackerParams]), PlannerParams(**kwargs[PlannerParams]))

@@ -3,6 +3,8 @@
 Definitions (``t`` in s; signals sampled at the communication step):
 
 * **final value** of a signal: its mean over the last 10 % of the run;
+* the **step metrics** (overshoot, rise, settling) of a case with disturbances use
+  only the samples before the first disturbance;
 * **overshoot** [%]: ``max(0, (peak - final) / (final - initial)) * 100``, where
   the peak is the extreme after the step in the step's direction and the initial
   value is the sample at ``t = 0`` (MATLAB ``stepinfo`` convention, taken relative
@@ -128,11 +130,13 @@ def tracking_metrics(series: Mapping[str, Sequence[float]], *, is_step: bool,
     p, pr = np.asarray(series["pressure"], dtype=float), np.asarray(series["pressure_ref"], dtype=float)
     late = t >= skip
     nan = float("nan")
+    # the step response is judged before the first disturbance
+    s = t < min(a for a, _ in disturbances) if disturbances else slice(None)
     out = {
-        "pressure_overshoot_pct": overshoot_pct(t, p) if is_step else nan,
-        "force_overshoot_pct": overshoot_pct(t, f) if is_step else nan,
-        "rise_time_s": rise_time(t, f) if is_step else nan,
-        "settling_time_s": settling_time(t, f) if is_step else nan,
+        "pressure_overshoot_pct": overshoot_pct(t[s], p[s]) if is_step else nan,
+        "force_overshoot_pct": overshoot_pct(t[s], f[s]) if is_step else nan,
+        "rise_time_s": rise_time(t[s], f[s]) if is_step else nan,
+        "settling_time_s": settling_time(t[s], f[s]) if is_step else nan,
         "steady_state_force_error_N": final_value(fr) - final_value(f),
         "max_abs_force_error_N": float(np.max(np.abs(fr[late] - f[late]))) if late.any() else nan,
         "rms_force_error_N": rms(fr[late] - f[late]),

@@ -1,0 +1,742 @@
+r"""Fitting force -> pressure hysteresis models (PI, RBF-PI, dRNN-PI) to bench data: Experiment 1.
+
+The models are those of :mod:`fmu_src.hysteresis` (SYSTEM.md section 5); this
+module adds numpy batch evaluators that reproduce their step-by-step updates
+(within 1e-9 bar, the play operators bit for bit), the fitters, the RMSE of
+Experiment 1, and :func:`table1`, which records the bench, fits on the
+training excitation and reports on the two held-out paper cases.
+
+Conventions shared by every function here
+-----------------------------------------
+* Input ``force``: cylinder force [N]; output ``pressure``: valve pressure [bar];
+  both sampled at ``sample_period`` [s] (1 ms on the bench).
+* Every model starts from the documented initial state of
+  :mod:`fmu_src.hysteresis`: ``model.reset(force[0])``, the input resting at its
+  first value forever (play outputs at ``force[0]``, rate 0, dRNN hidden state at
+  its rest fixed point).
+* The first :data:`SKIP` = 0.5 s of a record are left out of every RMSE and of
+  every fit, so the start from that assumed rest does not count.
+
+Fitters are pure: arrays in, a :class:`FitResult` out. They raise
+:class:`DataError` on unusable data and :class:`IdentificationError` when the
+fit itself fails.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares, nnls
+
+from fmu_src.hysteresis import DRNNPIModel, HysteresisModel, PIModel, RBFPIModel
+
+from .errors import GrindfmuError
+
+SKIP = 0.5  #: time left out at the start of every record, in RMSEs and fits [s]
+KINDS = ("pi", "rbf-pi", "drnn-pi")  #: model kinds :func:`fit_model` knows
+
+
+class DataError(GrindfmuError, ValueError):
+    """Bench data that cannot be used: missing, ill-shaped, not finite, time not increasing."""
+
+
+class IdentificationError(GrindfmuError):
+    """A fit failed: singular regression, no convergence, or a result that is not finite."""
+
+
+# --------------------------------------------------------------------------- data checks
+
+def _signals(force: Any, pressure: Any, sample_period: float, skip: float
+             ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Force and pressure as float arrays of equal length, and the number of samples to skip."""
+    v = _array("force", force)
+    p = _array("pressure", pressure)
+    if len(v) != len(p):
+        raise DataError(f"force has {len(v)} samples but pressure has {len(p)}")
+    if not (math.isfinite(sample_period) and sample_period > 0.0):
+        raise DataError(f"sample_period = {sample_period} s must be positive")
+    k0 = skip_samples(skip, sample_period)
+    if len(v) - k0 < 10:
+        raise DataError(f"{len(v)} samples leave {len(v) - k0} after skipping {skip} s; "
+                        "need at least 10")
+    return v, p, k0
+
+
+def _array(name: str, x: Any) -> np.ndarray:
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError(f"{name} must be a sequence of numbers") from None
+    if a.ndim != 1:
+        raise DataError(f"{name} must be one-dimensional, got shape {a.shape}")
+    if len(a) == 0:
+        raise DataError(f"{name} is empty")
+    bad = np.nonzero(~np.isfinite(a))[0]
+    if len(bad):
+        raise DataError(f"{name}[{int(bad[0])}] = {a[bad[0]]} is not finite")
+    return a
+
+
+def skip_samples(skip: float, sample_period: float) -> int:
+    """Number of samples in the first ``skip`` seconds [-]."""
+    if not (math.isfinite(skip) and skip >= 0.0):
+        raise DataError(f"skip = {skip} s must be >= 0")
+    return int(round(skip / sample_period))
+
+
+# --------------------------------------------------------------------------- batch evaluators
+
+def play_outputs(force: Any, thresholds: Sequence[float]) -> np.ndarray:
+    r"""Outputs of a bank of play operators over a signal, from rest at its first value.
+
+    .. math:: y_{i,k} = \max\left(v_k - r_i,\ \min(v_k + r_i,\ y_{i,k-1})\right),\qquad y_{i,-1} = v_0
+
+    Bit-identical to the step-by-step update of :mod:`fmu_src.hysteresis`.
+
+    Parameters
+    ----------
+    force : array of float
+        Input :math:`v` [N], ``N`` samples.
+    thresholds : sequence of float
+        Thresholds :math:`r_i \ge 0` [N], ``n`` of them.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(N, n)``, the operator outputs [N].
+    """
+    v = np.asarray(force, dtype=float)
+    r = np.asarray(thresholds, dtype=float)
+    out = np.empty((len(v), len(r)))
+    if len(v) == 0 or len(r) == 0:
+        return out
+    hi, lo = v[:, None] + r, v[:, None] - r
+    y = np.full(len(r), v[0])
+    minimum, maximum = np.minimum, np.maximum
+    for k in range(len(v)):
+        minimum(y, hi[k], out=y)
+        maximum(y, lo[k], out=y)
+        out[k] = y
+    return out
+
+
+def input_rate(force: Any, sample_period: float) -> np.ndarray:
+    r"""Backward-difference rate :math:`(v_k - v_{k-1})/T`, 0 at the first sample [N/s]."""
+    v = np.asarray(force, dtype=float)
+    rate = np.zeros(len(v))
+    if len(v) > 1:
+        rate[1:] = (v[1:] - v[:-1]) / sample_period
+    return rate
+
+
+def drnn_inputs(model: DRNNPIModel, force: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The dRNN's scaled input and scaled rate, ``x0`` and ``x1``, as the stdlib model forms them."""
+    v = np.asarray(force, dtype=float)
+    x0 = (v - model.input_offset) / model.input_scale
+    x1 = np.zeros(len(v))
+    if len(v) > 1:
+        x1[1:] = (v[1:] - v[:-1]) / model.sample_period / model.rate_scale
+    return x0, x1
+
+
+def drnn_hidden(model: DRNNPIModel, force: Any) -> np.ndarray:
+    r"""Hidden states :math:`h_k` of a dRNN-PI model over a signal, from its documented rest.
+
+    .. math:: h_k = \tanh\left(W_{hx} x_k + \alpha \odot h_{k-1} + \beta\right),\qquad
+              h_{-1} = \text{rest}(v_0)
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(N, m)`` [-].
+    """
+    v = np.asarray(force, dtype=float)
+    x0, x1 = drnn_inputs(model, v)
+    whx = np.array(model.w_hx, dtype=float).reshape(-1, 2)
+    pre = whx[:, 0] * x0[:, None] + whx[:, 1] * x1[:, None]
+    h0 = np.array(model.rest_hidden(float(v[0]))) if len(v) else np.zeros(len(whx))
+    return _recur(pre, np.array(model.alpha), np.array(model.beta), h0)
+
+
+def _recur(pre: np.ndarray, alpha: np.ndarray, beta: np.ndarray, h0: np.ndarray) -> np.ndarray:
+    """``h_k = tanh((pre_k + alpha*h_{k-1}) + beta)`` over the rows of ``pre``."""
+    out = np.empty_like(pre)
+    h = h0.astype(float).copy()
+    tanh = np.tanh
+    for k in range(len(pre)):
+        h = tanh(pre[k] + alpha * h + beta)
+        out[k] = h
+    return out
+
+
+def rbf_features(model: RBFPIModel, force: Any) -> np.ndarray:
+    r"""Gaussian RBFs of the input rate, :math:`\varphi_j(\dot v_k)`, shape ``(N, J)`` [-]."""
+    rate = np.zeros(len(force))
+    v = np.asarray(force, dtype=float)
+    if len(v) > 1:
+        rate[1:] = (v[1:] - v[:-1]) / model.sample_period
+    z = (rate[:, None] - np.array(model.centers)) / model.width
+    return np.exp(-(z * z))
+
+
+def evaluate(model: HysteresisModel, force: Any) -> np.ndarray:
+    """Batch output of a PI, RBF-PI or dRNN-PI model over a signal, from rest at its first value.
+
+    Reproduces ``model.evaluate(list(force))`` within 1e-9 bar (same formulas,
+    the sums in another order), without touching the model's state.
+
+    Parameters
+    ----------
+    model : PIModel, RBFPIModel or DRNNPIModel
+        The model.
+    force : array of float
+        Input cylinder force [N].
+
+    Returns
+    -------
+    numpy.ndarray
+        Predicted pressure, one per sample [bar].
+    """
+    v = np.asarray(force, dtype=float)
+    if len(v) == 0:
+        return np.zeros(0)
+    Y = play_outputs(v, model.thresholds)
+    if isinstance(model, PIModel):
+        weights = np.broadcast_to(np.array(model.weights, dtype=float), Y.shape)
+    elif isinstance(model, RBFPIModel):
+        W = np.array(model.W, dtype=float).reshape(len(model.thresholds), len(model.centers))
+        weights = rbf_features(model, v) @ W.T + np.array(model.c)
+    elif isinstance(model, DRNNPIModel):
+        m = len(model.alpha)
+        W = np.array(model.W, dtype=float).reshape(len(model.thresholds), m)
+        weights = drnn_hidden(model, v) @ W.T + np.array(model.b_g)
+    else:
+        raise TypeError(f"no batch evaluator for {type(model).__name__}")
+    acc = np.sum(weights * Y, axis=1)
+    return model.w0 * v + acc + model.bias
+
+
+def rmse(model: HysteresisModel, force: Any, pressure: Any, *, sample_period: float = 1e-3,
+         skip: float = SKIP) -> float:
+    r"""Root-mean-square pressure error of a model on a record [bar].
+
+    The model starts from its documented initial state, ``reset(force[0])`` (the
+    input at rest at its first value), and runs over the whole record; the first
+    ``skip`` seconds (default 0.5 s) are left out of the mean, so that start does
+    not count:
+
+    .. math:: \mathrm{RMSE} = \sqrt{\frac{1}{N - k_0}\sum_{k=k_0}^{N-1}(\hat p_k - p_k)^2},
+              \qquad k_0 = \mathrm{round}(\mathit{skip}/T)
+
+    Parameters
+    ----------
+    model : PIModel, RBFPIModel or DRNNPIModel
+        The model.
+    force : array of float
+        Input cylinder force [N].
+    pressure : array of float
+        Measured pressure [bar].
+    sample_period : float
+        Sample period :math:`T` of the record [s].
+    skip : float
+        Time left out at the start [s].
+
+    Returns
+    -------
+    float
+        The RMSE [bar].
+    """
+    v, p, k0 = _signals(force, pressure, sample_period, skip)
+    e = evaluate(model, v)[k0:] - p[k0:]
+    return float(np.sqrt(np.mean(e * e)))
+
+
+# --------------------------------------------------------------------------- results
+
+@dataclass
+class FitResult:
+    """The outcome of a fit.
+
+    Attributes
+    ----------
+    model : PIModel, RBFPIModel or DRNNPIModel
+        The fitted model, in its documented initial state (not started).
+    kind : str
+        ``"pi"``, ``"rbf-pi"`` or ``"drnn-pi"``.
+    train_rmse : float
+        RMSE on the training data, as :func:`rmse` computes it [bar].
+    fit_time : float
+        Wall-clock time of the fit [s].
+    n_samples : int
+        Samples used in the fit (after the skipped start) [-].
+    n_parameters : int
+        Free parameters fitted [-].
+    info : dict
+        Fitter details: solver status, evaluations, options.
+    """
+
+    model: HysteresisModel
+    kind: str
+    train_rmse: float
+    fit_time: float
+    n_samples: int
+    n_parameters: int
+    info: dict = field(default_factory=dict)
+
+
+def default_thresholds(force: Any, n_operators: int, *, span: float = 0.5) -> list[float]:
+    r"""Thresholds spread evenly over the input range.
+
+    .. math:: r_i = \frac{i}{n}\,\mathit{span}\,(v_{max} - v_{min}),\qquad i = 1 \dots n
+
+    The threshold 0 is left out: the linear term :math:`w_0 v` is the
+    zero-threshold operator. With ``span = 0.5`` the largest operator is as wide
+    as the whole input range and just moves on a full-range reversal.
+
+    Parameters
+    ----------
+    force : array of float
+        Training input [N].
+    n_operators : int
+        Number of thresholds :math:`n \ge 0`.
+    span : float
+        Largest threshold over the input range [-].
+    """
+    v = np.asarray(force, dtype=float)
+    width = float(np.max(v) - np.min(v))
+    return [span * width * i / n_operators for i in range(1, n_operators + 1)]
+
+
+def _check_int(name: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name} = {value!r} must be an integer >= {low}")
+    return int(value)
+
+
+def _ridge(A: np.ndarray, b: np.ndarray, ridge: float, free: Sequence[int] = ()) -> np.ndarray:
+    r"""Least squares with a relative ridge, columns standardised first.
+
+    Minimises :math:`\|A c - b\|^2 + \lambda N \sum_{j \notin free} (s_j c_j)^2`,
+    :math:`s_j` the RMS of column j, so ``ridge`` is relative to the data.
+    """
+    s = np.sqrt(np.mean(A * A, axis=0))
+    s[s == 0.0] = 1.0
+    As = A / s
+    G = As.T @ As
+    pen = np.full(A.shape[1], ridge * len(A))
+    pen[list(free)] = 0.0
+    G[np.diag_indices_from(G)] += pen
+    try:
+        c = np.linalg.solve(G, As.T @ b)
+    except np.linalg.LinAlgError:
+        c = np.linalg.lstsq(As, b, rcond=None)[0]
+    return c / s
+
+
+# --------------------------------------------------------------------------- PI
+
+def fit_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operators: int = 10,
+           thresholds: Sequence[float] | None = None, nonnegative: bool = True,
+           skip: float = SKIP) -> FitResult:
+    r"""Fit a rate-independent PI model: fixed thresholds, weights by (non-negative) least squares.
+
+    .. math:: \hat p_k = w_0 v_k + \sum_{i=1}^{n} w_i\,y_{i,k} + b
+
+    With ``nonnegative=True`` (the default) ``w_0`` and the operator weights are
+    constrained to be :math:`\ge 0` (scipy's NNLS on the centred regression, the
+    bias free): every operator then adds hysteresis in the physical direction
+    (pressure lags force), the loop is monotone, and the fit does not trade
+    operators against each other to follow rate effects it cannot represent.
+
+    Parameters
+    ----------
+    force, pressure : array of float
+        Training input [N] and output [bar] at ``sample_period``.
+    sample_period : float
+        Sample period [s].
+    n_operators : int
+        Number of play operators (ignored when ``thresholds`` is given).
+    thresholds : sequence of float, optional
+        Thresholds [N]; :func:`default_thresholds` if None.
+    nonnegative : bool
+        NNLS (True) or plain linear least squares (False).
+    skip : float
+        Time left out at the start of the fit and of the RMSE [s].
+
+    Returns
+    -------
+    FitResult
+        With a :class:`~fmu_src.hysteresis.PIModel`.
+    """
+    t0 = time.perf_counter()
+    v, p, k0 = _signals(force, pressure, sample_period, skip)
+    r = (default_thresholds(v, _check_int("n_operators", n_operators, 0))
+         if thresholds is None else [float(x) for x in thresholds])
+    Y = play_outputs(v, r)
+    A = np.column_stack([v, Y])[k0:]
+    b = p[k0:]
+    if nonnegative:
+        Am, bm = A.mean(axis=0), b.mean()
+        s = np.sqrt(np.mean((A - Am) ** 2, axis=0))
+        s[s == 0.0] = 1.0
+        c, _ = nnls((A - Am) / s, b - bm, maxiter=50 * A.shape[1])
+        c = c / s
+        bias = float(bm - Am @ c)
+    else:
+        A1 = np.column_stack([A, np.ones(len(A))])
+        sol = np.linalg.lstsq(A1, b, rcond=None)[0]
+        c, bias = sol[:-1], float(sol[-1])
+    if not np.all(np.isfinite(c)) or not math.isfinite(bias):
+        raise IdentificationError("PI fit: the weights are not finite")
+    model = PIModel(w0=float(c[0]), weights=[float(x) for x in c[1:]], thresholds=r, bias=bias)
+    return FitResult(model=model, kind="pi", train_rmse=rmse(model, v, p, sample_period=sample_period,
+                                                            skip=skip),
+                     fit_time=time.perf_counter() - t0, n_samples=len(b), n_parameters=len(r) + 2,
+                     info={"nonnegative": nonnegative})
+
+
+# --------------------------------------------------------------------------- RBF-PI
+
+def fit_rbf_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operators: int = 10,
+               n_centers: int = 5, thresholds: Sequence[float] | None = None,
+               centers: Sequence[float] | None = None, width: float | None = None,
+               rate_quantile: float = 0.99, ridge: float = 1e-8, skip: float = SKIP) -> FitResult:
+    r"""Fit an RBF-PI model: fixed thresholds, centres and width; ``W``, ``c``, ``w0``, ``b`` linearly.
+
+    .. math::
+
+        \hat p_k = w_0 v_k + \sum_{i=1}^{n}\Big(\sum_{j=1}^{J} W_{ij}\varphi_j(\dot v_k) + c_i\Big)
+                   y_{i,k} + b,\qquad
+        \varphi_j(\dot v) = e^{-((\dot v - \kappa_j)/\sigma)^2}
+
+    The output is linear in :math:`W, c, w_0, b`, solved by ridge-regularised
+    least squares (columns standardised, ``ridge`` relative). By default the
+    ``J`` centres are spread evenly over :math:`\pm` the ``rate_quantile``
+    quantile of :math:`|\dot v|` in the training data, and the width is their
+    spacing.
+
+    Parameters
+    ----------
+    force, pressure : array of float
+        Training input [N] and output [bar] at ``sample_period``.
+    sample_period : float
+        Sample period [s]; also the model's.
+    n_operators : int
+        Number of play operators (ignored when ``thresholds`` is given).
+    n_centers : int
+        Number of RBF centres ``J >= 1`` (ignored when ``centers`` is given).
+    thresholds : sequence of float, optional
+        Thresholds [N]; :func:`default_thresholds` if None.
+    centers : sequence of float, optional
+        RBF centres [N/s].
+    width : float, optional
+        RBF width [N/s].
+    rate_quantile : float
+        Quantile of the absolute rate the outer centres sit at [-].
+    ridge : float
+        Relative ridge weight [-].
+    skip : float
+        Time left out at the start [s].
+
+    Returns
+    -------
+    FitResult
+        With a :class:`~fmu_src.hysteresis.RBFPIModel`.
+    """
+    t0 = time.perf_counter()
+    v, p, k0 = _signals(force, pressure, sample_period, skip)
+    r = (default_thresholds(v, _check_int("n_operators", n_operators, 0))
+         if thresholds is None else [float(x) for x in thresholds])
+    rate = input_rate(v, sample_period)
+    if centers is None:
+        J = _check_int("n_centers", n_centers, 1)
+        q = float(np.quantile(np.abs(rate[k0:]), rate_quantile)) or 1.0
+        kappa = np.linspace(-q, q, J) if J > 1 else np.zeros(1)
+        sigma = float(width) if width is not None else (2.0 * q / (J - 1) if J > 1 else q)
+    else:
+        kappa = np.asarray(centers, dtype=float)
+        J = len(kappa)
+        sigma = float(width) if width is not None else float(np.ptp(kappa) / max(J - 1, 1) or 1.0)
+    Y = play_outputs(v, r)
+    z = (rate[:, None] - kappa) / sigma
+    phi = np.exp(-(z * z))
+    n = len(r)
+    # columns: v, y_i (c_i), phi_j*y_i (W_ij, row-major i, j), 1
+    prod = (Y[:, :, None] * phi[:, None, :]).reshape(len(v), n * J)
+    A = np.column_stack([v, Y, prod, np.ones(len(v))])[k0:]
+    sol = _ridge(A, p[k0:], ridge, free=[A.shape[1] - 1])
+    if not np.all(np.isfinite(sol)):
+        raise IdentificationError("RBF-PI fit: the weights are not finite")
+    w0, c, Wf, bias = sol[0], sol[1:1 + n], sol[1 + n:1 + n + n * J], sol[-1]
+    model = RBFPIModel(w0=float(w0), thresholds=r, centers=[float(x) for x in kappa], width=sigma,
+                       W=Wf.reshape(n, J).tolist(), c=c.tolist(), bias=float(bias),
+                       sample_period=sample_period)
+    return FitResult(model=model, kind="rbf-pi",
+                     train_rmse=rmse(model, v, p, sample_period=sample_period, skip=skip),
+                     fit_time=time.perf_counter() - t0, n_samples=len(v) - k0,
+                     n_parameters=A.shape[1], info={"ridge": ridge, "n_centers": J})
+
+
+# --------------------------------------------------------------------------- dRNN-PI
+
+def _recur_sens(pre: np.ndarray, x0: np.ndarray, x1: np.ndarray, alpha: np.ndarray,
+                beta: np.ndarray, h0: np.ndarray, dh0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r"""Hidden states and their sensitivities to each unit's ``(g0, g1, alpha, beta)``.
+
+    .. math::
+
+        h_k = \tanh(a_k),\ a_k = g_0 x_{0,k} + g_1 x_{1,k} + \alpha h_{k-1} + \beta,\qquad
+        \frac{\partial h_k}{\partial\theta} = (1 - h_k^2)\left(\frac{\partial a_k}{\partial\theta}
+        + \alpha\frac{\partial h_{k-1}}{\partial\theta}\right)
+
+    Returns ``H`` of shape ``(N, m)`` and ``S`` of shape ``(N, m, 4)``.
+    """
+    N, m = pre.shape
+    H = np.empty((N, m))
+    S = np.empty((N, m, 4))
+    h = h0.copy()
+    s = dh0.copy()
+    base = np.empty((m, 4))
+    base[:, 3] = 1.0
+    al = alpha[:, None]
+    tanh = np.tanh
+    for k in range(N):
+        base[:, 0] = x0[k]
+        base[:, 1] = x1[k]
+        base[:, 2] = h
+        h = tanh(pre[k] + alpha * h + beta)
+        s = (1.0 - h * h)[:, None] * (base + al * s)
+        H[k] = h
+        S[k] = s
+    return H, S
+
+
+def _rest_sens(g0x: np.ndarray, alpha: np.ndarray, beta: np.ndarray, x00: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Rest fixed point of each unit and its derivative w.r.t. (g0, g1, alpha, beta)."""
+    from fmu_src.hysteresis import _rest_unit  # the exact rest state of the stdlib model
+    h0 = np.array([_rest_unit(float(a), float(al), float(b)) for a, al, b in zip(g0x, alpha, beta)])
+    d = 1.0 - h0 * h0
+    f = d / (1.0 - alpha * d)
+    dh0 = np.stack([f * x00, np.zeros_like(f), f * h0, f], axis=1)
+    return h0, dh0
+
+
+class _Progress:
+    """A tqdm bar over residual evaluations (a no-op when disabled)."""
+
+    def __init__(self, total: int, enabled: bool, desc: str):
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+            self.bar = tqdm(total=total, desc=desc, unit="eval", leave=False)
+
+    def update(self, cost: float) -> None:
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(rmse=f"{math.sqrt(2.0 * cost):.4f}", refresh=False)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operators: int = 6,
+                n_hidden: int = 4, thresholds: Sequence[float] | None = None, seed: int = 0,
+                ridge: float = 1e-8, max_nfev: int = 60, stride: int = 2,
+                use_rate: bool = True, alpha_max: float = 0.99, rate_quantile: float = 0.99,
+                skip: float = SKIP, progress: bool = True) -> FitResult:
+    r"""Fit a dRNN-PI model by variable projection.
+
+    .. math::
+
+        h_k &= \tanh(W_{hx} x_k + \alpha \odot h_{k-1} + \beta),\qquad
+        x_k = [(v_k - v_{off})/s_v,\ \dot v_k/s_{\dot v}] \\
+        \hat p_k &= w_0 v_k + \sum_{i=1}^{n} (W h_k + b_g)_i\, y_{i,k} + b
+
+    The output is linear in the output layer :math:`(w_0, b_g, W, b)` for fixed
+    recurrent parameters :math:`\theta = (W_{hx}, \alpha, \beta)`. Variable
+    projection: ``scipy.optimize.least_squares`` (trust-region reflective, with
+    :math:`|\alpha_j| \le` ``alpha_max`` < 1 as bounds) minimises over
+    :math:`\theta` only, solving the output layer by ridge least squares at each
+    evaluation; the Jacobian is analytic (the hidden-state sensitivities run
+    through the recurrence alongside it), in Kaufman's form
+    :math:`J = (I - P_\Phi)\,\partial\Phi/\partial\theta\ c^*`. The nonlinear
+    stage uses every ``stride``-th sample past the skipped start (the recurrence
+    itself always runs over every sample); the final output layer is solved on
+    all of them.
+
+    Scaling: :math:`v_{off}` is the middle of the training range and
+    :math:`s_v` half its width; :math:`s_{\dot v}` is the ``rate_quantile``
+    quantile of :math:`|\dot v|`. The initial :math:`\theta` is drawn from
+    ``numpy.random.default_rng(seed)``.
+
+    Parameters
+    ----------
+    force, pressure : array of float
+        Training input [N] and output [bar] at ``sample_period``.
+    sample_period : float
+        Sample period [s]; also the model's.
+    n_operators : int
+        Number of play operators ``n`` (ignored when ``thresholds`` is given).
+    n_hidden : int
+        Number of hidden units ``m >= 1``.
+    thresholds : sequence of float, optional
+        Thresholds [N]; :func:`default_thresholds` if None.
+    seed : int
+        Seed of the initial recurrent parameters.
+    ridge : float
+        Relative ridge weight of the output layer [-].
+    max_nfev : int
+        Most residual evaluations of the nonlinear stage.
+    stride : int
+        Row subsampling of the nonlinear stage [-].
+    use_rate : bool
+        Feed the dRNN the input rate as well (the model's extension of the
+        paper); False fixes the rate gains at 0, the paper's scalar input.
+    alpha_max : float
+        Bound on :math:`|\alpha_j|`, below 1 so every unit contracts [-].
+    rate_quantile : float
+        Quantile of :math:`|\dot v|` used as the rate scale [-].
+    skip : float
+        Time left out at the start [s].
+    progress : bool
+        Show a tqdm progress bar over the evaluations.
+
+    Returns
+    -------
+    FitResult
+        With a :class:`~fmu_src.hysteresis.DRNNPIModel`; ``info`` has the solver's
+        status, evaluations and final cost.
+    """
+    t_start = time.perf_counter()
+    v, p, k0 = _signals(force, pressure, sample_period, skip)
+    m = _check_int("n_hidden", n_hidden, 1)
+    stride = _check_int("stride", stride, 1)
+    if not 0.0 < alpha_max < 1.0:
+        raise ValueError(f"alpha_max = {alpha_max} must be in (0, 1)")
+    r = (default_thresholds(v, _check_int("n_operators", n_operators, 0))
+         if thresholds is None else [float(x) for x in thresholds])
+    n = len(r)
+    v_off = 0.5 * float(np.max(v) + np.min(v))
+    s_v = 0.5 * float(np.max(v) - np.min(v)) or 1.0
+    rate = input_rate(v, sample_period)
+    s_r = float(np.quantile(np.abs(rate[k0:]), rate_quantile)) or 1.0
+    x0 = (v - v_off) / s_v
+    x1 = np.zeros(len(v))
+    x1[1:] = (v[1:] - v[:-1]) / sample_period / s_r
+    Y = play_outputs(v, r)
+    rows = np.arange(k0, len(v), stride)
+    Yr, vr, pr = Y[rows], v[rows], p[rows]
+    ones = np.ones(len(rows))
+    n_lin = 1 + n + n * m + 1
+
+    def design(H: np.ndarray) -> np.ndarray:
+        # columns: v (w0), y_i (b_g_i), h_j*y_i (W_ij, row-major i, j), 1 (bias)
+        prod = (Yr[:, :, None] * H[:, None, :]).reshape(len(H), n * m)
+        return np.column_stack([vr, Yr, prod, ones])
+
+    rng = np.random.default_rng(seed)
+    g0 = rng.normal(0.0, 1.0, m)
+    g1 = rng.normal(0.0, 1.0, m) if use_rate else np.zeros(m)
+    alpha0 = rng.uniform(0.0, 0.5, m)
+    beta0 = rng.normal(0.0, 0.5, m)
+    theta0 = np.concatenate([g0, g1, alpha0, beta0]) if use_rate else np.concatenate([g0, alpha0, beta0])
+    n_theta = len(theta0)
+    lo = np.full(n_theta, -np.inf)
+    hi = np.full(n_theta, np.inf)
+    a_sl = slice(2 * m, 3 * m) if use_rate else slice(m, 2 * m)
+    lo[a_sl], hi[a_sl] = -alpha_max, alpha_max
+
+    def unpack(theta):
+        if use_rate:
+            return theta[:m], theta[m:2 * m], theta[2 * m:3 * m], theta[3 * m:]
+        return theta[:m], np.zeros(m), theta[m:2 * m], theta[2 * m:]
+
+    cache: dict = {}
+    bar = _Progress(max_nfev, progress, "dRNN-PI fit")
+
+    def forward(theta):
+        key = theta.tobytes()
+        if cache.get("key") == key:
+            return cache
+        a, b, al, be = unpack(theta)
+        pre = a * x0[:, None] + b * x1[:, None]
+        h0, dh0 = _rest_sens(a * x0[0], al, be, x0[0])
+        H, S = _recur_sens(pre, x0, x1, al, be, h0, dh0)
+        Hr, Sr = H[rows], S[rows]
+        A = design(Hr)
+        c = _ridge(A, pr, ridge, free=[n_lin - 1])
+        res = A @ c - pr
+        cache.clear()
+        cache.update(key=key, A=A, c=c, res=res, S=Sr)
+        return cache
+
+    def fun(theta):
+        f = forward(theta)
+        res = f["res"]
+        bar.update(0.5 * float(res @ res) / len(res))
+        return res / math.sqrt(len(res))
+
+    def jac(theta):
+        f = forward(theta)
+        A, c, S = f["A"], f["c"], f["S"]
+        Wm = c[1 + n:1 + n + n * m].reshape(n, m)
+        U = Yr @ Wm  # (rows, m): sum_i W_ij y_i
+        # d(prediction)/d theta_(j, q) = U_j * S_jq
+        B = (U[:, :, None] * S)  # (rows, m, 4)
+        if not use_rate:
+            B = B[:, :, [0, 2, 3]]
+        B = B.transpose(0, 2, 1).reshape(len(rows), -1)  # order: parameter kind, then unit
+        # Kaufman: project out the range of the design matrix
+        coef = _ridge_many(A, B, ridge, free=[n_lin - 1])
+        J = B - A @ coef
+        return J / math.sqrt(len(rows))
+
+    try:
+        sol = least_squares(fun, theta0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
+                            max_nfev=max_nfev, xtol=1e-10, ftol=1e-10, gtol=1e-10)
+    finally:
+        bar.close()
+    a, b, al, be = unpack(sol.x)
+    if not (np.all(np.isfinite(sol.x))):
+        raise IdentificationError("dRNN-PI fit: the recurrent parameters are not finite")
+    # final output layer on every sample past the skip
+    probe = DRNNPIModel(w0=0.0, thresholds=r, w_hx=np.column_stack([a, b]).tolist(),
+                        alpha=al.tolist(), beta=be.tolist(), W=np.zeros((n, m)).tolist(),
+                        b_g=[0.0] * n, bias=0.0, sample_period=sample_period, input_scale=s_v,
+                        rate_scale=s_r, input_offset=v_off)
+    H = drnn_hidden(probe, v)[k0:]
+    Yk = Y[k0:]
+    prod = (Yk[:, :, None] * H[:, None, :]).reshape(len(H), n * m)
+    A = np.column_stack([v[k0:], Yk, prod, np.ones(len(H))])
+    c = _ridge(A, p[k0:], ridge, free=[n_lin - 1])
+    if not np.all(np.isfinite(c)):
+        raise IdentificationError("dRNN-PI fit: the output layer is not finite")
+    model = DRNNPIModel(w0=float(c[0]), thresholds=r, w_hx=probe.w_hx, alpha=probe.alpha,
+                        beta=probe.beta, W=c[1 + n:1 + n + n * m].reshape(n, m).tolist(),
+                        b_g=c[1:1 + n].tolist(), bias=float(c[-1]), sample_period=sample_period,
+                        input_scale=s_v, rate_scale=s_r, input_offset=v_off)
+    return FitResult(model=model, kind="drnn-pi",
+                     train_rmse=rmse(model, v, p, sample_period=sample_period, skip=skip),
+                     fit_time=time.perf_counter() - t_start, n_samples=len(v) - k0,
+                     n_parameters=n_theta + n_lin,
+                     info={"status": int(sol.status), "message": sol.message, "nfev": int(sol.nfev),
+                           "njev": int(sol.njev or 0), "cost": float(sol.cost), "ridge": ridge,
+                           "stride": stride, "seed": seed, "use_rate": use_rate})
+
+
+def _ridge_many(A: np.ndarray, B: np.ndarray, ridge: float, free: Sequence[int] = ()) -> np.ndarray:
+    """:func:`_ridge` for several right-hand sides (the columns of ``B``)."""
+    s = np.sqrt(np.mean(A * A, axis=0))
+    s[s == 0.0] = 1.0
+    As = A / s
+    G = As.T @ As
+    pen = np.full(A.shape[1], ridge * len(A))
+    pen[list(free)] = 0.0
+    G[np.diag_indices_from(G)] += pen
+    return np.linalg.solve(G, As.T @ B) / s[:, None]

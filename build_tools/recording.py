@@ -1,0 +1,407 @@
+r"""The Experiment 1 bench: the plant on the load cell, driven open loop, recorded at 1 ms.
+
+SYSTEM.md section 8, Experiment 1: "drive the valve open loop so that the
+cylinder force follows the target, then record (cylinder force, pressure)".
+:func:`record` does that with the plain-Python plant
+``PneumaticPlantModel(PlantParams(contact_mode=LOAD_CELL))`` and returns the
+columns ``time, voltage, pressure, force, cylinder_force``; the pair the
+hysteresis models are fitted to is ``cylinder_force -> pressure``.
+:func:`read_bench_csv` reads such a recording back and rejects bad files with a
+one-line :class:`~build_tools.identify.DataError`.
+
+The drive (open loop, no measurement is fed back)
+-------------------------------------------------
+The target is a cylinder force :math:`F^*(t)` [N]. The static inverse of the
+cylinder gives the pressure that would produce it,
+
+.. math:: p^*(t) = \frac{F^*(t) + F_0}{A \cdot 10^5},
+
+and the voltage is the inverse of the valve's linear model (paper eq. 3,
+SYSTEM.md section 3) along that pressure, a feedforward:
+
+.. math:: u(t) = \frac{\ddot p^* + b\,\dot p^* + c\,p^*}{a},
+
+saturated to the valve's ``[u_min, u_max]``; at rest it is the static inverse
+:math:`u = p^*/(a/c) = p^*/0.6`. The derivatives are central differences of
+:math:`p^*` on the 1 ms grid, and the voltage of sample ``k`` is evaluated at
+:math:`t_k + h/2`, the middle of the zero-order-hold interval it drives. The
+line lag and the seal friction are *not* inverted: they are the hysteresis to be
+identified. With this drive the cylinder force follows the chirp's 90 N
+amplitude at 5 Hz within a few percent and about 15 degrees of lag (the line),
+instead of the 40 % attenuation and 70 degrees the static inverse alone would
+leave (the valve's 6.4 Hz corner). Where the feedforward would ask for less than
+0 V or more than 10 V it saturates, and the force then departs from the target;
+the recording is what the plant did, so the fit is not affected.
+
+Lead-in: the plant starts at rest on the unloaded load cell (SYSTEM.md section
+3, cylinder force :math:`-m g`, about -34 N). Before the recorded signal the
+target moves from there to the signal's first value along a raised cosine in
+:data:`LEAD_IN` s and holds it :data:`HOLD` s, so the recording starts close to
+rest at its first sample, the state every model's ``reset(first input)``
+assumes. The lead-in is not recorded: ``time`` is 0 at the signal's start.
+
+Row ``k`` holds the plant's outputs at ``time[k] = k*step`` and the voltage
+applied over ``[time[k], time[k] + step)`` (zero-order hold).
+"""
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from fmu_src.plant import LOAD_CELL, PlantParams, PneumaticPlantModel
+
+from .files import write_csv
+
+#: recorded columns, in order
+COLUMNS = ("time", "voltage", "pressure", "force", "cylinder_force")
+#: signal names :func:`record` knows
+SIGNALS = ("chirp", "multisine", "train")
+#: default duration of each signal [s]
+DURATIONS = {"chirp": 10.0, "multisine": 20.0, "train": 30.0}
+LEAD_IN = 1.0  #: raised-cosine move from rest to the signal's first value [s]
+HOLD = 0.5  #: hold at the first value before recording starts [s]
+
+# Case 1, chirp (SYSTEM.md 8)
+CHIRP_A, CHIRP_B, CHIRP_FS, CHIRP_FE, CHIRP_T1 = 90.0, 40.0, 2.0, 5.0, 10.0
+# Case 2, multisine (SYSTEM.md 8)
+MULTI_A, MULTI_W, MULTI_B = 50.0, 1.0, 50.0
+# training excitation
+TRAIN_F_LO, TRAIN_F_HI = 0.1, 6.0  #: frequency band of the training signal [Hz]
+TRAIN_F_MIN, TRAIN_F_MAX = -55.0, 140.0  #: range the training force stays in [N]
+TRAIN_AMPLITUDE = (5.0, 97.5)  #: range of the segments' peak amplitudes [N]
+TRAIN_FAST = 0.5  #: share of "fast" training segments: large amplitude, high band
+TRAIN_FAST_BAND = (1.5, 6.0)  #: band the fast segments' centre frequency is drawn from [Hz]
+TRAIN_FAST_AMPLITUDE = (45.0, 97.5)  #: peak amplitudes of the fast segments [N]
+TRAIN_SEGMENT = (1.0, 3.0)  #: segment length range of the training signal [s]
+TRAIN_FADE = 0.4  #: cross-fade between training segments [s]
+
+
+# --------------------------------------------------------------------------- signals
+
+def chirp_force(t: np.ndarray) -> np.ndarray:
+    r"""Case 1: the paper's chirp, 2 -> 5 Hz in 10 s, 90 N around 40 N [N].
+
+    .. math:: F = A\cos\left(2\pi\left(\frac{f_e - f_s}{t_1}\frac{t^2}{2} + f_s t\right)\right) + b
+
+    with :math:`A = 90` N, :math:`b = 40` N, :math:`f_s = 2` Hz, :math:`f_e = 5` Hz,
+    :math:`t_1 = 10` s.
+    """
+    t = np.asarray(t, dtype=float)
+    phase = (CHIRP_FE - CHIRP_FS) / CHIRP_T1 * 0.5 * t * t + CHIRP_FS * t
+    return CHIRP_A * np.cos(2.0 * np.pi * phase) + CHIRP_B
+
+
+def multisine_force(t: np.ndarray) -> np.ndarray:
+    r"""Case 2: the paper's multisine with :math:`A = 50` N, :math:`w = 1`, :math:`b = 50` N [N].
+
+    .. math::
+
+        F = 0.2A\sin(2\pi\,0.8wt) + 0.4A\sin(2\pi\,0.5wt)
+            + 0.4A\sin(2\pi\,0.6wt) + 0.2A\sin(2\pi\,0.3wt) + b
+
+    Its period is 10 s (the frequencies are multiples of 0.1 Hz).
+    """
+    t = np.asarray(t, dtype=float)
+    A, w = MULTI_A, MULTI_W
+    return (0.2 * A * np.sin(2 * np.pi * 0.8 * w * t) + 0.4 * A * np.sin(2 * np.pi * 0.5 * w * t)
+            + 0.4 * A * np.sin(2 * np.pi * 0.6 * w * t) + 0.2 * A * np.sin(2 * np.pi * 0.3 * w * t)
+            + MULTI_B)
+
+
+def train_force(t: np.ndarray, seed: int = 0) -> np.ndarray:
+    r"""The training excitation: random multisines of varying band, amplitude and mean [N].
+
+    The time axis is cut into segments of random length (1.5-4 s). Each segment is
+    a multisine of 1 to 5 components whose frequencies are drawn log-uniformly in a
+    random sub-band of 0.1-6 Hz, with random phases, scaled to a random peak
+    amplitude (5-95 N) around a random mean, so that it stays in -50...135 N.
+    Neighbouring segments are cross-faded over 0.4 s with a raised cosine, so the
+    signal and its derivatives stay smooth. It contains neither a chirp nor the
+    Case 2 frequencies by construction (they are drawn at random), and it covers
+    the force range and the rates (up to about 3000 N/s) of both cases.
+
+    Parameters
+    ----------
+    t : array of float
+        Sample times, increasing, from 0 [s].
+    seed : int
+        Seed of ``numpy.random.default_rng``; the same seed gives the same signal.
+
+    Returns
+    -------
+    array of float
+        Target cylinder force [N].
+    """
+    t = np.asarray(t, dtype=float)
+    rng = np.random.default_rng(seed)
+    t_end = float(t[-1]) if len(t) else 0.0
+    lo, hi = math.log(TRAIN_F_LO), math.log(TRAIN_F_HI)
+    out = np.zeros_like(t)
+    a = 0.0
+    first = True
+    # one segment after the other, each drawing its length and its parameters in a fixed
+    # order, so the signal at a time does not depend on how far ``t`` reaches
+    while a <= t_end + TRAIN_FADE:
+        b = a + rng.uniform(*TRAIN_SEGMENT)
+        fast = rng.uniform() < TRAIN_FAST
+        centre = rng.uniform(math.log(TRAIN_FAST_BAND[0]) if fast else lo, hi)
+        half = rng.uniform(0.1, 0.8)
+        f_lo, f_hi = math.exp(max(lo, centre - half)), math.exp(min(hi, centre + half))
+        n_comp = int(rng.integers(1, 6))
+        freqs = np.exp(rng.uniform(math.log(f_lo), math.log(f_hi), n_comp))
+        phases = rng.uniform(0.0, 2.0 * np.pi, n_comp)
+        gains = rng.uniform(0.3, 1.0, n_comp)
+        amp = rng.uniform(*(TRAIN_FAST_AMPLITUDE if fast else TRAIN_AMPLITUDE))
+        mean = rng.uniform(TRAIN_F_MIN + amp, TRAIN_F_MAX - amp)
+        win = _window(t, a, b, 0.0 if first else TRAIN_FADE, TRAIN_FADE)
+        idx = np.nonzero(win > 0.0)[0]
+        if len(idx):
+            # peak of the multisine over the segment (fine grid), so the segment's peak is `amp`
+            grid = np.linspace(a - TRAIN_FADE, b + TRAIN_FADE, 4000)
+            peak = np.max(np.abs(_sines(grid, freqs, phases, gains)))
+            out[idx] += win[idx] * (mean + amp / peak * _sines(t[idx], freqs, phases, gains))
+        a, first = b, False
+    return out
+
+
+def _sines(t: np.ndarray, freqs: np.ndarray, phases: np.ndarray, gains: np.ndarray) -> np.ndarray:
+    return np.sum(gains[:, None] * np.sin(2 * np.pi * freqs[:, None] * t[None, :] + phases[:, None]),
+                  axis=0)
+
+
+def _ramp(s: np.ndarray) -> np.ndarray:
+    """Raised cosine from 0 (s <= 0) to 1 (s >= 1)."""
+    s = np.clip(s, 0.0, 1.0)
+    return 0.5 * (1.0 - np.cos(np.pi * s))
+
+
+def _window(t: np.ndarray, a: float, b: float, fade_in: float, fade_out: float) -> np.ndarray:
+    """1 on the segment ``[a, b]``, with raised-cosine edges of width ``fade_*`` centred on a and b.
+
+    The falling edge of one segment and the rising edge of the next (``b_i = a_{i+1}``,
+    equal fades) sum to 1, so the windows are a partition of unity.
+    """
+    w = np.ones_like(t)
+    if fade_in > 0.0:
+        w *= _ramp((t - a) / fade_in + 0.5)
+    else:
+        w[t < a] = 0.0
+    if fade_out > 0.0:
+        w *= 1.0 - _ramp((t - b) / fade_out + 0.5)
+    else:
+        w[t > b] = 0.0
+    return w
+
+
+def target_force(signal: str, t: Sequence[float] | np.ndarray, *, seed: int = 0) -> np.ndarray:
+    """The target cylinder force of a bench signal at times ``t`` [N].
+
+    Parameters
+    ----------
+    signal : {"chirp", "multisine", "train"}
+        ``chirp`` is Case 1, ``multisine`` Case 2 (SYSTEM.md 8), ``train`` the
+        training excitation of :func:`train_force`.
+    t : array of float
+        Times from the signal's start [s].
+    seed : int
+        Seed of the training signal (ignored by the two cases).
+
+    Raises
+    ------
+    ValueError
+        On an unknown signal name.
+    """
+    t = np.asarray(t, dtype=float)
+    if signal == "chirp":
+        return chirp_force(t)
+    if signal == "multisine":
+        return multisine_force(t)
+    if signal == "train":
+        return train_force(t, seed)
+    raise ValueError(f"unknown bench signal {signal!r}; choose one of " + ", ".join(SIGNALS))
+
+
+# --------------------------------------------------------------------------- the bench
+
+def record(signal: str, *, seed: int = 0, duration: float | None = None,
+           step: float = 1e-3) -> dict[str, list]:
+    """Drive the load-cell bench open loop along a force target and record it.
+
+    Parameters
+    ----------
+    signal : {"chirp", "multisine", "train"}
+        The target cylinder force: Case 1 (chirp, default 10 s), Case 2
+        (multisine, default 20 s: two periods of its 10 s period, so the
+        0.5 s skipped by :func:`~build_tools.identify.rmse` is a small part and
+        the steady loop is seen twice) or the training excitation (default 30 s).
+    seed : int
+        Seed of the training signal (the cases are deterministic).
+    duration : float, optional
+        Recorded time [s]; the signal's default if None.
+    step : float
+        Sample period and communication step of the plant [s].
+
+    Returns
+    -------
+    dict of str to list of float
+        ``time`` [s] (0 at the signal's start), ``voltage`` [V] (applied over
+        the following step), ``pressure`` (valve pressure) [bar], ``force``
+        (load-cell force) [N] and ``cylinder_force`` [N], one entry per sample,
+        ``round(duration/step) + 1`` samples.
+
+    Raises
+    ------
+    ValueError
+        On an unknown signal, or a duration or step that is not positive.
+    """
+    if signal not in SIGNALS:
+        raise ValueError(f"unknown bench signal {signal!r}; choose one of " + ", ".join(SIGNALS))
+    duration = DURATIONS[signal] if duration is None else float(duration)
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise ValueError(f"duration = {duration} must be positive")
+    if not (math.isfinite(step) and step > 0.0):
+        raise ValueError(f"step = {step} must be positive")
+    params = PlantParams(contact_mode=LOAD_CELL)
+    plant = PneumaticPlantModel(params)
+    n_rec = int(round(duration / step)) + 1
+    n_pre = int(round((LEAD_IN + HOLD) / step))
+    # target on the grid, from -n_pre*step, with one extra sample each side for the derivatives;
+    # evaluated at the middle of each hold interval
+    k = np.arange(-n_pre - 1, n_rec + 2, dtype=float)
+    t_mid = (k + 0.5) * step
+    f_sig = target_force(signal, np.clip(t_mid, 0.0, None), seed=seed)
+    f_rest = plant.cylinder_force
+    f_first = float(target_force(signal, np.array([0.0]), seed=seed)[0])
+    pre = t_mid < 0.0
+    s = np.clip((t_mid[pre] + LEAD_IN + HOLD) / LEAD_IN, 0.0, 1.0)
+    f_sig[pre] = f_rest + (f_first - f_rest) * 0.5 * (1.0 - np.cos(np.pi * s))
+    u = valve_feedforward(f_sig, step, params)[1:-1]  # drop the derivative padding
+    out: dict[str, list] = {name: [] for name in COLUMNS}
+    for i in range(n_pre):
+        plant.step(step, float(u[i]))
+    u_rec = u[n_pre:]
+    for i in range(n_rec):
+        f_contact, f_cyl = plant.output_forces()
+        out["time"].append(i * step)
+        out["voltage"].append(float(u_rec[i]))
+        out["pressure"].append(plant.pressure)
+        out["force"].append(f_contact)
+        out["cylinder_force"].append(f_cyl)
+        plant.step(step, float(u_rec[i]))
+    return out
+
+
+def valve_feedforward(force: np.ndarray, step: float, params: PlantParams) -> np.ndarray:
+    r"""Open-loop voltage that makes the valve pressure follow the static inverse of ``force``.
+
+    .. math::
+
+        p^* = \frac{F^* + F_0}{A\cdot 10^5},\qquad
+        u = \mathrm{sat}\left(\frac{\ddot p^* + b\,\dot p^* + c\,p^*}{a}\right)
+
+    Parameters
+    ----------
+    force : array of float
+        Target cylinder force on a uniform grid [N].
+    step : float
+        Grid spacing [s].
+    params : PlantParams
+        The valve (``a``, ``b``, ``c``, voltage limits) and cylinder (``area``,
+        ``f_0``) parameters.
+
+    Returns
+    -------
+    array of float
+        Valve voltage, one per sample, saturated to ``[u_min, u_max]`` [V].
+    """
+    p = (np.asarray(force, dtype=float) + params.f_0) / (params.area * 1e5)
+    dp = np.gradient(p, step)
+    ddp = np.gradient(dp, step)
+    u = (ddp + params.b * dp + params.c * p) / params.a
+    return np.clip(u, params.u_min, params.u_max)
+
+
+# --------------------------------------------------------------------------- files
+
+def write_bench_csv(path: str | os.PathLike, data: dict) -> Path:
+    """Write a recording from :func:`record` as CSV atomically, ``time`` first."""
+    return write_csv(path, data)
+
+
+def read_bench_csv(path: str | os.PathLike, columns: Sequence[str]) -> dict[str, np.ndarray]:
+    """Read bench columns from a CSV with a header row, checking them.
+
+    The ``time`` column is always read and checked (bench data is a time series),
+    besides the requested ``columns``.
+
+    Parameters
+    ----------
+    path : path
+        CSV file with one header row of column names, as :func:`write_bench_csv` writes.
+    columns : sequence of str
+        Column names to return.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``time`` and each requested column, as float arrays of equal length.
+
+    Raises
+    ------
+    DataError
+        With a one-line message naming the file and the fault: the file is
+        missing or unreadable, it is empty or has no data rows, a column is
+        missing, a row is short, a value is not a number or is NaN/inf, or time
+        does not strictly increase.
+    """
+    from .identify import DataError
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"bench data {path}: no such file")
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise DataError(f"bench data {path}: cannot read it ({_one_line(exc)})") from None
+    rows = [r for r in rows if r and any(c.strip() for c in r)]
+    if not rows:
+        raise DataError(f"bench data {path}: the file is empty")
+    header = [c.strip() for c in rows[0]]
+    wanted = ["time"] + [c for c in columns if c != "time"]
+    missing = [c for c in wanted if c not in header]
+    if missing:
+        raise DataError(f"bench data {path}: missing column " + ", ".join(repr(c) for c in missing)
+                        + " (has " + ", ".join(header) + ")")
+    if len(rows) < 2:
+        raise DataError(f"bench data {path}: no data rows below the header")
+    index = {c: header.index(c) for c in wanted}
+    data = {c: np.empty(len(rows) - 1) for c in wanted}
+    for line, row in enumerate(rows[1:], start=2):
+        for c, j in index.items():
+            if j >= len(row):
+                raise DataError(f"bench data {path}, line {line}: no value in column {c!r}")
+            try:
+                x = float(row[j])
+            except ValueError:
+                raise DataError(f"bench data {path}, line {line}: {row[j]!r} in column {c!r} "
+                                "is not a number") from None
+            if not math.isfinite(x):
+                raise DataError(f"bench data {path}, line {line}: {x} in column {c!r} is not finite")
+            data[c][line - 2] = x
+    t = data["time"]
+    bad = np.nonzero(np.diff(t) <= 0.0)[0]
+    if len(bad):
+        i = int(bad[0])
+        raise DataError(f"bench data {path}, line {i + 3}: time {t[i + 1]!r} s does not increase "
+                        f"(previous {t[i]!r} s)")
+    return {c: data[c] for c in (["time"] + [c for c in columns if c != "time"])}
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())

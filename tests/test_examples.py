@@ -1,0 +1,71 @@
+"""The scripts in examples/: each imports, runs ``main(show_plot=False)`` and returns sensible numbers."""
+import ast
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from build_tools.cases import get_case
+from build_tools.cosim import cosimulate
+
+pytestmark = pytest.mark.integration
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+SCRIPTS = sorted(EXAMPLES.glob("*_*.py"))
+
+
+def load(name: str):
+    """Import ``examples/<name>.py`` as a module, without running its ``__main__`` block."""
+    spec = importlib.util.spec_from_file_location(f"example_{name}", EXAMPLES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(fmus):
+    """The session's freshly built FMUs; ensure_fmus finds them up to date there."""
+    return fmus["GrindingController"].parent
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
+def test_each_example_has_a_docstring_a_main_and_a_main_guard(script):
+    tree = ast.parse(script.read_text())
+    assert ast.get_docstring(tree)
+    mains = [n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "main"]
+    assert mains and mains[0].args.args[0].arg == "show_plot"
+    assert any(isinstance(n, ast.If) and "__main__" in ast.unparse(n.test) for n in tree.body)
+
+
+def test_the_examples_folder_has_the_three_scripts():
+    names = {p.stem for p in SCRIPTS}
+    assert names >= {"run_fmpy_master", "simulate_controller_with_csv", "run_ssp_libcosim"}
+
+
+def test_run_fmpy_master_reproduces_the_project_master(fmu_dir, loop_fmus):
+    result = load("run_fmpy_master").main(show_plot=False, fmu_dir=fmu_dir)
+    assert 30.0 < result["final_force_N"] < 40.0
+    assert 1.5 < result["max_pressure_bar"] < 2.5
+    reference = cosimulate(loop_fmus, get_case("step").signals, 2.0, step=1e-3)
+    assert result["series"]["force"] == reference["force"]
+
+
+def test_simulate_controller_with_csv_keeps_the_voltage_in_range(fmu_dir, tmp_path):
+    example = load("simulate_controller_with_csv")
+    result = example.main(show_plot=False, fmu_dir=fmu_dir)
+    assert result["samples"] == 1001  # 1 s at the 1 ms output interval, both ends included
+    assert 0.0 <= result["voltage_min_V"] <= result["voltage_max_V"] <= 10.0
+    assert 0.0 < result["voltage_final_V"] < 10.0
+    assert result["pressure_ref_final_bar"] == pytest.approx(1.876, abs=0.01)  # planned for 40 N
+    # a user's own file, with a column the FMU does not have, is refused by name
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,pressure,presure_typo\n0,0.7,1\n0.1,0.8,1\n")
+    with pytest.raises(ValueError, match="presure_typo"):
+        example.main(show_plot=False, fmu_dir=fmu_dir, csv_path=bad)
+
+
+def test_run_ssp_libcosim_reaches_the_step_force(fmu_dir, tmp_path):
+    pytest.importorskip("libcosimpy")
+    result = load("run_ssp_libcosim").main(show_plot=False, fmu_dir=fmu_dir, ssp_path=tmp_path / "loop.ssp")
+    assert 30.0 < result["final_force_N"] < 40.0
+    assert result["samples"] == 2000
+    assert (tmp_path / "loop.ssp").is_file()
