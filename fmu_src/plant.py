@@ -54,7 +54,7 @@ class PlantParams:
     sigma0: float = param(1e5, "N/m", "LuGre bristle stiffness", min=1e-9)
     sigma1: float = param(300.0, "N.s/m", "LuGre bristle damping", min=0.0)
     sigma2: float = param(10.0, "N.s/m", "seal viscous friction", min=0.0)
-    f_c0: float = param(2.0, "N", "seal Coulomb friction at zero pressure", min=0.0)
+    f_c0: float = param(2.0, "N", "seal Coulomb friction at zero pressure (> 0: LuGre divides by it)", min=1e-6)
     mu_c: float = param(0.02, None, "seal Coulomb friction per unit piston force", min=0.0)
     fs_ratio: float = param(1.4, None, "seal stiction over Coulomb friction", min=1.0)
     v_s: float = param(0.005, "m/s", "Stribeck velocity", min=1e-9)
@@ -110,6 +110,13 @@ class PlantParams:
 
 
 STATE_NAMES = ("p", "dp", "pc", "x", "v", "z")
+
+
+def _physical(state: tuple) -> bool:
+    """True if the state is finite and within reach of the device (an unstable step is not)."""
+    p, dp, pc, x, v, z = state
+    return (all(value - value == 0.0 for value in state)
+            and abs(x) < 1.0 and abs(v) < 100.0 and abs(z) < 1.0 and abs(pc) < 1e3)
 
 
 class PneumaticPlantModel:
@@ -239,8 +246,9 @@ class PneumaticPlantModel:
         Parameters
         ----------
         h : float
-            Communication step [s], > 0. It is split into ``ceil(h / internal_step)``
-            equal RK4 substeps.
+            Communication step [s], > 0. It is split into equal RK4 substeps (see
+            :meth:`substeps`); a step whose state still diverges raises FloatingPointError
+            and leaves the state as it was.
         voltage : float
             Valve command [V]; saturated to ``[u_min, u_max]``.
         angle : float
@@ -260,10 +268,36 @@ class PneumaticPlantModel:
         f_ext = P.mass * P.g * math.cos(angle) + disturbance_force
         self.surface_rate = (surface_offset - self.surface) / h
         self.surface = surface_offset
+        f = self._derivative_function()
+        n = self.substeps(h)
+        for attempt in range(3):
+            state = self._integrate(f, h, n, drive, f_ext)
+            if _physical(state):
+                break
+            n *= 16  # a transient stiffer than the estimate: retry finer from the same start
+        else:
+            raise FloatingPointError(f"the plant state diverged in a {h} s step even with {n // 16} substeps; "
+                                     "the inputs are beyond the model's range")
+        self.p, self.dp, self.pc, self.x, self.v, self.z = state
+        self.time += h
+
+    def substeps(self, h: float) -> int:
+        """RK4 substeps for a step ``h``: at most ``internal_step`` long, and short enough for the bristles.
+
+        The LuGre bristle equation is stiff at speed, with rate
+        :math:`\\sigma_0|v|/g(v)`; explicit RK4 is stable below 2.78 of it per
+        substep. The substep keeps that product below 1 at the step's start.
+        """
+        P = self.params
         n = max(1, math.ceil(h / P.internal_step - 1e-9))
+        fc = P.f_c0 + P.mu_c * abs(P.area * self.pc * BAR)
+        stiff = h * P.sigma0 * abs(self.v) / fc
+        return max(n, min(math.ceil(stiff), 1_000_000))
+
+    def _integrate(self, f, h: float, n: int, drive: float, f_ext: float) -> tuple:
+        P = self.params
         dt = h / n
         half, sixth = 0.5 * dt, dt / 6.0
-        f = self._derivative_function()
         lo, hi = P.p_min, P.p_supply
         p, dp, pc, x, v, z = self.p, self.dp, self.pc, self.x, self.v, self.z
         for _ in range(n):
@@ -284,8 +318,7 @@ class PneumaticPlantModel:
                 p, dp = lo, max(dp, 0.0)
             elif p >= hi:
                 p, dp = hi, min(dp, 0.0)
-        self.p, self.dp, self.pc, self.x, self.v, self.z = p, dp, pc, x, v, z
-        self.time += h
+        return p, dp, pc, x, v, z
 
     # ---------------------------------------------------------------- outputs
     @property

@@ -48,8 +48,26 @@ class InitializationError(ValueError):
     """Parameters or resources that make no sense; the message names the culprit."""
 
 
+#: FMI type of a get/set call -> the spec types it may address
+_CALL_TYPES = {"Real": ("Real",), "Integer": ("Integer", "Enumeration"), "Boolean": ("Boolean",),
+               "String": ("String",)}
+_DEFAULTS = {"Real": float("nan"), "Integer": 0, "Boolean": False, "String": ""}
+
+
 class SpecSlave(Fmi2Slave):
-    """A pythonfmu slave whose variables come from :attr:`spec`."""
+    """A pythonfmu slave whose variables come from :attr:`spec`.
+
+    No FMI entry point raises after instantiation: pythonfmu 0.7.0 turns an
+    exception into fmi2Fatal and then frees the slave's Python objects twice, which
+    crashes the host later. Misuse is logged with a message naming the variable
+    (status error, category logStatusError, and on stderr) and is otherwise
+    ignored; a refused step returns fmi2Discard, the only non-OK status pythonfmu
+    lets ``do_step`` return.
+
+    Rules for setting a value: inputs at any time; parameters before the end of
+    initialization; ``tunable`` parameters also later (taken over at the next step);
+    outputs never.
+    """
 
     spec: ModelSpec
     author = "grindfmu"
@@ -59,9 +77,13 @@ class SpecSlave(Fmi2Slave):
         self.modelName = self.spec.model_name
         self.description = self.spec.description
         self.model = None
-        self._inputs = frozenset(self.spec.names("input"))
         self.failure = None
         self.params_changed = False
+        self._by_vr = self.spec.variables
+        self._inputs = self.spec.names("input")
+        self._input_set = frozenset(self._inputs)
+        self._real_names = {vr: v.name for vr, v in enumerate(self._by_vr) if v.type == "Real"}
+        self._warned: set[str] = set()
         try:
             starts = self._read_start_values()
             for v in self.spec.variables:
@@ -71,8 +93,9 @@ class SpecSlave(Fmi2Slave):
                         Fmi2Status.fatal)
             raise
         for v in self.spec.variables:
-            self.register_variable(self._fmi_variable(v))
-        self._real_names = {vr: v.name for vr, v in enumerate(self.spec.variables) if v.type == "Real"}
+            self.register_variable(_FMI_TYPES[v.type](
+                v.name, causality=Fmi2Causality[v.causality], variability=Fmi2Variability[v.variability],
+                description=v.description, **({"initial": Fmi2Initial[v.initial]} if v.initial else {})))
 
     # ---------------------------------------------------------------- set-up
     def _read_start_values(self) -> dict:
@@ -85,49 +108,6 @@ class SpecSlave(Fmi2Slave):
         if unknown:
             raise InitializationError(f"{START_VALUES_FILE} names unknown variables: {', '.join(unknown)}")
         return values
-
-    def _fmi_variable(self, v):
-        kwargs = dict(causality=Fmi2Causality[v.causality], variability=Fmi2Variability[v.variability],
-                      description=v.description)
-        if v.initial is not None:
-            kwargs["initial"] = Fmi2Initial[v.initial]
-        if v.causality == "parameter" or v.causality == "input":
-            convert, name = _PY_TYPES[v.type], v.name
-            kwargs["setter"] = lambda value: self._set_value(name, convert(value))
-        return _FMI_TYPES[v.type](v.name, **kwargs)
-
-    # ------------------------------------------------- fast Real get/set paths
-    # pythonfmu's generic get_real/set_real go through a getter and a setter closure
-    # per variable with type checks; these run on every step, so they are direct.
-
-    def get_real(self, vrs):
-        names = self._real_names
-        out = []
-        for vr in vrs:
-            name = names.get(vr)
-            if name is None:
-                self.report(f"getReal: value reference {vr} is not a Real variable of {self.spec.model_name}")
-                out.append(float("nan"))
-            else:
-                out.append(getattr(self, name))
-        return out
-
-    def set_real(self, vrs, values):
-        names, inputs = self._real_names, self._inputs
-        for vr, value in zip(vrs, values):
-            name = names.get(vr)
-            if name is None:
-                self.report(f"setReal: value reference {vr} is not a settable Real variable "
-                            f"of {self.spec.model_name}; ignored")
-                continue
-            setattr(self, name, value)
-            if name not in inputs and self.model is not None:
-                self.params_changed = True
-
-    def _set_value(self, name: str, value) -> None:
-        setattr(self, name, value)
-        if self.model is not None and name not in self._inputs:
-            self.params_changed = True
 
     def params_of(self, params_class):
         """A parameter dataclass filled from this slave's current values, checked.
@@ -149,12 +129,94 @@ class SpecSlave(Fmi2Slave):
         if status >= Fmi2Status.error:
             print(f"[{self.spec.model_name}] {message}", file=sys.stderr, flush=True)
 
-    # --------------------------------------------------------- FMI call hooks
-    # pythonfmu 0.7.0 turns an exception in any call after instantiation into
-    # fmi2Fatal and then frees the slave's Python objects twice, which crashes the
-    # host later. So no hook below raises: errors are logged (and printed), the
-    # outputs go to a safe state, and doStep refuses with fmi2Discard.
+    def warn_once(self, key: str, message: str) -> None:
+        """Log a warning the first time ``key`` occurs since it last cleared."""
+        if key not in self._warned:
+            self._warned.add(key)
+            self.report(message, Fmi2Status.warning)
 
+    def clear_warning(self, key: str) -> None:
+        self._warned.discard(key)
+
+    def non_finite_input(self) -> tuple[str, float] | None:
+        """The first input that is NaN or infinite, with its value."""
+        for name in self._inputs:
+            value = getattr(self, name)
+            if value - value != 0.0:  # NaN or +-inf, without a function call per input
+                return name, value
+        return None
+
+    # ------------------------------------------------------- get and set
+    def _get(self, vrs, call_type: str) -> list:
+        out = []
+        for vr in vrs:
+            v = self._by_vr[vr] if 0 <= vr < len(self._by_vr) else None
+            if v is None or v.type not in _CALL_TYPES[call_type]:
+                self.report(f"get{call_type}: value reference {vr} is not a{'n' if call_type[0] in 'IE' else ''} "
+                            f"{call_type} variable of {self.spec.model_name}")
+                out.append(_DEFAULTS[call_type])
+            else:
+                out.append(getattr(self, v.name))
+        return out
+
+    def _refusal(self, v, vr: int, call_type: str) -> str | None:
+        if v is None or v.type not in _CALL_TYPES[call_type]:
+            return f"value reference {vr} is not a settable {call_type} variable of {self.spec.model_name}"
+        if v.causality == "input":
+            return None
+        if v.causality != "parameter":
+            return f"{v.causality} {v.name} cannot be set"
+        if self.model is not None and v.variability != "tunable":
+            return f"{v.variability} parameter {v.name} cannot be set after initialization"
+        return None
+
+    def _set(self, vrs, values, call_type: str) -> None:
+        convert = _PY_TYPES[call_type]
+        for vr, value in zip(vrs, values):
+            v = self._by_vr[vr] if 0 <= vr < len(self._by_vr) else None
+            problem = self._refusal(v, vr, call_type)
+            if problem is not None:
+                self.report(f"set{call_type}: {problem}; ignored")
+                continue
+            setattr(self, v.name, convert(value))
+            if v.causality == "parameter" and self.model is not None:
+                self.params_changed = True
+
+    def get_real(self, vrs):
+        names = self._real_names
+        try:
+            return [getattr(self, names[vr]) for vr in vrs]  # the per-step path
+        except KeyError:
+            return self._get(vrs, "Real")
+
+    def set_real(self, vrs, values):
+        names, inputs = self._real_names, self._input_set
+        for vr, value in zip(vrs, values):
+            name = names.get(vr)
+            if name in inputs:  # the per-step path
+                setattr(self, name, value)
+            else:
+                self._set([vr], [value], "Real")
+
+    def get_integer(self, vrs):
+        return self._get(vrs, "Integer")
+
+    def set_integer(self, vrs, values):
+        self._set(vrs, values, "Integer")
+
+    def get_boolean(self, vrs):
+        return self._get(vrs, "Boolean")
+
+    def set_boolean(self, vrs, values):
+        self._set(vrs, values, "Boolean")
+
+    def get_string(self, vrs):
+        return self._get(vrs, "String")
+
+    def set_string(self, vrs, values):
+        self._set(vrs, values, "String")
+
+    # --------------------------------------------------------- FMI call hooks
     def exit_initialization_mode(self):
         try:
             self.start()
@@ -187,6 +249,15 @@ class SpecSlave(Fmi2Slave):
             self.fail(f"doStep at t = {current_time} failed: {type(exc).__name__}: {exc}")
             return False
 
+    def refuse_step(self, current_time: float, step_size: float) -> str | None:
+        """Why this step cannot be taken (a bad step size or a non-finite input), or None."""
+        if not step_size > 0.0:
+            return f"communication step {step_size} s must be positive"
+        bad = self.non_finite_input()
+        if bad is not None:
+            return f"input {bad[0]} = {bad[1]} is not finite; the outputs hold their last values"
+        return None
+
     def start(self) -> None:
         """Build the model from the parameters and compute the initial outputs."""
         raise NotImplementedError
@@ -206,14 +277,38 @@ class SpecSlave(Fmi2Slave):
     # ------------------------------------------------------------------ state
     def _get_fmu_state(self):
         return {"values": {v.name: getattr(self, v.name) for v in self.spec.variables},
+                "failure": self.failure,
                 "model": None if self.model is None else self.model.get_state()}
 
     def _set_fmu_state(self, state):
-        for name, value in state["values"].items():
-            setattr(self, name, value)
-        if state["model"] is not None:
-            if self.model is None:
-                self.start()
-            self.apply_params()
-            self.model.set_state(state["model"])
-        self.params_changed = False
+        try:
+            if "invalid" in state:
+                raise ValueError(state["invalid"])
+            saved = {v.name: getattr(self, v.name) for v in self.spec.variables}
+            for name, value in state["values"].items():
+                setattr(self, name, value)
+            try:
+                if state["model"] is not None:
+                    if self.model is None:
+                        self.start()
+                    self.apply_params()
+                    self.model.set_state(state["model"])
+                self.failure = state.get("failure")
+            except Exception:
+                for name, value in saved.items():
+                    setattr(self, name, value)
+                raise
+            self.params_changed = False
+        except Exception as exc:
+            self.report(f"setFMUstate: the state cannot be restored ({type(exc).__name__}: {exc}); "
+                        "the instance keeps its current state")
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes):
+        try:
+            value = json.loads(state.decode("utf-8"))
+            if not isinstance(value, dict) or "values" not in value:
+                raise ValueError("not a serialized grindfmu state")
+            return value
+        except Exception as exc:
+            return {"invalid": f"deserialization failed: {exc}"}

@@ -13,6 +13,9 @@ class PneumaticPlant(SpecSlave):
 
     It starts in equilibrium at the inputs it has at the end of initialization and
     accepts any positive communication step (RK4 substeps of at most ``internal_step``).
+    A step size <= 0 or a non-finite input is refused (fmi2Discard, an error message
+    naming it, the outputs and the state unchanged). Any finite angle is physical
+    (only its cosine enters), and a voltage outside ``[u_min, u_max]`` saturates as the valve does.
     """
 
     spec = PLANT
@@ -34,11 +37,15 @@ class PneumaticPlant(SpecSlave):
         """The plant has no safe state of its own; its outputs keep their last values."""
 
     def advance(self, current_time: float, step_size: float) -> bool:
-        if not step_size > 0.0:
-            self.report(f"doStep at t = {current_time}: communication step {step_size} s must be positive",
-                        Fmi2Status.error)
+        why = self.refuse_step(current_time, step_size)
+        if why is not None:
+            self.report(f"doStep at t = {current_time} refused: {why}", Fmi2Status.error)
             return False
-        self.model.step(step_size, self.voltage, self.angle, self.surface_offset,
-                        self.disturbance_force, self.valve_disturbance)
+        try:
+            self.model.step(step_size, self.voltage, self.angle, self.surface_offset,
+                            self.disturbance_force, self.valve_disturbance)
+        except FloatingPointError as exc:
+            self.report(f"doStep at t = {current_time} refused: {exc}; the outputs hold their last values")
+            return False
         self._outputs()
         return True
