@@ -109,6 +109,17 @@ def cmd_experiments(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_ssp(args: argparse.Namespace) -> int:
+    from .export import ensure_fmus
+    from .ssp import write_ssp
+    from .system import CONTROLLER, PLANT
+    fmus = ensure_fmus(args.fmu_dir)
+    path = write_ssp(args.out, {CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},
+                     step=args.step, stop_time=args.stop)
+    print(f"wrote {path}")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import benchmark, format_benchmark
     result = benchmark(args.fmu_dir, stop_time=args.stop, repeats=args.repeats)
@@ -152,6 +163,13 @@ def build_parser() -> argparse.ArgumentParser:
     validate = sub.add_parser("validate", help="check FMUs against the FMI 2.0 schema and with fmpy")
     validate.add_argument("fmu", nargs="+")
     validate.set_defaults(func=cmd_validate)
+
+    ssp = sub.add_parser("ssp", help="write an SSP 1.0 package of the closed loop on the 40 N step (both FMUs inside)")
+    ssp.add_argument("--out", default="out/loop.ssp")
+    ssp.add_argument("--stop", type=float, default=2.0, help="default experiment stop time [s]")
+    ssp.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
+    ssp.add_argument("--fmu-dir", default="out/fmus", help="FMU cache (built when missing or stale)")
+    ssp.set_defaults(func=cmd_ssp)
 
     bench = sub.add_parser("bench", help="per-step costs: FMU loop vs plain-Python loop, each FMU, real-time factor")
     bench.add_argument("--fmu-dir", default="out/fmus", help="FMU cache (built when missing or stale)")

@@ -64,7 +64,6 @@ def test_simulate_controller_with_csv_keeps_the_voltage_in_range(fmu_dir, tmp_pa
 
 
 def test_run_ssp_libcosim_reaches_the_step_force(fmu_dir, tmp_path):
-    pytest.importorskip("libcosimpy")
     result = load("run_ssp_libcosim").main(show_plot=False, fmu_dir=fmu_dir, ssp_path=tmp_path / "loop.ssp")
     assert 30.0 < result["final_force_N"] < 40.0
     assert result["samples"] == 2000

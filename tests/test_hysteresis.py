@@ -389,7 +389,7 @@ def test_module_imports_only_the_standard_library():
 
 
 def test_numpy_batch_reimplementation_agrees_within_1e_9():
-    np = pytest.importorskip("numpy")
+    import numpy as np
     model = make_drnn()
     signal = force_signal(2000)
     expected = model.evaluate(signal)

@@ -96,7 +96,6 @@ def test_fmpy_ssp_reproduces_the_step_of_the_fmpy_master(ssp, master_force):
 
 
 def test_libcosim_reproduces_the_step_of_the_fmpy_master(ssp, master_force):
-    pytest.importorskip("libcosimpy")
     result = simulate_ssp_libcosim(ssp, STOP, STEP)
     assert len(result["time"]) == 2000 and result["time"][-1] == pytest.approx(STOP)
     # libcosim applied the SSV binding itself: nothing else sets force_ref
