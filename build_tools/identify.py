@@ -288,14 +288,20 @@ class FitResult:
     info: dict = field(default_factory=dict)
 
 
-def default_thresholds(force: Any, n_operators: int, *, span: float = 0.5) -> list[float]:
+def default_thresholds(force: Any, n_operators: int, *, span: float = 0.35) -> list[float]:
     r"""Thresholds spread evenly over the input range.
 
     .. math:: r_i = \frac{i}{n}\,\mathit{span}\,(v_{max} - v_{min}),\qquad i = 1 \dots n
 
     The threshold 0 is left out: the linear term :math:`w_0 v` is the
-    zero-threshold operator. With ``span = 0.5`` the largest operator is as wide
-    as the whole input range and just moves on a full-range reversal.
+    zero-threshold operator. ``span = 0.35`` puts the widest operator at about
+    63 N on the bench's 180 N training range: wider than the seal friction's
+    memory (it saturates within about 40 N of travel after a reversal), and
+    narrower than the erasing lead-in of :mod:`build_tools.recording` (90 N),
+    so every operator starts a held-out case in the rest state ``reset``
+    assumes. Wider operators barely move in training, get large weights of
+    either sign, and then turn a few newtons of difference in their start state
+    into a constant error (0.15 bar on Case 2 with ``span = 0.5``).
 
     Parameters
     ----------
@@ -337,20 +343,70 @@ def _ridge(A: np.ndarray, b: np.ndarray, ridge: float, free: Sequence[int] = ())
     return c / s
 
 
+# --------------------------------------------------------------------------- offset form
+
+def _offset_design(v: np.ndarray, D: np.ndarray, G: np.ndarray | None) -> np.ndarray:
+    r"""Regression matrix of the offset form (see :func:`fit_rbf_pi`).
+
+    Columns: :math:`v`; the operator offsets :math:`d_i = y_i - v`; the products
+    :math:`g_j d_i` (``i`` major); the products :math:`g_j v`; 1.
+    """
+    N, n = D.shape
+    cols = [v[:, None], D]
+    if G is not None:
+        q = G.shape[1]
+        cols.append((D[:, :, None] * G[:, None, :]).reshape(N, n * q))
+        cols.append(v[:, None] * G)
+    cols.append(np.ones((N, 1)))
+    return np.hstack(cols)
+
+
+def _offset_split(sol: np.ndarray, n: int, q: int
+                  ) -> tuple[float, list[float], list[list[float]], float]:
+    r"""Offset-form coefficients as the weights of a model whose thresholds are ``[0] + r``.
+
+    :math:`w_0 v + \sum_i (c_i + \sum_j W_{ij} g_j) (y_i - v) + \sum_j \gamma_j g_j v + b`
+    has, on the operator ``y_0 = v`` of threshold 0, the weights
+    :math:`c_0 = -\sum_i c_i` and :math:`W_{0j} = \gamma_j - \sum_i W_{ij}`.
+    """
+    w0, c = float(sol[0]), sol[1:1 + n]
+    W = sol[1 + n:1 + n + n * q].reshape(n, q)
+    gamma = sol[1 + n + n * q:1 + n + n * q + q]
+    bias = float(sol[-1])
+    c_full = [float(-c.sum())] + c.tolist()
+    W_full = np.vstack([gamma - W.sum(axis=0), W]).tolist() if q else [[] for _ in range(n + 1)]
+    return w0, c_full, W_full, bias
+
+
 # --------------------------------------------------------------------------- PI
 
+PI_SIGNS = ("inverse", "forward", "free")  #: sign constraints of :func:`fit_pi`
+
+
 def fit_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operators: int = 10,
-           thresholds: Sequence[float] | None = None, nonnegative: bool = True,
+           thresholds: Sequence[float] | None = None, sign: str = "inverse",
            skip: float = SKIP) -> FitResult:
-    r"""Fit a rate-independent PI model: fixed thresholds, weights by (non-negative) least squares.
+    r"""Fit a rate-independent PI model: fixed thresholds, weights by sign-constrained least squares.
 
     .. math:: \hat p_k = w_0 v_k + \sum_{i=1}^{n} w_i\,y_{i,k} + b
 
-    With ``nonnegative=True`` (the default) ``w_0`` and the operator weights are
-    constrained to be :math:`\ge 0` (scipy's NNLS on the centred regression, the
-    bias free): every operator then adds hysteresis in the physical direction
-    (pressure lags force), the loop is monotone, and the fit does not trade
-    operators against each other to follow rate effects it cannot represent.
+    ``sign`` chooses the constraint on the operator weights :math:`w_i`
+    (:math:`w_0` and :math:`b` are free; scipy's NNLS on the centred
+    regression):
+
+    * ``"inverse"`` (default): :math:`w_i \le 0`. This model is fitted in the
+      force -> pressure direction, the direct inverse of the cylinder's
+      pressure -> force hysteresis (SYSTEM.md 4). Friction and the line lag
+      make the pressure *lead* the force (it is higher while the force rises),
+      and a PI with non-negative weights lags; the inverse of such a PI is a PI
+      with a larger linear gain and non-positive operator weights. The
+      constraint keeps the weights physical and well conditioned (the operator
+      outputs are nearly collinear, and unconstrained weights alternate in sign
+      and extrapolate poorly).
+    * ``"forward"``: :math:`w_i \ge 0`, the classic NNLS PI of SYSTEM.md 3. On
+      this bench every operator weight ends at 0 and the model is the static
+      line refitted, because the hysteresis has the other direction.
+    * ``"free"``: plain linear least squares.
 
     Parameters
     ----------
@@ -362,8 +418,8 @@ def fit_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operator
         Number of play operators (ignored when ``thresholds`` is given).
     thresholds : sequence of float, optional
         Thresholds [N]; :func:`default_thresholds` if None.
-    nonnegative : bool
-        NNLS (True) or plain linear least squares (False).
+    sign : {"inverse", "forward", "free"}
+        Constraint on the operator weights.
     skip : float
         Time left out at the start of the fit and of the RMSE [s].
 
@@ -372,31 +428,37 @@ def fit_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operator
     FitResult
         With a :class:`~fmu_src.hysteresis.PIModel`.
     """
+    if sign not in PI_SIGNS:
+        raise ValueError(f"sign = {sign!r}; choose one of " + ", ".join(PI_SIGNS))
     t0 = time.perf_counter()
     v, p, k0 = _signals(force, pressure, sample_period, skip)
     r = (default_thresholds(v, _check_int("n_operators", n_operators, 0))
          if thresholds is None else [float(x) for x in thresholds])
     Y = play_outputs(v, r)
-    A = np.column_stack([v, Y])[k0:]
     b = p[k0:]
-    if nonnegative:
-        Am, bm = A.mean(axis=0), b.mean()
-        s = np.sqrt(np.mean((A - Am) ** 2, axis=0))
-        s[s == 0.0] = 1.0
-        c, _ = nnls((A - Am) / s, b - bm, maxiter=50 * A.shape[1])
-        c = c / s
-        bias = float(bm - Am @ c)
-    else:
-        A1 = np.column_stack([A, np.ones(len(A))])
+    if sign == "free":
+        A1 = np.column_stack([v, Y, np.ones(len(v))])[k0:]
         sol = np.linalg.lstsq(A1, b, rcond=None)[0]
-        c, bias = sol[:-1], float(sol[-1])
-    if not np.all(np.isfinite(c)) or not math.isfinite(bias):
+        w0, w, bias = float(sol[0]), sol[1:-1], float(sol[-1])
+    else:
+        # NNLS on [v, -y] (inverse) or [v, y] (forward), centred so the bias is free;
+        # w0 >= 0 is physical (pressure rises with force) and never binds
+        s_op = -1.0 if sign == "inverse" else 1.0
+        A = np.column_stack([v, s_op * Y])[k0:]
+        Am, bm = A.mean(axis=0), b.mean()
+        sc = np.sqrt(np.mean((A - Am) ** 2, axis=0))
+        sc[sc == 0.0] = 1.0
+        c, _ = nnls((A - Am) / sc, b - bm, maxiter=50 * A.shape[1])
+        c = c / sc
+        bias = float(bm - Am @ c)
+        w0, w = float(c[0]), s_op * c[1:]
+    if not (np.all(np.isfinite(w)) and math.isfinite(w0) and math.isfinite(bias)):
         raise IdentificationError("PI fit: the weights are not finite")
-    model = PIModel(w0=float(c[0]), weights=[float(x) for x in c[1:]], thresholds=r, bias=bias)
-    return FitResult(model=model, kind="pi", train_rmse=rmse(model, v, p, sample_period=sample_period,
-                                                            skip=skip),
+    model = PIModel(w0=w0, weights=[float(x) for x in w], thresholds=r, bias=bias)
+    return FitResult(model=model, kind="pi",
+                     train_rmse=rmse(model, v, p, sample_period=sample_period, skip=skip),
                      fit_time=time.perf_counter() - t0, n_samples=len(b), n_parameters=len(r) + 2,
-                     info={"nonnegative": nonnegative})
+                     info={"sign": sign})
 
 
 # --------------------------------------------------------------------------- RBF-PI
@@ -404,20 +466,33 @@ def fit_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operator
 def fit_rbf_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operators: int = 10,
                n_centers: int = 5, thresholds: Sequence[float] | None = None,
                centers: Sequence[float] | None = None, width: float | None = None,
-               rate_quantile: float = 0.99, ridge: float = 1e-8, skip: float = SKIP) -> FitResult:
-    r"""Fit an RBF-PI model: fixed thresholds, centres and width; ``W``, ``c``, ``w0``, ``b`` linearly.
+               rate_quantile: float = 0.99, ridge: float = 1e-5, skip: float = SKIP) -> FitResult:
+    r"""Fit an RBF-PI model: fixed thresholds, centres and width; the weights by ridge least squares.
 
     .. math::
 
-        \hat p_k = w_0 v_k + \sum_{i=1}^{n}\Big(\sum_{j=1}^{J} W_{ij}\varphi_j(\dot v_k) + c_i\Big)
+        \hat p_k = w_0 v_k + \sum_{i}\Big(\sum_{j=1}^{J} W_{ij}\varphi_j(\dot v_k) + c_i\Big)
                    y_{i,k} + b,\qquad
         \varphi_j(\dot v) = e^{-((\dot v - \kappa_j)/\sigma)^2}
 
-    The output is linear in :math:`W, c, w_0, b`, solved by ridge-regularised
-    least squares (columns standardised, ``ridge`` relative). By default the
-    ``J`` centres are spread evenly over :math:`\pm` the ``rate_quantile``
-    quantile of :math:`|\dot v|` in the training data, and the width is their
-    spacing.
+    **Offset form.** The regression is written in the operator offsets
+    :math:`d_i = y_i - v \in [-r_i, r_i]` rather than the outputs :math:`y_i`:
+
+    .. math::
+
+        \hat p_k = w_0 v_k + \sum_{i=1}^{n}\Big(c_i + \sum_j W_{ij}\varphi_j\Big) d_{i,k}
+                   + \sum_j \gamma_j \varphi_j v_k + b
+
+    It is the same model with one more operator of threshold 0 (``y_0 = v``,
+    weights :math:`c_0 = -\sum c_i`, :math:`W_{0j} = \gamma_j - \sum_i W_{ij}`),
+    so the returned :class:`RBFPIModel` has ``n + 1`` thresholds, the first 0.
+    The offsets are bounded and far less collinear than the outputs, so a ridge
+    (columns standardised, ``ridge`` relative to the data, :math:`w_0` and
+    :math:`b` free) shrinks the hysteresis weights, not the static line.
+
+    By default the ``J`` centres are spread evenly over :math:`\pm` the
+    ``rate_quantile`` quantile of :math:`|\dot v|` in the training data, and the
+    width is their spacing.
 
     Parameters
     ----------
@@ -426,11 +501,12 @@ def fit_rbf_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_oper
     sample_period : float
         Sample period [s]; also the model's.
     n_operators : int
-        Number of play operators (ignored when ``thresholds`` is given).
+        Number of play operators of positive threshold (ignored when
+        ``thresholds`` is given).
     n_centers : int
         Number of RBF centres ``J >= 1`` (ignored when ``centers`` is given).
     thresholds : sequence of float, optional
-        Thresholds [N]; :func:`default_thresholds` if None.
+        Positive thresholds [N]; :func:`default_thresholds` if None.
     centers : sequence of float, optional
         RBF centres [N/s].
     width : float, optional
@@ -461,20 +537,17 @@ def fit_rbf_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_oper
         kappa = np.asarray(centers, dtype=float)
         J = len(kappa)
         sigma = float(width) if width is not None else float(np.ptp(kappa) / max(J - 1, 1) or 1.0)
-    Y = play_outputs(v, r)
+    n = len(r)
+    D = play_outputs(v, r) - v[:, None]
     z = (rate[:, None] - kappa) / sigma
     phi = np.exp(-(z * z))
-    n = len(r)
-    # columns: v, y_i (c_i), phi_j*y_i (W_ij, row-major i, j), 1
-    prod = (Y[:, :, None] * phi[:, None, :]).reshape(len(v), n * J)
-    A = np.column_stack([v, Y, prod, np.ones(len(v))])[k0:]
-    sol = _ridge(A, p[k0:], ridge, free=[A.shape[1] - 1])
+    A = _offset_design(v, D, phi)[k0:]
+    sol = _ridge(A, p[k0:], ridge, free=[0, A.shape[1] - 1])
     if not np.all(np.isfinite(sol)):
         raise IdentificationError("RBF-PI fit: the weights are not finite")
-    w0, c, Wf, bias = sol[0], sol[1:1 + n], sol[1 + n:1 + n + n * J], sol[-1]
-    model = RBFPIModel(w0=float(w0), thresholds=r, centers=[float(x) for x in kappa], width=sigma,
-                       W=Wf.reshape(n, J).tolist(), c=c.tolist(), bias=float(bias),
-                       sample_period=sample_period)
+    w0, c, W, bias = _offset_split(sol, n, J)
+    model = RBFPIModel(w0=w0, thresholds=[0.0] + r, centers=[float(x) for x in kappa],
+                       width=sigma, W=W, c=c, bias=bias, sample_period=sample_period)
     return FitResult(model=model, kind="rbf-pi",
                      train_rmse=rmse(model, v, p, sample_period=sample_period, skip=skip),
                      fit_time=time.perf_counter() - t0, n_samples=len(v) - k0,
@@ -500,16 +573,17 @@ def _recur_sens(pre: np.ndarray, x0: np.ndarray, x1: np.ndarray, alpha: np.ndarr
     S = np.empty((N, m, 4))
     h = h0.copy()
     s = dh0.copy()
-    base = np.empty((m, 4))
-    base[:, 3] = 1.0
+    base = np.empty((N, m, 4))
+    base[:, :, 0] = x0[:, None]
+    base[:, :, 1] = x1[:, None]
+    base[:, :, 3] = 1.0
     al = alpha[:, None]
     tanh = np.tanh
     for k in range(N):
-        base[:, 0] = x0[k]
-        base[:, 1] = x1[k]
-        base[:, 2] = h
+        bk = base[k]
+        bk[:, 2] = h
         h = tanh(pre[k] + alpha * h + beta)
-        s = (1.0 - h * h)[:, None] * (base + al * s)
+        s = (1.0 - h * h)[:, None] * (bk + al * s)
         H[k] = h
         S[k] = s
     return H, S
@@ -517,9 +591,11 @@ def _recur_sens(pre: np.ndarray, x0: np.ndarray, x1: np.ndarray, alpha: np.ndarr
 
 def _rest_sens(g0x: np.ndarray, alpha: np.ndarray, beta: np.ndarray, x00: float
                ) -> tuple[np.ndarray, np.ndarray]:
-    """Rest fixed point of each unit and its derivative w.r.t. (g0, g1, alpha, beta)."""
-    from fmu_src.hysteresis import _rest_unit  # the exact rest state of the stdlib model
-    h0 = np.array([_rest_unit(float(a), float(al), float(b)) for a, al, b in zip(g0x, alpha, beta)])
+    """Rest fixed point of each unit (the stdlib model's) and its derivative w.r.t. (g0, g1, alpha, beta)."""
+    probe = DRNNPIModel(w0=0.0, thresholds=[], w_hx=[[float(a), 0.0] for a in g0x],
+                        alpha=alpha.tolist(), beta=beta.tolist(), W=[], b_g=[], bias=0.0,
+                        sample_period=1.0)
+    h0 = np.array(probe.rest_hidden(1.0))  # input 1 at unit scale: a_j = g0x_j
     d = 1.0 - h0 * h0
     f = d / (1.0 - alpha * d)
     dh0 = np.stack([f * x00, np.zeros_like(f), f * h0, f], axis=1)
@@ -535,20 +611,32 @@ class _Progress:
             from tqdm import tqdm
             self.bar = tqdm(total=total, desc=desc, unit="eval", leave=False)
 
-    def update(self, cost: float) -> None:
+    def update(self, rms: float) -> None:
         if self.bar is not None:
             self.bar.update(1)
-            self.bar.set_postfix(rmse=f"{math.sqrt(2.0 * cost):.4f}", refresh=False)
+            self.bar.set_postfix(rmse=f"{rms:.4f}", refresh=False)
 
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
 
 
-def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operators: int = 6,
-                n_hidden: int = 4, thresholds: Sequence[float] | None = None, seed: int = 0,
-                ridge: float = 1e-8, max_nfev: int = 60, stride: int = 2,
-                use_rate: bool = True, alpha_max: float = 0.99, rate_quantile: float = 0.99,
+def _ridge_many(A: np.ndarray, B: np.ndarray, ridge: float, free: Sequence[int] = ()) -> np.ndarray:
+    """:func:`_ridge` for several right-hand sides (the columns of ``B``)."""
+    s = np.sqrt(np.mean(A * A, axis=0))
+    s[s == 0.0] = 1.0
+    As = A / s
+    G = As.T @ As
+    pen = np.full(A.shape[1], ridge * len(A))
+    pen[list(free)] = 0.0
+    G[np.diag_indices_from(G)] += pen
+    return np.linalg.solve(G, As.T @ B) / s[:, None]
+
+
+def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operators: int = 8,
+                n_hidden: int = 6, thresholds: Sequence[float] | None = None, seed: int = 0,
+                ridge: float = 1e-5, max_nfev: int = 60, stride: int = 2, use_rate: bool = True,
+                alpha_min: float = 0.0, alpha_max: float = 0.99, rate_quantile: float = 0.99,
                 skip: float = SKIP, progress: bool = True) -> FitResult:
     r"""Fit a dRNN-PI model by variable projection.
 
@@ -556,24 +644,35 @@ def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_ope
 
         h_k &= \tanh(W_{hx} x_k + \alpha \odot h_{k-1} + \beta),\qquad
         x_k = [(v_k - v_{off})/s_v,\ \dot v_k/s_{\dot v}] \\
-        \hat p_k &= w_0 v_k + \sum_{i=1}^{n} (W h_k + b_g)_i\, y_{i,k} + b
+        \hat p_k &= w_0 v_k + \sum_{i} (W h_k + b_g)_i\, y_{i,k} + b
 
-    The output is linear in the output layer :math:`(w_0, b_g, W, b)` for fixed
-    recurrent parameters :math:`\theta = (W_{hx}, \alpha, \beta)`. Variable
-    projection: ``scipy.optimize.least_squares`` (trust-region reflective, with
-    :math:`|\alpha_j| \le` ``alpha_max`` < 1 as bounds) minimises over
-    :math:`\theta` only, solving the output layer by ridge least squares at each
-    evaluation; the Jacobian is analytic (the hidden-state sensitivities run
-    through the recurrence alongside it), in Kaufman's form
-    :math:`J = (I - P_\Phi)\,\partial\Phi/\partial\theta\ c^*`. The nonlinear
-    stage uses every ``stride``-th sample past the skipped start (the recurrence
-    itself always runs over every sample); the final output layer is solved on
-    all of them.
+    The output layer is fitted in the offset form of :func:`fit_rbf_pi`, with
+    the hidden states in place of the RBFs (so the model has an extra operator
+    of threshold 0 first):
+
+    .. math::
+
+        \hat p_k = w_0 v_k + \sum_{i=1}^{n}\Big(c_i + \sum_j W_{ij} h_{j,k}\Big)(y_{i,k} - v_k)
+                   + \sum_j \gamma_j h_{j,k} v_k + b
+
+    It is linear in :math:`(w_0, c, W, \gamma, b)` for fixed recurrent
+    parameters :math:`\theta = (W_{hx}, \alpha, \beta)`. Variable projection:
+    ``scipy.optimize.least_squares`` (trust-region reflective, with
+    ``alpha_min <= alpha_j <= alpha_max < 1`` as bounds, so every unit
+    contracts) minimises over :math:`\theta` only, solving the output layer by
+    ridge least squares at every evaluation. The Jacobian is analytic: the
+    hidden-state sensitivities run through the recurrence with it, in
+    Kaufman's form :math:`J = (I - P_A)\,(\partial A/\partial\theta)\,c^*`. The
+    nonlinear stage uses every ``stride``-th sample past the skipped start (the
+    recurrence always runs over every sample); the final output layer is
+    solved on all of them.
 
     Scaling: :math:`v_{off}` is the middle of the training range and
     :math:`s_v` half its width; :math:`s_{\dot v}` is the ``rate_quantile``
     quantile of :math:`|\dot v|`. The initial :math:`\theta` is drawn from
-    ``numpy.random.default_rng(seed)``.
+    ``numpy.random.default_rng(seed)``: :math:`W_{hx}` standard normal,
+    :math:`\alpha` uniform in [0, 0.5] (within the bounds), :math:`\beta`
+    normal with deviation 0.5.
 
     Parameters
     ----------
@@ -582,11 +681,12 @@ def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_ope
     sample_period : float
         Sample period [s]; also the model's.
     n_operators : int
-        Number of play operators ``n`` (ignored when ``thresholds`` is given).
+        Number of play operators of positive threshold (ignored when
+        ``thresholds`` is given).
     n_hidden : int
         Number of hidden units ``m >= 1``.
     thresholds : sequence of float, optional
-        Thresholds [N]; :func:`default_thresholds` if None.
+        Positive thresholds [N]; :func:`default_thresholds` if None.
     seed : int
         Seed of the initial recurrent parameters.
     ridge : float
@@ -598,8 +698,8 @@ def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_ope
     use_rate : bool
         Feed the dRNN the input rate as well (the model's extension of the
         paper); False fixes the rate gains at 0, the paper's scalar input.
-    alpha_max : float
-        Bound on :math:`|\alpha_j|`, below 1 so every unit contracts [-].
+    alpha_min, alpha_max : float
+        Bounds of :math:`\alpha_j`, inside (-1, 1) [-].
     rate_quantile : float
         Quantile of :math:`|\dot v|` used as the rate scale [-].
     skip : float
@@ -617,8 +717,9 @@ def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_ope
     v, p, k0 = _signals(force, pressure, sample_period, skip)
     m = _check_int("n_hidden", n_hidden, 1)
     stride = _check_int("stride", stride, 1)
-    if not 0.0 < alpha_max < 1.0:
-        raise ValueError(f"alpha_max = {alpha_max} must be in (0, 1)")
+    max_nfev = _check_int("max_nfev", max_nfev, 1)
+    if not -1.0 < alpha_min < alpha_max < 1.0:
+        raise ValueError(f"alpha bounds [{alpha_min}, {alpha_max}] must lie inside (-1, 1)")
     r = (default_thresholds(v, _check_int("n_operators", n_operators, 0))
          if thresholds is None else [float(x) for x in thresholds])
     n = len(r)
@@ -629,28 +730,25 @@ def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_ope
     x0 = (v - v_off) / s_v
     x1 = np.zeros(len(v))
     x1[1:] = (v[1:] - v[:-1]) / sample_period / s_r
-    Y = play_outputs(v, r)
+    D = play_outputs(v, r) - v[:, None]
     rows = np.arange(k0, len(v), stride)
-    Yr, vr, pr = Y[rows], v[rows], p[rows]
-    ones = np.ones(len(rows))
-    n_lin = 1 + n + n * m + 1
-
-    def design(H: np.ndarray) -> np.ndarray:
-        # columns: v (w0), y_i (b_g_i), h_j*y_i (W_ij, row-major i, j), 1 (bias)
-        prod = (Yr[:, :, None] * H[:, None, :]).reshape(len(H), n * m)
-        return np.column_stack([vr, Yr, prod, ones])
+    Dr, vr, pr = D[rows], v[rows], p[rows]
+    sqrt_n = math.sqrt(len(rows))
+    n_lin = 1 + n + n * m + m + 1
+    free = [0, n_lin - 1]
 
     rng = np.random.default_rng(seed)
     g0 = rng.normal(0.0, 1.0, m)
-    g1 = rng.normal(0.0, 1.0, m) if use_rate else np.zeros(m)
-    alpha0 = rng.uniform(0.0, 0.5, m)
+    g1 = rng.normal(0.0, 1.0, m)
+    alpha0 = np.clip(rng.uniform(0.0, 0.5, m), alpha_min + 1e-3, alpha_max - 1e-3)
     beta0 = rng.normal(0.0, 0.5, m)
-    theta0 = np.concatenate([g0, g1, alpha0, beta0]) if use_rate else np.concatenate([g0, alpha0, beta0])
-    n_theta = len(theta0)
-    lo = np.full(n_theta, -np.inf)
-    hi = np.full(n_theta, np.inf)
-    a_sl = slice(2 * m, 3 * m) if use_rate else slice(m, 2 * m)
-    lo[a_sl], hi[a_sl] = -alpha_max, alpha_max
+    kinds = 4 if use_rate else 3  # (g0, g1, alpha, beta) or (g0, alpha, beta)
+    theta0 = (np.concatenate([g0, g1, alpha0, beta0]) if use_rate
+              else np.concatenate([g0, alpha0, beta0]))
+    lo = np.full(len(theta0), -np.inf)
+    hi = np.full(len(theta0), np.inf)
+    a_sl = slice((kinds - 2) * m, (kinds - 1) * m)
+    lo[a_sl], hi[a_sl] = alpha_min, alpha_max
 
     def unpack(theta):
         if use_rate:
@@ -668,75 +766,167 @@ def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_ope
         pre = a * x0[:, None] + b * x1[:, None]
         h0, dh0 = _rest_sens(a * x0[0], al, be, x0[0])
         H, S = _recur_sens(pre, x0, x1, al, be, h0, dh0)
-        Hr, Sr = H[rows], S[rows]
-        A = design(Hr)
-        c = _ridge(A, pr, ridge, free=[n_lin - 1])
-        res = A @ c - pr
+        A = _offset_design(vr, Dr, H[rows])
+        c = _ridge(A, pr, ridge, free=free)
         cache.clear()
-        cache.update(key=key, A=A, c=c, res=res, S=Sr)
+        cache.update(key=key, A=A, c=c, res=A @ c - pr, S=S[rows])
         return cache
 
     def fun(theta):
-        f = forward(theta)
-        res = f["res"]
-        bar.update(0.5 * float(res @ res) / len(res))
-        return res / math.sqrt(len(res))
+        res = forward(theta)["res"]
+        bar.update(float(np.sqrt(np.mean(res * res))))
+        return res / sqrt_n
 
     def jac(theta):
         f = forward(theta)
         A, c, S = f["A"], f["c"], f["S"]
         Wm = c[1 + n:1 + n + n * m].reshape(n, m)
-        U = Yr @ Wm  # (rows, m): sum_i W_ij y_i
-        # d(prediction)/d theta_(j, q) = U_j * S_jq
-        B = (U[:, :, None] * S)  # (rows, m, 4)
+        gamma = c[1 + n + n * m:1 + n + n * m + m]
+        U = Dr @ Wm + vr[:, None] * gamma  # d(prediction)/d h_j
+        B = U[:, :, None] * S  # (rows, m, 4)
         if not use_rate:
             B = B[:, :, [0, 2, 3]]
-        B = B.transpose(0, 2, 1).reshape(len(rows), -1)  # order: parameter kind, then unit
-        # Kaufman: project out the range of the design matrix
-        coef = _ridge_many(A, B, ridge, free=[n_lin - 1])
-        J = B - A @ coef
-        return J / math.sqrt(len(rows))
+        B = B.transpose(0, 2, 1).reshape(len(rows), -1)  # parameter kind major, unit minor
+        J = B - A @ _ridge_many(A, B, ridge, free=free)  # Kaufman: project out range(A)
+        return J / sqrt_n
 
     try:
         sol = least_squares(fun, theta0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
-                            max_nfev=max_nfev, xtol=1e-10, ftol=1e-10, gtol=1e-10)
-    finally:
+                            max_nfev=max_nfev, xtol=1e-8, ftol=1e-8, gtol=1e-8)
+    except (np.linalg.LinAlgError, ValueError) as exc:
         bar.close()
-    a, b, al, be = unpack(sol.x)
-    if not (np.all(np.isfinite(sol.x))):
+        raise IdentificationError(f"dRNN-PI fit failed: {' '.join(str(exc).split())}") from None
+    bar.close()
+    if not np.all(np.isfinite(sol.x)):
         raise IdentificationError("dRNN-PI fit: the recurrent parameters are not finite")
-    # final output layer on every sample past the skip
-    probe = DRNNPIModel(w0=0.0, thresholds=r, w_hx=np.column_stack([a, b]).tolist(),
-                        alpha=al.tolist(), beta=be.tolist(), W=np.zeros((n, m)).tolist(),
-                        b_g=[0.0] * n, bias=0.0, sample_period=sample_period, input_scale=s_v,
-                        rate_scale=s_r, input_offset=v_off)
-    H = drnn_hidden(probe, v)[k0:]
-    Yk = Y[k0:]
-    prod = (Yk[:, :, None] * H[:, None, :]).reshape(len(H), n * m)
-    A = np.column_stack([v[k0:], Yk, prod, np.ones(len(H))])
-    c = _ridge(A, p[k0:], ridge, free=[n_lin - 1])
+    a, b, al, be = unpack(sol.x)
+    al = np.clip(al, alpha_min, alpha_max)
+    # final output layer on every sample past the skip, with the stdlib model's hidden states
+    probe = DRNNPIModel(w0=0.0, thresholds=[], w_hx=np.column_stack([a, b]).tolist(),
+                        alpha=al.tolist(), beta=be.tolist(), W=[], b_g=[], bias=0.0,
+                        sample_period=sample_period, input_scale=s_v, rate_scale=s_r,
+                        input_offset=v_off)
+    H = drnn_hidden(probe, v)
+    A = _offset_design(v, D, H)[k0:]
+    c = _ridge(A, p[k0:], ridge, free=free)
     if not np.all(np.isfinite(c)):
         raise IdentificationError("dRNN-PI fit: the output layer is not finite")
-    model = DRNNPIModel(w0=float(c[0]), thresholds=r, w_hx=probe.w_hx, alpha=probe.alpha,
-                        beta=probe.beta, W=c[1 + n:1 + n + n * m].reshape(n, m).tolist(),
-                        b_g=c[1:1 + n].tolist(), bias=float(c[-1]), sample_period=sample_period,
+    w0, b_g, W, bias = _offset_split(c, n, m)
+    model = DRNNPIModel(w0=w0, thresholds=[0.0] + r, w_hx=probe.w_hx, alpha=probe.alpha,
+                        beta=probe.beta, W=W, b_g=b_g, bias=bias, sample_period=sample_period,
                         input_scale=s_v, rate_scale=s_r, input_offset=v_off)
     return FitResult(model=model, kind="drnn-pi",
                      train_rmse=rmse(model, v, p, sample_period=sample_period, skip=skip),
                      fit_time=time.perf_counter() - t_start, n_samples=len(v) - k0,
-                     n_parameters=n_theta + n_lin,
+                     n_parameters=len(theta0) + n_lin,
                      info={"status": int(sol.status), "message": sol.message, "nfev": int(sol.nfev),
                            "njev": int(sol.njev or 0), "cost": float(sol.cost), "ridge": ridge,
                            "stride": stride, "seed": seed, "use_rate": use_rate})
 
 
-def _ridge_many(A: np.ndarray, B: np.ndarray, ridge: float, free: Sequence[int] = ()) -> np.ndarray:
-    """:func:`_ridge` for several right-hand sides (the columns of ``B``)."""
-    s = np.sqrt(np.mean(A * A, axis=0))
-    s[s == 0.0] = 1.0
-    As = A / s
-    G = As.T @ As
-    pen = np.full(A.shape[1], ridge * len(A))
-    pen[list(free)] = 0.0
-    G[np.diag_indices_from(G)] += pen
-    return np.linalg.solve(G, As.T @ B) / s[:, None]
+# --------------------------------------------------------------------------- dispatch
+
+_FITTERS = {"pi": fit_pi, "rbf-pi": fit_rbf_pi, "drnn-pi": fit_drnn_pi}
+
+
+def fit_model(kind: str, force: Any, pressure: Any, **options: Any) -> FitResult:
+    """Fit a model of the given kind: :func:`fit_pi`, :func:`fit_rbf_pi` or :func:`fit_drnn_pi`.
+
+    Parameters
+    ----------
+    kind : {"pi", "rbf-pi", "drnn-pi"}
+        Model kind.
+    force, pressure : array of float
+        Training input [N] and output [bar].
+    **options
+        Keyword options of the fitter (``progress`` is dropped for the linear fits).
+
+    Raises
+    ------
+    ValueError
+        On an unknown kind.
+    """
+    try:
+        fitter = _FITTERS[kind]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown hysteresis model kind {kind!r}; choose one of "
+                         + ", ".join(KINDS)) from None
+    if kind != "drnn-pi":
+        options.pop("progress", None)
+        options.pop("seed", None)
+    return fitter(force, pressure, **options)
+
+
+# --------------------------------------------------------------------------- Table 1
+
+#: the paper's Table 1: RMSE [bar] per case and model
+PAPER_TABLE1 = {"case1": {"drnn-pi": 0.1045, "rbf-pi": 0.1199, "pi": 0.2420},
+                "case2": {"drnn-pi": 0.0385, "rbf-pi": 0.0919, "pi": 0.1420}}
+#: acceptance goals: least reduction of the dRNN-PI's RMSE below each baseline [%]
+GOALS = {"case1": {"pi": 57.0, "rbf-pi": 13.0}, "case2": {"pi": 73.0, "rbf-pi": 58.0}}
+
+
+def reduction_pct(rmse_model: float, rmse_baseline: float) -> float:
+    """How far an RMSE is below a baseline's, ``100 (1 - model/baseline)`` [%]."""
+    return 100.0 * (1.0 - rmse_model / rmse_baseline)
+
+
+def table1(*, seed: int = 0, progress: bool = True, options: dict | None = None) -> dict:
+    """Experiment 1 end to end: record, fit on ``train`` only, report on the two paper cases.
+
+    Records ``train`` (seed ``seed``), ``chirp`` (Case 1) and ``multisine``
+    (Case 2) on the load-cell bench (:func:`build_tools.recording.record`),
+    fits the three models on ``train`` with their defaults (or ``options``),
+    and evaluates each on both cases with :func:`rmse` (from
+    ``reset(first input)``, the first 0.5 s skipped).
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the training signal and of the dRNN-PI's initial parameters.
+    progress : bool
+        Show tqdm progress bars.
+    options : dict, optional
+        ``{kind: {option: value}}`` passed to the fitters.
+
+    Returns
+    -------
+    dict
+        ``rmse``: ``{"train" | "case1" | "case2": {kind: RMSE [bar]}}``;
+        ``reduction_pct``: ``{case: {"vs_pi": %, "vs_rbf-pi": %}}`` of the dRNN-PI;
+        ``paper``: the paper's Table 1 and its reductions, same layout;
+        ``goals``: ``{check: bool}`` for the ordering and the reductions;
+        ``fit_time``: ``{kind: s}``; ``models``: ``{kind: model.to_dict()}``;
+        ``info``: ``{kind: FitResult.info}``.
+    """
+    from .recording import record  # recording imports this module's DataError
+
+    options = options or {}
+    data = {}
+    for name, signal in (("train", "train"), ("case1", "chirp"), ("case2", "multisine")):
+        rec = record(signal, seed=seed)
+        data[name] = (np.array(rec["cylinder_force"]), np.array(rec["pressure"]))
+    fits = {}
+    for kind in KINDS:
+        opts = dict(options.get(kind, {}))
+        if kind == "drnn-pi":
+            opts.setdefault("seed", seed)
+            opts.setdefault("progress", progress)
+        fits[kind] = fit_model(kind, *data["train"], **opts)
+    table = {name: {kind: rmse(fits[kind].model, *data[name]) for kind in KINDS}
+             for name in data}
+    red = {case: {f"vs_{b}": reduction_pct(table[case]["drnn-pi"], table[case][b])
+                  for b in ("pi", "rbf-pi")} for case in ("case1", "case2")}
+    paper_red = {case: {f"vs_{b}": reduction_pct(PAPER_TABLE1[case]["drnn-pi"], PAPER_TABLE1[case][b])
+                        for b in ("pi", "rbf-pi")} for case in ("case1", "case2")}
+    goals = {}
+    for case in ("case1", "case2"):
+        t = table[case]
+        goals[f"{case}_order"] = t["drnn-pi"] < t["rbf-pi"] < t["pi"]
+        for b, least in GOALS[case].items():
+            goals[f"{case}_vs_{b}_{least:g}pct"] = red[case][f"vs_{b}"] >= least
+    return {"rmse": table, "reduction_pct": red,
+            "paper": {"rmse": PAPER_TABLE1, "reduction_pct": paper_red},
+            "goals": goals, "fit_time": {k: f.fit_time for k, f in fits.items()},
+            "models": {k: f.model.to_dict() for k, f in fits.items()},
+            "info": {k: f.info for k, f in fits.items()}}

@@ -26,19 +26,24 @@ saturated to the valve's ``[u_min, u_max]``; at rest it is the static inverse
 :math:`p^*` on the 1 ms grid, and the voltage of sample ``k`` is evaluated at
 :math:`t_k + h/2`, the middle of the zero-order-hold interval it drives. The
 line lag and the seal friction are *not* inverted: they are the hysteresis to be
-identified. With this drive the cylinder force follows the chirp's 90 N
-amplitude at 5 Hz within a few percent and about 15 degrees of lag (the line),
-instead of the 40 % attenuation and 70 degrees the static inverse alone would
-leave (the valve's 6.4 Hz corner). Where the feedforward would ask for less than
-0 V or more than 10 V it saturates, and the force then departs from the target;
-the recording is what the plant did, so the fit is not affected.
+identified. Measured with this drive, the cylinder force follows the Case 1
+chirp with 18.5 N RMS error (mostly the line's phase lag near 5 Hz, and 8 % of
+its samples ask for more than the 0-10 V the valve takes) and the Case 2
+multisine with 2.1 N RMS; the static inverse alone leaves 64 N and 4.4 N (the
+valve's 6.4 Hz corner). Where the feedforward saturates the force departs from
+the target; the recording is what the plant did, so the fit is not affected.
 
 Lead-in: the plant starts at rest on the unloaded load cell (SYSTEM.md section
 3, cylinder force :math:`-m g`, about -34 N). Before the recorded signal the
-target moves from there to the signal's first value along a raised cosine in
-:data:`LEAD_IN` s and holds it :data:`HOLD` s, so the recording starts close to
-rest at its first sample, the state every model's ``reset(first input)``
-assumes. The lead-in is not recorded: ``time`` is 0 at the signal's start.
+target moves from there to the signal's first value along a raised cosine
+(:data:`LEAD_IN` s), oscillates around it with a linearly decaying amplitude
+(:data:`ERASE` s at :data:`ERASE_FREQUENCY`, from up to 90 N) and holds it
+(:data:`HOLD` s), see :func:`lead_in_force`. The decaying oscillation erases the
+seal friction's memory of the approach, as an AC field demagnetises, so the
+recording starts in the state every model's ``reset(first input)`` assumes:
+input at rest, every play operator at the input. Without it a model starts a
+case with its operators centred while the plant's friction sits on the branch
+of the approach. The lead-in is not recorded: ``time`` is 0 at the signal's start.
 
 Row ``k`` holds the plant's outputs at ``time[k] = k*step`` and the voltage
 applied over ``[time[k], time[k] + step)`` (zero-order hold).
@@ -64,6 +69,9 @@ SIGNALS = ("chirp", "multisine", "train")
 #: default duration of each signal [s]
 DURATIONS = {"chirp": 10.0, "multisine": 20.0, "train": 30.0}
 LEAD_IN = 1.0  #: raised-cosine move from rest to the signal's first value [s]
+ERASE = 8.0  #: decaying oscillation around the first value that erases the memory [s]
+ERASE_FREQUENCY = 4.0  #: frequency of the erasing oscillation [Hz]
+ERASE_AMPLITUDE = 90.0  #: largest initial amplitude of the erasing oscillation [N]
 HOLD = 0.5  #: hold at the first value before recording starts [s]
 
 # Case 1, chirp (SYSTEM.md 8)
@@ -73,12 +81,15 @@ MULTI_A, MULTI_W, MULTI_B = 50.0, 1.0, 50.0
 # training excitation
 TRAIN_F_LO, TRAIN_F_HI = 0.1, 6.0  #: frequency band of the training signal [Hz]
 TRAIN_F_MIN, TRAIN_F_MAX = -55.0, 140.0  #: range the training force stays in [N]
-TRAIN_AMPLITUDE = (5.0, 97.5)  #: range of the segments' peak amplitudes [N]
-TRAIN_FAST = 0.5  #: share of "fast" training segments: large amplitude, high band
-TRAIN_FAST_BAND = (1.5, 6.0)  #: band the fast segments' centre frequency is drawn from [Hz]
-TRAIN_FAST_AMPLITUDE = (45.0, 97.5)  #: peak amplitudes of the fast segments [N]
-TRAIN_SEGMENT = (1.0, 3.0)  #: segment length range of the training signal [s]
+TRAIN_AMPLITUDE = (5.0, 97.5)  #: range of the segments' amplitudes [N]
+TRAIN_RATE_MAX = 3200.0  #: highest peak rate of a training segment [N/s]
+TRAIN_RATE_POWER = 0.5  #: fast segments: peak rate = low + (high - low) * U**power, U uniform on [0, 1]
+TRAIN_ALTERNATE = True  #: alternate slow and fast segments
+TRAIN_SLOW_F = 1.0  #: slow segments: mean frequency log-uniform in [TRAIN_F_LO, this] [Hz]
+TRAIN_SPREAD = 3.0  #: frequency ratio between the components of a segment [-]
+TRAIN_SEGMENT = (1.0, 2.5)  #: segment length range of the training signal [s]
 TRAIN_FADE = 0.4  #: cross-fade between training segments [s]
+TRAIN_COMPONENTS = (1, 3)  #: range of the number of sines in a training segment
 
 
 # --------------------------------------------------------------------------- signals
@@ -116,14 +127,18 @@ def multisine_force(t: np.ndarray) -> np.ndarray:
 def train_force(t: np.ndarray, seed: int = 0) -> np.ndarray:
     r"""The training excitation: random multisines of varying band, amplitude and mean [N].
 
-    The time axis is cut into segments of random length (1.5-4 s). Each segment is
-    a multisine of 1 to 5 components whose frequencies are drawn log-uniformly in a
-    random sub-band of 0.1-6 Hz, with random phases, scaled to a random peak
-    amplitude (5-95 N) around a random mean, so that it stays in -50...135 N.
-    Neighbouring segments are cross-faded over 0.4 s with a raised cosine, so the
-    signal and its derivatives stay smooth. It contains neither a chirp nor the
-    Case 2 frequencies by construction (they are drawn at random), and it covers
-    the force range and the rates (up to about 3000 N/s) of both cases.
+    The time axis is cut into segments of random length (1-2.5 s), cross-faded
+    over 0.4 s with raised cosines (so the signal and its derivatives stay
+    smooth). Each segment is a sum of 1-3 sines with random phases, gains and
+    frequency ratios (within 1:3), normalised to a random amplitude of 5-97.5 N
+    around a random mean, so the force stays in -55...140 N. Segments alternate
+    between *slow* ones, whose gain-weighted mean frequency is log-uniform in
+    0.1-1 Hz, and *fast* ones, whose peak rate is drawn (biased upward,
+    ``U**0.5``) up to the least of 3200 N/s and what 6 Hz allows at that
+    amplitude, so that together they fill the force-rate plane of the operating
+    range, slow minor loops as well as large fast swings. All frequencies lie in
+    0.1-6 Hz. It contains neither a chirp nor Case 2's frequencies: everything
+    is drawn at random.
 
     Parameters
     ----------
@@ -144,27 +159,35 @@ def train_force(t: np.ndarray, seed: int = 0) -> np.ndarray:
     out = np.zeros_like(t)
     a = 0.0
     first = True
+    slow = TRAIN_ALTERNATE
     # one segment after the other, each drawing its length and its parameters in a fixed
     # order, so the signal at a time does not depend on how far ``t`` reaches
     while a <= t_end + TRAIN_FADE:
         b = a + rng.uniform(*TRAIN_SEGMENT)
-        fast = rng.uniform() < TRAIN_FAST
-        centre = rng.uniform(math.log(TRAIN_FAST_BAND[0]) if fast else lo, hi)
-        half = rng.uniform(0.1, 0.8)
-        f_lo, f_hi = math.exp(max(lo, centre - half)), math.exp(min(hi, centre + half))
-        n_comp = int(rng.integers(1, 6))
-        freqs = np.exp(rng.uniform(math.log(f_lo), math.log(f_hi), n_comp))
+        n_comp = int(rng.integers(TRAIN_COMPONENTS[0], TRAIN_COMPONENTS[1] + 1))
+        ratios = np.exp(rng.uniform(0.0, math.log(TRAIN_SPREAD), n_comp))
         phases = rng.uniform(0.0, 2.0 * np.pi, n_comp)
         gains = rng.uniform(0.3, 1.0, n_comp)
-        amp = rng.uniform(*(TRAIN_FAST_AMPLITUDE if fast else TRAIN_AMPLITUDE))
+        amp = rng.uniform(*TRAIN_AMPLITUDE)
         mean = rng.uniform(TRAIN_F_MIN + amp, TRAIN_F_MAX - amp)
+        # peak rate drawn uniformly up to what the band allows at this amplitude, so the
+        # segments fill the (force, rate) plane of the operating range
+        rate_max = min(TRAIN_RATE_MAX, 2.0 * np.pi * TRAIN_F_HI * amp)
+        rate_lo = 2.0 * np.pi * TRAIN_F_LO * amp
+        u = rng.uniform()
+        if slow:
+            # slow segment: gain-weighted mean frequency log-uniform in the slow band
+            f_eff = math.exp(math.log(TRAIN_F_LO) + u * math.log(TRAIN_SLOW_F / TRAIN_F_LO))
+        else:
+            rate_pk = rate_lo + (rate_max - rate_lo) * u ** TRAIN_RATE_POWER
+            f_eff = rate_pk / (2.0 * np.pi * amp)  # gain-weighted mean frequency [Hz]
+        slow = not slow if TRAIN_ALTERNATE else False
+        freqs = np.clip(f_eff * ratios / (gains @ ratios / gains.sum()), TRAIN_F_LO, TRAIN_F_HI)
         win = _window(t, a, b, 0.0 if first else TRAIN_FADE, TRAIN_FADE)
         idx = np.nonzero(win > 0.0)[0]
         if len(idx):
-            # peak of the multisine over the segment (fine grid), so the segment's peak is `amp`
-            grid = np.linspace(a - TRAIN_FADE, b + TRAIN_FADE, 4000)
-            peak = np.max(np.abs(_sines(grid, freqs, phases, gains)))
-            out[idx] += win[idx] * (mean + amp / peak * _sines(t[idx], freqs, phases, gains))
+            s = _sines(t[idx], freqs, phases, gains) / gains.sum()  # within [-1, 1]
+            out[idx] += win[idx] * (mean + amp * s)
         a, first = b, False
     return out
 
@@ -269,17 +292,15 @@ def record(signal: str, *, seed: int = 0, duration: float | None = None,
     params = PlantParams(contact_mode=LOAD_CELL)
     plant = PneumaticPlantModel(params)
     n_rec = int(round(duration / step)) + 1
-    n_pre = int(round((LEAD_IN + HOLD) / step))
+    n_pre = int(round((LEAD_IN + ERASE + HOLD) / step))
     # target on the grid, from -n_pre*step, with one extra sample each side for the derivatives;
     # evaluated at the middle of each hold interval
     k = np.arange(-n_pre - 1, n_rec + 2, dtype=float)
     t_mid = (k + 0.5) * step
     f_sig = target_force(signal, np.clip(t_mid, 0.0, None), seed=seed)
-    f_rest = plant.cylinder_force
-    f_first = float(target_force(signal, np.array([0.0]), seed=seed)[0])
     pre = t_mid < 0.0
-    s = np.clip((t_mid[pre] + LEAD_IN + HOLD) / LEAD_IN, 0.0, 1.0)
-    f_sig[pre] = f_rest + (f_first - f_rest) * 0.5 * (1.0 - np.cos(np.pi * s))
+    f_sig[pre] = lead_in_force(t_mid[pre], plant.cylinder_force,
+                               float(target_force(signal, np.array([0.0]), seed=seed)[0]))
     u = valve_feedforward(f_sig, step, params)[1:-1]  # drop the derivative padding
     out: dict[str, list] = {name: [] for name in COLUMNS}
     for i in range(n_pre):
@@ -293,6 +314,37 @@ def record(signal: str, *, seed: int = 0, duration: float | None = None,
         out["force"].append(f_contact)
         out["cylinder_force"].append(f_cyl)
         plant.step(step, float(u_rec[i]))
+    return out
+
+
+def lead_in_force(t: np.ndarray, f_rest: float, f_first: float) -> np.ndarray:
+    r"""The unrecorded target before a signal starts, for ``t < 0`` [N].
+
+    From ``t = -(LEAD_IN + ERASE + HOLD)``: a raised-cosine move in :data:`LEAD_IN`
+    from the plant's rest force ``f_rest`` to the signal's first value ``f_first``;
+    then, for :data:`ERASE` s, an oscillation around ``f_first`` at
+    :data:`ERASE_FREQUENCY` whose amplitude falls linearly from
+    :math:`A_0 = \min(90, f_{first} - F_{min}, F_{max} - f_{first})` N to 0
+    (:math:`F_{min}, F_{max}` the training range), which wipes out the
+    friction's memory of the approach the way an AC field demagnetises (the
+    play operators end within about :math:`A_0/10` N of ``f_first``); then a
+    hold for :data:`HOLD` s.
+
+    Parameters
+    ----------
+    t : array of float
+        Times before the signal, ``t < 0`` [s].
+    f_rest, f_first : float
+        Start and end force [N].
+    """
+    t = np.asarray(t, dtype=float)
+    t0 = -(LEAD_IN + ERASE + HOLD)
+    s = np.clip((t - t0) / LEAD_IN, 0.0, 1.0)
+    out = f_rest + (f_first - f_rest) * 0.5 * (1.0 - np.cos(np.pi * s))
+    a0 = max(0.0, min(ERASE_AMPLITUDE, f_first - TRAIN_F_MIN, TRAIN_F_MAX - f_first))
+    te = t - (t0 + LEAD_IN)
+    on = (te > 0.0) & (te < ERASE)
+    out[on] += a0 * (1.0 - te[on] / ERASE) * np.sin(2.0 * np.pi * ERASE_FREQUENCY * te[on])
     return out
 
 
@@ -369,22 +421,24 @@ def read_bench_csv(path: str | os.PathLike, columns: Sequence[str]) -> dict[str,
             rows = list(csv.reader(fh))
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise DataError(f"bench data {path}: cannot read it ({_one_line(exc)})") from None
-    rows = [r for r in rows if r and any(c.strip() for c in r)]
-    if not rows:
+    # (line number, row) of the non-blank lines
+    lines = [(i, r) for i, r in enumerate(rows, start=1) if r and any(c.strip() for c in r)]
+    if not lines:
         raise DataError(f"bench data {path}: the file is empty")
-    header = [c.strip() for c in rows[0]]
+    header = [c.strip() for c in lines[0][1]]
     wanted = ["time"] + [c for c in columns if c != "time"]
     missing = [c for c in wanted if c not in header]
     if missing:
         raise DataError(f"bench data {path}: missing column " + ", ".join(repr(c) for c in missing)
                         + " (has " + ", ".join(header) + ")")
-    if len(rows) < 2:
+    body = lines[1:]
+    if not body:
         raise DataError(f"bench data {path}: no data rows below the header")
     index = {c: header.index(c) for c in wanted}
-    data = {c: np.empty(len(rows) - 1) for c in wanted}
-    for line, row in enumerate(rows[1:], start=2):
+    data = {c: np.empty(len(body)) for c in wanted}
+    for k, (line, row) in enumerate(body):
         for c, j in index.items():
-            if j >= len(row):
+            if j >= len(row) or not row[j].strip():
                 raise DataError(f"bench data {path}, line {line}: no value in column {c!r}")
             try:
                 x = float(row[j])
@@ -393,14 +447,14 @@ def read_bench_csv(path: str | os.PathLike, columns: Sequence[str]) -> dict[str,
                                 "is not a number") from None
             if not math.isfinite(x):
                 raise DataError(f"bench data {path}, line {line}: {x} in column {c!r} is not finite")
-            data[c][line - 2] = x
+            data[c][k] = x
     t = data["time"]
     bad = np.nonzero(np.diff(t) <= 0.0)[0]
     if len(bad):
         i = int(bad[0])
-        raise DataError(f"bench data {path}, line {i + 3}: time {t[i + 1]!r} s does not increase "
-                        f"(previous {t[i]!r} s)")
-    return {c: data[c] for c in (["time"] + [c for c in columns if c != "time"])}
+        raise DataError(f"bench data {path}, line {body[i + 1][0]}: time {float(t[i + 1])!r} s "
+                        f"does not increase (previous {float(t[i])!r} s)")
+    return {c: data[c] for c in wanted}
 
 
 def _one_line(exc: BaseException) -> str:
