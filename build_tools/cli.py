@@ -11,7 +11,7 @@ from fmu_src.trackers import TRACKERS
 
 from .cases import CASES
 from .errors import GrindfmuError
-from .experiments import SimulationSettings, run_case
+from .experiments import PLANNERS, SimulationSettings, run_case
 from .signals import case_from_csv
 
 #: metric key -> (label, format) for the printed table
@@ -47,10 +47,13 @@ def _json_safe(obj: dict) -> dict:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    from .export import build_all
+    if args.runtime == "c":
+        from .c_export import build_all_c as build_all
+    else:
+        from .export import build_all
     from modeldescription import fmu_problems
     bad = 0
-    for name, path in build_all(args.out).items():
+    for name, path in build_all(args.out, planner=args.planner).items():
         problems = fmu_problems(path)
         bad += len(problems)
         print(f"wrote {path}" + (f" ({len(problems)} validation problems)" if problems else ""))
@@ -91,8 +94,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     settings = SimulationSettings(stop_time=args.stop, step=args.step, engine=args.engine,
                                   fmu_dir=Path(args.out) / "fmus")
     case = case_from_csv(args.input, step=args.step) if args.input else args.case
-    result = run_case(case, args.tracker, settings, out_dir=args.out)
-    print(f"{result.case.title}, tracker {args.tracker.upper()} ({args.engine} engine)")
+    values = {"planner_model": PLANNERS[args.planner], "force_trim_gain": args.force_trim}
+    result = run_case(case, args.tracker, settings, out_dir=args.out, controller_values=values)
+    print(f"{result.case.title}, tracker {args.tracker.upper()}, {args.planner} planner ({args.engine} engine)")
     print(format_metrics(result.metrics))
     for path in result.files:
         print(f"wrote {path}")
@@ -104,7 +108,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_experiments(args: argparse.Namespace) -> int:
     from .report import run_experiments
     settings = SimulationSettings(step=args.step, engine=args.engine, fmu_dir=Path(args.out) / "fmus")
-    report = run_experiments(args.out, settings=settings, progress=not args.quiet)
+    report = run_experiments(args.out, settings=settings, progress=not args.quiet,
+                             identification=not args.no_identification)
     print(f"wrote {report}")
     return 0
 
@@ -120,7 +125,51 @@ def cmd_ssp(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_record(args: argparse.Namespace) -> int:
+    from .recording import record, write_bench_csv
+    data = record(args.signal, seed=args.seed, duration=args.duration)
+    path = write_bench_csv(args.out, data)
+    print(f"recorded {args.signal} (seed {args.seed}): {len(data['time'])} samples, "
+          f"{data['time'][-1]:g} s on the load-cell bench -> {path}")
+    return 0
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    from .identify import SKIP, fit_model, rmse
+    from .recording import read_bench_csv
+    columns = (args.input_column, args.output_column)
+    train = read_bench_csv(args.data, columns)
+    checks = {Path(v).name: read_bench_csv(v, columns) for v in args.validate}
+    period = float(train["time"][1] - train["time"][0])
+    options = {"sample_period": period}
+    if args.model == "drnn-pi":
+        options.update(progress=not args.quiet, seed=args.seed)
+    fit = fit_model(args.model, train[args.input_column], train[args.output_column], **options)
+    fit.model.save(args.out)
+    scores = {name: rmse(fit.model, d[args.input_column], d[args.output_column], sample_period=period)
+              for name, d in checks.items()}
+    print(f"{args.model}: {args.input_column} -> {args.output_column}, fitted on {fit.n_samples} samples "
+          f"in {fit.fit_time:.2f} s; RMSE after the first {SKIP:g} s of each file, every model started "
+          "at rest at the file's first input:")
+    print(f"  {Path(args.data).name + ' (training)':<40} {fit.train_rmse:.4f} bar")
+    for name, value in scores.items():
+        print(f"  {name:<40} {value:.4f} bar")
+    print(f"wrote {args.out}")
+    if args.json:
+        print(json.dumps({"model": args.model, "train_rmse_bar": fit.train_rmse,
+                          "validate_rmse_bar": scores, "fit_time_s": fit.fit_time}))
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.fits:
+        from .bench_fits import fit_benchmark, format_fit_benchmark
+        times = fit_benchmark()
+        print("hysteresis fits on the seeded training record, one after another in one process")
+        print(format_fit_benchmark(times))
+        if args.json:
+            print(json.dumps(times))
+        return 0
     from .bench import benchmark, format_benchmark
     result = benchmark(args.fmu_dir, stop_time=args.stop, repeats=args.repeats)
     print(f"40 N step, {args.stop:g} s at 1 ms, median of {args.repeats} interleaved runs")
@@ -146,6 +195,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="fmu: co-simulate the two FMUs with fmpy (built into OUT/fmus when missing "
                           "or stale); python: the plain-Python closed loop")
     run.add_argument("--out", default="out", help="folder for the CSV and PNG files")
+    run.add_argument("--planner", choices=["static", "drnn-pi"], default="static",
+                     help="static: the line p = (F + F_0)/A; drnn-pi: the identified model the FMU ships")
+    run.add_argument("--force-trim", type=float, default=0.0, metavar="GAIN",
+                     help="force trim gain [1/s] on the measured contact force (default 0 = off)")
     run.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     run.set_defaults(func=cmd_run)
 
@@ -154,15 +207,42 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
     exp.add_argument("--engine", choices=["fmu", "python"], default="fmu")
     exp.add_argument("--quiet", action="store_true", help="no progress bar")
+    exp.add_argument("--no-identification", action="store_true",
+                     help="leave out Experiment 1 (Table 1 and the loop figures; about 30 s of fitting)")
     exp.set_defaults(func=cmd_experiments)
 
     build = sub.add_parser("build", help="build and validate GrindingController.fmu and PneumaticPlant.fmu")
     build.add_argument("--out", default="out/fmus", help="folder for the FMUs")
+    build.add_argument("--planner", metavar="JSON", help="an identified hysteresis model (grindfmu identify) "
+                       "to ship in the controller and select; default: the static line, with the default "
+                       "dRNN-PI shipped as drnn_pi.json")
+    build.add_argument("--runtime", choices=["python", "c"], default="python",
+                       help="python: Python-backed FMUs (pythonfmu); c: their C-source twins, compiled with gcc")
     build.set_defaults(func=cmd_build)
 
     validate = sub.add_parser("validate", help="check FMUs against the FMI 2.0 schema and with fmpy")
     validate.add_argument("fmu", nargs="+")
     validate.set_defaults(func=cmd_validate)
+
+    rec = sub.add_parser("record", help="drive the plant open loop on the load-cell bench and record it (CSV)")
+    rec.add_argument("--signal", choices=["chirp", "multisine", "train"], required=True,
+                     help="chirp, multisine: the paper's Experiment 1 cases; train: a seeded rich excitation")
+    rec.add_argument("--seed", type=int, default=0)
+    rec.add_argument("--duration", type=float, default=None, help="recorded time [s] (default: the signal's)")
+    rec.add_argument("--out", required=True, help="CSV file: time, voltage, pressure, force, cylinder_force")
+    rec.set_defaults(func=cmd_record)
+
+    ident = sub.add_parser("identify", help="fit a force -> pressure hysteresis model to bench data")
+    ident.add_argument("data", help="training CSV, as grindfmu record writes it")
+    ident.add_argument("--model", choices=["pi", "rbf-pi", "drnn-pi"], required=True)
+    ident.add_argument("--out", required=True, help="parameter JSON, loadable by the controller FMU")
+    ident.add_argument("--validate", nargs="*", default=[], metavar="CSV", help="files to score the fit on")
+    ident.add_argument("--input-column", default="cylinder_force", help="model input (force) column")
+    ident.add_argument("--output-column", default="pressure", help="model output (pressure) column")
+    ident.add_argument("--seed", type=int, default=0, help="seed of the dRNN-PI's initial guess")
+    ident.add_argument("--quiet", action="store_true", help="no progress bar")
+    ident.add_argument("--json", action="store_true", help="print a JSON object on the last line")
+    ident.set_defaults(func=cmd_identify)
 
     ssp = sub.add_parser("ssp", help="write an SSP 1.0 package of the closed loop on the 40 N step (both FMUs inside)")
     ssp.add_argument("--out", default="out/loop.ssp")
@@ -175,6 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--fmu-dir", default="out/fmus", help="FMU cache (built when missing or stale)")
     bench.add_argument("--stop", type=float, default=2.0, help="simulated time per run [s]")
     bench.add_argument("--repeats", type=int, default=5)
+    bench.add_argument("--fits", action="store_true",
+                       help="instead: fit time of each hysteresis model against the number of samples")
     bench.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     bench.set_defaults(func=cmd_bench)
 

@@ -8,13 +8,14 @@ from pathlib import Path
 
 from fmu_src.closed_loop import run_closed_loop
 from fmu_src.controller import GrindingControllerModel
+from fmu_src.hysteresis import load_model
 from fmu_src.parameters import fmi_name
 from fmu_src.planner import PlannerParams
 from fmu_src.trackers import TrackerParams, tracker_index
 
 from .cases import Case, get_case
 from .cosim import cosimulate
-from .export import ensure_fmus
+from .export import DATA_DIR, DEFAULT_PLANNER, ensure_fmus
 from .files import write_csv
 from .metrics import tracking_metrics
 from .plots import plot_tracking
@@ -106,8 +107,18 @@ def run_case(case: Case | str, tracker: str, settings: SimulationSettings = Simu
     return result
 
 
+PLANNERS = {"static": "", "drnn-pi": DEFAULT_PLANNER.name}  #: --planner choice -> planner_model
+
+
 def controller_model(values: dict[str, object]) -> GrindingControllerModel:
-    """The plain-Python controller with parameters given by FMI name, as the FMU takes them."""
+    """The plain-Python controller with parameters given by FMI name, as the FMU takes them.
+
+    ``planner_model`` names a resource the controller FMU ships (the files of
+    ``build_tools/data``), as in the FMU.
+    """
+    values = dict(values)
+    resource = values.pop("planner_model", "")
+    inverse = load_model(DATA_DIR / resource) if resource else None
     known = {fmi_name(f.name): (cls, f.name) for cls in (TrackerParams, PlannerParams)
              for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(known))
@@ -117,4 +128,5 @@ def controller_model(values: dict[str, object]) -> GrindingControllerModel:
     for name, value in values.items():
         cls, field = known[name]
         kwargs[cls][field] = value
-    return GrindingControllerModel(TrackerParams(**kwargs[TrackerParams]), PlannerParams(**kwargs[PlannerParams]))
+    return GrindingControllerModel(TrackerParams(**kwargs[TrackerParams]), PlannerParams(**kwargs[PlannerParams]),
+                                   inverse)

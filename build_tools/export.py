@@ -34,6 +34,11 @@ from .files import atomic_path
 SLAVES = {"GrindingController": "slaves.controller:GrindingController",
           "PneumaticPlant": "slaves.plant:PneumaticPlant"}
 SOURCE_DIR = Path(fmu_src.__file__).parent
+DATA_DIR = Path(__file__).parent / "data"
+#: the dRNN-PI identified on the default plant, shipped in every controller FMU (see data/README.md)
+DEFAULT_PLANNER = DATA_DIR / "drnn_pi.json"
+#: resource name of a planner given with ``grindfmu build --planner``
+PLANNER_RESOURCE = "planner.json"
 ZIP_DATE = (2024, 2, 21, 0, 0, 0)  # the paper's publication date, for reproducible zips
 
 
@@ -124,10 +129,33 @@ def plan_build(model_name: str, *, start_values: Mapping[str, object] | None = N
         raise BuildError(f"unknown FMU {model_name!r}; choose one of {', '.join(SPECS)}")
     start_values = dict(start_values or {})
     spec = with_start_values(SPECS[model_name], start_values)
-    resources = dict(resources or {})
+    resources = {**shipped_resources(model_name), **(resources or {})}
     if start_values:
         resources[START_VALUES_FILE] = json.dumps(start_values, sort_keys=True).encode()
     return BuildPlan(spec, resources, content_hash(spec, resources))
+
+
+def shipped_resources(model_name: str) -> dict[str, bytes]:
+    """Resources every build of an FMU carries: the default dRNN-PI planner for the controller.
+
+    It is shipped, not selected: ``planner_model`` stays ``""`` (the static line)
+    unless a master sets it to ``drnn_pi.json``.
+    """
+    if model_name == "GrindingController" and DEFAULT_PLANNER.exists():
+        return {DEFAULT_PLANNER.name: DEFAULT_PLANNER.read_bytes()}
+    return {}
+
+
+def planner_options(planner_file: str | Path) -> tuple[dict, dict]:
+    """Start values and resources that ship ``planner_file`` and select it (``grindfmu build --planner``)."""
+    from fmu_src.hysteresis import load_model
+    path = Path(planner_file)
+    try:
+        data = path.read_bytes()
+        load_model(json.loads(data))
+    except (OSError, ValueError) as exc:
+        raise BuildError(f"planner {path}: {exc}") from None
+    return {"planner_model": PLANNER_RESOURCE}, {PLANNER_RESOURCE: data}
 
 
 def built_slave_module(fmu_path: str | Path) -> str | None:
@@ -193,11 +221,17 @@ def ensure_fmus(cache_dir: str | Path) -> dict[str, Path]:
     return paths
 
 
-def build_all(out_dir: str | Path, *, controller_start_values: Mapping[str, object] | None = None,
-              controller_resources: Mapping[str, bytes] | None = None) -> dict[str, Path]:
-    """Build both FMUs into ``out_dir``; returns model name -> path."""
+def build_all(out_dir: str | Path, *, planner: str | Path | None = None) -> dict[str, Path]:
+    """Build both FMUs into ``out_dir``; returns model name -> path.
+
+    Parameters
+    ----------
+    planner : path, optional
+        A hysteresis-model JSON (``grindfmu identify``) to ship in the controller and select.
+    """
+    start_values, resources = planner_options(planner) if planner is not None else ({}, {})
     return {
-        "GrindingController": build_fmu("GrindingController", out_dir, start_values=controller_start_values,
-                                        resources=controller_resources),
+        "GrindingController": build_fmu("GrindingController", out_dir, start_values=start_values,
+                                        resources=resources),
         "PneumaticPlant": build_fmu("PneumaticPlant", out_dir),
     }

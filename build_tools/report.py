@@ -154,8 +154,11 @@ def findings(results: dict[tuple[str, str], RunResult]) -> str:
 
 
 def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = SimulationSettings(),
-                    progress: bool = True, trim_gain: float = 5.0) -> Path:
+                    progress: bool = True, trim_gain: float = 5.0, identification: bool = True) -> Path:
     """Run 4 cases x 3 trackers (and the PSMC with the force trim), write CSVs, figures and report.md.
+
+    With ``identification`` the report also gets Experiment 1: Table 1 and the
+    hysteresis-loop figures (:mod:`build_tools.identification_report`).
 
     Returns
     -------
@@ -195,4 +198,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
         "error into the planned cylinder force.", "",
         metrics_table({(c, "psmc+trim"): r for c, r in trimmed.items()}), "",
     ]
+    if identification:
+        from .identification_report import identification_section
+        lines.append(identification_section(out_dir, progress=progress))
     return write_text(out_dir / "report.md", "\n".join(lines))

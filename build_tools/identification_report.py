@@ -1,0 +1,151 @@
+"""The identification part of ``grindfmu experiments``: Table 1 and the hysteresis-loop figures.
+
+Table 1 is measured: three models are fitted on the seeded training record only,
+then scored on the paper's two cases, which the fits never saw. The figures
+follow the paper's:
+- Fig. 3: the rate-dependent loops of the bench;
+- Figs. 6 and 7: each model against the measured pressure on Case 1 and Case 2.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from fmu_src.hysteresis import load_model  # noqa: E402
+from fmu_src.plant import LOAD_CELL, PlantParams, PneumaticPlantModel  # noqa: E402
+
+from .identify import KINDS, SKIP, evaluate, table1  # noqa: E402
+from .plots import _save  # noqa: E402
+from .recording import record  # noqa: E402
+
+LABELS = {"drnn-pi": "dRNN-PI", "rbf-pi": "RBF-PI", "pi": "PI"}
+CASES = {"case1": ("chirp", "Case 1: chirp 2–5 Hz"), "case2": ("multisine", "Case 2: multisine")}
+LOOP_FREQUENCIES = (0.5, 2.0, 5.0)
+
+
+def bench_loops(frequencies=LOOP_FREQUENCIES, *, cycles: int = 2, settle: float = 3.0):
+    """Cylinder force vs pressure on the load-cell bench under a 3 +- 2 bar voltage sine.
+
+    Returns
+    -------
+    dict
+        Frequency [Hz] -> (pressure [bar], cylinder force [N]) over ``cycles`` periods after ``settle`` s.
+    """
+    loops = {}
+    for f in frequencies:
+        plant = PneumaticPlantModel(PlantParams(contact_mode=LOAD_CELL))
+        T = 1e-3
+        p, force = [], []
+        for k in range(int((settle + cycles / f) / T)):
+            t = k * T
+            plant.step(T, (3.0 + 2.0 * math.sin(2 * math.pi * f * t)) / plant.params.valve_gain)
+            if t >= settle:
+                p.append(plant.pressure)
+                force.append(plant.cylinder_force)
+        loops[f] = (np.array(p), np.array(force))
+    return loops
+
+
+def _fig3(path: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(6, 5))
+    for f, (p, force) in bench_loops().items():
+        ax.plot(force, p, lw=1.2, label=f"{f:g} Hz")
+    ax.set_xlabel("cylinder force [N]")
+    ax.set_ylabel("valve pressure [bar]")
+    ax.set_title("Bench hysteresis loops widen with frequency (cf. the paper's Fig. 3)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _fig_case(path: Path, title: str, time, force, pressure, predictions, *, window: float = 1.5) -> Path:
+    """Measured vs predicted pressure over the last ``window`` s, and the loops over the whole record."""
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
+    late = time >= time[-1] - window
+    ax1.plot(time[late], pressure[late], color="0.3", lw=3, label="measured")
+    ax2.plot(force, pressure, color="0.6", lw=2.5, label="measured")
+    for kind, y in predictions.items():
+        ax1.plot(time[late], y[late], lw=1, label=LABELS[kind])
+        ax2.plot(force, y, lw=0.6, label=LABELS[kind])
+    ax1.set_xlabel("time [s]")
+    ax1.set_ylabel("pressure [bar]")
+    ax1.set_title(f"last {window:g} s")
+    ax2.set_xlabel("cylinder force [N]")
+    ax2.set_ylabel("pressure [bar]")
+    ax2.set_title("force -> pressure loops")
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def identification_section(out_dir: str | Path, *, seed: int = 0, progress: bool = True) -> str:
+    """Fit, score and plot; returns the Markdown section (the figures go to ``out_dir``)."""
+    out_dir = Path(out_dir)
+    result = table1(seed=seed, progress=progress)
+    models = {kind: load_model(d) for kind, d in result["models"].items()}
+    _fig3(out_dir / "fig3_bench_loops.png")
+    figures = {"case1": "fig6_case1.png", "case2": "fig7_case2.png"}
+    peak_rate = {}
+    for case, (signal, title) in CASES.items():
+        rec = record(signal, seed=seed)
+        force, pressure = np.array(rec["cylinder_force"]), np.array(rec["pressure"])
+        peak_rate[case] = float(np.max(np.abs(np.diff(force))) / (rec["time"][1] - rec["time"][0]))
+        _fig_case(out_dir / figures[case], f"{title} (cf. the paper's Fig. {6 if case == 'case1' else 7})",
+                  np.array(rec["time"]), force, pressure, {k: evaluate(m, force) for k, m in models.items()})
+    r, paper = result["rmse"], result["paper"]
+    lines = [
+        "## Experiment 1: hysteresis identification (the paper's Table 1)", "",
+        f"Commands: `grindfmu record --signal train --seed {seed} --out train.csv`, then "
+        "`grindfmu identify train.csv --model {pi,rbf-pi,drnn-pi} --validate chirp.csv multisine.csv`. "
+        "The models map the cylinder force to the valve pressure on the load-cell bench. "
+        "They are fitted on the seeded training record only. Case 1 and Case 2 are held out. Every "
+        f"model starts at rest at its file's first input, and the RMSE leaves out the first {SKIP:g} s.", "",
+        "| RMSE [bar] | " + " | ".join(LABELS[k] for k in KINDS) + " | paper: " + " / ".join(
+            LABELS[k] for k in KINDS) + " |",
+        "|---|---|---|---|---|",
+    ]
+    for case, name in (("train", "training"), ("case1", "Case 1 (chirp)"), ("case2", "Case 2 (multisine)")):
+        ours = " | ".join(f"{r[case][k]:.4f}" for k in KINDS)
+        theirs = " / ".join(f"{paper['rmse'][case][k]:.4f}" for k in KINDS) if case in paper["rmse"] else "–"
+        lines.append(f"| {name} | {ours} | {theirs} |")
+    lines += ["", "| dRNN-PI below | ours | paper | goal | met |", "|---|---|---|---|---|"]
+    goals = {"case1": {"pi": 57.0, "rbf-pi": 13.0}, "case2": {"pi": 73.0, "rbf-pi": 58.0}}
+    shortfalls = []
+    for case in ("case1", "case2"):
+        for base, least in goals[case].items():
+            ours = result["reduction_pct"][case][f"vs_{base}"]
+            theirs = paper["reduction_pct"][case][f"vs_{base}"]
+            met = ours >= least
+            lines.append(f"| {LABELS[base]}, {CASES[case][1]} | {ours:.1f} % | {theirs:.1f} % | ≥ {least:g} % | "
+                         f"{'yes' if met else 'no'} |")
+            if not met:
+                shortfalls.append(f"on {CASES[case][1]}, {ours:.1f} % against {LABELS[base]} is "
+                                  f"{least - ours:.1f} points short of {least:g} %")
+    order = {case: r[case]["drnn-pi"] < r[case]["rbf-pi"] < r[case]["pi"] for case in ("case1", "case2")}
+    lines += ["", "Ordering RMSE(dRNN-PI) < RMSE(RBF-PI) < RMSE(PI): " + ", ".join(
+        f"{CASES[c][1]} {'holds' if ok else 'does not hold'}" for c, ok in order.items()) + "."]
+    if shortfalls:
+        lines += ["", "Short of the goals: " + "; ".join(shortfalls) + "."]
+        floors = {case: min(r[case].values()) for case in ("case1", "case2")}
+        lines.append(f"The best held-out RMSEs are {floors['case1']:.4f} bar (Case 1) and "
+                     f"{floors['case2']:.4f} bar (Case 2). Case 2 is slow: its force changes at most "
+                     f"{peak_rate['case2']:.0f} N/s, against {peak_rate['case1']:.0f} N/s in Case 1. So its "
+                     "pressure is nearly the static line plus small friction and line-lag terms. There a "
+                     "rate-dependent model has little left to win over the RBF-PI, which already "
+                     "captures the slow rate terms.")
+    lines += ["", "Fit times [s]: " + ", ".join(f"{LABELS[k]} {result['fit_time'][k]:.2f}" for k in KINDS)
+              + f" (training record of {len(record('train', seed=seed)['time'])} samples). `grindfmu bench "
+              "--fits` measures them against the number of samples.", "",
+              "![bench loops](fig3_bench_loops.png)", "", "![case 1](fig6_case1.png)", "",
+              "![case 2](fig7_case2.png)", ""]
+    return "\n".join(lines)
