@@ -14,11 +14,13 @@ from tqdm import tqdm
 from fmu_src.trackers import TRACKERS
 
 from .cases import CASES
-from .experiments import RunResult, SimulationSettings, run_case
+from .experiments import PLANNERS, RunResult, SimulationSettings, run_case
 from .files import write_csv, write_text
 from .metrics import RECOVERY_BAND_N
 from .plots import plot_tracking
 
+#: the force trim of the "on" runs (an option of the planner, off by default)
+TRIM = {"force_trim_gain": 5.0}
 AREA_BAR = 3.5e-4 * 1e5  #: piston area times 1e5: newtons per bar
 
 FIGURES = {"step": "fig8a_step.png", "disturbance": "fig8b_disturbance.png",
@@ -154,7 +156,7 @@ def findings(results: dict[tuple[str, str], RunResult]) -> str:
 
 
 def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = SimulationSettings(),
-                    progress: bool = True, trim_gain: float = 5.0, identification: bool = True) -> Path:
+                    progress: bool = True, trim: dict | None = None, identification: bool = True) -> Path:
     """Run 4 cases x 3 trackers (and the PSMC with the force trim), write CSVs, figures and report.md.
 
     With ``identification`` the report also gets Experiment 1: Table 1 and the
@@ -166,6 +168,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
         ``out_dir/report.md``.
     """
     out_dir = Path(out_dir)
+    trim = dict(TRIM if trim is None else trim)
     jobs = [(c, t) for c in CASES for t in TRACKERS]
     results: dict[tuple[str, str], RunResult] = {}
     trimmed: dict[str, RunResult] = {}
@@ -177,7 +180,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
         bar.update()
     for case in CASES:
         bar.set_postfix_str(f"{case}/psmc+trim")
-        trimmed[case] = run_case(case, "psmc", settings, controller_values={"force_trim_gain": trim_gain})
+        trimmed[case] = run_case(case, "psmc", settings, controller_values=trim)
         bar.update()
     bar.close()
     for case, figure in FIGURES.items():
@@ -193,12 +196,52 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
         "## Figures (the paper's Fig. 8 a–d)", "",
         *[f"![{c}]({f})" for c, f in FIGURES.items()], "",
         findings(results), "",
-        f"## PSMC with the force trim on (`force_trim_gain = {trim_gain:g}` 1/s)", "",
+        "## PSMC with the force trim on (" + ", ".join(f"`{k} = {v:g}`" for k, v in trim.items()) + ")", "",
         "It is an option of the planner and off by default. It integrates the measured contact-force "
         "error into the planned cylinder force.", "",
         metrics_table({(c, "psmc+trim"): r for c, r in trimmed.items()}), "",
     ]
+    lines.append(planner_section(settings, trim=trim))
     if identification:
         from .identification_report import identification_section
         lines.append(identification_section(out_dir, progress=progress))
     return write_text(out_dir / "report.md", "\n".join(lines))
+
+
+def planner_section(settings: SimulationSettings, *, trim: dict) -> str:
+    """PSMC on cases 3-4 with the static and the dRNN-PI planner, the force trim off and on, and the lag budget."""
+    from .lag_budget import lag_budget
+    rows, budgets, trimmed_max = [], {}, {}
+    for case in ("chirp", "multisine"):
+        for planner in ("static", "drnn-pi"):
+            for label, extra in (("off", {}), ("on", trim)):
+                values = {"planner_model": PLANNERS[planner], **extra}
+                r = run_case(case, "psmc", settings, controller_values=values)
+                m = r.metrics
+                rows.append(f"| {case} | {planner} | {label} | {m['max_abs_force_error_N']:.2f} | "
+                            f"{m['rms_force_error_N']:.2f} | "
+                            f"{'yes' if m['max_abs_force_error_N'] <= 5.0 else 'no'} |")
+                if label == "off":
+                    budgets[(case, planner)] = lag_budget(r.series)
+                elif planner == "drnn-pi":
+                    trimmed_max[case] = m["max_abs_force_error_N"]
+    trim_text = ", ".join(f"`{k} = {v:g}`" for k, v in trim.items())
+    lines = ["## Cases 3–4 with the dRNN-PI planner: the paper's ±5 N", "",
+             f"PSMC, max and RMS |force error| after 0.5 s. Force trim on means {trim_text}.", "",
+             "| case | planner | force trim | max abs F error [N] | RMS F error [N] | within ±5 N |",
+             "|---|---|---|---|---|---|", *rows, "",
+             "Lag budget, with the trim off (`build_tools/lag_budget.py`). A delay τ on a reference that "
+             "changes at up to r N/s costs about τ·r:", "",
+             "| case | planner | pressure loop [ms] | cylinder and load [ms] | total [ms] | peak rate [N/s] | τ·r [N] |",
+             "|---|---|---|---|---|---|---|"]
+    for (case, planner), b in budgets.items():
+        lines.append(f"| {case} | {planner} | {b['pressure_loop_s'] * 1e3:.0f} | {b['cylinder_load_s'] * 1e3:.0f} | "
+                     f"{b['total_s'] * 1e3:.0f} | {b['peak_rate_N_per_s']:.0f} | {b['implied_error_N']:.1f} |")
+    chirp = budgets[("chirp", "drnn-pi")]
+    lines += ["", f"On the chirp, ±5 N needs a total delay below {5.0 / chirp['peak_rate_N_per_s'] * 1e3:.0f} ms. "
+              f"The pressure loop alone, the valve and the PSMC, takes {chirp['pressure_loop_s'] * 1e3:.0f} ms. "
+              "So no open-loop planner can reach the paper's bound on this plant; only feedback of the "
+              "measured contact force can. With the force trim on, the PSMC with the dRNN-PI planner reaches "
+              + " and ".join(f"{trimmed_max[c]:.2f} N on the {c}" for c in ("chirp", "multisine"))
+              + (" (within ±5 N)." if max(trimmed_max.values()) <= 5.0 else " (not within ±5 N)."), ""]
+    return "\n".join(lines)
