@@ -74,7 +74,9 @@ def test_experiments_report_has_the_table_the_figures_and_the_findings(tmp_path)
     report = run_experiments(tmp_path, settings=SimulationSettings(engine="python"), progress=False,
                              identification=False)
     text = report.read_text()
-    assert text.count("| step | ") == 4 and text.count("| multisine | ") == 4  # 3 trackers + PSMC with trim
+    assert text.count("| step | ") == 4  # 3 trackers + the PSMC with the trim
+    assert text.count("| multisine | ") == 4 + 4 + 2  # the same, + 2 planners x trim off/on, + 2 lag budgets
+    assert "## Cases 3–4 with the dRNN-PI planner" in text and "Lag budget" in text
     for figure in FIGURES.values():
         assert f"]({figure})" in text
         assert (tmp_path / figure).read_bytes()[:4] == b"\x89PNG"
