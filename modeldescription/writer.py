@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import uuid
+from collections.abc import Sequence
 
 from lxml.etree import Element, SubElement, tostring
 
@@ -204,7 +205,8 @@ def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
                           needs_execution_tool: bool = True,
                           can_get_and_set_fmu_state: bool = True,
                           can_serialize_fmu_state: bool = True,
-                          model_identifier: str | None = None) -> bytes:
+                          model_identifier: str | None = None,
+                          source_files: Sequence[str] = ()) -> bytes:
     """Write the FMI 2.0 co-simulation ``modelDescription.xml`` of an interface spec.
 
     The output is deterministic: there is no timestamp, and the GUID is a UUID5 of the document
@@ -223,6 +225,9 @@ def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
         FMU-state capability flags; they must match how the FMU was built.
     model_identifier : str, optional
         ``modelIdentifier`` (the binary's name); ``spec.model_name`` if omitted.
+    source_files : sequence of str
+        For a source FMU: the files in ``sources/`` to compile, written as
+        ``CoSimulation/SourceFiles`` (FMI 2.0, section 4.3.1); none (the default) writes no list.
 
     Returns
     -------
@@ -248,7 +253,7 @@ def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
     root.set("generationTool", generation_tool)
     root.set("variableNamingConvention", "flat")
 
-    SubElement(root, "CoSimulation", {
+    cosimulation = SubElement(root, "CoSimulation", {
         "modelIdentifier": identifier,
         "needsExecutionTool": literal(needs_execution_tool, "Boolean"),
         "canHandleVariableCommunicationStepSize": "true",
@@ -258,6 +263,10 @@ def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
         "canSerializeFMUstate": literal(can_serialize_fmu_state, "Boolean"),
         "canInterpolateInputs": "false",
     })
+    if source_files:
+        files = SubElement(cosimulation, "SourceFiles")
+        for name in source_files:
+            SubElement(files, "File", name=name)
     _unit_definitions(root, spec)
     _type_definitions(root, spec)
     categories = SubElement(root, "LogCategories")

@@ -1,0 +1,169 @@
+/* fmi2_framework.h: the FMI 2.0 co-simulation framework shared by the grindfmu C twins.
+ *
+ * The framework (fmi2_framework.c) owns everything FMI: the instance, the state
+ * machine, the argument checks, the variable store, the FMU states and the
+ * logging. A model (controller_model.c, plant_model.c) only implements the hooks
+ * at the end of this file, as the pythonfmu slaves of fmu_src/slaves/ implement
+ * start, apply_params, advance and safe_outputs.
+ *
+ * config.h, generated from the interface spec (fmu_src/interface.py), gives the
+ * value references, the store sizes and MODEL_HEADER, the header of the model's
+ * own state (ModelData).
+ *
+ * Discipline: one allocation per instance (in fmi2Instantiate, with the host's
+ * allocateMemory or calloc); the FMU states live in a fixed pool inside it; no
+ * global mutable state; no file or OS call in fmi2DoStep (messages go to the
+ * host's logger only).
+ */
+#ifndef FMI2_FRAMEWORK_H
+#define FMI2_FRAMEWORK_H
+
+#include <stddef.h>
+
+#include "fmi2Functions.h"
+#include "config.h"
+
+/* Functions shared between the framework and the model files are hidden, so that
+ * two C twins loaded into one process (even with RTLD_GLOBAL) never call each other's. */
+#if defined(__GNUC__) && __GNUC__ >= 4
+#define FW_INTERNAL __attribute__((visibility("hidden")))
+#else
+#define FW_INTERNAL
+#endif
+
+#ifndef MAX_FMU_STATES
+#define MAX_FMU_STATES 16           /* FMU states an instance can hold at once */
+#endif
+#define MAX_STRING_LENGTH 256       /* longest String value, with its terminating NUL */
+#define MESSAGE_LENGTH 1024         /* longest log message */
+#define INSTANCE_NAME_LENGTH 128    /* longer instance names are truncated */
+#define REPR_LENGTH 40              /* buffer for fw_repr */
+
+#include MODEL_HEADER               /* ModelData: the model's own state */
+
+typedef enum { TYPE_REAL, TYPE_INTEGER, TYPE_ENUMERATION, TYPE_BOOLEAN, TYPE_STRING } VariableType;
+typedef enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_LOCAL } Causality;
+typedef enum { VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY_DISCRETE, VARIABILITY_CONTINUOUS } Variability;
+
+/* One FMI variable, as the interface spec declares it (generated table VARIABLES). */
+typedef struct {
+    const char *name;
+    VariableType type;
+    Causality causality;
+    Variability variability;
+    int index;              /* slot in the store of its type */
+} VariableInfo;
+
+/* A parameter of a parameter dataclass with its declared bounds (generated). */
+typedef struct {
+    unsigned vr;
+    int has_min;
+    double min;
+    int has_max;
+    double max;
+} ParameterBound;
+
+typedef struct {
+    const char *name;       /* the dataclass, e.g. "TrackerParams" */
+    const ParameterBound *parameters;
+    int count;
+} ParameterGroup;
+
+/* The values of every variable, by type. */
+typedef struct {
+    fmi2Real r[N_REALS_ALLOC];
+    fmi2Integer i[N_INTEGERS_ALLOC];
+    fmi2Boolean b[N_BOOLEANS_ALLOC];
+    char s[N_STRINGS_ALLOC][MAX_STRING_LENGTH];
+} Values;
+
+/* Everything an FMU state saves: plain data, no pointers, so it serializes by memcpy. */
+typedef struct {
+    Values values;          /* every variable as the master set it or the model wrote it */
+    Values active;          /* the parameters the model runs with (taken over once checked) */
+    double time;            /* communication point after the last good step */
+    int started;            /* the model was built at exitInitializationMode */
+    int failed;             /* initialization (or a step) failed: every step is refused */
+    int params_changed;     /* a tunable parameter was set; taken over at the next step */
+    char failure[MESSAGE_LENGTH];
+    ModelData model;
+} Snapshot;
+
+typedef enum {
+    FW_INSTANTIATED = 1, FW_INITIALIZATION = 2, FW_STEP_COMPLETE = 4, FW_TERMINATED = 8
+} FmiState;
+
+typedef struct ModelInstance {
+    unsigned magic;
+    char instance_name[INSTANCE_NAME_LENGTH];
+    fmi2CallbackLogger logger;
+    fmi2CallbackFreeMemory free_memory;     /* NULL: allocated with calloc */
+    fmi2ComponentEnvironment environment;
+    fmi2Boolean logging_on;
+    unsigned categories;                    /* one bit per log category */
+    FmiState state;
+    unsigned warned;                        /* warn_once keys (not part of an FMU state) */
+    Snapshot d;
+    Snapshot pool[MAX_FMU_STATES];          /* the FMU states handed out by fmi2GetFMUstate */
+    unsigned char pool_used[MAX_FMU_STATES];
+    Snapshot pool_check;                    /* a deserialized state, checked before it is taken */
+    char message[MESSAGE_LENGTH];
+    char escaped[2 * MESSAGE_LENGTH];
+} ModelInstance;
+
+/* Store access by variable name, e.g. VALUE_R(comp, pressure), PARAM_R(comp, kp). */
+#define VALUE_R(comp, name) ((comp)->d.values.r[R_##name])
+#define VALUE_I(comp, name) ((comp)->d.values.i[I_##name])
+#define VALUE_B(comp, name) ((comp)->d.values.b[B_##name])
+#define VALUE_S(comp, name) ((comp)->d.values.s[S_##name])
+#define PARAM_R(comp, name) ((comp)->d.active.r[R_##name])
+#define PARAM_I(comp, name) ((comp)->d.active.i[I_##name])
+#define PARAM_B(comp, name) ((comp)->d.active.b[B_##name])
+
+/* ------------------------------------------------------------------ framework services */
+
+/* Log a printf-style message. Errors always reach the host's logger; warnings and
+ * information only with logging on and their category enabled. Never writes a file. */
+FW_INTERNAL void fw_log(ModelInstance *comp, fmi2Status status, const char *format, ...);
+
+/* Python's repr() of a float (shortest round-trip digits), for messages that read as
+ * the Python twin's. Returns buffer. */
+FW_INTERNAL const char *fw_repr(double x, char buffer[REPR_LENGTH]);
+
+/* Append a message to a "; "-separated list in out (as Python's "; ".join). */
+FW_INTERNAL void fw_append(char *out, size_t size, const char *format, ...);
+
+/* fmu_src.parameters.check_bounds over one parameter group, on the current values:
+ * appends one message per parameter that is not finite or outside its bounds; returns their count. */
+FW_INTERNAL int fw_check_bounds(const ModelInstance *comp, int group, char *out, size_t size);
+
+/* Copy one parameter group from the current values to the active parameters. */
+FW_INTERNAL void fw_apply_group(ModelInstance *comp, int group);
+
+/* SpecSlave.refuse_step: why the step cannot be taken (a step size that is not
+ * positive, a non-finite input), or 0 if it can. */
+FW_INTERNAL int fw_refuse_step(const ModelInstance *comp, double step_size, char *why, size_t size);
+
+/* SpecSlave.warn_once / clear_warning, with one bit per key. */
+FW_INTERNAL void fw_warn_once(ModelInstance *comp, unsigned key, const char *format, ...);
+FW_INTERNAL void fw_clear_warning(ModelInstance *comp, unsigned key);
+
+/* SpecSlave.fail: refuse every further step with message; safe outputs; log the error. */
+FW_INTERNAL void fw_fail(ModelInstance *comp, const char *message);
+
+/* ------------------------------------------------------------------ model hooks */
+
+/* exitInitializationMode: check the parameters, build the model, compute the initial
+ * outputs. Returns 0 on success, else 1 with the reason in why (naming the parameter). */
+FW_INTERNAL int model_start(ModelInstance *comp, char *why, size_t size);
+
+/* A tunable parameter changed: check and take over the parameters. 0, or 1 with why. */
+FW_INTERNAL int model_apply_params(ModelInstance *comp, char *why, size_t size);
+
+/* One communication step of the model, after the framework's checks. */
+FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, double step_size);
+
+/* Put the outputs in their safe state (after a failure). */
+FW_INTERNAL void model_safe_outputs(ModelInstance *comp);
+
+#endif
