@@ -11,7 +11,7 @@ from fmu_src.trackers import TRACKERS
 
 from .cases import CASES
 from .errors import GrindfmuError
-from .experiments import PLANNERS, SimulationSettings, run_case
+from .experiments import FORCE_TRIM, PLANNERS, SimulationSettings, run_case
 from .signals import case_from_csv
 
 #: metric key -> (label, format) for the printed table
@@ -94,7 +94,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     settings = SimulationSettings(stop_time=args.stop, step=args.step, engine=args.engine,
                                   fmu_dir=Path(args.out) / "fmus")
     case = case_from_csv(args.input, step=args.step) if args.input else args.case
-    values = {"planner_model": PLANNERS[args.planner], "force_trim_gain": args.force_trim}
+    values = {"planner_model": PLANNERS[args.planner], **(FORCE_TRIM if args.force_trim else {})}
     result = run_case(case, args.tracker, settings, out_dir=args.out, controller_values=values)
     print(f"{result.case.title}, tracker {args.tracker.upper()}, {args.planner} planner ({args.engine} engine)")
     print(format_metrics(result.metrics))
@@ -197,8 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default="out", help="folder for the CSV and PNG files")
     run.add_argument("--planner", choices=["static", "drnn-pi"], default="static",
                      help="static: the line p = (F + F_0)/A; drnn-pi: the identified model the FMU ships")
-    run.add_argument("--force-trim", type=float, default=0.0, metavar="GAIN",
-                     help="force trim gain [1/s] on the measured contact force (default 0 = off)")
+    run.add_argument("--force-trim", action="store_true",
+                     help="close a PI loop on the measured contact force: " + ", ".join(
+                         f"{k} = {v:g}" for k, v in FORCE_TRIM.items()) + " (default: off, open loop)")
     run.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     run.set_defaults(func=cmd_run)
 

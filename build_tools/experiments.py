@@ -108,6 +108,9 @@ def run_case(case: Case | str, tracker: str, settings: SimulationSettings = Simu
 
 
 PLANNERS = {"static": "", "drnn-pi": DEFAULT_PLANNER.name}  #: --planner choice -> planner_model
+#: the force trim that ``--force-trim`` and the reports switch on: a PI on the contact-force error
+#: within +-5 N (an option of the planner; off by default)
+FORCE_TRIM = {"force_trim_kp": 3.0, "force_trim_gain": 30.0, "force_trim_band": 5.0}
 
 
 def controller_model(values: dict[str, object]) -> GrindingControllerModel:

@@ -14,13 +14,11 @@ from tqdm import tqdm
 from fmu_src.trackers import TRACKERS
 
 from .cases import CASES
-from .experiments import PLANNERS, RunResult, SimulationSettings, run_case
+from .experiments import FORCE_TRIM, PLANNERS, RunResult, SimulationSettings, run_case
 from .files import write_csv, write_text
 from .metrics import RECOVERY_BAND_N
 from .plots import plot_tracking
 
-#: the force trim of the "on" runs (an option of the planner, off by default)
-TRIM = {"force_trim_gain": 5.0}
 AREA_BAR = 3.5e-4 * 1e5  #: piston area times 1e5: newtons per bar
 
 FIGURES = {"step": "fig8a_step.png", "disturbance": "fig8b_disturbance.png",
@@ -168,7 +166,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
         ``out_dir/report.md``.
     """
     out_dir = Path(out_dir)
-    trim = dict(TRIM if trim is None else trim)
+    trim = dict(FORCE_TRIM if trim is None else trim)
     jobs = [(c, t) for c in CASES for t in TRACKERS]
     results: dict[tuple[str, str], RunResult] = {}
     trimmed: dict[str, RunResult] = {}
@@ -197,8 +195,11 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
         *[f"![{c}]({f})" for c, f in FIGURES.items()], "",
         findings(results), "",
         "## PSMC with the force trim on (" + ", ".join(f"`{k} = {v:g}`" for k, v in trim.items()) + ")", "",
-        "It is an option of the planner and off by default. It integrates the measured contact-force "
-        "error into the planned cylinder force.", "",
+        "It is an option of the planner (`grindfmu run --force-trim`) and off by default. It adds a PI of "
+        "the measured contact-force error to the planned cylinder force. The proportional part saturates at "
+        "the band, and the integral runs only inside it, so a step does not wind it up. The pressure "
+        "overshoot here is the PSMC following the trimmed reference. The force overshoot is the one "
+        "that touches the work.", "",
         metrics_table({(c, "psmc+trim"): r for c, r in trimmed.items()}), "",
     ]
     lines.append(planner_section(settings, trim=trim))

@@ -7,10 +7,21 @@
 
 ``H^{-1}`` is any hysteresis model of :mod:`fmu_src.hysteresis` fitted in the
 force -> pressure direction (the paper's "direct inverse"); without one, the
-static line ``p = (F + F_0)/A`` is used. The optional force trim integrates the
-measured contact-force error, :math:`\\dot F_{trim} = k_{trim}(F_{ref} - F)`,
-clamped to ``+-trim_limit``; it is off (gain 0) by default, so the planner is
-open loop in force, as in the paper.
+static line ``p = (F + F_0)/A`` is used.
+
+The optional force trim closes a loop on the measured contact force, for what
+an open-loop plan cannot reach (friction, the valve's and line's lag). It is a
+PI on the force error :math:`e = F_{ref} - F`, limited to a band so that large
+transients (a step) do not wind it up:
+
+.. math::
+
+    F_{trim} = K_{p,trim}\\,\\mathrm{clamp}(e, -b, b) + I,\\qquad
+    \\dot I = k_{trim}\\, e \\ \\text{while } |e| < b,\\qquad |I| \\le I_{max}
+
+with the gains ``force_trim_kp`` and ``force_trim_gain`` [1/s], the band
+``force_trim_band`` [N] and ``trim_limit`` [N]. Both gains are 0 by default, so
+the planner is open loop in force, as in the paper.
 """
 from __future__ import annotations
 
@@ -34,7 +45,10 @@ class PlannerParams:
     p_min: float = param(0.0, "bar", "lowest planned pressure")
     p_max: float = param(6.5, "bar", "highest planned pressure")
     force_trim_gain: float = param(0.0, "1/s", "force trim integral gain (0 = off)", min=0.0, tunable=True)
-    trim_limit: float = param(20.0, "N", "bound on the force trim", min=0.0, tunable=True)
+    force_trim_kp: float = param(0.0, None, "force trim proportional gain (0 = off)", min=0.0, tunable=True)
+    force_trim_band: float = param(5.0, "N", "force errors the trim acts on: the integral runs inside "
+                                   "+-band, the proportional part saturates at it", min=0.0, tunable=True)
+    trim_limit: float = param(20.0, "N", "bound on the force trim's integral", min=0.0, tunable=True)
 
     @property
     def mass(self) -> float:
@@ -97,10 +111,13 @@ class ForcePlanner:
             Desired pressure [bar]; also kept in :attr:`pressure_ref`.
         """
         P = self.params
-        if P.force_trim_gain > 0.0:
-            trim = self.trim + T * P.force_trim_gain * (force_ref - force)
+        error = force_ref - force
+        band = P.force_trim_band
+        if P.force_trim_gain > 0.0 and -band < error < band:
+            trim = self.trim + T * P.force_trim_gain * error
             self.trim = min(max(trim, -P.trim_limit), P.trim_limit)
-        self.cylinder_force_ref = self.cylinder_force_for(force_ref, angle) + self.trim
+        proportional = P.force_trim_kp * min(max(error, -band), band)
+        self.cylinder_force_ref = self.cylinder_force_for(force_ref, angle) + self.trim + proportional
         p = self.inverse.step(self.cylinder_force_ref)
         self.pressure_ref = min(max(p, P.p_min), P.p_max)
         return self.pressure_ref

@@ -110,6 +110,7 @@ class PlantParams:
 
 
 STATE_NAMES = ("p", "dp", "pc", "x", "v", "z")
+MAX_SUBSTEPS = 1e9  #: a step that needs more would hang the host
 
 
 def _physical(state: tuple) -> bool:
@@ -248,7 +249,8 @@ class PneumaticPlantModel:
         h : float
             Communication step [s], > 0. It is split into equal RK4 substeps (see
             :meth:`substeps`); a step whose state still diverges raises FloatingPointError
-            and leaves the state as it was.
+            and leaves the state as it was, and so does one that needs more than
+            ``MAX_SUBSTEPS`` substeps.
         voltage : float
             Valve command [V]; saturated to ``[u_min, u_max]``.
         angle : float
@@ -266,16 +268,21 @@ class PneumaticPlantModel:
         u = min(max(voltage, P.u_min), P.u_max)
         drive = P.a * u - valve_disturbance
         f_ext = P.mass * P.g * math.cos(angle) + disturbance_force
+        surface = self.surface, self.surface_rate
         self.surface_rate = (surface_offset - self.surface) / h
         self.surface = surface_offset
         f = self._derivative_function()
         n = self.substeps(h)
+        if n > MAX_SUBSTEPS:
+            self.surface, self.surface_rate = surface
+            raise FloatingPointError(f"a {h} s step needs more than 1e9 RK4 substeps")
         for attempt in range(3):
             state = self._integrate(f, h, n, drive, f_ext)
             if _physical(state):
                 break
             n *= 16  # a transient stiffer than the estimate: retry finer from the same start
         else:
+            self.surface, self.surface_rate = surface
             raise FloatingPointError(f"the plant state diverged in a {h} s step even with {n // 16} substeps; "
                                      "the inputs are beyond the model's range")
         self.p, self.dp, self.pc, self.x, self.v, self.z = state

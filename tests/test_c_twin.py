@@ -512,7 +512,8 @@ def test_a_tunable_parameter_takes_effect_at_the_next_step_and_a_bad_one_is_refu
     assert a.get("voltage") != b.get("voltage")
     assert b.set(kp=-1.0) == OK and b.step(2 * H) == ERROR
     assert any("doStep at t = 0.002: parameter kp = -1.0 is below its minimum 0.0" in m for m in b.errors())
-    assert b.step(2 * H) == OK  # as the Python twin: it carries on with the last good parameters
+    assert b.step(2 * H) == ERROR  # refused until the value is fixed, as the Python twin
+    assert b.set(kp=6.0) == OK and b.step(2 * H) == OK
 
 
 @pytest.mark.parametrize("values, match", [

@@ -47,3 +47,15 @@ def test_series_are_sampled_at_the_step_with_the_plant_starting_in_equilibrium(s
     assert s["time"][1] == pytest.approx(1e-3)
     assert s["force"][0] == 0.0
     assert s["voltage"][0] == pytest.approx(s["pressure"][0] / 0.6, abs=1e-9)
+
+
+def test_the_force_trim_band_keeps_a_step_from_winding_it_up():
+    """Outside +-band the trim's integral holds, so a 40 N step does not overshoot through it."""
+    from fmu_src.planner import PlannerParams
+    case = get_case("step")
+    banded = run_closed_loop(case.signals, 3.0, controller=GrindingControllerModel(
+        planner_params=PlannerParams(force_trim_gain=30.0, force_trim_kp=3.0, force_trim_band=5.0)))
+    unbanded = run_closed_loop(case.signals, 3.0, controller=GrindingControllerModel(
+        planner_params=PlannerParams(force_trim_gain=30.0, force_trim_kp=3.0, force_trim_band=1e9)))
+    assert max(banded["force"]) < 41.0 < max(unbanded["force"])
+    assert banded["force"][-1] == pytest.approx(40.0, abs=0.3)

@@ -224,3 +224,34 @@ def test_fuzzed_inputs_and_steps_never_crash_and_ok_outputs_stay_in_bounds(fmus,
     finally:
         for comp in comps.values():
             comp.free()
+
+
+def test_a_bad_tunable_value_refuses_every_step_until_it_is_fixed():
+    c = started(GrindingController, pressure=1.0)
+    assert step_controller(c, 1.0)
+    c.set_real([vr(CONTROLLER, "kp")], [-1.0])
+    assert step_controller(c, 1.0, t=1e-3) is False
+    assert step_controller(c, 1.0, t=1e-3) is False
+    assert any("parameter kp = -1.0 is below its minimum" in m for _, m in messages(c))
+    c.set_real([vr(CONTROLLER, "kp")], [4.0])
+    assert step_controller(c, 1.0, t=1e-3)
+    assert c.model.tracker.params.kp == 4.0
+
+
+@pytest.mark.parametrize("h", [math.inf, math.nan])
+def test_a_non_finite_step_is_refused_and_the_instance_stays_usable(h):
+    c, p = started(GrindingController, pressure=1.0), started(PneumaticPlant)
+    assert step_controller(c, 1.0, h=h) is False and p.do_step(0.0, h) is False
+    assert any("must be positive and finite" in m for _, m in messages(c))
+    assert step_controller(c, 1.0) and p.do_step(0.0, 1e-3)
+
+
+def test_a_diverging_plant_step_leaves_the_whole_state_as_it_was():
+    p = started(PneumaticPlant)
+    p.set_real([vr(PLANT, "surface_offset")], [0.001])
+    assert p.do_step(0.0, 1e-3)
+    before = p._get_fmu_state()
+    p.set_real([vr(PLANT, "surface_offset"), vr(PLANT, "disturbance_force")], [0.002, 1e12])
+    assert p.do_step(1e-3, 1e-3) is False
+    after = p._get_fmu_state()
+    assert after["model"] == before["model"]  # surface and its rate included

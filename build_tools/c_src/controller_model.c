@@ -136,14 +136,15 @@ static int inverse_step(Inverse *inv, double v, double *out, char *why, size_t s
 static int planner_step(ModelInstance *comp, double force_ref, double angle, double force, double T,
                         char *why, size_t size) {
     ModelData *m = &comp->d.model;
-    double p;
-    if (PARAM_R(comp, force_trim_gain) > 0.0) {
-        double trim = m->trim + T * PARAM_R(comp, force_trim_gain) * (force_ref - force);
+    double p, error = force_ref - force, band = PARAM_R(comp, force_trim_band), proportional;
+    if (PARAM_R(comp, force_trim_gain) > 0.0 && -band < error && error < band) {
+        double trim = m->trim + T * PARAM_R(comp, force_trim_gain) * error;
         m->trim = py_min(py_max(trim, -PARAM_R(comp, trim_limit)), PARAM_R(comp, trim_limit));
     }
+    proportional = PARAM_R(comp, force_trim_kp) * py_min(py_max(error, -band), band);
     /* cylinder_force_for: force_ref - mass g cos(angle) + friction_estimate, mass = m0 + m_l */
     m->cylinder_force_ref = force_ref - (PARAM_R(comp, m0) + PARAM_R(comp, m_l)) * PARAM_R(comp, g) * cos(angle)
-                            + PARAM_R(comp, friction_estimate) + m->trim;
+                            + PARAM_R(comp, friction_estimate) + m->trim + proportional;
     if (!inverse_step(&m->inverse, m->cylinder_force_ref, &p, why, size)) return 0;
     m->pressure_ref = py_min(py_max(p, PARAM_R(comp, p_min)), PARAM_R(comp, p_max));
     return 1;
@@ -261,10 +262,10 @@ static int take_parameters(ModelInstance *comp, char *why, size_t size) {
     fw_check_bounds(comp, GROUP_TrackerParams, why, size);
     tracker_problems(comp, why, size);
     if (why[0]) return 1;
-    fw_apply_group(comp, GROUP_TrackerParams);
     fw_check_bounds(comp, GROUP_PlannerParams, why, size);
     planner_problems(comp, why, size);
     if (why[0]) return 1;
+    fw_apply_group(comp, GROUP_TrackerParams);  /* both groups or neither, as the Python twin */
     fw_apply_group(comp, GROUP_PlannerParams);
     return 0;
 }

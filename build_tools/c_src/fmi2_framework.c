@@ -190,8 +190,8 @@ FW_INTERNAL void fw_apply_group(ModelInstance *comp, int group) {
 FW_INTERNAL int fw_refuse_step(const ModelInstance *comp, double step_size, char *why, size_t size) {
     char a[REPR_LENGTH];
     int k;
-    if (!(step_size > 0.0)) {
-        snprintf(why, size, "communication step %s s must be positive", fw_repr(step_size, a));
+    if (!(step_size > 0.0 && step_size < HUGE_VAL)) {
+        snprintf(why, size, "communication step %s s must be positive and finite", fw_repr(step_size, a));
         return 1;
     }
     for (k = 0; k < N_INPUTS; k++) {
@@ -809,11 +809,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         return fmi2Error;
     }
     if (comp->d.params_changed) {
-        comp->d.params_changed = 0;
-        if (model_apply_params(comp, why, sizeof why) != 0) {
+        if (model_apply_params(comp, why, sizeof why) != 0) {  /* refused until the value is fixed */
             fw_log(comp, fmi2Error, "doStep at t = %s: %s", fw_repr(currentCommunicationPoint, t), why);
             return fmi2Error;
         }
+        comp->d.params_changed = 0;
     }
     status = model_do_step(comp, currentCommunicationPoint, communicationStepSize);
     if (status == fmi2OK) comp->d.time = currentCommunicationPoint + communicationStepSize;

@@ -235,7 +235,7 @@ FW_INTERNAL void model_safe_outputs(ModelInstance *comp) {
 FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, double step_size) {
     ModelData *m = &comp->d.model;
     char why[MESSAGE_LENGTH] = "", t[REPR_LENGTH], a[REPR_LENGTH];
-    double u, drive, f_ext, s[6], n;
+    double u, drive, f_ext, s[6], n, saved_surface, saved_surface_rate;
     long long substep_count;
     int attempt;
     Rhs f;
@@ -261,6 +261,8 @@ FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, d
                "substeps; the outputs hold their last values", fw_repr(current_time, t), fw_repr(step_size, a));
         return fmi2Error;
     }
+    saved_surface = m->surface;
+    saved_surface_rate = m->surface_rate;
     m->surface_rate = (VALUE_R(comp, surface_offset) - m->surface) / step_size;
     m->surface = VALUE_R(comp, surface_offset);
     rhs_bind(&f, comp);
@@ -271,6 +273,8 @@ FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, d
         substep_count *= 16;  /* a transient stiffer than the estimate: retry finer from the same start */
     }
     if (attempt == 3) {
+        m->surface = saved_surface;  /* the state is left as it was */
+        m->surface_rate = saved_surface_rate;
         fw_log(comp, fmi2Error, "doStep at t = %s refused: the plant state diverged in a %s s step even with %lld "
                "substeps; the inputs are beyond the model's range; the outputs hold their last values",
                fw_repr(current_time, t), fw_repr(step_size, a), substep_count / 16);

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import sys
 
@@ -239,8 +240,8 @@ class SpecSlave(Fmi2Slave):
             return False
         try:
             if self.params_changed:
+                self.apply_params()  # a bad value raises: every step is refused until it is fixed
                 self.params_changed = False
-                self.apply_params()
             return self.advance(current_time, step_size)
         except InitializationError as exc:
             self.report(f"doStep at t = {current_time}: {exc}", Fmi2Status.error)
@@ -251,8 +252,8 @@ class SpecSlave(Fmi2Slave):
 
     def refuse_step(self, current_time: float, step_size: float) -> str | None:
         """Why this step cannot be taken (a bad step size or a non-finite input), or None."""
-        if not step_size > 0.0:
-            return f"communication step {step_size} s must be positive"
+        if not 0.0 < step_size < math.inf:
+            return f"communication step {step_size} s must be positive and finite"
         bad = self.non_finite_input()
         if bad is not None:
             return f"input {bad[0]} = {bad[1]} is not finite; the outputs hold their last values"

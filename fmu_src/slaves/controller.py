@@ -15,6 +15,8 @@ from .base import InitializationError, SpecSlave
 
 #: tolerance on "the step is a multiple of the controller period", relative to the step
 STEP_TOLERANCE = 1e-6
+#: longest communication step, in controller periods (a longer one would hang the host)
+MAX_SAMPLES_PER_STEP = 1e15
 
 
 class GrindingController(SpecSlave):
@@ -58,8 +60,8 @@ class GrindingController(SpecSlave):
         self.voltage = min(max(m.tracker.holding_voltage(self.pressure), p.u_min), p.u_max)
 
     def apply_params(self) -> None:
-        self.model.tracker.params = self.params_of(TrackerParams)
-        self.model.planner.params = self.params_of(PlannerParams)
+        tracker, planner = self.params_of(TrackerParams), self.params_of(PlannerParams)  # both or neither
+        self.model.tracker.params, self.model.planner.params = tracker, planner
 
     def safe_outputs(self) -> None:
         """Voltage at the declared minimum of ``voltage`` (0 V): the valve vents, the tool backs off."""
@@ -69,9 +71,11 @@ class GrindingController(SpecSlave):
         m = self.model
         why = self.refuse_step(current_time, step_size)
         period = m.period
-        n = int(round(step_size / period))
+        n = 0 if why is not None else round(step_size / period)
         if why is None and (n < 1 or abs(step_size - n * period) > STEP_TOLERANCE * step_size):
             why = f"communication step {step_size} s is not a positive multiple of the controller period T = {period} s"
+        if why is None and n > MAX_SAMPLES_PER_STEP:
+            why = f"communication step {step_size} s is more than 1e15 controller periods"
         if why is None and not -math.pi <= self.angle <= math.pi:
             why = f"input angle = {self.angle} rad is outside [-pi, pi] (degrees given for radians?)"
         if why is not None:
