@@ -15,3 +15,7 @@ class SimulationError(GrindfmuError):
 
 class DataError(GrindfmuError, ValueError):
     """An input file (CSV, JSON) is missing, corrupt, or lacks a column."""
+
+
+class IdentificationError(GrindfmuError):
+    """A hysteresis model could not be fitted."""

@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 from fmu_src.hysteresis import load_model  # noqa: E402
 from fmu_src.plant import LOAD_CELL, PlantParams, PneumaticPlantModel  # noqa: E402
 
-from .identify import KINDS, SKIP, evaluate, table1  # noqa: E402
+from .identify import KINDS, SKIP, evaluate, fit_model, table1  # noqa: E402
 from .plots import _save  # noqa: E402
 from .recording import record  # noqa: E402
 
@@ -95,11 +95,12 @@ def identification_section(out_dir: str | Path, *, seed: int = 0, progress: bool
     models = {kind: load_model(d) for kind, d in result["models"].items()}
     _fig3(out_dir / "fig3_bench_loops.png")
     figures = {"case1": "fig6_case1.png", "case2": "fig7_case2.png"}
-    peak_rate = {}
+    peak_rate, recorded = {}, {}
     for case, (signal, title) in CASES.items():
         rec = record(signal, seed=seed)
         force, pressure = np.array(rec["cylinder_force"]), np.array(rec["pressure"])
         peak_rate[case] = float(np.max(np.abs(np.diff(force))) / (rec["time"][1] - rec["time"][0]))
+        recorded[case] = (force, pressure)
         _fig_case(out_dir / figures[case], f"{title} (cf. the paper's Fig. {6 if case == 'case1' else 7})",
                   np.array(rec["time"]), force, pressure, {k: evaluate(m, force) for k, m in models.items()})
     r, paper = result["rmse"], result["paper"]
@@ -136,6 +137,16 @@ def identification_section(out_dir: str | Path, *, seed: int = 0, progress: bool
         f"{CASES[c][1]} {'holds' if ok else 'does not hold'}" for c, ok in order.items()) + "."]
     if shortfalls:
         lines += ["", "Short of the goals: " + "; ".join(shortfalls) + "."]
+        for case in ("case1", "case2"):
+            if result["reduction_pct"][case]["vs_rbf-pi"] >= goals[case]["rbf-pi"]:
+                continue
+            force, pressure = recorded[case]
+            own = {k: fit_model(k, force, pressure, **({"seed": seed, "progress": False} if k == "drnn-pi" else {}))
+                   .train_rmse for k in ("rbf-pi", "drnn-pi")}
+            lines.append(f"As a diagnostic, not a score, both models were fitted on {CASES[case][1]} itself. The "
+                         f"dRNN-PI then reaches {own['drnn-pi']:.4f} bar and the RBF-PI {own['rbf-pi']:.4f} bar, "
+                         f"{(1 - own['drnn-pi'] / own['rbf-pi']) * 100:.0f} % apart. A held-out reduction of "
+                         f"{goals[case]['rbf-pi']:g} % would need the RBF-PI to generalise far worse than the dRNN-PI.")
         floors = {case: min(r[case].values()) for case in ("case1", "case2")}
         lines.append(f"The best held-out RMSEs are {floors['case1']:.4f} bar (Case 1) and "
                      f"{floors['case2']:.4f} bar (Case 2). Case 2 is slow: its force changes at most "

@@ -7,7 +7,7 @@ cylinder force follows the target, then record (cylinder force, pressure)".
 columns ``time, voltage, pressure, force, cylinder_force``; the pair the
 hysteresis models are fitted to is ``cylinder_force -> pressure``.
 :func:`read_bench_csv` reads such a recording back and rejects bad files with a
-one-line :class:`~build_tools.identify.DataError`.
+one-line :class:`~build_tools.errors.DataError`.
 
 The drive (open loop, no measurement is fed back)
 -------------------------------------------------
@@ -50,7 +50,6 @@ applied over ``[time[k], time[k] + step)`` (zero-order hold).
 """
 from __future__ import annotations
 
-import csv
 import math
 import os
 from collections.abc import Sequence
@@ -61,6 +60,7 @@ import numpy as np
 from fmu_src.plant import LOAD_CELL, PlantParams, PneumaticPlantModel
 
 from .files import write_csv
+from .tables import read_table
 
 #: recorded columns, in order
 COLUMNS = ("time", "voltage", "pressure", "force", "cylinder_force")
@@ -386,76 +386,5 @@ def write_bench_csv(path: str | os.PathLike, data: dict) -> Path:
 
 
 def read_bench_csv(path: str | os.PathLike, columns: Sequence[str]) -> dict[str, np.ndarray]:
-    """Read bench columns from a CSV with a header row, checking them.
-
-    The ``time`` column is always read and checked (bench data is a time series),
-    besides the requested ``columns``.
-
-    Parameters
-    ----------
-    path : path
-        CSV file with one header row of column names, as :func:`write_bench_csv` writes.
-    columns : sequence of str
-        Column names to return.
-
-    Returns
-    -------
-    dict of str to numpy.ndarray
-        ``time`` and each requested column, as float arrays of equal length.
-
-    Raises
-    ------
-    DataError
-        With a one-line message naming the file and the fault: the file is
-        missing or unreadable, it is empty or has no data rows, a column is
-        missing, a row is short, a value is not a number or is NaN/inf, or time
-        does not strictly increase.
-    """
-    from .identify import DataError
-
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(f"bench data {path}: no such file")
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise DataError(f"bench data {path}: cannot read it ({_one_line(exc)})") from None
-    # (line number, row) of the non-blank lines
-    lines = [(i, r) for i, r in enumerate(rows, start=1) if r and any(c.strip() for c in r)]
-    if not lines:
-        raise DataError(f"bench data {path}: the file is empty")
-    header = [c.strip() for c in lines[0][1]]
-    wanted = ["time"] + [c for c in columns if c != "time"]
-    missing = [c for c in wanted if c not in header]
-    if missing:
-        raise DataError(f"bench data {path}: missing column " + ", ".join(repr(c) for c in missing)
-                        + " (has " + ", ".join(header) + ")")
-    body = lines[1:]
-    if not body:
-        raise DataError(f"bench data {path}: no data rows below the header")
-    index = {c: header.index(c) for c in wanted}
-    data = {c: np.empty(len(body)) for c in wanted}
-    for k, (line, row) in enumerate(body):
-        for c, j in index.items():
-            if j >= len(row) or not row[j].strip():
-                raise DataError(f"bench data {path}, line {line}: no value in column {c!r}")
-            try:
-                x = float(row[j])
-            except ValueError:
-                raise DataError(f"bench data {path}, line {line}: {row[j]!r} in column {c!r} "
-                                "is not a number") from None
-            if not math.isfinite(x):
-                raise DataError(f"bench data {path}, line {line}: {x} in column {c!r} is not finite")
-            data[c][k] = x
-    t = data["time"]
-    bad = np.nonzero(np.diff(t) <= 0.0)[0]
-    if len(bad):
-        i = int(bad[0])
-        raise DataError(f"bench data {path}, line {body[i + 1][0]}: time {float(t[i + 1])!r} s "
-                        f"does not increase (previous {float(t[i])!r} s)")
-    return {c: data[c] for c in wanted}
-
-
-def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split())
+    """Read bench columns (and ``time``) from a CSV, as :func:`build_tools.tables.read_table` checks them."""
+    return read_table(path, columns, what="bench data")

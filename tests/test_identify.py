@@ -249,3 +249,35 @@ def test_corrupt_bench_csv_raises_one_line_data_error(tmp_path, text, match):
 def test_missing_bench_csv_raises_data_error_naming_the_file(tmp_path):
     with pytest.raises(DataError, match=r"nowhere\.csv: no such file"):
         read_bench_csv(tmp_path / "nowhere.csv", ["pressure"])
+
+
+# --------------------------------------------------------------------------- options
+
+def test_default_thresholds_crowd_towards_zero_and_keep_the_span():
+    v = np.array([0.0, 100.0])
+    assert identify.default_thresholds(v, 4, span=0.5, power=1.0) == pytest.approx([12.5, 25, 37.5, 50])
+    r = identify.default_thresholds(v, 4, span=0.5)  # power 2 by default
+    assert r == pytest.approx([50 / 16, 50 / 4, 50 * 9 / 16, 50])
+    with pytest.raises(ValueError, match="power"):
+        identify.default_thresholds(v, 4, power=0.0)
+
+
+def test_rate_weights_favour_slow_passages_and_have_mean_one():
+    t = np.arange(4000) * T
+    v = np.where(t < 2.0, 5.0 * np.sin(2 * np.pi * 0.2 * t), 50.0 * np.sin(2 * np.pi * 5.0 * t))
+    w = identify.rate_weights(v, T, 100.0)
+    assert np.mean(w) == pytest.approx(1.0)
+    assert w[:1800].min() > 3.0 * w[2200:].max()
+    assert np.array_equal(identify.rate_weights(v, T, None), np.ones(len(v)))
+
+
+@pytest.mark.parametrize("kind", sorted(MAKERS))
+def test_weighted_fits_run_and_equal_weights_change_nothing_much(kind):
+    v = excitation(3000, seed=3)
+    p = evaluate(make_drnn(), v)
+    extra = {"n_hidden": 2, "max_nfev": 3, "progress": False} if kind == "drnn-pi" else {}
+    a = fit_model(kind, v, p, n_operators=3, **extra)
+    b = fit_model(kind, v, p, n_operators=3, weight_rate=1e12, **extra)  # weights all ~1
+    assert b.train_rmse == pytest.approx(a.train_rmse, rel=1e-3, abs=1e-9)
+    c = fit_model(kind, v, p, n_operators=3, weight_rate=200.0, **extra)
+    assert math.isfinite(c.train_rmse) and c.info["weight_rate"] == 200.0

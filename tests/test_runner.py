@@ -7,7 +7,8 @@ from build_tools.cli import main
 from build_tools.errors import DataError
 from build_tools.experiments import SimulationSettings, run_case
 from build_tools.report import FIGURES, run_experiments
-from build_tools.signals import case_from_csv, read_table
+from build_tools.signals import case_from_csv
+from build_tools.tables import read_table
 
 JSON_KEYS = {"case", "tracker", "pressure_overshoot_pct", "force_overshoot_pct", "rise_time_s",
              "settling_time_s", "steady_state_force_error_N", "max_abs_force_error_N", "rms_force_error_N",
@@ -48,11 +49,11 @@ def test_inputs_from_a_csv_file_are_interpolated_onto_the_step(tmp_path):
 
 
 @pytest.mark.parametrize("text, match", [
-    ("", "no data rows"),
-    ("force_ref\n1\n", "missing column time"),
-    ("time,force_ref\n0,1\n0.1,nan\n", "line 3: force_ref = nan is not finite"),
-    ("time,force_ref\n0,1\n0.2,1\n0.1,1\n", "line 4: time does not increase"),
-    ("time,force_ref\n0,1\n0.1,abc\n", "is not a number"),
+    ("", "the file is empty"),
+    ("force_ref\n1\n", "missing column 'time'"),
+    ("time,force_ref\n0,1\n0.1,nan\n", "line 3: nan in column 'force_ref' is not finite"),
+    ("time,force_ref\n0,1\n0.2,1\n0.1,1\n", "line 4: time 0.1 s does not increase"),
+    ("time,force_ref\n0,1\n0.1,abc\n", "'abc' in column 'force_ref' is not a number"),
     ("time,speed\n0,1\n0.1,2\n", "no experiment input column"),
 ])
 def test_a_corrupt_csv_gives_one_line_naming_the_problem(tmp_path, text, match):
