@@ -47,7 +47,7 @@ from modeldescription import model_description_xml
 
 from . import export as _export
 from .errors import BuildError
-from .export import ZIP_DATE, with_start_values
+from .export import ZIP_DATE, ensure_built, read_planner, with_start_values
 from .files import atomic_path
 
 #: hand-written C: the framework and one model file per FMU
@@ -509,13 +509,8 @@ def built_c_digest(fmu_path: str | Path) -> str | None:
 
 def ensure_c_fmus(cache_dir: str | Path) -> dict[str, Path]:
     """Both default C FMUs in ``cache_dir``, rebuilt only when missing or stale (their digest differs)."""
-    paths = {}
-    for model_name in SPECS:
-        path = Path(cache_dir) / f"{model_name}.fmu"
-        if built_c_digest(path) != plan_c_build(model_name).digest:
-            build_c_fmu(model_name, cache_dir)
-        paths[model_name] = path
-    return paths
+    return ensure_built(cache_dir, lambda name, path: built_c_digest(path) == plan_c_build(name).digest,
+                        build_c_fmu)
 
 
 def build_all_c(out_dir: str | Path, *, planner: str | Path | None = None) -> dict[str, Path]:
@@ -530,11 +525,7 @@ def build_all_c(out_dir: str | Path, *, planner: str | Path | None = None) -> di
     """
     controller = {}
     if planner is not None:
-        path = Path(planner)
-        try:
-            model = load_model(json.loads(path.read_bytes()))
-        except (OSError, ValueError) as exc:
-            raise BuildError(f"planner {path}: {exc}") from None
+        _, model = read_planner(planner)
         controller = {"start_values": {"planner_model": DEFAULT_PLANNER_NAME}, "planner": model.to_dict()}
     return {"GrindingController": build_c_fmu("GrindingController", out_dir, **controller),
             "PneumaticPlant": build_c_fmu("PneumaticPlant", out_dir)}

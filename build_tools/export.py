@@ -146,15 +146,20 @@ def shipped_resources(model_name: str) -> dict[str, bytes]:
     return {}
 
 
-def planner_options(planner_file: str | Path) -> tuple[dict, dict]:
-    """Start values and resources that ship ``planner_file`` and select it (``grindfmu build --planner``)."""
+def read_planner(planner_file: str | Path):
+    """The bytes of a hysteresis-model JSON and the model they load as (BuildError if they do not)."""
     from fmu_src.hysteresis import load_model
     path = Path(planner_file)
     try:
         data = path.read_bytes()
-        load_model(json.loads(data))
+        return data, load_model(json.loads(data))
     except (OSError, ValueError) as exc:
         raise BuildError(f"planner {path}: {exc}") from None
+
+
+def planner_options(planner_file: str | Path) -> tuple[dict, dict]:
+    """Start values and resources that ship ``planner_file`` and select it (``grindfmu build --planner``)."""
+    data, _ = read_planner(planner_file)
     return {"planner_model": PLANNER_RESOURCE}, {PLANNER_RESOURCE: data}
 
 
@@ -212,11 +217,18 @@ def ensure_fmus(cache_dir: str | Path) -> dict[str, Path]:
     An FMU is stale when the digest in its slave module name differs from the
     digest of the current sources and spec.
     """
+    return ensure_built(cache_dir, lambda name, path: built_slave_module(path) == plan_build(name).slave_module,
+                        build_fmu)
+
+
+def ensure_built(cache_dir: str | Path, is_current, build) -> dict[str, Path]:
+    """``cache_dir/<model>.fmu`` for every FMU, calling ``build(model, cache_dir)`` where
+    ``is_current(model, path)`` is false (missing or stale)."""
     paths = {}
     for model_name in SPECS:
         path = Path(cache_dir) / f"{model_name}.fmu"
-        if built_slave_module(path) != plan_build(model_name).slave_module:
-            build_fmu(model_name, cache_dir)
+        if not is_current(model_name, path):
+            build(model_name, cache_dir)
         paths[model_name] = path
     return paths
 

@@ -21,13 +21,14 @@ from lxml import etree
 from build_tools.c_export import build_all_c, build_c_fmu, gcc_command, pack_fmu, shipped_planner
 from build_tools.cases import CASES, get_case
 from build_tools.cli import main
-from build_tools.cosim import ClosedLoop, Component, cosimulate
+from build_tools.cosim import Component, cosimulate
 from build_tools.export import build_fmu
 from fmu_src.controller import GrindingControllerModel
-from fmu_src.hysteresis import DRNNPIModel, PIModel, RBFPIModel
+from fmu_src.hysteresis import PIModel, RBFPIModel
 from fmu_src.interface import SPECS
 from fmu_src.planner import PlannerParams
 from fmu_src.trackers import TrackerParams
+from loop_helpers import drnn_planner, state_round_trip
 from modeldescription import fmu_problems
 
 pytestmark = pytest.mark.integration
@@ -44,14 +45,6 @@ CONTROLLER_IN = ("force_ref", "pressure", "angle", "force")
 CONTROLLER_OUT = ("voltage", "pressure_ref", "cylinder_force_ref")
 PLANT_IN = ("voltage", "angle", "surface_offset", "disturbance_force", "valve_disturbance")
 PLANT_OUT = ("pressure", "force", "position", "cylinder_force")
-
-
-def _drnn_planner():
-    """A dRNN-PI planner near the static line, as tests/test_fmus.py::_drnn_planner builds it."""
-    return DRNNPIModel(
-        w0=1.0 / 35.0, thresholds=[5.0, 15.0], w_hx=[[0.8, 0.3], [-0.5, 0.6]], alpha=[0.9, 0.7],
-        beta=[0.1, -0.2], W=[[0.002, -0.001], [0.001, 0.002]], b_g=[0.001, 0.0005],
-        bias=60.0 / 35.0 - 0.0, sample_period=1e-3, input_scale=50.0, rate_scale=200.0, input_offset=20.0)
 
 
 PLANNER = {"planner_model": "planner.json"}
@@ -75,7 +68,7 @@ def c_loop(c_fmus):
 @pytest.fixture(scope="module")
 def drnn_controllers(tmp_path_factory):
     """The dRNN-PI controller as a Python FMU and as a C FMU, both planning with it by default."""
-    model = _drnn_planner()
+    model = drnn_planner()
     py = build_fmu("GrindingController", tmp_path_factory.mktemp("py_drnn"), start_values=PLANNER,
                    resources={"planner.json": json.dumps(model.to_dict()).encode()})
     c = build_c_fmu("GrindingController", tmp_path_factory.mktemp("c_drnn"), start_values=PLANNER,
@@ -266,22 +259,7 @@ def test_grindfmu_build_runtime_c_writes_the_same_bytes_as_build_c_fmu(c_fmus, t
 def test_fmu_state_round_trip_is_bit_identical(c_loop, drnn_controllers, serialized):
     for loop_fmus, case in ((c_loop, get_case("disturbance")),
                             ({"controller": drnn_controllers["c"], "plant": c_loop["plant"]}, get_case("multisine"))):
-        loop = ClosedLoop(loop_fmus)
-        try:
-            loop.initialize(case.signals(0.0))
-            loop.run(case.signals, 0, 0.499, {})
-            state = loop.get_state()
-            if serialized:
-                blobs = {n: loop.components[n].slave.serializeFMUstate(s) for n, s in state["fmus"].items()}
-                state["fmus"] = {n: loop.components[n].slave.deSerializeFMUstate(b) for n, b in blobs.items()}
-                again = {n: loop.components[n].slave.serializeFMUstate(s) for n, s in state["fmus"].items()}
-                assert again == blobs  # serialize(deserialize(b)) == b, byte for byte
-            first, second = {}, {}
-            loop.run(case.signals, 500, 1.6, first)
-            loop.set_state(state)
-            loop.run(case.signals, 500, 1.6, second)
-        finally:
-            loop.free()
+        _, first, second = state_round_trip(loop_fmus, case, 1.6, serialized=serialized)
         assert first == second
         assert max(first["force"]) - min(first["force"]) > 5.0  # the window was eventful
 
@@ -545,7 +523,7 @@ def test_the_drnn_controller_takes_its_baked_planner_or_the_static_line(drnn_con
     blank.start(force_ref=30.0, pressure=1.0, planner_model="")
     assert blank.get("pressure_ref") == static.get("pressure_ref") != drnn.get("pressure_ref")
     with zipfile.ZipFile(drnn_controllers["c"]) as z:
-        assert json.loads(z.read("sources/planner.json")) == _drnn_planner().to_dict()
+        assert json.loads(z.read("sources/planner.json")) == drnn_planner().to_dict()
         assert "#define PLANNER_MODEL PLANNER_DRNN_PI" in z.read("sources/planner_data.h").decode()
 
 

@@ -10,12 +10,13 @@ from fmpy import read_model_description
 
 from build_tools.cases import get_case
 from build_tools.cli import main
-from build_tools.cosim import ClosedLoop, Component, cosimulate
+from build_tools.cosim import Component, cosimulate
 from build_tools.export import build_fmu
 from fmu_src.closed_loop import run_closed_loop
 from fmu_src.controller import GrindingControllerModel
 from fmu_src.interface import SPECS
 from fmu_src.trackers import TrackerParams
+from loop_helpers import drnn_planner, state_round_trip
 
 pytestmark = pytest.mark.integration
 FMPY = [sys.executable, "-m", "fmpy.cli"]
@@ -120,22 +121,8 @@ def test_three_rounds_of_instantiate_simulate_free_give_identical_results(loop_f
 
 @pytest.mark.parametrize("serialized", [False, True])
 def test_fmu_state_round_trip_is_bit_identical(loop_fmus, serialized):
-    case = get_case("disturbance")  # inputs change after 0.5 s, so a lost state would show
-    loop = ClosedLoop(loop_fmus)
-    try:
-        loop.initialize(case.signals(0.0))
-        prefix = {}
-        loop.run(case.signals, 0, 0.499, prefix)
-        state = loop.get_state()
-        if serialized:
-            blobs = {n: loop.components[n].slave.serializeFMUstate(s) for n, s in state["fmus"].items()}
-            state["fmus"] = {n: loop.components[n].slave.deSerializeFMUstate(b) for n, b in blobs.items()}
-        first, second = {}, {}
-        loop.run(case.signals, 500, 1.6, first)
-        loop.set_state(state)
-        loop.run(case.signals, 500, 1.6, second)
-    finally:
-        loop.free()
+    # the disturbance case's inputs change after 0.5 s, so a lost state would show
+    _, first, second = state_round_trip(loop_fmus, get_case("disturbance"), 1.6, serialized=serialized)
     assert first == second
     assert max(first["force"]) - min(first["force"]) > 10.0  # the disturbances happened in the window
 
@@ -208,33 +195,13 @@ def test_a_bad_parameter_is_rejected_at_initialization_naming_it_and_the_host_su
     assert "initialization failed: parameter lambda = 0.0 is below its minimum" in result.stderr
 
 
-def _drnn_planner():
-    """A dRNN-PI planner near the static line, with live play operators and hidden state."""
-    from fmu_src.hysteresis import DRNNPIModel
-    return DRNNPIModel(
-        w0=1.0 / 35.0, thresholds=[5.0, 15.0], w_hx=[[0.8, 0.3], [-0.5, 0.6]], alpha=[0.9, 0.7],
-        beta=[0.1, -0.2], W=[[0.002, -0.001], [0.001, 0.002]], b_g=[0.001, 0.0005],
-        bias=60.0 / 35.0 - 0.0, sample_period=1e-3, input_scale=50.0, rate_scale=200.0, input_offset=20.0)
-
-
 def test_state_round_trip_covers_the_drnn_planner_inside_the_fmu(fmus, tmp_path):
     import json
-    model = _drnn_planner()
+    model = drnn_planner()
     controller = build_fmu("GrindingController", tmp_path, start_values={"planner_model": "planner.json"},
                            resources={"planner.json": json.dumps(model.to_dict()).encode()})
-    case = get_case("multisine")
-    loop = ClosedLoop({"controller": controller, "plant": fmus["PneumaticPlant"]})
-    try:
-        loop.initialize(case.signals(0.0))
-        prefix = {}
-        loop.run(case.signals, 0, 0.499, prefix)
-        state = loop.get_state()
-        first, second = {}, {}
-        loop.run(case.signals, 500, 1.0, first)
-        loop.set_state(state)
-        loop.run(case.signals, 500, 1.0, second)
-    finally:
-        loop.free()
+    prefix, first, second = state_round_trip({"controller": controller, "plant": fmus["PneumaticPlant"]},
+                                             get_case("multisine"), 1.0)
     assert first == second
     # the FMU really planned with the dRNN-PI: same plan as the model fed the same forces
     model.reset(prefix["cylinder_force_ref"][0])

@@ -1,0 +1,41 @@
+"""Helpers the FMU tests share: a small dRNN-PI planner and the state round trip of a closed loop."""
+from build_tools.cosim import ClosedLoop
+from fmu_src.hysteresis import DRNNPIModel
+
+
+def drnn_planner() -> DRNNPIModel:
+    """A dRNN-PI planner near the static line, with live play operators and hidden state."""
+    return DRNNPIModel(
+        w0=1.0 / 35.0, thresholds=[5.0, 15.0], w_hx=[[0.8, 0.3], [-0.5, 0.6]], alpha=[0.9, 0.7],
+        beta=[0.1, -0.2], W=[[0.002, -0.001], [0.001, 0.002]], b_g=[0.001, 0.0005],
+        bias=60.0 / 35.0, sample_period=1e-3, input_scale=50.0, rate_scale=200.0, input_offset=20.0)
+
+
+def state_round_trip(loop_fmus, case, stop: float, *, split_step: int = 500, serialized: bool = False):
+    """Run to ``split_step``, take the FMU states, run to ``stop``, restore them, run to ``stop`` again.
+
+    With ``serialized`` the states go through fmi2SerializeFMUstate and back, and
+    serializing the restored state must give the same bytes.
+
+    Returns
+    -------
+    tuple of dict
+        The rows before the split, and the two runs after it.
+    """
+    loop = ClosedLoop(loop_fmus)
+    try:
+        loop.initialize(case.signals(0.0))
+        prefix, first, second = {}, {}, {}
+        loop.run(case.signals, 0, (split_step - 1) * loop.step_size, prefix)
+        state = loop.get_state()
+        if serialized:
+            slaves = {n: loop.components[n].slave for n in state["fmus"]}
+            blobs = {n: slaves[n].serializeFMUstate(s) for n, s in state["fmus"].items()}
+            state["fmus"] = {n: slaves[n].deSerializeFMUstate(b) for n, b in blobs.items()}
+            assert {n: slaves[n].serializeFMUstate(s) for n, s in state["fmus"].items()} == blobs
+        loop.run(case.signals, split_step, stop, first)
+        loop.set_state(state)
+        loop.run(case.signals, split_step, stop, second)
+    finally:
+        loop.free()
+    return prefix, first, second
