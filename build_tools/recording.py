@@ -155,7 +155,6 @@ def train_force(t: np.ndarray, seed: int = 0) -> np.ndarray:
     t = np.asarray(t, dtype=float)
     rng = np.random.default_rng(seed)
     t_end = float(t[-1]) if len(t) else 0.0
-    lo, hi = math.log(TRAIN_F_LO), math.log(TRAIN_F_HI)
     out = np.zeros_like(t)
     a = 0.0
     first = True

@@ -4,8 +4,6 @@ from __future__ import annotations
 import math
 import os
 
-from pythonfmu.enums import Fmi2Status
-
 from ..controller import GrindingControllerModel
 from ..hysteresis import load_model
 from ..interface import CONTROLLER
