@@ -126,11 +126,15 @@ def cmd_ssp(args: argparse.Namespace) -> int:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
+    from .plant_variants import read_plant_params
     from .recording import record, write_bench_csv
-    data = record(args.signal, seed=args.seed, duration=args.duration)
+    plant = read_plant_params(args.plant_params) if args.plant_params else None
+    data = record(args.signal, seed=args.seed, duration=args.duration, plant=plant,
+                  scale=args.scale == "range")
     path = write_bench_csv(args.out, data)
+    which = f"the cylinder of {args.plant_params}" if plant else "the design cylinder"
     print(f"recorded {args.signal} (seed {args.seed}): {len(data['time'])} samples, "
-          f"{data['time'][-1]:g} s on the load-cell bench -> {path}")
+          f"{data['time'][-1]:g} s on the load-cell bench with {which} -> {path}")
     return 0
 
 
@@ -230,6 +234,11 @@ def build_parser() -> argparse.ArgumentParser:
                      help="chirp, multisine: the paper's Experiment 1 cases; train: a seeded rich excitation")
     rec.add_argument("--seed", type=int, default=0)
     rec.add_argument("--duration", type=float, default=None, help="recorded time [s] (default: the signal's)")
+    rec.add_argument("--plant-params", metavar="JSON", help="plant parameters by FMI name that differ from "
+                     "the design cylinder (a JSON object, e.g. one of build_tools.plant_variants)")
+    rec.add_argument("--scale", choices=["range", "none"], default="range",
+                     help="range (default): scale the signal from the design cylinder's force range to this "
+                          "cylinder's; none: drive the design cylinder's newtons as they are")
     rec.add_argument("--out", required=True, help="CSV file: time, voltage, pressure, force, cylinder_force")
     rec.set_defaults(func=cmd_record)
 

@@ -162,13 +162,20 @@ def input_rate(force: Any, sample_period: float) -> np.ndarray:
     return rate
 
 
+def _exactly(fn, x: np.ndarray) -> np.ndarray:
+    """``fn`` (a :mod:`math` function, the one the stdlib models call) on every element of ``x``.
+
+    numpy's own ``exp`` and ``tanh`` differ from the C library's in the last bit
+    for some arguments; mapping :mod:`math` keeps the batch evaluators bit-exact.
+    """
+    return np.fromiter(map(fn, x.ravel().tolist()), dtype=float, count=x.size).reshape(x.shape)
+
+
 def drnn_inputs(model: DRNNPIModel, force: Any) -> tuple[np.ndarray, np.ndarray]:
     """The dRNN's scaled input and scaled rate, ``x0`` and ``x1``, as the stdlib model forms them."""
     v = np.asarray(force, dtype=float)
     x0 = (v - model.input_offset) / model.input_scale
-    x1 = np.zeros(len(v))
-    if len(v) > 1:
-        x1[1:] = (v[1:] - v[:-1]) / model.sample_period / model.rate_scale
+    x1 = input_rate(v, model.sample_period) / model.rate_scale
     return x0, x1
 
 
@@ -178,21 +185,32 @@ def drnn_hidden(model: DRNNPIModel, force: Any) -> np.ndarray:
     .. math:: h_k = \tanh\left(W_{hx} x_k + \alpha \odot h_{k-1} + \beta\right),\qquad
               h_{-1} = \text{rest}(v_0)
 
+    Bit-identical to the stdlib model's (same operation order, :func:`math.tanh`).
+
     Returns
     -------
     numpy.ndarray
         Shape ``(N, m)`` [-].
     """
     v = np.asarray(force, dtype=float)
+    m = len(model.alpha)
+    out = np.empty((len(v), m))
+    if len(v) == 0 or m == 0:
+        return out
     x0, x1 = drnn_inputs(model, v)
     whx = np.array(model.w_hx, dtype=float).reshape(-1, 2)
     pre = whx[:, 0] * x0[:, None] + whx[:, 1] * x1[:, None]
-    h0 = np.array(model.rest_hidden(float(v[0]))) if len(v) else np.zeros(len(whx))
-    return _recur(pre, np.array(model.alpha), np.array(model.beta), h0)
+    alpha, beta = np.array(model.alpha), np.array(model.beta)
+    h = np.array(model.rest_hidden(float(v[0])))
+    tanh = math.tanh
+    for k in range(len(v)):
+        h = np.fromiter(map(tanh, (pre[k] + alpha * h + beta).tolist()), dtype=float, count=m)
+        out[k] = h
+    return out
 
 
 def _recur(pre: np.ndarray, alpha: np.ndarray, beta: np.ndarray, h0: np.ndarray) -> np.ndarray:
-    """``h_k = tanh((pre_k + alpha*h_{k-1}) + beta)`` over the rows of ``pre``."""
+    """``h_k = tanh((pre_k + alpha*h_{k-1}) + beta)`` over the first axis of ``pre`` (numpy's tanh: fast, not bit-exact)."""
     out = np.empty_like(pre)
     h = h0.astype(float).copy()
     tanh = np.tanh
@@ -202,21 +220,32 @@ def _recur(pre: np.ndarray, alpha: np.ndarray, beta: np.ndarray, h0: np.ndarray)
     return out
 
 
-def rbf_features(model: RBFPIModel, force: Any) -> np.ndarray:
-    r"""Gaussian RBFs of the input rate, :math:`\varphi_j(\dot v_k)`, shape ``(N, J)`` [-]."""
-    rate = np.zeros(len(force))
-    v = np.asarray(force, dtype=float)
-    if len(v) > 1:
-        rate[1:] = (v[1:] - v[:-1]) / model.sample_period
-    z = (rate[:, None] - np.array(model.centers)) / model.width
-    return np.exp(-(z * z))
+def rbf_features(model: RBFPIModel | DRNNPIModel, force: Any) -> np.ndarray:
+    r"""Gaussian RBFs of the input rate, :math:`\varphi_j(\dot v_k)`, shape ``(N, J)`` [-], bit-exact."""
+    rate = input_rate(force, model.sample_period)
+    z = (rate[:, None] - np.array(model.centers, dtype=float)) / model.width
+    return _exactly(math.exp, -(z * z))
+
+
+def _weighted_sum(Y: np.ndarray, terms: Sequence[tuple[Any, np.ndarray]], const: Sequence[float]
+                  ) -> np.ndarray:
+    r""":math:`\sum_i (\sum_{t} \sum_j M^t_{ij} G^t_{kj} + c_i)\, Y_{ki}`, every sum from 0.0, left to right, as the stdlib loops."""
+    acc = np.zeros(len(Y))
+    for i, ci in enumerate(const):
+        s = np.zeros(len(Y))
+        for M, G in terms:
+            for j, g in enumerate(M[i]):
+                s = s + g * G[:, j]
+        acc = acc + (s + ci) * Y[:, i]
+    return acc
 
 
 def evaluate(model: HysteresisModel, force: Any) -> np.ndarray:
     """Batch output of a PI, RBF-PI or dRNN-PI model over a signal, from rest at its first value.
 
-    Reproduces ``model.evaluate(list(force))`` within 1e-9 bar (same formulas,
-    the sums in another order), without touching the model's state.
+    Reproduces ``model.evaluate(list(force))`` bit for bit (the same formulas in
+    the same operation order, vectorised over time; :mod:`math`'s ``exp`` and
+    ``tanh``), without touching the model's state.
 
     Parameters
     ----------
@@ -235,17 +264,16 @@ def evaluate(model: HysteresisModel, force: Any) -> np.ndarray:
         return np.zeros(0)
     Y = play_outputs(v, model.thresholds)
     if isinstance(model, PIModel):
-        weights = np.broadcast_to(np.array(model.weights, dtype=float), Y.shape)
+        acc = np.zeros(len(v))
+        for i, w in enumerate(model.weights):
+            acc = acc + w * Y[:, i]
     elif isinstance(model, RBFPIModel):
-        W = np.array(model.W, dtype=float).reshape(len(model.thresholds), len(model.centers))
-        weights = rbf_features(model, v) @ W.T + np.array(model.c)
+        acc = _weighted_sum(Y, [(model.W, rbf_features(model, v))], model.c)
     elif isinstance(model, DRNNPIModel):
-        m = len(model.alpha)
-        W = np.array(model.W, dtype=float).reshape(len(model.thresholds), m)
-        weights = drnn_hidden(model, v) @ W.T + np.array(model.b_g)
+        acc = _weighted_sum(Y, [(model.V, rbf_features(model, v)), (model.W, drnn_hidden(model, v))],
+                            model.b_g)
     else:
         raise TypeError(f"no batch evaluator for {type(model).__name__}")
-    acc = np.sum(weights * Y, axis=1)
     return model.w0 * v + acc + model.bias
 
 

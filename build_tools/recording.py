@@ -47,12 +47,33 @@ of the approach. The lead-in is not recorded: ``time`` is 0 at the signal's star
 
 Row ``k`` holds the plant's outputs at ``time[k] = k*step`` and the voltage
 applied over ``[time[k], time[k] + step)`` (zero-order hold).
+
+Other cylinders (``plant``, ``grindfmu record --plant-params``)
+----------------------------------------------------------------
+The signals are written in newtons for the design cylinder. A user with another
+cylinder scales a test signal to *their* cylinder's range, the way a bench
+engineer sets a test in percent of full scale; running the design cylinder's
+newtons on a smaller bore would drive the valve into saturation for most of the
+chirp, and on a larger one would use a fraction of its range. So by default
+(``scale=True``) every target, lead-in included, goes through the affine map
+that takes the design cylinder's force range onto the recorded cylinder's
+(:func:`force_range`):
+
+.. math:: F = F_{lo} + (F_d - F_{lo,d})\,\frac{F_{hi} - F_{lo}}{F_{hi,d} - F_{lo,d}},
+          \qquad [F_{lo}, F_{hi}] = [-F_0,\ A\,10^5\,\min(p_{supply}, G_v u_{max}) - F_0]
+
+It asks every cylinder for the same fraction of its reachable pressure, so the
+pressure RMSEs of different cylinders compare. For the design cylinder the map is
+the identity. ``scale=False`` (``--scale none``) drives the design newtons as
+they are. The drive inverts the recorded cylinder's own nominal (data-sheet)
+bore, preload and valve model: on a real bench those are known, and the
+friction and the line, which it does not invert, are what is identified.
 """
 from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +81,7 @@ import numpy as np
 from fmu_src.plant import LOAD_CELL, PlantParams, PneumaticPlantModel
 
 from .files import write_csv
+from .plant_variants import plant_params
 from .tables import read_table
 
 #: recorded columns, in order
@@ -250,8 +272,29 @@ def target_force(signal: str, t: Sequence[float] | np.ndarray, *, seed: int = 0)
 
 # --------------------------------------------------------------------------- the bench
 
+def force_range(params: PlantParams) -> tuple[float, float]:
+    r"""The cylinder force range the valve can reach on the bench, ``(F_lo, F_hi)`` [N].
+
+    .. math:: F_{lo} = -F_0,\qquad F_{hi} = A\,10^5 \min(p_{supply}, G_v\,u_{max}) - F_0
+
+    with :math:`G_v = a/c` the static valve gain. For the design cylinder it is
+    (-60, 150) N (SYSTEM.md section 3).
+    """
+    top = min(params.p_supply, params.valve_gain * params.u_max)
+    return -params.f_0, params.area * 1e5 * top - params.f_0
+
+
+def range_map(params: PlantParams, base: PlantParams | None = None) -> tuple[float, float]:
+    """Gain and offset of the map ``F = gain * F_design + offset`` from ``base``'s force range to ``params``' [-, N]."""
+    lo_d, hi_d = force_range(base if base is not None else PlantParams(contact_mode=LOAD_CELL))
+    lo, hi = force_range(params)
+    gain = (hi - lo) / (hi_d - lo_d)
+    return gain, lo - gain * lo_d
+
+
 def record(signal: str, *, seed: int = 0, duration: float | None = None,
-           step: float = 1e-3) -> dict[str, list]:
+           step: float = 1e-3, plant: Mapping[str, float] | None = None,
+           scale: bool = True) -> dict[str, list]:
     """Drive the load-cell bench open loop along a force target and record it.
 
     Parameters
@@ -267,6 +310,13 @@ def record(signal: str, *, seed: int = 0, duration: float | None = None,
         Recorded time [s]; the signal's default if None.
     step : float
         Sample period and communication step of the plant [s].
+    plant : mapping, optional
+        Plant parameters by FMI name that differ from the defaults (a
+        ``--plant-params`` file, :func:`build_tools.plant_variants.plant_variant`);
+        the contact is always the load cell.
+    scale : bool
+        Scale the target from the design cylinder's force range to this one's
+        (module docstring); no effect on the design cylinder.
 
     Returns
     -------
@@ -280,6 +330,8 @@ def record(signal: str, *, seed: int = 0, duration: float | None = None,
     ------
     ValueError
         On an unknown signal, or a duration or step that is not positive.
+    DataError
+        On an unknown or out-of-bounds plant parameter.
     """
     if signal not in SIGNALS:
         raise ValueError(f"unknown bench signal {signal!r}; choose one of " + ", ".join(SIGNALS))
@@ -288,31 +340,32 @@ def record(signal: str, *, seed: int = 0, duration: float | None = None,
         raise ValueError(f"duration = {duration} must be positive")
     if not (math.isfinite(step) and step > 0.0):
         raise ValueError(f"step = {step} must be positive")
-    params = PlantParams(contact_mode=LOAD_CELL)
-    plant = PneumaticPlantModel(params)
+    params = plant_params({**(plant or {}), "contact_mode": LOAD_CELL})
+    gain, offset = range_map(params) if scale else (1.0, 0.0)
+    model = PneumaticPlantModel(params)
     n_rec = int(round(duration / step)) + 1
     n_pre = int(round((LEAD_IN + ERASE + HOLD) / step))
     # target on the grid, from -n_pre*step, with one extra sample each side for the derivatives;
-    # evaluated at the middle of each hold interval
+    # evaluated at the middle of each hold interval; in design newtons, then mapped to this cylinder
     k = np.arange(-n_pre - 1, n_rec + 2, dtype=float)
     t_mid = (k + 0.5) * step
     f_sig = target_force(signal, np.clip(t_mid, 0.0, None), seed=seed)
     pre = t_mid < 0.0
-    f_sig[pre] = lead_in_force(t_mid[pre], plant.cylinder_force,
+    f_sig[pre] = lead_in_force(t_mid[pre], (model.cylinder_force - offset) / gain,
                                float(target_force(signal, np.array([0.0]), seed=seed)[0]))
-    u = valve_feedforward(f_sig, step, params)[1:-1]  # drop the derivative padding
+    u = valve_feedforward(gain * f_sig + offset, step, params)[1:-1]  # drop the derivative padding
     out: dict[str, list] = {name: [] for name in COLUMNS}
     for i in range(n_pre):
-        plant.step(step, float(u[i]))
+        model.step(step, float(u[i]))
     u_rec = u[n_pre:]
     for i in range(n_rec):
-        f_contact, f_cyl = plant.output_forces()
+        f_contact, f_cyl = model.output_forces()
         out["time"].append(i * step)
         out["voltage"].append(float(u_rec[i]))
-        out["pressure"].append(plant.pressure)
+        out["pressure"].append(model.pressure)
         out["force"].append(f_contact)
         out["cylinder_force"].append(f_cyl)
-        plant.step(step, float(u_rec[i]))
+        model.step(step, float(u_rec[i]))
     return out
 
 

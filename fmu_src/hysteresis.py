@@ -512,19 +512,30 @@ class RBFPIModel(HysteresisModel):
 
 @dataclass
 class DRNNPIModel(HysteresisModel):
-    r"""PI model whose weights come from a diagonal recurrent neural network (paper eqs. 4-6).
+    r"""PI model whose weights come from a diagonal recurrent neural network (paper eqs. 4-6) on top of RBFs of the rate.
 
     .. math::
 
-        x_k &= \left[(v_k - v_{off})/s_v,\ \ \dot v_k / s_{\dot v}\right]^T,
-              \qquad \dot v_k = (v_k - v_{k-1})/T \\
+        \dot v_k &= (v_k - v_{k-1})/T,\qquad
+        x_k = \left[(v_k - v_{off})/s_v,\ \ \dot v_k / s_{\dot v}\right]^T \\
+        \varphi_j(\dot v_k) &= \exp\left(-\left((\dot v_k - \kappa_j)/\sigma\right)^2\right) \\
         h_k &= \tanh\left(W_{hx} x_k + \alpha \odot h_{k-1} + \beta\right) \\
-        w(k) &= W h_k + b_g \\
+        w(k) &= \underbrace{V \varphi(\dot v_k) + b_g}_{\text{RBF-PI weights}}
+                + \underbrace{W h_k}_{\text{recurrent correction}} \\
         y_k &= w_0 v_k + \sum_{i=1}^{n} w_i(k)\, y_{i,k} + b
 
-    with the play outputs :math:`y_{i,k}` of :class:`PIModel` and ``m`` hidden
-    units. The recurrence :math:`W_{hh} = \mathrm{diag}(\alpha)` is diagonal, as in
-    the paper.
+    with the play outputs :math:`y_{i,k}` of :class:`PIModel`, ``J`` RBF
+    centres and ``m`` hidden units. The recurrence
+    :math:`W_{hh} = \mathrm{diag}(\alpha)` is diagonal, as in the paper.
+
+    **A superset of the RBF-PI.** The operator weights are the
+    rate-dependent weights of :class:`RBFPIModel` (``V`` here is its ``W``,
+    ``b_g`` its ``c``) plus the dRNN's recurrent correction :math:`W h_k`. With
+    ``W = 0`` (or ``m = 0``) the model *is* that RBF-PI, output for output, bit
+    for bit; with ``J = 0`` it is the paper's dRNN-PI. The dRNN adds what an
+    instantaneous function of the rate cannot have: memory of the recent input
+    (the paper's argument for it). :func:`build_tools.identify.fit_drnn_pi`
+    starts from the fitted RBF-PI with the correction at zero.
 
     **Extension of the paper:** the paper feeds the dRNN the scalar input
     :math:`v_k` only (:math:`W_{hx} \in R^{m \times 1}`); here the input is the
@@ -532,12 +543,11 @@ class DRNNPIModel(HysteresisModel):
     so :math:`W_{hx} \in R^{m \times 2}`. Setting the second column of ``w_hx`` to
     zero gives the paper's model (up to the input scaling). The paper's linear
     term :math:`w_0` and offset :math:`b` are added as in SYSTEM.md section 5.
-    With ``W = 0`` the model is the PI model with weights ``b_g``.
 
     The initial state (:meth:`reset`) puts ``h`` at the fixed point of the
     recurrence with the input at rest, see :meth:`rest_hidden`. A unit with
     :math:`|\alpha_j| < 1` contracts, so its rest state is unique and attracting;
-    fitted models should keep :math:`|\alpha_j| < 1`.
+    fitted models keep :math:`|\alpha_j| < 1`.
 
     Parameters
     ----------
@@ -554,7 +564,7 @@ class DRNNPIModel(HysteresisModel):
     W : list of list of float
         ``n`` rows of ``m`` hidden-to-weight gains [bar/N].
     b_g : list of float
-        Output-layer biases, one per threshold [bar/N].
+        Rate-independent weights, one per threshold [bar/N].
     bias : float
         Output offset :math:`b` [bar].
     sample_period : float
@@ -565,6 +575,13 @@ class DRNNPIModel(HysteresisModel):
         Rate scale :math:`s_{\dot v} > 0` [N/s].
     input_offset : float
         Input offset :math:`v_{off}` [N].
+    centers : list of float
+        RBF centres :math:`\kappa_j` [N/s]; empty (the default, and files
+        written before the RBF part existed) for none.
+    width : float
+        RBF width :math:`\sigma > 0` [N/s].
+    V : list of list of float, optional
+        ``n`` rows of ``J`` RBF-to-weight gains [bar/N]; omitted = no centres.
     """
 
     name = "drnn-pi"
@@ -581,6 +598,9 @@ class DRNNPIModel(HysteresisModel):
     input_scale: float = 1.0
     rate_scale: float = 1.0
     input_offset: float = 0.0
+    centers: Sequence[float] = ()
+    width: float = 1.0
+    V: Sequence[Sequence[float]] | None = None
 
     def __post_init__(self) -> None:
         self.w0 = _number("w0", self.w0)
@@ -604,10 +624,27 @@ class DRNNPIModel(HysteresisModel):
         self.input_scale = _positive("input_scale", self.input_scale)
         self.rate_scale = _positive("rate_scale", self.rate_scale)
         self.input_offset = _number("input_offset", self.input_offset)
+        self.centers = _vector("centers", self.centers)
+        J = len(self.centers)
+        self.width = _positive("width", self.width)
+        if self.V is None:
+            if J:
+                raise ValueError(f"parameter V is missing; it needs {n} rows of {J} (one per center)")
+            self.V = [[] for _ in range(n)]
+        self.V = _matrix("V", self.V, n, J, f"one per threshold; thresholds has {n}",
+                         f"one per center; centers has {J}")
         self._init_state()
         self.h = [0.0] * m
+        self._phi = [0.0] * J
         self._units = tuple(zip([row[0] for row in self.w_hx], [row[1] for row in self.w_hx],
                                 self.alpha, self.beta))
+
+    @classmethod
+    def from_dict(cls, d: Mapping):
+        """As :meth:`HysteresisModel.from_dict`; ``centers``, ``width`` and ``V`` may be absent (no RBF part)."""
+        if isinstance(d, Mapping) and "centers" not in d and "V" not in d:
+            d = {**d, "centers": [], "V": None, "width": d.get("width", 1.0)}
+        return super().from_dict(d)
 
     def rest_hidden(self, v0: float) -> list[float]:
         r"""Hidden state after the input rested at ``v0`` forever.
@@ -644,17 +681,26 @@ class DRNNPIModel(HysteresisModel):
         v = float(v)
         if not self.started:
             self.reset(v)
+        rate = (v - self.v_prev) / self.sample_period
         x0 = (v - self.input_offset) / self.input_scale
-        x1 = (v - self.v_prev) / self.sample_period / self.rate_scale
+        x1 = rate / self.rate_scale
         self.v_prev = v
+        phi = self._phi
+        width = self.width
+        for j, kappa in enumerate(self.centers):
+            z = (rate - kappa) / width
+            phi[j] = _exp(-(z * z))
         h = self.h
         for j, (g0, g1, a, b) in enumerate(self._units):
             h[j] = _tanh(g0 * x0 + g1 * x1 + a * h[j] + b)
         y = self._update_plays(v)
         acc = 0.0
         b_g = self.b_g
+        V = self.V
         for i, row in enumerate(self.W):
             s = 0.0
+            for j, g in enumerate(V[i]):
+                s += g * phi[j]
             for j, g in enumerate(row):
                 s += g * h[j]
             acc += (s + b_g[i]) * y[i]
