@@ -260,7 +260,7 @@ def planner_header(model, name: str) -> str:
     """
     n = len(model.thresholds) if model is not None else 0
     m = len(model.alpha) if isinstance(model, DRNNPIModel) else 0
-    j = len(model.centers) if isinstance(model, RBFPIModel) else 0
+    j = len(model.centers) if isinstance(model, (RBFPIModel, DRNNPIModel)) else 0
 
     def get(attribute, default):
         return getattr(model, attribute, default) if model is not None else default
@@ -291,7 +291,7 @@ def planner_header(model, name: str) -> str:
         f"{_c_array(get('weights', ()) if isinstance(model, PIModel) else ())};",
         f"static const double PLANNER_CENTERS[PLANNER_MAX_CENTERS] = {_c_array(get('centers', ()))};",
         f"static const double PLANNER_RBF_W[PLANNER_MAX_OPERATORS][PLANNER_MAX_CENTERS] = "
-        f"{_c_matrix(get('W', ()) if isinstance(model, RBFPIModel) else (), j)};",
+        f"{_c_matrix(get('W', ()) if isinstance(model, RBFPIModel) else get('V', ()), j)};",
         f"static const double PLANNER_C[PLANNER_MAX_OPERATORS] = {_c_array(get('c', ()))};",
         f"static const double PLANNER_W_HX[PLANNER_MAX_HIDDEN][2] = {_c_matrix(get('w_hx', ()), 2)};",
         f"static const double PLANNER_ALPHA[PLANNER_MAX_HIDDEN] = {_c_array(get('alpha', ()))};",

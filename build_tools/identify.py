@@ -23,14 +23,16 @@ fit itself fails.
 """
 from __future__ import annotations
 
+import functools
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares, nnls
+from threadpoolctl import threadpool_limits
 
 from fmu_src.hysteresis import DRNNPIModel, HysteresisModel, PIModel, RBFPIModel
 
@@ -78,43 +80,6 @@ def skip_samples(skip: float, sample_period: float) -> int:
     if not (math.isfinite(skip) and skip >= 0.0):
         raise DataError(f"skip = {skip} s must be >= 0")
     return int(round(skip / sample_period))
-
-
-def rate_weights(force: Any, sample_period: float, rate_ref: float | None, *,
-                 window: float = 0.2) -> np.ndarray:
-    r"""Sample weights that favour slow passages of a signal [-].
-
-    .. math:: w_k = \frac{1}{1 + \bar{|\dot v|}_k / \dot v_{ref}}
-
-    with :math:`\bar{|\dot v|}_k` the RMS of the rate over a centred window of
-    ``window`` seconds (so a slow passage is weighted as a whole, not the
-    turning points of a fast one), normalised to mean 1. ``rate_ref = None``
-    gives equal weights.
-
-    Parameters
-    ----------
-    force : array of float
-        Input [N].
-    sample_period : float
-        Sample period [s].
-    rate_ref : float or None
-        Rate at which a sample counts half as much as a resting one [N/s].
-    window : float
-        Width of the smoothing window [s].
-    """
-    v = np.asarray(force, dtype=float)
-    if rate_ref is None:
-        return np.ones(len(v))
-    if not (math.isfinite(rate_ref) and rate_ref > 0.0):
-        raise ValueError(f"rate_ref = {rate_ref} N/s must be positive")
-    r2 = input_rate(v, sample_period) ** 2
-    k = max(1, int(round(window / sample_period)))
-    c = np.concatenate([[0.0], np.cumsum(r2)])
-    lo = np.clip(np.arange(len(v)) - k // 2, 0, len(v))
-    hi = np.clip(np.arange(len(v)) + k - k // 2, 0, len(v))
-    rms = np.sqrt((c[hi] - c[lo]) / np.maximum(hi - lo, 1))
-    w = 1.0 / (1.0 + rms / rate_ref)
-    return w / np.mean(w)
 
 
 # --------------------------------------------------------------------------- batch evaluators
@@ -312,6 +277,21 @@ def rmse(model: HysteresisModel, force: Any, pressure: Any, *, sample_period: fl
     return float(np.sqrt(np.mean(e * e)))
 
 
+def _one_blas_thread(fitter):
+    """Run ``fitter`` with one BLAS thread.
+
+    The fits multiply matrices of at most a few hundred columns; for them
+    OpenBLAS's threads cost more than they bring, and on a machine whose cores
+    are busy they are far slower (one dRNN-PI correction: 1.5 s with one
+    thread, 13.8 s with two, on this project's 2-core machine under load).
+    """
+    @functools.wraps(fitter)
+    def wrapped(*args, **kwargs):
+        with threadpool_limits(limits=1, user_api="blas"):
+            return fitter(*args, **kwargs)
+    return wrapped
+
+
 # --------------------------------------------------------------------------- results
 
 @dataclass
@@ -325,15 +305,27 @@ class FitResult:
     kind : str
         ``"pi"``, ``"rbf-pi"`` or ``"drnn-pi"``.
     train_rmse : float
-        RMSE on the training data, as :func:`rmse` computes it [bar].
+        RMSE on the whole training record, as :func:`rmse` computes it [bar].
     fit_time : float
-        Wall-clock time of the fit [s].
+        Wall-clock time of the fit, search included [s].
     n_samples : int
-        Samples used in the fit (after the skipped start) [-].
+        Samples used in the final fit (after the skipped start) [-].
     n_parameters : int
         Free parameters fitted [-].
     info : dict
         Fitter details: solver status, evaluations, options.
+    settings : dict
+        The hyperparameters the model was fitted with (chosen by the search, or given).
+    validation_rmse : float or None
+        RMSE on the held-out block at the end of the training record of the
+        model fitted *without* that block, with these settings [bar]; None
+        when no block was held out.
+    validation_score : float or None
+        The same model's score there, :func:`speed_balanced_rmse`: what the
+        search minimises [bar].
+    search : list of dict
+        Every candidate the search tried: ``{"settings": {...},
+        "validation_score_bar": x, "validation_rmse_bar": y}``.
     """
 
     model: HysteresisModel
@@ -343,34 +335,44 @@ class FitResult:
     n_samples: int
     n_parameters: int
     info: dict = field(default_factory=dict)
+    settings: dict = field(default_factory=dict)
+    validation_rmse: float | None = None
+    validation_score: float | None = None
+    search: list = field(default_factory=list)
 
 
+VALIDATION = 0.25  #: fraction of a training record held out for validation, at its end [-]
 THRESHOLD_POWER = 2.0  #: default spacing exponent of :func:`default_thresholds` [-]
+SPAN = 0.35  #: default and largest span of the thresholds over the input range [-]
+ALPHA_MAX = 0.98  #: bound on the dRNN's recurrent weights: memory of at most 50 samples [-]
+BURN_IN = 400  #: samples run before each chunk of the chunked recurrence (ALPHA_MAX**400 < 4e-4)
+CHUNK = 1000  #: samples per chunk of the chunked recurrence [-]
 
 
-def default_thresholds(force: Any, n_operators: int, *, span: float = 0.35,
+def default_thresholds(force: Any, n_operators: int, *, span: float = SPAN,
                        power: float = THRESHOLD_POWER) -> list[float]:
     r"""Thresholds spread over the input range, denser at small thresholds.
 
     .. math:: r_i = \left(\frac{i}{n}\right)^{p}\,\mathit{span}\,(v_{max} - v_{min}),
               \qquad i = 1 \dots n
 
-    ``power`` :math:`p = 1` spaces them evenly; the default :math:`p = 2`
-    crowds them towards 0, where the seal friction's minor loops (a few newtons
-    wide) need resolution. It was chosen by validation on *other training
-    seeds* (never the held-out cases), where it lowers the RMSE of all three
-    models (PI 0.139 -> 0.134, RBF-PI 0.038 -> 0.031, dRNN-PI 0.031 -> 0.024
-    bar, fitted on seed 0 and averaged over seeds 1 and 2).
+    ``power`` :math:`p = 1` spaces them evenly; :math:`p = 2` crowds them
+    towards 0, where the seal friction's minor loops (a few newtons wide) need
+    resolution. The search (:func:`search_model`) chooses ``n``, ``span`` and
+    ``p`` by validation.
 
     The threshold 0 is left out: the linear term :math:`w_0 v` is the
-    zero-threshold operator. ``span = 0.35`` puts the widest operator at about
-    63 N on the bench's 180 N training range: wider than the seal friction's
-    memory (it saturates within about 40 N of travel after a reversal), and
-    narrower than the erasing lead-in of :mod:`build_tools.recording` (90 N),
-    so every operator starts a held-out case in the rest state ``reset``
-    assumes. Wider operators barely move in training, get large weights of
-    either sign, and then turn a few newtons of difference in their start state
-    into a constant error (0.15 bar on Case 2 with ``span = 0.5``).
+    zero-threshold operator. ``span`` is at most 0.35: the widest operator is
+    then about 63 N on the design bench's 180 N training range, wider than the
+    seal friction's memory (it saturates within about 40 N of travel after a
+    reversal), and narrower than the erasing lead-in of
+    :mod:`build_tools.recording` (90 N, scaled with the cylinder's range), so
+    every operator starts a held-out case in the rest state ``reset`` assumes.
+    Wider operators barely move in training, get large weights of either sign,
+    and then turn a few newtons of difference in their start state into a
+    constant error (0.15 bar on Case 2 with ``span = 0.5``). A validation block
+    inside the training record cannot see that error (there the operators'
+    states follow from the record itself), so the bound is not searched.
 
     Parameters
     ----------
@@ -379,12 +381,14 @@ def default_thresholds(force: Any, n_operators: int, *, span: float = 0.35,
     n_operators : int
         Number of thresholds :math:`n \ge 0`.
     span : float
-        Largest threshold over the input range [-].
+        Largest threshold over the input range, in (0, 0.35] [-].
     power : float
         Spacing exponent :math:`p > 0` [-].
     """
     if not (math.isfinite(power) and power > 0.0):
         raise ValueError(f"power = {power} must be positive")
+    if not (math.isfinite(span) and 0.0 < span <= SPAN):
+        raise ValueError(f"span = {span} must be in (0, {SPAN}]")
     v = np.asarray(force, dtype=float)
     width = float(np.max(v) - np.min(v))
     return [span * width * (i / n_operators) ** power for i in range(1, n_operators + 1)]
@@ -396,27 +400,218 @@ def _check_int(name: str, value: Any, low: int) -> int:
     return int(value)
 
 
-def _ridge(A: np.ndarray, b: np.ndarray, ridge: float, free: Sequence[int] = ()) -> np.ndarray:
-    r"""Least squares with a relative ridge, columns standardised first.
+# --------------------------------------------------------------------------- the validation score
 
-    Minimises :math:`\|A c - b\|^2 + \lambda N \sum_{j \notin free} (s_j c_j)^2`,
-    :math:`s_j` the RMS of column j, so ``ridge`` is relative to the data.
+SPEED_WINDOW = 0.2  #: width of the window of :func:`local_speed` [s]
+SPEED_BANDS = 3  #: speed bands of :func:`speed_balanced_rmse` [-]
+
+
+def local_speed(force: Any, sample_period: float, window: float = SPEED_WINDOW) -> np.ndarray:
+    r"""RMS of the input rate over a centred window, :math:`\sqrt{\overline{\dot v^2}}` [N/s].
+
+    A passage is slow or fast as a whole (a fast swing has turning points where
+    the rate is momentarily 0, and they belong to the swing).
     """
-    s = np.sqrt(np.mean(A * A, axis=0))
-    s[s == 0.0] = 1.0
-    As = A / s
-    G = As.T @ As
-    pen = np.full(A.shape[1], ridge * len(A))
-    pen[list(free)] = 0.0
-    G[np.diag_indices_from(G)] += pen
-    try:
-        c = np.linalg.solve(G, As.T @ b)
-    except np.linalg.LinAlgError:
-        c = np.linalg.lstsq(As, b, rcond=None)[0]
-    return c / s
+    r2 = input_rate(force, sample_period) ** 2
+    N = len(r2)
+    k = max(1, int(round(window / sample_period)))
+    c = np.concatenate([[0.0], np.cumsum(r2)])
+    lo = np.clip(np.arange(N) - k // 2, 0, N)
+    hi = np.clip(np.arange(N) + k - k // 2, 0, N)
+    return np.sqrt(np.maximum(c[hi] - c[lo], 0.0) / np.maximum(hi - lo, 1))
 
 
-# --------------------------------------------------------------------------- offset form
+BALANCE = True
+
+
+def speed_weights(error: np.ndarray, speed: np.ndarray, bands: int = SPEED_BANDS) -> np.ndarray:
+    r"""Sample weights that make every speed band count alike in a least-squares fit [-].
+
+    .. math:: w_k = 1/\overline{e^2}_{b(k)},\quad\text{normalised to mean 1}
+
+    with the samples cut into ``bands`` equal parts by :func:`local_speed` and
+    :math:`e` the residuals of a reference fit. It is the weighted least squares
+    of an error whose variance depends on the speed: the pressure errors of the
+    fast passages are several times those of the slow ones, and an unweighted fit
+    spends its parameters on them.
+    """
+    error = np.asarray(error, dtype=float)
+    w = np.ones(len(error))
+    if len(error) < bands:
+        return w
+    for part in np.array_split(np.argsort(speed, kind="stable"), bands):
+        w[part] = 1.0 / max(float(np.mean(error[part] ** 2)), 1e-30)
+    return w / np.mean(w)
+
+
+def speed_balanced_rmse(error: np.ndarray, speed: np.ndarray, bands: int = SPEED_BANDS) -> float:
+    r"""The geometric mean of the RMS errors over the slowest, middle, ..., fastest parts of a record [bar].
+
+    .. math:: S = \Big(\prod_{b=1}^{B} \mathrm{RMSE}_b\Big)^{1/B}
+
+    with the samples sorted by :func:`local_speed` and cut into ``bands``
+    equal parts. The plain RMSE of a record that mixes slow and fast motion is
+    the RMSE of its fast passages: the pressure errors grow with the rate, so
+    a model that gains a little on the fast passages and doubles its error on
+    the slow ones scores better. A planner has to hold its force at every speed,
+    so the score weighs every speed band alike, each by its relative error: a
+    model halving the error of any band lowers the score by the same factor.
+    """
+    error = np.asarray(error, dtype=float)
+    if len(error) < bands:
+        return float(np.sqrt(np.mean(error * error)))
+    order = np.argsort(speed, kind="stable")
+    logs = [math.log(max(float(np.sqrt(np.mean(error[part] ** 2))), 1e-300))
+            for part in np.array_split(order, bands)]
+    return math.exp(sum(logs) / bands)
+
+
+# --------------------------------------------------------------------------- the prepared record
+
+class _Record:
+    """A training record prepared for fitting: checked arrays, the blocked split, cached operators.
+
+    With ``validation`` > 0 the record is two files in time order: the fitting
+    block, rows ``[k0, k_val)``, and the validation block, rows
+    ``[k_val + k0, N)``. Every feature (operators, rate, hidden states) of the
+    validation block starts from the documented rest state at its first sample,
+    and its first ``skip`` seconds are not scored: the held-out block is scored
+    exactly as a held-out file is (:func:`rmse`), so a model that leans on the
+    start state of its operators or hidden units, which a fresh start sets and
+    the fit never sees, pays for it in validation. :meth:`whole` is the same
+    record as one file, for the final fit.
+    """
+
+    def __init__(self, force: Any, pressure: Any, sample_period: float, skip: float,
+                 validation: float):
+        self.v, self.p, self.k0 = _signals(force, pressure, sample_period, skip)
+        self.T = float(sample_period)
+        self.N = len(self.v)
+        if not (math.isfinite(validation) and 0.0 <= validation < 1.0):
+            raise ValueError(f"validation = {validation} must be in [0, 1)")
+        self.validation = float(validation)
+        usable = self.N - self.k0
+        self.k_val = self.N - int(round(usable * validation))
+        if validation and min(self.k_val - self.k0, self.N - self.k_val - self.k0) < 10:
+            raise DataError(f"{self.N} samples are too few to hold {validation:g} of them out for "
+                            f"validation; need at least 10 in each block after the {skip:g} s skipped")
+        self.bounds = [(0, self.k_val), (self.k_val, self.N)] if validation else [(0, self.N)]
+        self.rate_all = input_rate(self.v, self.T)
+        self._view()
+        self.sw = np.ones(self.N)  # square roots of the sample weights of every fit
+
+    def _view(self) -> None:
+        self.rate = np.concatenate([input_rate(self.v[a:b], self.T) for a, b in self.bounds])
+        self.speed = np.concatenate([local_speed(self.v[a:b], self.T) for a, b in self.bounds])
+        self._offsets: dict[float, np.ndarray] = {}
+
+    def balance(self) -> None:
+        """Weight the fits' samples so that every speed band counts alike (see :func:`speed_weights`)."""
+        self.sw = np.ones(self.N)
+        if BALANCE:
+            rows = self.rows("fit")
+            design = _RBFDesign(self, RBF_DEFAULTS, rows)
+            e = design.predict(design.ridge.solve(RBF_DEFAULTS["ridge"]), rows) - self.p[rows]
+            self.sw[rows] = np.sqrt(speed_weights(e, self.speed[rows]))
+
+    def whole(self) -> "_Record":
+        """The same record as one file, no block held out."""
+        out = object.__new__(_Record)
+        out.__dict__.update(self.__dict__)
+        out.validation, out.k_val, out.bounds = 0.0, self.N, [(0, self.N)]
+        out._view()
+        out.balance()
+        return out
+
+    def rows(self, part: str, stride: int = 1) -> np.ndarray:
+        """Sample indices of ``"fit"`` (the fitting block), ``"val"`` (past its skip) or ``"all"``."""
+        start, stop = {"fit": (self.k0, self.k_val), "val": (self.k_val + self.k0, self.N),
+                       "all": (self.k0, self.N)}[part]
+        return np.arange(start, stop, stride)
+
+    def offsets(self, thresholds: Sequence[float]) -> np.ndarray:
+        """Operator offsets :math:`d_i = y_i - v`, shape ``(N, n)``, each block from rest; cached per threshold."""
+        missing = sorted({float(r) for r in thresholds} - set(self._offsets))
+        if missing:
+            Y = np.vstack([play_outputs(self.v[a:b], missing) for a, b in self.bounds])
+            for i, r in enumerate(missing):
+                self._offsets[r] = Y[:, i] - self.v
+        if not len(thresholds):
+            return np.empty((self.N, 0))
+        return np.column_stack([self._offsets[float(r)] for r in thresholds])
+
+    def thresholds(self, settings: Mapping) -> list[float]:
+        """The thresholds ``settings`` asks for: its ``thresholds``, or :func:`default_thresholds`."""
+        if settings.get("thresholds") is not None:
+            return [float(x) for x in settings["thresholds"]]
+        return default_thresholds(self.v, _check_int("n_operators", settings["n_operators"], 0),
+                                  span=settings["span"], power=settings["threshold_power"])
+
+    def centers(self, settings: Mapping) -> tuple[np.ndarray, float]:
+        """RBF centres [N/s] and width [N/s]: given, or spread evenly over +- a quantile of |rate|."""
+        if settings.get("centers") is not None:
+            kappa = np.asarray(settings["centers"], dtype=float)
+            J = len(kappa)
+            spacing = float(np.ptp(kappa) / max(J - 1, 1)) if J else 1.0
+        else:
+            J = _check_int("n_centers", settings["n_centers"], 1)
+            q = float(np.quantile(np.abs(self.rate_all[self.k0:]), settings["rate_quantile"])) or 1.0
+            kappa = np.linspace(-q, q, J) if J > 1 else np.zeros(1)
+            spacing = 2.0 * q / (J - 1) if J > 1 else q
+        width = settings.get("width")
+        return kappa, float(width) if width is not None else (spacing or 1.0)
+
+    def rbf(self, kappa: np.ndarray, width: float) -> np.ndarray:
+        r""":math:`\varphi_j(\dot v_k)`, shape ``(N, J)`` (numpy's exp: for fitting)."""
+        z = (self.rate[:, None] - kappa) / width
+        return np.exp(-(z * z))
+
+    def rmse(self, prediction: np.ndarray, rows: np.ndarray) -> float:
+        e = prediction - self.p[rows]
+        return float(np.sqrt(np.mean(e * e)))
+
+    def score(self, prediction: np.ndarray, rows: np.ndarray) -> float:
+        """The validation score of a prediction on ``rows``: :func:`speed_balanced_rmse` [bar]."""
+        return speed_balanced_rmse(prediction - self.p[rows], self.speed[rows])
+
+    def scores(self, prediction: np.ndarray, rows: np.ndarray) -> dict:
+        """``validation_score_bar`` (what the search minimises) and ``validation_rmse_bar`` of a prediction."""
+        return {"validation_score_bar": self.score(prediction, rows),
+                "validation_rmse_bar": self.rmse(prediction, rows)}
+
+
+# --------------------------------------------------------------------------- linear layers
+
+class _Ridge:
+    r"""Ridge least squares on standardised columns, for many ridge weights at the price of one Gram matrix.
+
+    Minimises :math:`\|A c - b\|^2 + N \sum_j \lambda_j (s_j c_j)^2` with
+    :math:`s_j` the RMS of column j (or the ``scale`` given), so a ridge weight
+    is relative to the data. ``free`` columns are not penalised.
+    """
+
+    def __init__(self, A: np.ndarray, b: np.ndarray, free: Sequence[int] = (),
+                 scale: np.ndarray | None = None):
+        s = np.sqrt(np.mean(A * A, axis=0)) if scale is None else np.array(scale, dtype=float)
+        s[s == 0.0] = 1.0
+        self.s = s
+        As = A / s
+        self.G = As.T @ As
+        self.g = As.T @ b
+        self.n_rows = len(A)
+        self.free = list(free)
+
+    def solve(self, ridge: float | np.ndarray) -> np.ndarray:
+        pen = np.broadcast_to(np.asarray(ridge, dtype=float), self.s.shape).copy() * self.n_rows
+        pen[self.free] = 0.0
+        G = self.G.copy()
+        G[np.diag_indices_from(G)] += pen
+        try:
+            c = np.linalg.solve(G, self.g)
+        except np.linalg.LinAlgError:
+            c = np.linalg.lstsq(G, self.g, rcond=None)[0]
+        return c / self.s
+
 
 def _offset_design(v: np.ndarray, D: np.ndarray, G: np.ndarray | None) -> np.ndarray:
     r"""Regression matrix of the offset form (see :func:`fit_rbf_pi`).
@@ -434,31 +629,80 @@ def _offset_design(v: np.ndarray, D: np.ndarray, G: np.ndarray | None) -> np.nda
     return np.hstack(cols)
 
 
-def _offset_split(sol: np.ndarray, n: int, q: int
-                  ) -> tuple[float, list[float], list[list[float]], float]:
+def _operator_weights(c: np.ndarray, W: np.ndarray, gamma: np.ndarray
+                      ) -> tuple[list[float], list[list[float]]]:
     r"""Offset-form coefficients as the weights of a model whose thresholds are ``[0] + r``.
 
-    :math:`w_0 v + \sum_i (c_i + \sum_j W_{ij} g_j) (y_i - v) + \sum_j \gamma_j g_j v + b`
+    :math:`\sum_i (c_i + \sum_j W_{ij} g_j) (y_i - v) + \sum_j \gamma_j g_j v`
     has, on the operator ``y_0 = v`` of threshold 0, the weights
     :math:`c_0 = -\sum_i c_i` and :math:`W_{0j} = \gamma_j - \sum_i W_{ij}`.
     """
-    w0, c = float(sol[0]), sol[1:1 + n]
-    W = sol[1 + n:1 + n + n * q].reshape(n, q)
-    gamma = sol[1 + n + n * q:1 + n + n * q + q]
-    bias = float(sol[-1])
     c_full = [float(-c.sum())] + c.tolist()
-    W_full = np.vstack([gamma - W.sum(axis=0), W]).tolist() if q else [[] for _ in range(n + 1)]
-    return w0, c_full, W_full, bias
+    q = len(gamma)
+    W_full = np.vstack([gamma - W.sum(axis=0), W]).tolist() if q else [[] for _ in range(len(c) + 1)]
+    return c_full, W_full
+
+
+def _static_split(sol: np.ndarray, n: int, J: int):
+    """``[w0, c (n), W (n*J), gamma (J), bias]`` of :func:`_offset_design` as model weights."""
+    w0, c = float(sol[0]), sol[1:1 + n]
+    W = sol[1 + n:1 + n + n * J].reshape(n, J)
+    gamma = sol[1 + n + n * J:1 + n + n * J + J]
+    c_full, W_full = _operator_weights(c, W, gamma)
+    return w0, c_full, W_full, float(sol[-1])
 
 
 # --------------------------------------------------------------------------- PI
 
 PI_SIGNS = ("inverse", "forward", "free")  #: sign constraints of :func:`fit_pi`
+PI_DEFAULTS = {"n_operators": 10, "span": SPAN, "threshold_power": THRESHOLD_POWER, "sign": "inverse"}
 
 
+def _pi_weights(rec: _Record, r: list[float], sign: str, rows: np.ndarray):
+    """PI weights ``(w0, w, bias)`` fitted on ``rows``, with the sign constraint."""
+    v = rec.v
+    Y = rec.offsets(r) + v[:, None]
+    b = rec.p[rows]
+    if sign == "free":
+        sw = rec.sw[rows]
+        A = np.column_stack([v, Y, np.ones(len(v))])[rows] * sw[:, None]
+        sol = np.linalg.lstsq(A, b * sw, rcond=None)[0]
+        return float(sol[0]), sol[1:-1], float(sol[-1])
+    # NNLS on [v, -y] (inverse) or [v, y] (forward), centred so the bias is free;
+    # w0 >= 0 is physical (pressure rises with force) and never binds
+    s_op = -1.0 if sign == "inverse" else 1.0
+    A = np.column_stack([v, s_op * Y])[rows]
+    sw = rec.sw[rows]
+    wt = sw * sw / np.sum(sw * sw)
+    Am, bm = wt @ A, float(wt @ b)
+    sc = np.sqrt(wt @ ((A - Am) ** 2))
+    sc[sc == 0.0] = 1.0
+    c, _ = nnls((A - Am) / sc * sw[:, None], (b - bm) * sw, maxiter=50 * A.shape[1])
+    c = c / sc
+    return float(c[0]), s_op * c[1:], float(bm - Am @ c)
+
+
+def _pi_predict(rec: _Record, r: list[float], weights, rows: np.ndarray) -> np.ndarray:
+    w0, w, bias = weights
+    v = rec.v[rows]
+    return w0 * v + (rec.offsets(r)[rows] + v[:, None]) @ w + bias
+
+
+def _fit_pi(rec: _Record, settings: Mapping, rows: np.ndarray) -> tuple[PIModel, int]:
+    sign = settings["sign"]
+    if sign not in PI_SIGNS:
+        raise ValueError(f"sign = {sign!r}; choose one of " + ", ".join(PI_SIGNS))
+    r = rec.thresholds(settings)
+    w0, w, bias = _pi_weights(rec, r, sign, rows)
+    if not (np.all(np.isfinite(w)) and math.isfinite(w0) and math.isfinite(bias)):
+        raise IdentificationError("PI fit: the weights are not finite")
+    return PIModel(w0=w0, weights=[float(x) for x in w], thresholds=r, bias=bias), len(r) + 2
+
+
+@_one_blas_thread
 def fit_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operators: int = 10,
            thresholds: Sequence[float] | None = None, sign: str = "inverse",
-           weight_rate: float | None = None, threshold_power: float = THRESHOLD_POWER,
+           threshold_power: float = THRESHOLD_POWER, span: float = SPAN,
            skip: float = SKIP) -> FitResult:
     r"""Fit a rate-independent PI model: fixed thresholds, weights by sign-constrained least squares.
 
@@ -494,11 +738,9 @@ def fit_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operator
         Thresholds [N]; :func:`default_thresholds` if None.
     sign : {"inverse", "forward", "free"}
         Constraint on the operator weights.
-    weight_rate : float, optional
-        Weight the samples by :func:`rate_weights` with this reference rate
-        [N/s]; None (default) weights them equally.
-    threshold_power : float
-        Spacing exponent of :func:`default_thresholds` (when ``thresholds`` is None) [-].
+    threshold_power, span : float
+        Spacing exponent and span of :func:`default_thresholds` (when
+        ``thresholds`` is None) [-].
     skip : float
         Time left out at the start of the fit and of the RMSE [s].
 
@@ -507,49 +749,49 @@ def fit_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operator
     FitResult
         With a :class:`~fmu_src.hysteresis.PIModel`.
     """
-    if sign not in PI_SIGNS:
-        raise ValueError(f"sign = {sign!r}; choose one of " + ", ".join(PI_SIGNS))
-    t0 = time.perf_counter()
-    v, p, k0 = _signals(force, pressure, sample_period, skip)
-    r = (default_thresholds(v, _check_int("n_operators", n_operators, 0),
-                            power=threshold_power)
-         if thresholds is None else [float(x) for x in thresholds])
-    Y = play_outputs(v, r)
-    b = p[k0:]
-    wt = rate_weights(v, sample_period, weight_rate)[k0:]
-    sw = np.sqrt(wt)
-    if sign == "free":
-        A1 = np.column_stack([v, Y, np.ones(len(v))])[k0:]
-        sol = np.linalg.lstsq(A1 * sw[:, None], b * sw, rcond=None)[0]
-        w0, w, bias = float(sol[0]), sol[1:-1], float(sol[-1])
-    else:
-        # NNLS on [v, -y] (inverse) or [v, y] (forward), centred so the bias is free;
-        # w0 >= 0 is physical (pressure rises with force) and never binds
-        s_op = -1.0 if sign == "inverse" else 1.0
-        A = np.column_stack([v, s_op * Y])[k0:]
-        Am, bm = wt @ A / wt.sum(), float(wt @ b / wt.sum())
-        sc = np.sqrt(wt @ ((A - Am) ** 2) / wt.sum())
-        sc[sc == 0.0] = 1.0
-        c, _ = nnls((A - Am) / sc * sw[:, None], (b - bm) * sw, maxiter=50 * A.shape[1])
-        c = c / sc
-        bias = float(bm - Am @ c)
-        w0, w = float(c[0]), s_op * c[1:]
-    if not (np.all(np.isfinite(w)) and math.isfinite(w0) and math.isfinite(bias)):
-        raise IdentificationError("PI fit: the weights are not finite")
-    model = PIModel(w0=w0, weights=[float(x) for x in w], thresholds=r, bias=bias)
-    return FitResult(model=model, kind="pi",
-                     train_rmse=rmse(model, v, p, sample_period=sample_period, skip=skip),
-                     fit_time=time.perf_counter() - t0, n_samples=len(b), n_parameters=len(r) + 2,
-                     info={"sign": sign, "weight_rate": weight_rate})
+    settings = {"n_operators": n_operators, "span": span, "threshold_power": threshold_power,
+                "sign": sign, "thresholds": thresholds}
+    return _final(_Record(force, pressure, sample_period, skip, 0.0), "pi", settings, time.perf_counter())
 
 
 # --------------------------------------------------------------------------- RBF-PI
 
+RBF_DEFAULTS = {**PI_DEFAULTS, "n_centers": 7, "rate_quantile": 0.99, "ridge": 1e-5}
+del RBF_DEFAULTS["sign"]
+
+
+class _RBFDesign:
+    """The RBF-PI's regression on a record for one (thresholds, centres, width), solvable for many ridges."""
+
+    def __init__(self, rec: _Record, settings: Mapping, rows: np.ndarray):
+        self.rec = rec
+        self.r = rec.thresholds(settings)
+        self.kappa, self.width = rec.centers(settings)
+        self.D = rec.offsets(self.r)
+        self.phi = rec.rbf(self.kappa, self.width)
+        self.A = _offset_design(rec.v, self.D, self.phi)
+        self.free = [0, self.A.shape[1] - 1]
+        sw = rec.sw[rows, None]
+        self.ridge = _Ridge(self.A[rows] * sw, rec.p[rows] * sw[:, 0], free=self.free)
+
+    def predict(self, sol: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        return self.A[rows] @ sol
+
+    def model(self, sol: np.ndarray) -> RBFPIModel:
+        if not np.all(np.isfinite(sol)):
+            raise IdentificationError("RBF-PI fit: the weights are not finite")
+        w0, c, W, bias = _static_split(sol, len(self.r), len(self.kappa))
+        return RBFPIModel(w0=w0, thresholds=[0.0] + self.r, centers=[float(x) for x in self.kappa],
+                          width=self.width, W=W, c=c, bias=bias, sample_period=self.rec.T)
+
+
+@_one_blas_thread
 def fit_rbf_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operators: int = 10,
                n_centers: int = 7, thresholds: Sequence[float] | None = None,
                centers: Sequence[float] | None = None, width: float | None = None,
-               rate_quantile: float = 0.99, ridge: float = 1e-5, weight_rate: float | None = None,
-               threshold_power: float = THRESHOLD_POWER, skip: float = SKIP) -> FitResult:
+               rate_quantile: float = 0.99, ridge: float = 1e-5,
+               threshold_power: float = THRESHOLD_POWER, span: float = SPAN,
+               skip: float = SKIP) -> FitResult:
     r"""Fit an RBF-PI model: fixed thresholds, centres and width; the weights by ridge least squares.
 
     .. math::
@@ -598,11 +840,9 @@ def fit_rbf_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_oper
         Quantile of the absolute rate the outer centres sit at [-].
     ridge : float
         Relative ridge weight [-].
-    weight_rate : float, optional
-        Weight the samples by :func:`rate_weights` with this reference rate
-        [N/s]; None (default) weights them equally.
-    threshold_power : float
-        Spacing exponent of :func:`default_thresholds` (when ``thresholds`` is None) [-].
+    threshold_power, span : float
+        Spacing exponent and span of :func:`default_thresholds` (when
+        ``thresholds`` is None) [-].
     skip : float
         Time left out at the start [s].
 
@@ -611,160 +851,328 @@ def fit_rbf_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_oper
     FitResult
         With a :class:`~fmu_src.hysteresis.RBFPIModel`.
     """
-    t0 = time.perf_counter()
-    v, p, k0 = _signals(force, pressure, sample_period, skip)
-    r = (default_thresholds(v, _check_int("n_operators", n_operators, 0),
-                            power=threshold_power)
-         if thresholds is None else [float(x) for x in thresholds])
-    rate = input_rate(v, sample_period)
-    if centers is None:
-        J = _check_int("n_centers", n_centers, 1)
-        q = float(np.quantile(np.abs(rate[k0:]), rate_quantile)) or 1.0
-        kappa = np.linspace(-q, q, J) if J > 1 else np.zeros(1)
-        sigma = float(width) if width is not None else (2.0 * q / (J - 1) if J > 1 else q)
-    else:
-        kappa = np.asarray(centers, dtype=float)
-        J = len(kappa)
-        sigma = float(width) if width is not None else float(np.ptp(kappa) / max(J - 1, 1) or 1.0)
-    n = len(r)
-    D = play_outputs(v, r) - v[:, None]
-    z = (rate[:, None] - kappa) / sigma
-    phi = np.exp(-(z * z))
-    A = _offset_design(v, D, phi)[k0:]
-    sw = np.sqrt(rate_weights(v, sample_period, weight_rate)[k0:])
-    sol = _ridge(A * sw[:, None], p[k0:] * sw, ridge, free=[0, A.shape[1] - 1])
-    if not np.all(np.isfinite(sol)):
-        raise IdentificationError("RBF-PI fit: the weights are not finite")
-    w0, c, W, bias = _offset_split(sol, n, J)
-    model = RBFPIModel(w0=w0, thresholds=[0.0] + r, centers=[float(x) for x in kappa],
-                       width=sigma, W=W, c=c, bias=bias, sample_period=sample_period)
-    return FitResult(model=model, kind="rbf-pi",
-                     train_rmse=rmse(model, v, p, sample_period=sample_period, skip=skip),
-                     fit_time=time.perf_counter() - t0, n_samples=len(v) - k0,
-                     n_parameters=A.shape[1], info={"ridge": ridge, "n_centers": J,
-                                                     "weight_rate": weight_rate})
+    settings = {"n_operators": n_operators, "span": span, "threshold_power": threshold_power,
+                "n_centers": n_centers, "rate_quantile": rate_quantile, "ridge": ridge,
+                "thresholds": thresholds, "centers": centers, "width": width}
+    return _final(_Record(force, pressure, sample_period, skip, 0.0), "rbf-pi", settings,
+                  time.perf_counter())
 
 
 # --------------------------------------------------------------------------- dRNN-PI
 
-def _recur_sens(pre: np.ndarray, x0: np.ndarray, x1: np.ndarray, alpha: np.ndarray,
-                beta: np.ndarray, h0: np.ndarray, dh0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    r"""Hidden states and their sensitivities to each unit's ``(g0, g1, alpha, beta)``.
+DRNN_DEFAULTS = {**RBF_DEFAULTS, "n_hidden": 4, "ridge_hidden": 1e-5, "seed": 0}
 
-    .. math::
 
-        h_k = \tanh(a_k),\ a_k = g_0 x_{0,k} + g_1 x_{1,k} + \alpha h_{k-1} + \beta,\qquad
-        \frac{\partial h_k}{\partial\theta} = (1 - h_k^2)\left(\frac{\partial a_k}{\partial\theta}
-        + \alpha\frac{\partial h_{k-1}}{\partial\theta}\right)
+def _rest_states(a: np.ndarray, alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    """Fixed points ``h = tanh(a + alpha*h + beta)`` for ``alpha < 1`` (Newton, vectorised; for fitting)."""
+    h = np.tanh(a + beta)
+    for _ in range(40):
+        t = np.tanh(a + alpha * h + beta)
+        h = np.clip(h - (h - t) / (1.0 - alpha * (1.0 - t * t)), -1.0, 1.0)
+    return h
 
-    Returns ``H`` of shape ``(N, m)`` and ``S`` of shape ``(N, m, 4)``.
+
+class _Chunks:
+    r"""The recurrence over a record's blocks as parallel chunks, for the nonlinear fit.
+
+    The hidden units are independent (diagonal recurrence) and contract with
+    :math:`\alpha_j \le` :data:`ALPHA_MAX`, so a state forgets its start within
+    a few hundred samples. Each block of the record (the fitting and the
+    validation block, see :class:`_Record`) is cut into chunks of :data:`CHUNK`
+    samples; the first chunk of a block starts at the block's start from its
+    rest state, as the model does; each later one runs from :data:`BURN_IN`
+    samples before its start, from the rest state of its first input, whose
+    error decays as :math:`\alpha^{400}` < 4e-4 before its first sample is used.
+    All chunks advance together as one array, so the Python loop is
+    :data:`BURN_IN` + :data:`CHUNK` steps long instead of N. Only the optimiser
+    sees chunked states; every score and the final output layer use the exact
+    recurrence.
     """
-    N, m = pre.shape
-    H = np.empty((N, m))
-    S = np.empty((N, m, 4))
-    h = h0.copy()
-    s = dh0.copy()
-    base = np.empty((N, m, 4))
-    base[:, :, 0] = x0[:, None]
-    base[:, :, 1] = x1[:, None]
-    base[:, :, 3] = 1.0
-    al = alpha[:, None]
-    tanh = np.tanh
-    for k in range(N):
-        bk = base[k]
-        bk[:, 2] = h
-        h = tanh(pre[k] + alpha * h + beta)
-        s = (1.0 - h * h)[:, None] * (bk + al * s)
-        H[k] = h
-        S[k] = s
-    return H, S
+
+    def __init__(self, bounds: Sequence[tuple[int, int]]):
+        B, L = BURN_IN, CHUNK
+        self.width = B + L
+        starts, ends = [], []
+        core_t, core_c = [], []
+        for a, b in bounds:
+            n_chunks = max(1, -(-(b - a - B) // L))
+            for c in range(n_chunks):
+                start = a + c * L
+                k = np.arange(a if c == 0 else start + B, min(b, start + B + L))
+                core_t.append(k - start)
+                core_c.append(np.full(len(k), len(starts)))
+                starts.append(start)
+                ends.append(b)
+        t = np.arange(self.width)
+        self.index = np.minimum(np.array(starts)[None, :] + t[:, None], np.array(ends)[None, :] - 1)
+        self.core = (np.concatenate(core_t), np.concatenate(core_c))
+
+    def run(self, x0: np.ndarray, x1: np.ndarray, g0, g1, alpha, beta):
+        """Hidden states ``(N, m)`` and their sensitivities ``(N, m, 4)`` to ``(g0, g1, alpha, beta)``."""
+        X0, X1 = x0[self.index], x1[self.index]
+        pre = g0 * X0[:, :, None] + g1 * X1[:, :, None]  # (width, C, m)
+        h = _rest_states(g0 * X0[0][:, None], alpha, beta)
+        d = 1.0 - h * h
+        f = d / (1.0 - alpha * d)
+        s = np.stack([f * X0[0][:, None], np.zeros_like(f), f * h, f], axis=2)  # (C, m, 4)
+        H = np.empty(pre.shape)
+        S = np.empty(pre.shape + (4,))
+        base = np.empty(s.shape)
+        base[:, :, 3] = 1.0
+        al = alpha[:, None]
+        tanh = np.tanh
+        for t in range(self.width):
+            base[:, :, 0] = X0[t][:, None]
+            base[:, :, 1] = X1[t][:, None]
+            base[:, :, 2] = h
+            h = tanh(pre[t] + alpha * h + beta)
+            s = (1.0 - h * h)[:, :, None] * (base + al * s)
+            H[t] = h
+            S[t] = s
+        return H[self.core], S[self.core]
 
 
-def _rest_sens(g0x: np.ndarray, alpha: np.ndarray, beta: np.ndarray, x00: float
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """Rest fixed point of each unit (the stdlib model's) and its derivative w.r.t. (g0, g1, alpha, beta)."""
-    probe = DRNNPIModel(w0=0.0, thresholds=[], w_hx=[[float(a), 0.0] for a in g0x],
-                        alpha=alpha.tolist(), beta=beta.tolist(), W=[], b_g=[], bias=0.0,
-                        sample_period=1.0)
-    h0 = np.array(probe.rest_hidden(1.0))  # input 1 at unit scale: a_j = g0x_j
-    d = 1.0 - h0 * h0
-    f = d / (1.0 - alpha * d)
-    dh0 = np.stack([f * x00, np.zeros_like(f), f * h0, f], axis=1)
-    return h0, dh0
-
-
-class _Progress:
-    """A tqdm bar over residual evaluations (a no-op when disabled)."""
-
-    def __init__(self, total: int, enabled: bool, desc: str):
-        self.bar = None
-        if enabled:
-            from tqdm import tqdm
-            self.bar = tqdm(total=total, desc=desc, unit="eval", leave=False)
-
-    def update(self, rms: float) -> None:
-        if self.bar is not None:
-            self.bar.update(1)
-            self.bar.set_postfix(rmse=f"{rms:.4f}", refresh=False)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
-def _ridge_many(A: np.ndarray, B: np.ndarray, ridge: float, free: Sequence[int] = ()) -> np.ndarray:
-    """:func:`_ridge` for several right-hand sides (the columns of ``B``)."""
-    s = np.sqrt(np.mean(A * A, axis=0))
-    s[s == 0.0] = 1.0
-    As = A / s
-    G = As.T @ As
-    pen = np.full(A.shape[1], ridge * len(A))
-    pen[list(free)] = 0.0
-    G[np.diag_indices_from(G)] += pen
-    return np.linalg.solve(G, As.T @ B) / s[:, None]
-
-
-def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operators: int = 12,
-                n_hidden: int = 6, thresholds: Sequence[float] | None = None, seed: int = 0,
-                ridge: float = 1e-5, max_nfev: int = 60, stride: int = 2, use_rate: bool = True,
-                alpha_min: float = 0.0, alpha_max: float = 0.99, rate_quantile: float = 0.99,
-                weight_rate: float | None = None, threshold_power: float = THRESHOLD_POWER,
-                skip: float = SKIP, progress: bool = True) -> FitResult:
-    r"""Fit a dRNN-PI model by variable projection.
+class _Correction:
+    r"""The dRNN's recurrent correction on top of a fitted RBF-PI, fitted to its residual.
 
     .. math::
 
-        h_k &= \tanh(W_{hx} x_k + \alpha \odot h_{k-1} + \beta),\qquad
-        x_k = [(v_k - v_{off})/s_v,\ \dot v_k/s_{\dot v}] \\
-        \hat p_k &= w_0 v_k + \sum_{i} (W h_k + b_g)_i\, y_{i,k} + b
+        \hat p_k = \hat p^{\,RBF}_k + \sum_{i=1}^{n}\sum_{j=1}^{m} W_{ij}\,(h_{j,k} - \bar h_j)\,d_{i,k}
+                   + \sum_j \gamma_j\,(h_{j,k} - \bar h_j)\,v_k,\qquad
+        h_k = \tanh(g \odot \dot v_k / s_{\dot v} + \alpha \odot h_{k-1} + \beta)
 
-    The output layer is fitted in the offset form of :func:`fit_rbf_pi`, with
-    the hidden states in place of the RBFs (so the model has an extra operator
-    of threshold 0 first):
+    The RBF-PI's weights stay as fitted (``base``, its offset-form solution);
+    only the correction is fitted, by variable projection over the recurrent
+    parameters :math:`\theta = (g, \alpha, \beta)` with the output weights
+    :math:`(W, \gamma)` solved by ridge least squares at every evaluation.
+
+    The dRNN is driven by the input rate (its gains on the scaled input stay 0),
+    so its rest state :math:`\bar h` does not depend on the input and the
+    correction vanishes wherever the input rests: in quasi-static motion the
+    dRNN-PI is its RBF-PI, and the correction adds what an instantaneous
+    function of the rate lacks, the memory of the recent rate (the line fills
+    and empties with a lag, so the pressure depends on how the force got
+    where it is). Fitted with the input as well, the correction also bent the
+    quasi-static loops, which no validation block can check for every slow
+    motion: on held-out slow multisines of generated cylinders it made the
+    RMSE up to 1.7 times the RBF-PI's while it lowered the fast chirp's.
+    """
+
+    def __init__(self, rbf: _RBFDesign, base: np.ndarray, m: int):
+        rec = self.rec = rbf.rec
+        self.rbf, self.base, self.m = rbf, base, m
+        self.n = len(rbf.r)
+        fit = rec.rows("fit")
+        self.s_dyn = np.concatenate([np.repeat(np.sqrt(np.mean(rbf.D[fit] ** 2, axis=0)), m),
+                                     np.full(m, np.sqrt(np.mean(rec.v[fit] ** 2)))])
+        self.s_dyn[self.s_dyn == 0.0] = 1.0
+        v = rec.v
+        self.v_off = 0.5 * float(np.max(v) + np.min(v))
+        self.s_v = 0.5 * float(np.max(v) - np.min(v)) or 1.0
+        self.s_r = float(np.quantile(np.abs(rec.rate_all[rec.k0:]), 0.99)) or 1.0
+        self.x1 = rec.rate / self.s_r
+        self.static = rbf.A @ base  # the RBF-PI's prediction [bar]
+        # what the correction is fitted to: the RBF-PI's residual, and 0 on the slowest part
+        self.target = rec.p - self.static
+        if SLOW_ZERO:
+            self.target[rec.speed < np.quantile(rec.speed[fit], SLOW_ZERO)] = 0.0
+
+    def unpack(self, theta: np.ndarray):
+        """``(g, alpha, beta)``, each ``(m,)``."""
+        m = self.m
+        return theta[:m], theta[m:2 * m], theta[2 * m:]
+
+    def initial(self, seed: int) -> np.ndarray:
+        """Initial :math:`\\theta` from ``numpy.random.default_rng(seed)``: g ~ N(0, 1), alpha ~ U(0, 0.5), beta ~ N(0, 0.5)."""
+        m = self.m
+        rng = np.random.default_rng(seed)
+        return np.concatenate([rng.normal(0.0, 1.0, m), rng.uniform(0.0, 0.5, m), rng.normal(0.0, 0.5, m)])
+
+    def rest(self, alpha: np.ndarray, beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rest state :math:`\\bar h` (the model's own) and its derivatives w.r.t. (g, alpha, beta), ``(m, 3)``."""
+        probe = DRNNPIModel(w0=0.0, thresholds=[], w_hx=[[0.0, 0.0]] * self.m, alpha=alpha.tolist(),
+                            beta=beta.tolist(), W=[], b_g=[], bias=0.0, sample_period=1.0)
+        h = np.array(probe.rest_hidden(0.0))
+        d = 1.0 - h * h
+        f = d / (1.0 - alpha * d)
+        return h, np.stack([np.zeros(self.m), f * h, f], axis=1)
+
+    def probe(self, theta: np.ndarray) -> DRNNPIModel:
+        g, alpha, beta = self.unpack(theta)
+        return DRNNPIModel(w0=0.0, thresholds=[], w_hx=[[0.0, float(x)] for x in g],
+                           alpha=np.clip(alpha, 0.0, ALPHA_MAX).tolist(), beta=beta.tolist(), W=[],
+                           b_g=[], bias=0.0, sample_period=self.rec.T, input_scale=self.s_v,
+                           rate_scale=self.s_r, input_offset=self.v_off)
+
+    def exact_hidden(self, theta: np.ndarray) -> np.ndarray:
+        """:math:`h - \\bar h` over the record by the model's own (unchunked) recurrence, each block from rest [-]."""
+        probe = self.probe(theta)
+        H = np.vstack([drnn_hidden(probe, self.rec.v[a:b]) for a, b in self.rec.bounds])
+        return H - np.array(probe.rest_hidden(0.0))
+
+    def dynamic(self, Hc: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Standardised columns ``[d_i (h_j - hbar_j) (i major), v (h_j - hbar_j)]`` on ``rows`` (``Hc`` there)."""
+        D, v = self.rbf.D[rows], self.rec.v[rows]
+        cols = np.hstack([(D[:, :, None] * Hc[:, None, :]).reshape(len(rows), -1), v[:, None] * Hc])
+        return cols / self.s_dyn
+
+    def solver(self, Hc: np.ndarray, rows: np.ndarray):
+        """The correction's output weights fitted on ``rows``, as a function of its ridge (one Gram matrix)."""
+        sw = self.rec.sw[rows]
+        A = self.dynamic(Hc, rows) * sw[:, None]
+        G0, g = A.T @ A, A.T @ (self.target[rows] * sw)
+
+        def solve(ridge_hidden: float) -> np.ndarray:
+            G = G0.copy()
+            G[np.diag_indices_from(G)] += ridge_hidden * len(rows)
+            return np.linalg.solve(G, g) / self.s_dyn
+        return solve
+
+    def predict(self, Hc: np.ndarray, sol: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        return self.static[rows] + (self.dynamic(Hc, rows) * self.s_dyn) @ sol
+
+    def optimise(self, theta0: np.ndarray, *, ridge_hidden: float, max_nfev: int, stride: int,
+                 bar: "_Progress") -> tuple[np.ndarray, dict]:
+        """Variable projection on the fitting block; keeps the iterate with the best validation score.
+
+        The residual includes the ridge rows, and the Jacobian is analytic in
+        Kaufman's form, :math:`J = [B - A G^{-1} A^T B;\\ -\\Lambda G^{-1} A^T B]`
+        with :math:`B = \\partial(A c)/\\partial\\theta` through the hidden-state
+        sensitivities (:class:`_Chunks`). Every evaluation also scores the
+        validation block, and the parameters that score best are returned: early
+        stopping by validation.
+        """
+        rec, m, n = self.rec, self.m, self.n
+        F = rec.rows("fit", stride)
+        Q = rec.rows("val", stride)
+        chunks = _Chunks(rec.bounds)
+        swF = rec.sw[F]
+        tF = self.target[F] * swF
+        DF, vF = self.rbf.D[F], rec.v[F]
+        zero = np.zeros(rec.N)
+        sqrt_n = math.sqrt(len(F))
+        sqrt_pen = math.sqrt(ridge_hidden * len(F))
+        best = {"val": math.inf, "theta": theta0.copy()}
+        cache: dict = {}
+
+        def forward(theta):
+            key = theta.tobytes()
+            if cache.get("key") == key:
+                return cache
+            g, al, be = self.unpack(theta)
+            H, S = chunks.run(zero, self.x1, np.zeros(m), g, al, be)
+            hbar, dhbar = self.rest(al, be)
+            Hc = H - hbar
+            A = self.dynamic(Hc[F], F) * swF[:, None]
+            G = A.T @ A
+            G[np.diag_indices_from(G)] += sqrt_pen * sqrt_pen
+            try:
+                c = np.linalg.solve(G, A.T @ tF)
+            except np.linalg.LinAlgError:
+                c = np.linalg.lstsq(G, A.T @ tF, rcond=None)[0]
+            if len(Q):
+                val = rec.score(self.static[Q] + self.dynamic(Hc[Q], Q) @ c, Q)
+                if val < best["val"]:
+                    best.update(val=val, theta=theta.copy())
+            cache.clear()
+            cache.update(key=key, A=A, G=G, c=c, res=A @ c - tF, S=S[F][:, :, 1:] - dhbar[None])
+            return cache
+
+        def fun(theta):
+            f = forward(theta)
+            bar.update(float(np.sqrt(np.mean(f["res"] ** 2))))
+            return np.concatenate([f["res"], sqrt_pen * f["c"]]) / sqrt_n
+
+        def jac(theta):
+            f = forward(theta)
+            c = f["c"] / self.s_dyn
+            U = (DF @ c[:n * m].reshape(n, m) + vF[:, None] * c[n * m:]) * swF[:, None]  # d(pred)/d h_j
+            B = (U[:, :, None] * f["S"]).transpose(0, 2, 1).reshape(len(F), -1)  # kind major, unit minor
+            X = np.linalg.solve(f["G"], f["A"].T @ B)
+            return np.vstack([B - f["A"] @ X, -sqrt_pen * X]) / sqrt_n
+
+        lo = np.full(3 * m, -np.inf)
+        hi = np.full(3 * m, np.inf)
+        lo[m:2 * m], hi[m:2 * m] = 0.0, ALPHA_MAX
+        theta0 = theta0.copy()
+        theta0[m:2 * m] = np.clip(theta0[m:2 * m], 1e-3, ALPHA_MAX - 1e-3)
+        try:
+            sol = least_squares(fun, theta0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
+                                max_nfev=max_nfev, xtol=1e-8, ftol=1e-8, gtol=1e-8)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise IdentificationError(f"dRNN-PI fit failed: {' '.join(str(exc).split())}") from None
+        theta = best["theta"] if len(Q) else sol.x
+        if not np.all(np.isfinite(theta)):
+            raise IdentificationError("dRNN-PI fit: the recurrent parameters are not finite")
+        return theta, {"status": int(sol.status), "nfev": int(sol.nfev), "njev": int(sol.njev or 0),
+                       "cost": float(sol.cost)}
+
+    def model(self, theta: np.ndarray, sol: np.ndarray) -> DRNNPIModel:
+        """The dRNN-PI: the RBF-PI's weights, the correction's, and the correction's rest folded into ``b_g``."""
+        if not np.all(np.isfinite(sol)):
+            raise IdentificationError("dRNN-PI fit: the output layer is not finite")
+        n, J, m = self.n, len(self.rbf.kappa), self.m
+        w0, c, V, bias = _static_split(self.base, n, J)
+        _, W = _operator_weights(np.zeros(n), sol[:n * m].reshape(n, m), sol[n * m:])
+        probe = self.probe(theta)
+        hbar = np.array(probe.rest_hidden(0.0))
+        b_g = (np.array(c) - np.array(W) @ hbar).tolist()
+        return DRNNPIModel(w0=w0, thresholds=[0.0] + self.rbf.r, w_hx=probe.w_hx, alpha=probe.alpha,
+                           beta=probe.beta, W=W, b_g=b_g, bias=bias, sample_period=self.rec.T,
+                           input_scale=self.s_v, rate_scale=self.s_r, input_offset=self.v_off,
+                           centers=[float(x) for x in self.rbf.kappa], width=self.rbf.width, V=V)
+
+
+def _rbf_as_drnn(rbf: RBFPIModel) -> DRNNPIModel:
+    """The RBF-PI as a dRNN-PI with no hidden units: the same outputs, bit for bit."""
+    return DRNNPIModel(w0=rbf.w0, thresholds=rbf.thresholds, w_hx=[], alpha=[], beta=[],
+                       W=[[] for _ in rbf.thresholds], b_g=rbf.c, bias=rbf.bias,
+                       sample_period=rbf.sample_period, centers=rbf.centers, width=rbf.width, V=rbf.W)
+
+
+@_one_blas_thread
+def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operators: int = 10,
+                n_centers: int = 7, thresholds: Sequence[float] | None = None,
+                centers: Sequence[float] | None = None, width: float | None = None,
+                rate_quantile: float = 0.99, ridge: float = 1e-5, n_hidden: int = 4,
+                ridge_hidden: float = 1e-5, seed: int = 0, max_nfev: int = 40, stride: int = 2,
+                threshold_power: float = THRESHOLD_POWER, span: float = SPAN,
+                validation: float = VALIDATION, skip: float = SKIP, progress: bool = True) -> FitResult:
+    r"""Fit a dRNN-PI model: an RBF-PI, then a recurrent correction on its residual, by variable projection.
 
     .. math::
 
-        \hat p_k = w_0 v_k + \sum_{i=1}^{n}\Big(c_i + \sum_j W_{ij} h_{j,k}\Big)(y_{i,k} - v_k)
-                   + \sum_j \gamma_j h_{j,k} v_k + b
+        h_k &= \tanh(g \odot \dot v_k/s_{\dot v} + \alpha \odot h_{k-1} + \beta) \\
+        \hat p_k &= w_0 v_k + \sum_{i} \big(V\varphi(\dot v_k) + b_g + W h_k\big)_i\, y_{i,k} + b
 
-    It is linear in :math:`(w_0, c, W, \gamma, b)` for fixed recurrent
-    parameters :math:`\theta = (W_{hx}, \alpha, \beta)`. Variable projection:
-    ``scipy.optimize.least_squares`` (trust-region reflective, with
-    ``alpha_min <= alpha_j <= alpha_max < 1`` as bounds, so every unit
-    contracts) minimises over :math:`\theta` only, solving the output layer by
-    ridge least squares at every evaluation. The Jacobian is analytic: the
-    hidden-state sensitivities run through the recurrence with it, in
-    Kaufman's form :math:`J = (I - P_A)\,(\partial A/\partial\theta)\,c^*`. The
-    nonlinear stage uses every ``stride``-th sample past the skipped start (the
-    recurrence always runs over every sample); the final output layer is
-    solved on all of them.
+    The RBF part is :func:`fit_rbf_pi` with the same options, and it stays as
+    fitted. The correction :math:`W h_k` (:class:`_Correction`) is fitted to
+    its residual: ``scipy.optimize.least_squares`` (trust-region reflective,
+    ``0 <= alpha_j <=`` :data:`ALPHA_MAX` as bounds, so every unit contracts)
+    minimises over the recurrent parameters :math:`\theta = (g, \alpha, \beta)`
+    only, solving the correction's output weights by ridge least squares at
+    every evaluation, on every ``stride``-th sample of the fitting block. The
+    dRNN's input is the scaled rate (the input gains of ``w_hx`` stay 0), so
+    the correction vanishes where the input rests.
 
-    Scaling: :math:`v_{off}` is the middle of the training range and
-    :math:`s_v` half its width; :math:`s_{\dot v}` is the ``rate_quantile``
-    quantile of :math:`|\dot v|`. The initial :math:`\theta` is drawn from
-    ``numpy.random.default_rng(seed)``: :math:`W_{hx}` standard normal,
-    :math:`\alpha` uniform in [0, 0.5] (within the bounds), :math:`\beta`
-    normal with deviation 0.5.
+    **Never worse than the RBF-PI on validation.** With ``validation`` > 0 the
+    last ``validation`` of the record is held out (blocked in time, scored as
+    a file of its own, see :class:`_Record`). The correction starts at zero on
+    the RBF-PI fitted on the rest; the optimiser keeps the iterate that scores
+    best on the held-out block, the correction's ridge is chosen there (from
+    ``ridge_hidden`` up), and the correction is kept only if it lowers the
+    held-out score (:func:`speed_balanced_rmse`) below the RBF-PI's. Otherwise
+    the result is that RBF-PI (no hidden units). Then the RBF-PI and the
+    correction's output weights are refitted on the whole record, the
+    recurrent parameters fixed. ``validation = 0`` fits :math:`\theta` on the
+    whole record and keeps the correction.
+
+    Scaling: :math:`s_{\dot v}` is the 0.99 quantile of :math:`|\dot v|`;
+    ``input_offset`` and ``input_scale`` are the middle and half the width of
+    the training range (they scale the input, whose gains are 0). The initial
+    :math:`\theta` is drawn from ``numpy.random.default_rng(seed)``: :math:`g`
+    standard normal, :math:`\alpha` uniform in [0, 0.5], :math:`\beta` normal
+    with deviation 0.5.
 
     Parameters
     ----------
@@ -772,33 +1180,20 @@ def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_ope
         Training input [N] and output [bar] at ``sample_period``.
     sample_period : float
         Sample period [s]; also the model's.
-    n_operators : int
-        Number of play operators of positive threshold (ignored when
-        ``thresholds`` is given).
+    n_operators, n_centers, thresholds, centers, width, rate_quantile, ridge, threshold_power, span
+        The RBF part, as :func:`fit_rbf_pi`.
     n_hidden : int
         Number of hidden units ``m >= 1``.
-    thresholds : sequence of float, optional
-        Positive thresholds [N]; :func:`default_thresholds` if None.
+    ridge_hidden : float
+        Smallest relative ridge weight of the correction's output weights [-].
     seed : int
         Seed of the initial recurrent parameters.
-    ridge : float
-        Relative ridge weight of the output layer [-].
     max_nfev : int
         Most residual evaluations of the nonlinear stage.
     stride : int
         Row subsampling of the nonlinear stage [-].
-    use_rate : bool
-        Feed the dRNN the input rate as well (the model's extension of the
-        paper); False fixes the rate gains at 0, the paper's scalar input.
-    alpha_min, alpha_max : float
-        Bounds of :math:`\alpha_j`, inside (-1, 1) [-].
-    rate_quantile : float
-        Quantile of :math:`|\dot v|` used as the rate scale [-].
-    weight_rate : float, optional
-        Weight the samples by :func:`rate_weights` with this reference rate
-        [N/s]; None (default) weights them equally.
-    threshold_power : float
-        Spacing exponent of :func:`default_thresholds` (when ``thresholds`` is None) [-].
+    validation : float
+        Fraction of the record held out at its end, in [0, 1) [-].
     skip : float
         Time left out at the start [s].
     progress : bool
@@ -808,122 +1203,256 @@ def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_ope
     -------
     FitResult
         With a :class:`~fmu_src.hysteresis.DRNNPIModel`; ``info`` has the solver's
-        status, evaluations and final cost.
+        status and evaluations, and whether the correction was kept.
     """
-    t_start = time.perf_counter()
-    v, p, k0 = _signals(force, pressure, sample_period, skip)
-    m = _check_int("n_hidden", n_hidden, 1)
-    stride = _check_int("stride", stride, 1)
-    max_nfev = _check_int("max_nfev", max_nfev, 1)
-    if not -1.0 < alpha_min < alpha_max < 1.0:
-        raise ValueError(f"alpha bounds [{alpha_min}, {alpha_max}] must lie inside (-1, 1)")
-    r = (default_thresholds(v, _check_int("n_operators", n_operators, 0),
-                            power=threshold_power)
-         if thresholds is None else [float(x) for x in thresholds])
-    n = len(r)
-    v_off = 0.5 * float(np.max(v) + np.min(v))
-    s_v = 0.5 * float(np.max(v) - np.min(v)) or 1.0
-    rate = input_rate(v, sample_period)
-    s_r = float(np.quantile(np.abs(rate[k0:]), rate_quantile)) or 1.0
-    x0 = (v - v_off) / s_v
-    x1 = np.zeros(len(v))
-    x1[1:] = (v[1:] - v[:-1]) / sample_period / s_r
-    D = play_outputs(v, r) - v[:, None]
-    rows = np.arange(k0, len(v), stride)
-    wt = rate_weights(v, sample_period, weight_rate)
-    sw_all = np.sqrt(wt)
-    swr = sw_all[rows]
-    Dr, vr, pr = D[rows], v[rows], p[rows]
-    sqrt_n = math.sqrt(len(rows))
-    n_lin = 1 + n + n * m + m + 1
-    free = [0, n_lin - 1]
-
-    rng = np.random.default_rng(seed)
-    g0 = rng.normal(0.0, 1.0, m)
-    g1 = rng.normal(0.0, 1.0, m)
-    alpha0 = np.clip(rng.uniform(0.0, 0.5, m), alpha_min + 1e-3, alpha_max - 1e-3)
-    beta0 = rng.normal(0.0, 0.5, m)
-    kinds = 4 if use_rate else 3  # (g0, g1, alpha, beta) or (g0, alpha, beta)
-    theta0 = (np.concatenate([g0, g1, alpha0, beta0]) if use_rate
-              else np.concatenate([g0, alpha0, beta0]))
-    lo = np.full(len(theta0), -np.inf)
-    hi = np.full(len(theta0), np.inf)
-    a_sl = slice((kinds - 2) * m, (kinds - 1) * m)
-    lo[a_sl], hi[a_sl] = alpha_min, alpha_max
-
-    def unpack(theta):
-        if use_rate:
-            return theta[:m], theta[m:2 * m], theta[2 * m:3 * m], theta[3 * m:]
-        return theta[:m], np.zeros(m), theta[m:2 * m], theta[2 * m:]
-
-    cache: dict = {}
+    settings = {"n_operators": n_operators, "span": span, "threshold_power": threshold_power,
+                "n_centers": n_centers, "rate_quantile": rate_quantile, "ridge": ridge,
+                "thresholds": thresholds, "centers": centers, "width": width, "n_hidden": n_hidden,
+                "ridge_hidden": ridge_hidden, "seed": seed}
+    _check_int("n_hidden", n_hidden, 1)
+    options = {"max_nfev": _check_int("max_nfev", max_nfev, 1), "stride": _check_int("stride", stride, 1)}
+    t0 = time.perf_counter()
+    rec = _Record(force, pressure, sample_period, skip, validation)
+    rec.balance()
     bar = _Progress(max_nfev, progress, "dRNN-PI fit")
-
-    def forward(theta):
-        key = theta.tobytes()
-        if cache.get("key") == key:
-            return cache
-        a, b, al, be = unpack(theta)
-        pre = a * x0[:, None] + b * x1[:, None]
-        h0, dh0 = _rest_sens(a * x0[0], al, be, x0[0])
-        H, S = _recur_sens(pre, x0, x1, al, be, h0, dh0)
-        A = _offset_design(vr, Dr, H[rows]) * swr[:, None]
-        c = _ridge(A, pr * swr, ridge, free=free)
-        cache.clear()
-        cache.update(key=key, A=A, c=c, res=A @ c - pr * swr, S=S[rows])
-        return cache
-
-    def fun(theta):
-        res = forward(theta)["res"]
-        bar.update(float(np.sqrt(np.mean(res * res))))
-        return res / sqrt_n
-
-    def jac(theta):
-        f = forward(theta)
-        A, c, S = f["A"], f["c"], f["S"]
-        Wm = c[1 + n:1 + n + n * m].reshape(n, m)
-        gamma = c[1 + n + n * m:1 + n + n * m + m]
-        U = (Dr @ Wm + vr[:, None] * gamma) * swr[:, None]  # d(weighted prediction)/d h_j
-        B = U[:, :, None] * S  # (rows, m, 4)
-        if not use_rate:
-            B = B[:, :, [0, 2, 3]]
-        B = B.transpose(0, 2, 1).reshape(len(rows), -1)  # parameter kind major, unit minor
-        J = B - A @ _ridge_many(A, B, ridge, free=free)  # Kaufman: project out range(A)
-        return J / sqrt_n
-
     try:
-        sol = least_squares(fun, theta0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
-                            max_nfev=max_nfev, xtol=1e-8, ftol=1e-8, gtol=1e-8)
-    except (np.linalg.LinAlgError, ValueError) as exc:
+        if not validation:
+            return _final(rec, "drnn-pi", settings, t0, options=options, bar=bar)
+        base = _score_rbf(rec, [settings])[0]
+        trial = _score_correction(rec, settings, options, bar)
+    finally:
         bar.close()
-        raise IdentificationError(f"dRNN-PI fit failed: {' '.join(str(exc).split())}") from None
-    bar.close()
-    if not np.all(np.isfinite(sol.x)):
-        raise IdentificationError("dRNN-PI fit: the recurrent parameters are not finite")
-    a, b, al, be = unpack(sol.x)
-    al = np.clip(al, alpha_min, alpha_max)
-    # final output layer on every sample past the skip, with the stdlib model's hidden states
-    probe = DRNNPIModel(w0=0.0, thresholds=[], w_hx=np.column_stack([a, b]).tolist(),
-                        alpha=al.tolist(), beta=be.tolist(), W=[], b_g=[], bias=0.0,
-                        sample_period=sample_period, input_scale=s_v, rate_scale=s_r,
-                        input_offset=v_off)
-    H = drnn_hidden(probe, v)
-    A = _offset_design(v, D, H)[k0:] * sw_all[k0:, None]
-    c = _ridge(A, p[k0:] * sw_all[k0:], ridge, free=free)
-    if not np.all(np.isfinite(c)):
-        raise IdentificationError("dRNN-PI fit: the output layer is not finite")
-    w0, b_g, W, bias = _offset_split(c, n, m)
-    model = DRNNPIModel(w0=w0, thresholds=[0.0] + r, w_hx=probe.w_hx, alpha=probe.alpha,
-                        beta=probe.beta, W=W, b_g=b_g, bias=bias, sample_period=sample_period,
-                        input_scale=s_v, rate_scale=s_r, input_offset=v_off)
-    return FitResult(model=model, kind="drnn-pi",
-                     train_rmse=rmse(model, v, p, sample_period=sample_period, skip=skip),
-                     fit_time=time.perf_counter() - t_start, n_samples=len(v) - k0,
-                     n_parameters=len(theta0) + n_lin,
-                     info={"status": int(sol.status), "message": sol.message, "nfev": int(sol.nfev),
-                           "njev": int(sol.njev or 0), "cost": float(sol.cost), "ridge": ridge,
-                           "stride": stride, "seed": seed, "use_rate": use_rate,
-                           "weight_rate": weight_rate})
+    chosen = trial if trial["validation_score_bar"] < base["validation_score_bar"] else {
+        **base, "settings": {**base["settings"], "n_hidden": 0}}
+    return _final(rec, "drnn-pi", chosen["settings"], t0, theta=chosen.get("theta"), options=options,
+                  validation=chosen, search=[base, trial],
+                  info={**options, **trial.get("info", {}), "correction_kept": chosen is trial,
+                        "rbf_pi_validation_score_bar": base["validation_score_bar"]})
+
+
+class _Progress:
+    """A tqdm bar over residual evaluations and candidates (a no-op when disabled)."""
+
+    def __init__(self, total: int, enabled: bool, desc: str):
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+            self.bar = tqdm(total=total, desc=desc, unit="eval", leave=False)
+
+    def update(self, rms: float, n: int = 1) -> None:
+        if self.bar is not None:
+            self.bar.update(n)
+            self.bar.set_postfix(rmse=f"{rms:.4f}", refresh=False)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+# --------------------------------------------------------------------------- fitting and scoring
+
+def _public(candidate: Mapping) -> dict:
+    """A candidate as ``--json`` reports it: its settings (unset ones left out) and validation RMSE."""
+    settings = {k: (list(v) if isinstance(v, (tuple, np.ndarray)) else v)
+                for k, v in candidate["settings"].items() if v is not None}
+    return {"settings": settings, "validation_score_bar": candidate.get("validation_score_bar"),
+            "validation_rmse_bar": candidate.get("validation_rmse_bar")}
+
+
+def _score_pi(rec: _Record, settings_list: Sequence[Mapping]) -> list[dict]:
+    """Each PI setting fitted on the fitting block and scored on the validation block."""
+    fit, val = rec.rows("fit"), rec.rows("val")
+    out = []
+    for settings in settings_list:
+        r = rec.thresholds(settings)
+        weights = _pi_weights(rec, r, settings["sign"], fit)
+        out.append({"settings": dict(settings), **rec.scores(_pi_predict(rec, r, weights, val), val)})
+    return out
+
+
+def _score_rbf(rec: _Record, settings_list: Sequence[Mapping], ridges: Sequence[float] | None = None
+               ) -> list[dict]:
+    """Each RBF-PI setting (for each ridge of ``ridges``, or its own) fitted on the fitting block, scored on validation."""
+    fit, val = rec.rows("fit"), rec.rows("val")
+    out = []
+    for settings in settings_list:
+        design = _RBFDesign(rec, settings, fit)
+        for ridge in (ridges if ridges is not None else [settings["ridge"]]):
+            sol = design.ridge.solve(ridge)
+            out.append({"settings": {**settings, "ridge": ridge}, **rec.scores(design.predict(sol, val), val)})
+    return out
+
+
+RIDGE_HIDDEN_STEPS = (1.0, 10.0, 100.0, 1000.0)  #: correction ridges tried, times ``ridge_hidden`` [-]
+
+
+def _score_correction(rec: _Record, settings: Mapping, options: Mapping, bar: "_Progress") -> dict:
+    """The recurrent correction on the RBF-PI of ``settings``: fitted on the fitting block, scored on validation."""
+    fit, val = rec.rows("fit"), rec.rows("val")
+    rbf = _RBFDesign(rec, settings, fit)
+    corr = _Correction(rbf, rbf.ridge.solve(settings["ridge"]), _check_int("n_hidden", settings["n_hidden"], 1))
+    theta, info = corr.optimise(corr.initial(settings["seed"]), ridge_hidden=settings["ridge_hidden"],
+                                max_nfev=options["max_nfev"], stride=options["stride"], bar=bar)
+    H = corr.exact_hidden(theta)
+    solve = corr.solver(H[fit], fit)
+    best = None
+    for step in RIDGE_HIDDEN_STEPS:
+        ridge_hidden = settings["ridge_hidden"] * step
+        scores = rec.scores(corr.predict(H[val], solve(ridge_hidden), val), val)
+        if best is None or scores["validation_score_bar"] < best["validation_score_bar"]:
+            best = {"settings": {**settings, "ridge_hidden": ridge_hidden}, **scores}
+    return {**best, "theta": theta, "info": info}
+
+
+def _final(rec: _Record, kind: str, settings: Mapping, t0: float, *, theta: np.ndarray | None = None,
+           validation: Mapping | None = None, search: Sequence[Mapping] = (), info: Mapping | None = None,
+           options: Mapping | None = None, bar: "_Progress | None" = None) -> FitResult:
+    """Fit ``kind`` with ``settings`` on the whole record (rows past the skip) and wrap it up.
+
+    For the dRNN-PI, ``theta`` (from the validation stage) fixes the recurrent
+    parameters and only the output layer is refitted; without it they are
+    optimised on the whole record (``options``: ``max_nfev``, ``stride``).
+    """
+    rec = rec.whole()
+    rows = rec.rows("all")
+    info = dict(info or {})
+    if kind == "pi":
+        model, n_par = _fit_pi(rec, settings, rows)
+    else:
+        design = _RBFDesign(rec, settings, rows)
+        sol = design.ridge.solve(settings["ridge"])
+        model, n_par = design.model(sol), len(sol)
+        if kind == "drnn-pi" and settings["n_hidden"] == 0:
+            model = _rbf_as_drnn(model)
+        elif kind == "drnn-pi":
+            corr = _Correction(design, sol, settings["n_hidden"])
+            if theta is None:
+                theta, solver = corr.optimise(corr.initial(settings["seed"]), ridge_hidden=settings["ridge_hidden"],
+                                              max_nfev=options["max_nfev"], stride=options["stride"], bar=bar)
+                info.update(options, **solver)
+            H = corr.exact_hidden(theta)
+            sol = corr.solver(H[rows], rows)(settings["ridge_hidden"])
+            model, n_par = corr.model(theta, sol), len(sol) + len(theta)
+    validation = validation or {}
+    return FitResult(model=model, kind=kind, train_rmse=rmse(model, rec.v, rec.p, sample_period=rec.T,
+                                                             skip=rec.k0 * rec.T),
+                     fit_time=time.perf_counter() - t0, n_samples=len(rows), n_parameters=n_par,
+                     info=info, settings=_public({"settings": settings})["settings"],
+                     validation_rmse=validation.get("validation_rmse_bar"),
+                     validation_score=validation.get("validation_score_bar"),
+                     search=[_public(c) for c in search])
+
+
+# --------------------------------------------------------------------------- the search
+
+#: thresholds tried: (n_operators, span, threshold_power)
+THRESHOLD_GRID = tuple((n, span, power) for n in (4, 8, 12, 16) for span in (0.15, 0.25, SPAN)
+                       for power in (1.0, 2.0))
+#: RBF centres tried: (n_centers, rate_quantile)
+CENTER_GRID = tuple((J, q) for J in (5, 7, 10, 13) for q in (0.95, 0.99, 1.0))
+RIDGES = (1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3)  #: ridge weights tried for the RBF-PI [-]
+HIDDEN_GRID = (2, 4, 8)  #: numbers of hidden units tried for the dRNN-PI's correction
+SLOW_ZERO = 2.0 / 3.0
+
+
+def _threshold_settings(base: Mapping) -> list[dict]:
+    return [{**base, "n_operators": n, "span": span, "threshold_power": power}
+            for n, span, power in THRESHOLD_GRID]
+
+
+def _search_rbf(rec: _Record, bar: "_Progress") -> tuple[dict, list[dict]]:
+    """Coordinate search of the RBF-PI: thresholds (at the default centres), then centres; ridges throughout."""
+    tried = []
+    stage1 = _score_rbf(rec, _threshold_settings(RBF_DEFAULTS), RIDGES)
+    bar.update(min(c["validation_score_bar"] for c in stage1), len(THRESHOLD_GRID))
+    best = min(stage1, key=lambda c: c["validation_score_bar"])["settings"]
+    stage2 = _score_rbf(rec, [{**best, "n_centers": J, "rate_quantile": q} for J, q in CENTER_GRID], RIDGES)
+    tried = stage1 + stage2
+    winner = min(tried, key=lambda c: c["validation_score_bar"])
+    bar.update(winner["validation_score_bar"], len(CENTER_GRID))
+    return winner, tried
+
+
+@_one_blas_thread
+def search_model(kind: str, force: Any, pressure: Any, *, sample_period: float = 1e-3,
+                 validation: float = VALIDATION, seed: int = 0, max_nfev: int = 40, stride: int = 2,
+                 skip: float = SKIP, progress: bool = True) -> FitResult:
+    """Fit a model with hyperparameters chosen by blocked-in-time validation, then refit on the whole record.
+
+    The last ``validation`` of the training record is held out (no shuffling:
+    the models are dynamic, and a block keeps the time series whole). Each
+    candidate is fitted on the rest and scored by its RMSE on the held-out
+    block; the best settings are then refitted on the whole record. The search
+    is a fixed, bounded list, so the result depends on the data and the seed only:
+
+    * **PI:** thresholds from :data:`THRESHOLD_GRID` (number, span, spacing).
+    * **RBF-PI:** the thresholds grid at the default centres, then, with the best
+      thresholds, :data:`CENTER_GRID` (number of centres, and the rate quantile
+      they span: the input-rate scaling); every one with each ridge of :data:`RIDGES`.
+    * **dRNN-PI:** the RBF-PI's search, then the recurrent correction on the
+      chosen RBF-PI with each number of hidden units of :data:`HIDDEN_GRID`
+      (:func:`fit_drnn_pi`: early stopping and the correction's ridge by
+      validation). The correction is kept only if it lowers the validation
+      RMSE below the RBF-PI's, so on the held-out block the dRNN-PI is never
+      worse than the RBF-PI.
+
+    Parameters
+    ----------
+    kind : {"pi", "rbf-pi", "drnn-pi"}
+        Model kind.
+    force, pressure : array of float
+        Training input [N] and output [bar] at ``sample_period``.
+    sample_period : float
+        Sample period [s].
+    validation : float
+        Fraction held out at the end of the record, in (0, 1) [-].
+    seed : int
+        Seed of the dRNN's initial recurrent parameters.
+    max_nfev, stride : int
+        Evaluations and row subsampling of each correction's nonlinear fit.
+    skip : float
+        Time left out at the start [s].
+    progress : bool
+        Show a tqdm progress bar.
+
+    Returns
+    -------
+    FitResult
+        ``settings`` the chosen hyperparameters, ``validation_rmse`` their
+        validation score, ``search`` every candidate with its score.
+    """
+    if kind not in KINDS:
+        raise ValueError(f"unknown hysteresis model kind {kind!r}; choose one of " + ", ".join(KINDS))
+    if not 0.0 < validation < 1.0:
+        raise ValueError(f"validation = {validation} must be in (0, 1) for a search")
+    t0 = time.perf_counter()
+    rec = _Record(force, pressure, sample_period, skip, validation)
+    rec.balance()
+    rec.offsets(sorted({r for s in _threshold_settings(RBF_DEFAULTS) for r in rec.thresholds(s)}))
+    options = {"max_nfev": _check_int("max_nfev", max_nfev, 1), "stride": _check_int("stride", stride, 1),
+}
+    if kind == "pi":
+        tried = _score_pi(rec, _threshold_settings(PI_DEFAULTS))
+        winner = min(tried, key=lambda c: c["validation_score_bar"])
+        return _final(rec, kind, winner["settings"], t0, validation=winner, search=tried)
+    total = len(THRESHOLD_GRID) + len(CENTER_GRID) + (len(HIDDEN_GRID) * max_nfev if kind == "drnn-pi" else 0)
+    bar = _Progress(total, progress, f"{kind} search")
+    try:
+        winner, tried = _search_rbf(rec, bar)
+        info: dict = {}
+        if kind == "drnn-pi":
+            base = winner
+            trials = [_score_correction(rec, {**base["settings"], "n_hidden": m, "ridge_hidden": 1e-5,
+                                              "seed": seed}, options, bar) for m in HIDDEN_GRID]
+            best = min(trials, key=lambda c: c["validation_score_bar"])
+            kept = best["validation_score_bar"] < base["validation_score_bar"]
+            winner = best if kept else {**base, "settings": {**base["settings"], "n_hidden": 0}}
+            tried = tried + trials
+            info = {**options, "correction_kept": kept, "rbf_pi_validation_score_bar": base["validation_score_bar"]}
+    finally:
+        bar.close()
+    return _final(rec, kind, winner["settings"], t0, theta=winner.get("theta"),
+                  validation=winner, search=tried, info=info, options=options)
 
 
 # --------------------------------------------------------------------------- dispatch
@@ -932,7 +1461,9 @@ _FITTERS = {"pi": fit_pi, "rbf-pi": fit_rbf_pi, "drnn-pi": fit_drnn_pi}
 
 
 def fit_model(kind: str, force: Any, pressure: Any, **options: Any) -> FitResult:
-    """Fit a model of the given kind: :func:`fit_pi`, :func:`fit_rbf_pi` or :func:`fit_drnn_pi`.
+    """Fit a model of the given kind with fixed settings: :func:`fit_pi`, :func:`fit_rbf_pi` or :func:`fit_drnn_pi`.
+
+    :func:`search_model` chooses the settings instead.
 
     Parameters
     ----------
@@ -941,7 +1472,7 @@ def fit_model(kind: str, force: Any, pressure: Any, **options: Any) -> FitResult
     force, pressure : array of float
         Training input [N] and output [bar].
     **options
-        Keyword options of the fitter (``progress`` is dropped for the linear fits).
+        Keyword options of the fitter (``progress`` and ``seed`` are dropped for the linear fits).
 
     Raises
     ------

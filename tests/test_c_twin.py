@@ -24,7 +24,7 @@ from build_tools.cli import main
 from build_tools.cosim import Component, cosimulate
 from build_tools.export import build_fmu
 from fmu_src.controller import GrindingControllerModel
-from fmu_src.hysteresis import PIModel, RBFPIModel
+from fmu_src.hysteresis import DRNNPIModel, PIModel, RBFPIModel
 from fmu_src.interface import SPECS
 from fmu_src.planner import PlannerParams
 from fmu_src.trackers import TrackerParams
@@ -200,8 +200,10 @@ def test_the_all_c_closed_loop_reproduces_the_python_closed_loop_under_the_same_
     RBFPIModel(w0=1.0 / 35.0, thresholds=[3.0, 9.0], centers=[-100.0, 0.0, 100.0], width=80.0,
                W=[[0.001, -0.002, 0.0005], [0.0, 0.001, -0.001]], c=[0.002, 0.001], bias=60.0 / 35.0,
                sample_period=1e-3),
-], ids=["pi", "rbf-pi"])
-def test_baked_pi_and_rbf_pi_planners_plan_as_the_python_models(model, tmp_path, python_runs):
+    DRNNPIModel.from_dict({**drnn_planner().to_dict(), "centers": [-100.0, 0.0, 100.0], "width": 80.0,
+                           "V": [[0.001, -0.002, 0.0005], [0.0, 0.001, -0.001]]}),
+], ids=["pi", "rbf-pi", "drnn-pi-with-rbf-part"])
+def test_baked_pi_rbf_pi_and_superset_drnn_pi_planners_plan_as_the_python_models(model, tmp_path, python_runs):
     path = build_c_fmu("GrindingController", tmp_path, start_values=PLANNER, planner=model.to_dict())
     run = {n: v[:3000] for n, v in python_runs["static", "multisine"].items()}
     got = replay_controller(path, run)

@@ -112,16 +112,22 @@ static int inverse_step(Inverse *inv, double v, double *out, char *why, size_t s
             acc += (s + PLANNER_C[i]) * inv->y[i];
         }
         *out = PLANNER_W0 * v + acc + PLANNER_BIAS;
-    } else {  /* PLANNER_DRNN_PI */
+    } else {  /* PLANNER_DRNN_PI: the RBF-PI's rate weights (PLANNER_RBF_W = V) plus the recurrent correction */
+        double rate = (v - inv->v_prev) / PLANNER_SAMPLE_PERIOD;
         double x0 = (v - PLANNER_INPUT_OFFSET) / PLANNER_INPUT_SCALE;
-        double x1 = (v - inv->v_prev) / PLANNER_SAMPLE_PERIOD / PLANNER_RATE_SCALE;
+        double x1 = rate / PLANNER_RATE_SCALE;
         inv->v_prev = v;
+        for (j = 0; j < PLANNER_J; j++) {
+            double z = (rate - PLANNER_CENTERS[j]) / PLANNER_WIDTH;
+            inv->phi[j] = exp(-(z * z));
+        }
         for (j = 0; j < PLANNER_M; j++)
             inv->h[j] = tanh(PLANNER_W_HX[j][0] * x0 + PLANNER_W_HX[j][1] * x1 + PLANNER_ALPHA[j] * inv->h[j]
                              + PLANNER_BETA[j]);
         update_plays(inv, v);
         for (i = 0; i < PLANNER_N; i++) {
             double s = 0.0;
+            for (j = 0; j < PLANNER_J; j++) s += PLANNER_RBF_W[i][j] * inv->phi[j];
             for (j = 0; j < PLANNER_M; j++) s += PLANNER_W[i][j] * inv->h[j];
             acc += (s + PLANNER_B_G[i]) * inv->y[i];
         }
