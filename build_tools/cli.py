@@ -139,7 +139,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from .identify import SKIP, fit_model, rmse
+    from .identify import SKIP, VALIDATION, fit_model, rmse, search_model
     from .recording import read_bench_csv
     columns = (args.input_column, args.output_column)
     train = read_bench_csv(args.data, columns)
@@ -148,28 +148,52 @@ def cmd_identify(args: argparse.Namespace) -> int:
     options = {"sample_period": period}
     if args.model == "drnn-pi":
         options.update(progress=not args.quiet, seed=args.seed)
-    fit = fit_model(args.model, train[args.input_column], train[args.output_column], **options)
+    force, pressure = train[args.input_column], train[args.output_column]
+    if args.no_search:
+        fit = fit_model(args.model, force, pressure, **options)
+    else:
+        options.setdefault("progress", not args.quiet)
+        fit = search_model(args.model, force, pressure, **options)
     fit.model.save(args.out)
     scores = {name: rmse(fit.model, d[args.input_column], d[args.output_column], sample_period=period)
               for name, d in checks.items()}
-    print(f"{args.model}: {args.input_column} -> {args.output_column}, fitted on {fit.n_samples} samples "
-          f"in {fit.fit_time:.2f} s; RMSE after the first {SKIP:g} s of each file, every model started "
+    if fit.search:
+        print(f"{args.model}: {len(fit.search)} candidate settings fitted on the first {1 - VALIDATION:.0%} of "
+              f"{Path(args.data).name} and scored on its last {VALIDATION:.0%}; chosen (score "
+              f"{fit.validation_score:.4f} bar, RMSE {fit.validation_rmse:.4f} bar there): "
+              + ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}"
+                          for k, v in fit.settings.items()))
+    print(f"{args.model}: {args.input_column} -> {args.output_column}, refitted on all {fit.n_samples} samples; "
+          f"{fit.fit_time:.2f} s in all; RMSE after the first {SKIP:g} s of each file, every model started "
           "at rest at the file's first input:")
     print(f"  {Path(args.data).name + ' (training)':<40} {fit.train_rmse:.4f} bar")
     for name, value in scores.items():
         print(f"  {name:<40} {value:.4f} bar")
     print(f"wrote {args.out}")
+    if args.plot:
+        from .identification_report import plot_fit
+        from .identify import evaluate
+        for name, d in {Path(args.data).name: train, **checks}.items():
+            v = d[args.input_column]
+            path = plot_fit(Path(args.plot) / f"{Path(name).stem}_{args.model}.png", d["time"], v,
+                            d[args.output_column], {args.model: evaluate(fit.model, v)},
+                            title=f"{args.model} on {name}" + (" (training)" if d is train else " (held out)"))
+            print(f"wrote {path}")
     if args.json:
         print(json.dumps({"model": args.model, "train_rmse_bar": fit.train_rmse,
-                          "validate_rmse_bar": scores, "fit_time_s": fit.fit_time}))
+                          "validate_rmse_bar": scores, "fit_time_s": fit.fit_time,
+                          "settings": fit.settings, "holdout_fraction": VALIDATION if fit.search else None,
+                          "holdout_score_bar": fit.validation_score, "holdout_rmse_bar": fit.validation_rmse,
+                          "candidates": fit.search, "info": fit.info}, allow_nan=False))
     return 0
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.fits:
         from .bench_fits import fit_benchmark, format_fit_benchmark
-        times = fit_benchmark()
-        print("hysteresis fits on the seeded training record, one after another in one process")
+        print("hysteresis fits with their hyperparameter search on the seeded training record, "
+              "one after another in one process", flush=True)
+        times = fit_benchmark(report=lambda line: print(line, flush=True))
         print(format_fit_benchmark(times))
         if args.json:
             print(json.dumps(times))
@@ -250,6 +274,11 @@ def build_parser() -> argparse.ArgumentParser:
     ident.add_argument("--input-column", default="cylinder_force", help="model input (force) column")
     ident.add_argument("--output-column", default="pressure", help="model output (pressure) column")
     ident.add_argument("--seed", type=int, default=0, help="seed of the dRNN-PI's initial guess")
+    ident.add_argument("--no-search", action="store_true",
+                       help="fit with the default settings instead of choosing them by validation on the last "
+                            "quarter of the training record")
+    ident.add_argument("--plot", metavar="DIR", help="write PNGs per file: measured and fitted pressure against "
+                       "time, force-pressure loops, error histogram")
     ident.add_argument("--quiet", action="store_true", help="no progress bar")
     ident.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     ident.set_defaults(func=cmd_identify)
@@ -266,7 +295,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--stop", type=float, default=2.0, help="simulated time per run [s]")
     bench.add_argument("--repeats", type=int, default=5)
     bench.add_argument("--fits", action="store_true",
-                       help="instead: fit time of each hysteresis model against the number of samples")
+                       help="instead: fit time of each hysteresis model, its hyperparameter search included, "
+                            "against the number of samples")
     bench.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     bench.set_defaults(func=cmd_bench)
 

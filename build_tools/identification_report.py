@@ -65,25 +65,58 @@ def _fig3(path: Path) -> Path:
     return _save(fig, path)
 
 
-def _fig_case(path: Path, title: str, time, force, pressure, predictions, *, window: float = 1.5) -> Path:
-    """Measured vs predicted pressure over the last ``window`` s, and the loops over the whole record."""
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
-    late = time >= time[-1] - window
-    ax1.plot(time[late], pressure[late], color="0.3", lw=3, label="measured")
-    ax2.plot(force, pressure, color="0.6", lw=2.5, label="measured")
-    for kind, y in predictions.items():
-        ax1.plot(time[late], y[late], lw=1, label=LABELS[kind])
-        ax2.plot(force, y, lw=0.6, label=LABELS[kind])
-    ax1.set_xlabel("time [s]")
+def plot_fit(path: str | Path, time, force, pressure, predictions: dict, *, title: str = "",
+             skip: float = SKIP) -> Path:
+    """A fit at a glance, one PNG: pressure against time, its error, the force-pressure loops, the error histogram.
+
+    Parameters
+    ----------
+    path : path
+        PNG file to write (atomically).
+    time, force, pressure : array of float
+        The record: time [s], cylinder force [N] and measured pressure [bar].
+    predictions : dict
+        Label (``"pi"``, ``"rbf-pi"``, ``"drnn-pi"`` or any) -> predicted pressure [bar], one per sample.
+    title : str
+        Figure title.
+    skip : float
+        Time left out of the error panels and the RMSEs in the legends, as :func:`~build_tools.identify.rmse` [s].
+    """
+    time, force, pressure = (np.asarray(x, dtype=float) for x in (time, force, pressure))
+    scored = time >= time[0] + skip
+    fig, ((ax1, ax3), (ax2, ax4)) = plt.subplots(2, 2, figsize=(13, 8),
+                                                 gridspec_kw={"width_ratios": [1.6, 1]})
+    ax1.plot(time, pressure, color="0.3", lw=2.5, label="measured")
+    ax3.plot(force, pressure, color="0.6", lw=2.0, label="measured")
+    errors = {}
+    for label, y in predictions.items():
+        y = np.asarray(y, dtype=float)
+        e = (y - pressure)[scored]
+        errors[label] = e
+        name = f"{LABELS.get(label, label)} (RMSE {np.sqrt(np.mean(e * e)):.4f} bar)"
+        ax1.plot(time, y, lw=0.8, label=name)
+        ax2.plot(time[scored], e, lw=0.6, label=LABELS.get(label, label))
+        ax3.plot(force, y, lw=0.5, label=LABELS.get(label, label))
+    top = max(float(np.max(np.abs(e))) for e in errors.values()) if errors else 1.0
+    bins = np.linspace(-top, top, 81)
+    for label, e in errors.items():
+        ax4.hist(e, bins=bins, histtype="step", lw=1.2, label=LABELS.get(label, label))
     ax1.set_ylabel("pressure [bar]")
-    ax1.set_title(f"last {window:g} s")
-    ax2.set_xlabel("cylinder force [N]")
-    ax2.set_ylabel("pressure [bar]")
-    ax2.set_title("force -> pressure loops")
-    for ax in (ax1, ax2):
+    ax1.set_title("measured and fitted pressure")
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("error [bar]")
+    ax2.set_title(f"fitted minus measured (after the first {skip:g} s)")
+    ax3.set_xlabel("cylinder force [N]")
+    ax3.set_ylabel("pressure [bar]")
+    ax3.set_title("force-pressure loops")
+    ax4.set_xlabel("error [bar]")
+    ax4.set_ylabel("samples")
+    ax4.set_title("error histogram")
+    for ax in (ax1, ax2, ax3, ax4):
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(title)
+    if title:
+        fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
 

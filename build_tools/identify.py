@@ -421,9 +421,6 @@ def local_speed(force: Any, sample_period: float, window: float = SPEED_WINDOW) 
     return np.sqrt(np.maximum(c[hi] - c[lo], 0.0) / np.maximum(hi - lo, 1))
 
 
-BALANCE = True
-
-
 def speed_weights(error: np.ndarray, speed: np.ndarray, bands: int = SPEED_BANDS) -> np.ndarray:
     r"""Sample weights that make every speed band count alike in a least-squares fit [-].
 
@@ -508,11 +505,10 @@ class _Record:
     def balance(self) -> None:
         """Weight the fits' samples so that every speed band counts alike (see :func:`speed_weights`)."""
         self.sw = np.ones(self.N)
-        if BALANCE:
-            rows = self.rows("fit")
-            design = _RBFDesign(self, RBF_DEFAULTS, rows)
-            e = design.predict(design.ridge.solve(RBF_DEFAULTS["ridge"]), rows) - self.p[rows]
-            self.sw[rows] = np.sqrt(speed_weights(e, self.speed[rows]))
+        rows = self.rows("fit")
+        design = _RBFDesign(self, RBF_DEFAULTS, rows)
+        e = design.predict(design.ridge.solve(RBF_DEFAULTS["ridge"]), rows) - self.p[rows]
+        self.sw[rows] = np.sqrt(speed_weights(e, self.speed[rows]))
 
     def whole(self) -> "_Record":
         """The same record as one file, no block held out."""
@@ -972,10 +968,9 @@ class _Correction:
         self.s_r = float(np.quantile(np.abs(rec.rate_all[rec.k0:]), 0.99)) or 1.0
         self.x1 = rec.rate / self.s_r
         self.static = rbf.A @ base  # the RBF-PI's prediction [bar]
-        # what the correction is fitted to: the RBF-PI's residual, and 0 on the slowest part
+        # what the correction is fitted to: the RBF-PI's residual on the fastest speed band, 0 elsewhere
         self.target = rec.p - self.static
-        if SLOW_ZERO:
-            self.target[rec.speed < np.quantile(rec.speed[fit], SLOW_ZERO)] = 0.0
+        self.target[rec.speed < np.quantile(rec.speed[fit], 1.0 - 1.0 / SPEED_BANDS)] = 0.0
 
     def unpack(self, theta: np.ndarray):
         """``(g, alpha, beta)``, each ``(m,)``."""
@@ -1352,7 +1347,6 @@ THRESHOLD_GRID = tuple((n, span, power) for n in (4, 8, 12, 16) for span in (0.1
 CENTER_GRID = tuple((J, q) for J in (5, 7, 10, 13) for q in (0.95, 0.99, 1.0))
 RIDGES = (1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3)  #: ridge weights tried for the RBF-PI [-]
 HIDDEN_GRID = (2, 4, 8)  #: numbers of hidden units tried for the dRNN-PI's correction
-SLOW_ZERO = 2.0 / 3.0
 
 
 def _threshold_settings(base: Mapping) -> list[dict]:
@@ -1373,7 +1367,6 @@ def _search_rbf(rec: _Record, bar: "_Progress") -> tuple[dict, list[dict]]:
     return winner, tried
 
 
-@_one_blas_thread
 def search_model(kind: str, force: Any, pressure: Any, *, sample_period: float = 1e-3,
                  validation: float = VALIDATION, seed: int = 0, max_nfev: int = 40, stride: int = 2,
                  skip: float = SKIP, progress: bool = True) -> FitResult:
@@ -1421,38 +1414,62 @@ def search_model(kind: str, force: Any, pressure: Any, *, sample_period: float =
         ``settings`` the chosen hyperparameters, ``validation_rmse`` their
         validation score, ``search`` every candidate with its score.
     """
-    if kind not in KINDS:
-        raise ValueError(f"unknown hysteresis model kind {kind!r}; choose one of " + ", ".join(KINDS))
+    return search_models(force, pressure, kinds=(kind,), sample_period=sample_period, validation=validation,
+                         seed=seed, max_nfev=max_nfev, stride=stride, skip=skip, progress=progress)[kind]
+
+
+@_one_blas_thread
+def search_models(force: Any, pressure: Any, *, kinds: Sequence[str] = KINDS, sample_period: float = 1e-3,
+                  validation: float = VALIDATION, seed: int = 0, max_nfev: int = 40, stride: int = 2,
+                  skip: float = SKIP, progress: bool = True) -> dict[str, FitResult]:
+    """:func:`search_model` for several kinds on one record; the RBF-PI and the dRNN-PI share the RBF-PI's search.
+
+    Each result's ``fit_time`` is the time of its own search and refit, the
+    dRNN-PI's including the RBF-PI search it starts from.
+    """
+    unknown = [k for k in kinds if k not in KINDS]
+    if unknown:
+        raise ValueError(f"unknown hysteresis model kind {unknown[0]!r}; choose one of " + ", ".join(KINDS))
     if not 0.0 < validation < 1.0:
         raise ValueError(f"validation = {validation} must be in (0, 1) for a search")
     t0 = time.perf_counter()
     rec = _Record(force, pressure, sample_period, skip, validation)
     rec.balance()
     rec.offsets(sorted({r for s in _threshold_settings(RBF_DEFAULTS) for r in rec.thresholds(s)}))
-    options = {"max_nfev": _check_int("max_nfev", max_nfev, 1), "stride": _check_int("stride", stride, 1),
-}
-    if kind == "pi":
+    options = {"max_nfev": _check_int("max_nfev", max_nfev, 1), "stride": _check_int("stride", stride, 1)}
+    prepared = time.perf_counter() - t0  # every kind's fit time includes the preparation
+    out: dict[str, FitResult] = {}
+    if "pi" in kinds:
+        start = time.perf_counter()
         tried = _score_pi(rec, _threshold_settings(PI_DEFAULTS))
         winner = min(tried, key=lambda c: c["validation_score_bar"])
-        return _final(rec, kind, winner["settings"], t0, validation=winner, search=tried)
-    total = len(THRESHOLD_GRID) + len(CENTER_GRID) + (len(HIDDEN_GRID) * max_nfev if kind == "drnn-pi" else 0)
-    bar = _Progress(total, progress, f"{kind} search")
+        out["pi"] = _final(rec, "pi", winner["settings"], start - prepared, validation=winner, search=tried)
+    if "rbf-pi" not in kinds and "drnn-pi" not in kinds:
+        return out
+    start = time.perf_counter()
+    drnn = "drnn-pi" in kinds
+    bar = _Progress(len(THRESHOLD_GRID) + len(CENTER_GRID) + (len(HIDDEN_GRID) * max_nfev if drnn else 0),
+                    progress, "dRNN-PI search" if drnn else "RBF-PI search")
     try:
-        winner, tried = _search_rbf(rec, bar)
-        info: dict = {}
-        if kind == "drnn-pi":
-            base = winner
+        base, tried = _search_rbf(rec, bar)
+        searched = time.perf_counter() - start + prepared  # the RBF-PI's search, shared
+        if "rbf-pi" in kinds:
+            out["rbf-pi"] = _final(rec, "rbf-pi", base["settings"], time.perf_counter() - searched,
+                                   validation=base, search=tried)
+        if drnn:
+            t2 = time.perf_counter() - searched
             trials = [_score_correction(rec, {**base["settings"], "n_hidden": m, "ridge_hidden": 1e-5,
                                               "seed": seed}, options, bar) for m in HIDDEN_GRID]
             best = min(trials, key=lambda c: c["validation_score_bar"])
             kept = best["validation_score_bar"] < base["validation_score_bar"]
             winner = best if kept else {**base, "settings": {**base["settings"], "n_hidden": 0}}
-            tried = tried + trials
-            info = {**options, "correction_kept": kept, "rbf_pi_validation_score_bar": base["validation_score_bar"]}
+            info = {**options, **(best["info"] if kept else {}), "correction_kept": kept,
+                    "rbf_pi_validation_score_bar": base["validation_score_bar"]}
+            out["drnn-pi"] = _final(rec, "drnn-pi", winner["settings"], t2, theta=winner.get("theta"),
+                                    validation=winner, search=tried + trials, info=info, options=options)
     finally:
         bar.close()
-    return _final(rec, kind, winner["settings"], t0, theta=winner.get("theta"),
-                  validation=winner, search=tried, info=info, options=options)
+    return {k: out[k] for k in kinds}
 
 
 # --------------------------------------------------------------------------- dispatch
