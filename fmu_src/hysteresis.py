@@ -26,14 +26,17 @@ the model never sees a jump from an arbitrary state.
 Numerics
 --------
 The per-step updates are written element by element in a fixed order, so that a
-vectorised (numpy) re-implementation agrees within 1e-9 (the play update is even
-bit-exact):
+vectorised (numpy) re-implementation that keeps that order and calls the same
+:mod:`math` functions (``build_tools.identify.evaluate``) and the C twin
+(``build_tools/c_src/controller_model.c``) agree with them bit for bit:
 
 * play: ``y = max(v - r, min(v + r, y))``;
-* rate: ``(v - v_prev) / T``;
+* rate: ``(v - v_prev) / T``, and the dRNN's scaled rate ``x1 = rate / s_rate``;
+* RBF: ``phi_j = exp(-(z*z))`` with ``z = (rate - kappa_j) / width``;
 * dRNN: ``h_j = tanh(((w_hx[j][0]*x0 + w_hx[j][1]*x1) + alpha[j]*h_j) + beta[j])``,
   the units being independent (diagonal recurrence), so ``h`` is updated in place;
-* weights: ``w_i = (sum_j W[i][j]*g_j) + c_i`` and output
+* weights: ``w_i = (sum_j W[i][j]*g_j) + c_i`` (the dRNN-PI: ``s = sum_j V[i][j]*phi_j``,
+  then ``s += W[i][j]*h_j`` on, then ``+ b_g[i]``) and output
   ``(w0*v + sum_i w_i*y_i) + bias``, the sums taken left to right from 0.0.
 
 Files

@@ -388,21 +388,58 @@ def test_module_imports_only_the_standard_library():
             assert name.split(".")[0] in sys.stdlib_module_names, name
 
 
-def test_numpy_batch_reimplementation_agrees_within_1e_9():
+def make_superset(W=None) -> DRNNPIModel:
+    """The dRNN-PI on top of ``make_rbf()``: its rate weights ``V`` and constant weights, plus the correction."""
+    rbf = make_rbf()
+    return DRNNPIModel.from_dict({**make_drnn(W).to_dict(), "centers": rbf.centers, "width": rbf.width,
+                                  "V": rbf.W, "b_g": rbf.c})
+
+
+@pytest.mark.parametrize("make", [make_drnn, make_superset], ids=["drnn-pi", "drnn-pi-with-rbf-part"])
+def test_numpy_reimplementation_of_the_documented_equations_agrees_within_1e_9(make):
     import numpy as np
-    model = make_drnn()
+    model = make()
     signal = force_signal(2000)
     expected = model.evaluate(signal)
     r, W, b_g = np.array(model.thresholds), np.array(model.W), np.array(model.b_g)
+    V, kappa = np.array(model.V).reshape(len(r), -1), np.array(model.centers)
     whx, alpha, beta = np.array(model.w_hx), np.array(model.alpha), np.array(model.beta)
     model.reset(signal[0])
     h, y, v_prev = np.array(model.h), np.full(len(r), signal[0]), signal[0]
     out = []
     for v in signal:
-        x = np.array([(v - model.input_offset) / model.input_scale,
-                      (v - v_prev) / model.sample_period / model.rate_scale])
+        rate = (v - v_prev) / model.sample_period
+        x = np.array([(v - model.input_offset) / model.input_scale, rate / model.rate_scale])
         v_prev = v
+        phi = np.exp(-((rate - kappa) / model.width) ** 2)
         h = np.tanh(whx @ x + alpha * h + beta)
         y = np.maximum(v - r, np.minimum(v + r, y))
-        out.append(model.w0 * v + (W @ h + b_g) @ y + model.bias)
+        out.append(model.w0 * v + (V @ phi + W @ h + b_g) @ y + model.bias)
     assert np.max(np.abs(np.array(out) - expected)) < 1e-9
+
+
+def test_a_drnn_pi_whose_correction_is_zero_is_its_rbf_pi_bit_for_bit():
+    superset = make_superset(W=[[0.0] * 3 for _ in range(4)])
+    signal = force_signal(1500)
+    assert superset.evaluate(signal) == make_rbf().evaluate(signal)
+    assert make_superset().evaluate(signal) != make_rbf().evaluate(signal)
+
+
+def test_a_drnn_pi_file_without_the_rbf_part_loads_and_runs_as_before():
+    old = make_drnn().to_dict()
+    for key in ("centers", "width", "V"):
+        del old[key]
+    model = load_model(old)
+    assert model.centers == () and model.V == ((),) * 4
+    assert model.evaluate(force_signal(500)) == make_drnn().evaluate(force_signal(500))
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"V": [[0.1, 0.2, 0.3]] * 3}, "V has 3 rows, expected 4"),
+    ({"V": [[0.1, 0.2]] * 4}, r"V\[0\] has 2 entries, expected 3 \(one per center"),
+    ({"V": None}, "V is missing; it needs 4 rows of 3"),
+    ({"width": 0.0}, "width = 0.0 must be positive"),
+])
+def test_a_bad_rbf_part_of_a_drnn_pi_is_refused_naming_the_parameter(change, match):
+    with pytest.raises(ValueError, match=match):
+        DRNNPIModel.from_dict({**make_superset().to_dict(), **change})

@@ -1,4 +1,4 @@
-"""Identification of the hysteresis models (Experiment 1): batch evaluators, fitters, bench data."""
+"""Identification of the hysteresis models (Experiment 1): batch evaluators, fitters, the search, bench data."""
 from __future__ import annotations
 
 import math
@@ -9,20 +9,22 @@ import pytest
 from build_tools import identify
 from build_tools.errors import GrindfmuError
 from build_tools.identify import (DataError, IdentificationError, evaluate, fit_drnn_pi, fit_model,
-                                  fit_pi, fit_rbf_pi, play_outputs, rmse)
-from build_tools.recording import (COLUMNS, read_bench_csv, record, target_force,
-                                   write_bench_csv)
+                                  fit_pi, fit_rbf_pi, play_outputs, rmse, search_model, search_models)
+from build_tools.plant_variants import plant_params, plant_variant
+from build_tools.recording import (COLUMNS, force_range, range_map, read_bench_csv, record,
+                                   target_force, write_bench_csv)
 from fmu_src.hysteresis import DRNNPIModel, PIModel, RBFPIModel
+from fmu_src.plant import LOAD_CELL
 
 T = 1e-3  # s
 
 
-def excitation(n: int = 6000, seed: int = 0) -> np.ndarray:
+def excitation(n: int = 6000, seed: int = 0, scale: float = 1.0) -> np.ndarray:
     """A smooth force [N] at 1 kHz: random multisine of 0.3-6 Hz, about 0-100 N, fixed seed."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) * T
     freqs = rng.uniform(0.3, 6.0, 6)
-    amps = rng.uniform(5.0, 15.0, 6)
+    amps = rng.uniform(5.0, 15.0, 6) * scale
     phases = rng.uniform(0.0, 2 * np.pi, 6)
     return 50.0 + np.sum(amps[:, None] * np.sin(2 * np.pi * freqs[:, None] * t + phases[:, None]),
                          axis=0)
@@ -48,17 +50,32 @@ def make_drnn() -> DRNNPIModel:
                        input_scale=50.0, rate_scale=1500.0, input_offset=50.0)
 
 
-MAKERS = {"pi": make_pi, "rbf-pi": make_rbf, "drnn-pi": make_drnn}
+def make_superset() -> DRNNPIModel:
+    """A dRNN-PI with its RBF part: the RBF-PI's rate weights plus the recurrent correction."""
+    rbf = make_rbf()
+    return DRNNPIModel.from_dict({**make_drnn().to_dict(), "centers": rbf.centers, "width": rbf.width,
+                                  "V": rbf.W})
+
+
+MAKERS = {"pi": make_pi, "rbf-pi": make_rbf, "drnn-pi": make_drnn, "drnn-pi+rbf": make_superset}
+
+
+@pytest.fixture(scope="module")
+def bench():
+    """A short training record of the design bench and the two held-out cases, as (force, pressure)."""
+    def pair(rec):
+        return np.array(rec["cylinder_force"]), np.array(rec["pressure"])
+    return {"train": pair(record("train", seed=0, duration=12.0)), "chirp": pair(record("chirp")),
+            "multisine": pair(record("multisine", duration=10.0))}
 
 
 # --------------------------------------------------------------------------- batch evaluators
 
 @pytest.mark.parametrize("kind", sorted(MAKERS))
-def test_numpy_evaluator_agrees_with_stdlib_model_within_1e_9_bar(kind):
+def test_numpy_evaluator_is_bit_identical_to_the_stdlib_model(kind):
     model = MAKERS[kind]()
     v = excitation(3000, seed=4)
-    expected = np.array(model.evaluate(v.tolist()))
-    assert np.max(np.abs(evaluate(model, v) - expected)) < 1e-9
+    assert evaluate(model, v).tolist() == model.evaluate(v.tolist())
 
 
 def test_play_outputs_are_bit_identical_to_the_stdlib_operators():
@@ -72,7 +89,7 @@ def test_play_outputs_are_bit_identical_to_the_stdlib_operators():
 
 
 def test_evaluator_leaves_the_model_state_untouched():
-    model = make_drnn()
+    model = make_superset()
     model.evaluate([10.0, 20.0, 30.0])
     state = model.get_state()
     evaluate(model, excitation(500))
@@ -89,7 +106,7 @@ def test_rmse_skips_the_first_half_second():
     assert rmse(model, v, p_bad, sample_period=T, skip=0.0) > 1.0
 
 
-# --------------------------------------------------------------------------- fitters
+# --------------------------------------------------------------------------- fitters with fixed settings
 
 def test_fit_pi_recovers_known_weights_within_1e_6():
     true = make_pi()
@@ -128,44 +145,62 @@ def test_fit_rbf_pi_reproduces_a_model_of_its_own_structure_within_1e_4_bar():
     assert np.max(np.abs(evaluate(res.model, v2) - evaluate(true, v2))) < 1e-3
 
 
-def test_fit_drnn_pi_reproduces_a_model_of_its_own_structure_within_2e_3_bar():
-    v = excitation(6000, seed=3)
-    true = make_drnn()
-    p = evaluate(true, v)
-    res = fit_drnn_pi(v, p, thresholds=[3.0, 12.0], n_hidden=2, seed=0, max_nfev=60,
-                      ridge=0.0, stride=1, progress=False, sample_period=T)
-    scale = float(np.std(p))
-    assert res.train_rmse < 2e-3 < 0.1 * scale
-    assert all(abs(a) < 1.0 for a in res.model.alpha)
-    v2 = excitation(3000, seed=8)
-    assert rmse(res.model, v2, evaluate(true, v2), sample_period=T) < 5e-3
+def lagged_rate_plant(v: np.ndarray, tau: float = 0.03) -> np.ndarray:
+    """A pressure with memory an instantaneous function of the rate lacks: the line's lag on the rate.
+
+    p = (v + 60)/35 + (tau/35) * LPF(v'), LPF a first-order lag of time constant tau [bar].
+    """
+    rate = identify.input_rate(v, T)
+    a = math.exp(-T / tau)
+    lag = np.empty_like(rate)
+    y = 0.0
+    for k, r in enumerate(rate):
+        y = a * y + (1.0 - a) * r
+        lag[k] = y
+    return (v + 60.0) / 35.0 + tau / 35.0 * lag
+
+
+def test_fit_drnn_pi_learns_the_rate_memory_an_rbf_pi_cannot_have():
+    v = excitation(20000, seed=3, scale=3.0)
+    p = lagged_rate_plant(v)
+    rbf = fit_rbf_pi(v, p, n_operators=4, n_centers=7, sample_period=T)
+    drnn = fit_drnn_pi(v, p, n_operators=4, n_centers=7, n_hidden=4, seed=0, progress=False,
+                       sample_period=T)
+    assert drnn.info["correction_kept"] and len(drnn.model.alpha) == 4
+    assert drnn.validation_score < rbf.train_rmse  # held out, below the RBF-PI's own training error
+    v2 = excitation(8000, seed=8, scale=3.0)
+    held_out = {name: rmse(res.model, v2, lagged_rate_plant(v2)) for name, res in
+                (("rbf", rbf), ("drnn", drnn))}
+    assert held_out["drnn"] < 0.8 * held_out["rbf"], held_out
+    assert all(0.0 <= a <= identify.ALPHA_MAX for a in drnn.model.alpha)
+    assert all(row[0] == 0.0 for row in drnn.model.w_hx)  # driven by the rate only
 
 
 def test_fit_drnn_pi_is_deterministic_for_a_seed():
-    v = excitation(2000, seed=3)
-    p = evaluate(make_drnn(), v)
-    a = fit_drnn_pi(v, p, thresholds=[3.0], n_hidden=2, seed=1, max_nfev=5, progress=False)
-    b = fit_drnn_pi(v, p, thresholds=[3.0], n_hidden=2, seed=1, max_nfev=5, progress=False)
+    v = excitation(4000, seed=3, scale=3.0)
+    p = lagged_rate_plant(v)
+    a = fit_drnn_pi(v, p, n_operators=2, n_hidden=2, seed=1, max_nfev=5, progress=False, validation=0.0)
+    b = fit_drnn_pi(v, p, n_operators=2, n_hidden=2, seed=1, max_nfev=5, progress=False, validation=0.0)
     assert a.model.to_dict() == b.model.to_dict()
 
 
 def test_fitted_models_round_trip_through_their_dict_and_evaluate_exactly():
-    v = excitation(3000, seed=3)
-    p = evaluate(make_drnn(), v)
+    v = excitation(4000, seed=3, scale=3.0)
+    p = lagged_rate_plant(v)
     for kind in identify.KINDS:
-        res = fit_model(kind, v, p, n_operators=3, **({"n_hidden": 2, "max_nfev": 3,
-                                                       "progress": False}
-                                                      if kind == "drnn-pi" else {}))
+        extra = {"n_hidden": 2, "max_nfev": 3, "progress": False, "validation": 0.0} if kind == "drnn-pi" else {}
+        res = fit_model(kind, v, p, n_operators=3, **extra)
         back = type(res.model).from_dict(res.model.to_dict())
         expected = res.model.evaluate(v[:300].tolist())
         assert back.evaluate(v[:300].tolist()) == expected
-        # the fitted (offset-form) weights keep the batch evaluator exact too
-        assert np.max(np.abs(evaluate(res.model, v[:300]) - expected)) < 1e-9
+        assert evaluate(res.model, v[:300]).tolist() == expected  # the batch evaluator, bit for bit
 
 
 def test_fit_model_rejects_an_unknown_kind_naming_it():
     with pytest.raises(ValueError, match="unknown hysteresis model kind 'prandtl'"):
         fit_model("prandtl", [1.0] * 1000, [1.0] * 1000)
+    with pytest.raises(ValueError, match="unknown hysteresis model kind 'prandtl'"):
+        search_model("prandtl", [1.0] * 1000, [1.0] * 1000)
 
 
 @pytest.mark.parametrize("force, pressure, match", [
@@ -179,9 +214,125 @@ def test_fitters_reject_bad_signals_with_one_line_data_error(force, pressure, ma
     assert "\n" not in str(info.value)
 
 
+def test_a_record_too_short_to_hold_a_block_out_is_refused_naming_the_need():
+    with pytest.raises(DataError, match="too few to hold 0.25 of them out") as info:
+        search_model("pi", excitation(1200), excitation(1200) / 35.0)
+    assert "\n" not in str(info.value)
+
+
 def test_errors_belong_to_the_grindfmu_hierarchy():
     assert issubclass(DataError, GrindfmuError) and issubclass(DataError, ValueError)
     assert issubclass(IdentificationError, GrindfmuError)
+
+
+# --------------------------------------------------------------------------- the validation score
+
+def test_the_speed_balanced_score_weighs_every_speed_band_alike():
+    speed = np.repeat([10.0, 100.0, 1000.0], 1000)  # three bands of equal size
+    error = np.repeat([0.01, 0.01, 0.1], 1000)  # the fast band's error dominates the plain RMSE
+    base = identify.speed_balanced_rmse(error, speed)
+    assert base == pytest.approx((0.01 * 0.01 * 0.1) ** (1 / 3))
+    worse_slow = error.copy()
+    worse_slow[:1000] *= 2.0
+    # doubling the slow band's error: the plain RMSE moves by 1.5 %, the score by 2**(1/3)
+    assert np.sqrt(np.mean(worse_slow ** 2)) < 1.02 * np.sqrt(np.mean(error ** 2))
+    assert identify.speed_balanced_rmse(worse_slow, speed) == pytest.approx(base * 2 ** (1 / 3))
+    assert identify.band_rmse(error, speed) == pytest.approx([0.01, 0.01, 0.1])
+
+
+def test_speed_weights_make_the_weighted_error_of_every_band_equal():
+    speed = np.repeat([10.0, 100.0, 1000.0], 1000)
+    error = np.repeat([0.01, 0.03, 0.1], 1000) * np.random.default_rng(0).choice([-1, 1], 3000)
+    w = identify.speed_weights(error, speed)
+    assert np.mean(w) == pytest.approx(1.0)
+    per_band = [np.mean(w[b] * error[b] ** 2) for b in (slice(0, 1000), slice(1000, 2000), slice(2000, 3000))]
+    assert per_band == pytest.approx([per_band[0]] * 3)
+
+
+def test_local_speed_rates_a_fast_swing_as_fast_at_its_turning_points():
+    t = np.arange(4000) * T
+    v = np.where(t < 2.0, 5.0 * np.sin(2 * np.pi * 0.2 * t), 50.0 * np.sin(2 * np.pi * 5.0 * t))
+    s = identify.local_speed(v, T)
+    turning = 2000 + np.argmin(np.abs(np.cos(2 * np.pi * 5.0 * t[2000:3000])))  # rate 0 there
+    assert s[turning] > 100.0 * s[1000]
+
+
+# --------------------------------------------------------------------------- the search
+
+def test_the_held_out_block_is_the_end_of_the_record_and_starts_from_rest():
+    v = excitation(8000, seed=1)
+    rec = identify._Record(v, v / 35.0, T, identify.SKIP, 0.25)
+    fit, val = rec.rows("fit"), rec.rows("val")
+    assert fit[0] == 500 and fit[-1] + 1 == rec.k_val == 8000 - 1875 and val[0] == rec.k_val + 500
+    assert val[-1] == 7999
+    D = rec.offsets([5.0, 20.0])
+    assert np.all(D[rec.k_val] == 0.0)  # every operator at rest at the block's first input
+    assert rec.rate[rec.k_val] == 0.0 and rec.rate[rec.k_val + 1] != 0.0
+    assert not np.all(D[rec.k_val - 1] == 0.0)  # the fitting block has its history
+    assert np.array_equal(rec.whole().offsets([5.0]), play_outputs(v, [5.0]) - v[:, None])
+
+
+def test_candidates_are_fitted_without_the_held_out_block(bench):
+    """Shift the held-out block's pressure by +c and -c: if no candidate fit used it, each candidate's errors
+    there just move by -+c, so RMSE(+c)**2 + RMSE(-c)**2 = 2 RMSE(0)**2 + 2 c**2 exactly."""
+    v, p = bench["train"]
+    rec = identify._Record(v, p, T, identify.SKIP, 0.25)
+    c = 0.5
+    runs = []
+    for shift in (0.0, c, -c):
+        q = p.copy()
+        q[rec.k_val:] += shift
+        runs.append(search_model("pi", v, q, progress=False).search)
+    assert len(runs[0]) == len(identify.THRESHOLD_GRID)
+    for r0, rp, rm in zip(*runs):
+        assert r0["settings"] == rp["settings"] == rm["settings"]
+        lhs = rp["validation_rmse_bar"] ** 2 + rm["validation_rmse_bar"] ** 2
+        assert lhs == pytest.approx(2.0 * r0["validation_rmse_bar"] ** 2 + 2.0 * c * c, rel=1e-9)
+
+
+def test_the_search_chooses_the_best_scoring_candidate_and_refits_on_the_whole_record(bench):
+    v, p = bench["train"]
+    fit = search_model("rbf-pi", v, p, progress=False)
+    assert len(fit.search) == (len(identify.THRESHOLD_GRID) + len(identify.CENTER_GRID)) * len(identify.RIDGES)
+    best = min(fit.search, key=lambda c: c["validation_score_bar"])
+    assert fit.settings == best["settings"] and fit.validation_score == best["validation_score_bar"]
+    assert fit.n_samples == len(v) - 500  # the refit uses the whole record past the skip
+    refit = fit_rbf_pi(v, p, **{k: fit.settings[k] for k in ("n_operators", "span", "threshold_power",
+                                                             "n_centers", "rate_quantile", "ridge")})
+    assert refit.model.to_dict() == fit.model.to_dict()
+    assert fit.train_rmse == pytest.approx(rmse(fit.model, v, p), rel=1e-12)
+
+
+def test_the_drnn_pi_is_never_worse_than_its_rbf_pi_on_validation_and_is_it_when_the_correction_is_dropped(bench):
+    v, p = bench["train"]
+    fits = search_models(v, p, kinds=("rbf-pi", "drnn-pi"), progress=False)
+    rbf, drnn = fits["rbf-pi"], fits["drnn-pi"]
+    assert drnn.info["rbf_pi_validation_score_bar"] == rbf.validation_score
+    assert drnn.validation_score <= rbf.validation_score
+    assert {k: drnn.settings[k] for k in rbf.settings} == rbf.settings  # the correction sits on that RBF-PI
+    corrections = [c for c in drnn.search if c["settings"].get("n_hidden")]
+    assert [c["settings"]["n_hidden"] for c in corrections] == list(identify.HIDDEN_GRID)
+    if drnn.info["correction_kept"]:
+        assert drnn.validation_score == min(c["validation_score_bar"] for c in corrections)
+    else:
+        assert evaluate(drnn.model, v).tolist() == evaluate(rbf.model, v).tolist()
+
+
+def test_an_rbf_pi_as_a_drnn_pi_without_hidden_units_gives_the_same_outputs_bit_for_bit():
+    rbf = make_rbf()
+    as_drnn = identify._rbf_as_drnn(rbf)
+    v = excitation(3000, seed=6)
+    assert as_drnn.evaluate(v.tolist()) == rbf.evaluate(v.tolist())
+    assert len(as_drnn.alpha) == 0 and as_drnn.V == rbf.W
+
+
+def test_search_models_gives_each_kind_what_search_model_gives(bench):
+    v, p = bench["train"]
+    both = search_models(v, p, kinds=("pi", "rbf-pi"), progress=False)
+    for kind in ("pi", "rbf-pi"):
+        alone = search_model(kind, v, p, progress=False)
+        assert both[kind].model.to_dict() == alone.model.to_dict()
+        assert both[kind].settings == alone.settings and both[kind].fit_time > 0.0
 
 
 # --------------------------------------------------------------------------- bench
@@ -201,6 +352,24 @@ def test_cylinder_force_follows_the_multisine_target_within_a_few_newtons():
     assert np.sqrt(np.mean(err[500:] ** 2)) < 4.0
 
 
+def test_another_cylinder_gets_the_signal_scaled_to_its_own_force_range():
+    small = {**plant_variant(0, properties=()), "area": 2.5e-4, "f_0": 45.0}  # a smaller bore, less preload
+    params = plant_params({**small, "contact_mode": LOAD_CELL})
+    assert force_range(plant_params({"contact_mode": LOAD_CELL})) == pytest.approx((-60.0, 150.0))
+    lo, hi = force_range(params)
+    assert (lo, hi) == pytest.approx((-45.0, 2.5e-4 * 1e5 * 6.0 - 45.0))
+    gain, offset = range_map(params)
+    rec = record("multisine", duration=3.0, plant=small)
+    target = gain * target_force("multisine", rec["time"]) + offset
+    err = np.array(rec["cylinder_force"]) - target
+    assert np.sqrt(np.mean(err[500:] ** 2)) < 4.0 * gain
+    # unscaled, the design newtons ask this cylinder for more than its valve reaches on the chirp's peaks
+    raw = record("chirp", duration=4.0, plant=small, scale=False)
+    assert max(raw["voltage"]) == 10.0 and max(raw["cylinder_force"]) < 0.9 * 130.0
+    scaled = record("chirp", duration=4.0, plant=small)
+    assert sum(u >= 10.0 for u in scaled["voltage"]) < sum(u >= 10.0 for u in raw["voltage"])
+
+
 def test_training_signal_is_seeded_and_independent_of_its_length():
     t = np.arange(0, 5.0, 1e-3)
     a = target_force("train", t, seed=3)
@@ -208,6 +377,15 @@ def test_training_signal_is_seeded_and_independent_of_its_length():
     assert np.array_equal(a[:2000], target_force("train", t[:2000], seed=3))
     assert not np.array_equal(a, target_force("train", t, seed=4))
     assert -55.0 <= a.min() and a.max() <= 140.0
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_training_signal_moves_fast_for_a_twentieth_of_its_time_and_spans_its_range(seed):
+    t = np.arange(0, 30.0, 1e-3)
+    f = target_force("train", t, seed=seed)
+    assert np.mean(np.abs(np.gradient(f, 1e-3)) > 1500.0) > 0.05  # fast segments are fast
+    assert np.mean(np.abs(np.gradient(f, 1e-3)) < 100.0) > 0.3  # and slow ones slow
+    assert f.max() - f.min() > 0.85 * (140.0 + 55.0)
 
 
 def test_record_rejects_an_unknown_signal_naming_it():
@@ -255,29 +433,10 @@ def test_missing_bench_csv_raises_data_error_naming_the_file(tmp_path):
 
 def test_default_thresholds_crowd_towards_zero_and_keep_the_span():
     v = np.array([0.0, 100.0])
-    assert identify.default_thresholds(v, 4, span=0.5, power=1.0) == pytest.approx([12.5, 25, 37.5, 50])
-    r = identify.default_thresholds(v, 4, span=0.5)  # power 2 by default
-    assert r == pytest.approx([50 / 16, 50 / 4, 50 * 9 / 16, 50])
+    assert identify.default_thresholds(v, 4, span=0.25, power=1.0) == pytest.approx([6.25, 12.5, 18.75, 25])
+    r = identify.default_thresholds(v, 4)  # span 0.35 and power 2 by default
+    assert r == pytest.approx([35 / 16, 35 / 4, 35 * 9 / 16, 35])
     with pytest.raises(ValueError, match="power"):
         identify.default_thresholds(v, 4, power=0.0)
-
-
-def test_rate_weights_favour_slow_passages_and_have_mean_one():
-    t = np.arange(4000) * T
-    v = np.where(t < 2.0, 5.0 * np.sin(2 * np.pi * 0.2 * t), 50.0 * np.sin(2 * np.pi * 5.0 * t))
-    w = identify.rate_weights(v, T, 100.0)
-    assert np.mean(w) == pytest.approx(1.0)
-    assert w[:1800].min() > 3.0 * w[2200:].max()
-    assert np.array_equal(identify.rate_weights(v, T, None), np.ones(len(v)))
-
-
-@pytest.mark.parametrize("kind", sorted(MAKERS))
-def test_weighted_fits_run_and_equal_weights_change_nothing_much(kind):
-    v = excitation(3000, seed=3)
-    p = evaluate(make_drnn(), v)
-    extra = {"n_hidden": 2, "max_nfev": 3, "progress": False} if kind == "drnn-pi" else {}
-    a = fit_model(kind, v, p, n_operators=3, **extra)
-    b = fit_model(kind, v, p, n_operators=3, weight_rate=1e12, **extra)  # weights all ~1
-    assert b.train_rmse == pytest.approx(a.train_rmse, rel=1e-3, abs=1e-9)
-    c = fit_model(kind, v, p, n_operators=3, weight_rate=200.0, **extra)
-    assert math.isfinite(c.train_rmse) and c.info["weight_rate"] == 200.0
+    with pytest.raises(ValueError, match=r"span = 0.5 must be in \(0, 0.35\]"):
+        identify.default_thresholds(v, 4, span=0.5)

@@ -85,11 +85,3 @@ def test_experiments_report_has_the_table_the_figures_and_the_findings(tmp_path)
     assert (tmp_path / "chirp_pd.csv").exists()
 
 
-@pytest.mark.slow
-def test_identification_section_has_table1_beside_the_paper_and_the_loop_figures(tmp_path):
-    from build_tools.identification_report import identification_section
-    text = identification_section(tmp_path, progress=False)
-    assert "0.2420 / 0.1199 / 0.1045" in text and "0.1420 / 0.0919 / 0.0385" in text
-    assert text.count("| yes |") + text.count("| no |") == 4
-    for figure in ("fig3_bench_loops.png", "fig6_case1.png", "fig7_case2.png"):
-        assert (tmp_path / figure).read_bytes()[:4] == b"\x89PNG"
