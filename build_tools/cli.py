@@ -237,7 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--engine", choices=["fmu", "python"], default="fmu")
     exp.add_argument("--quiet", action="store_true", help="no progress bar")
     exp.add_argument("--no-identification", action="store_true",
-                     help="leave out Experiment 1 (Table 1 and the loop figures; about 30 s of fitting)")
+                     help="leave out Experiment 1 (Table 1, its robustness over 5 generated cylinders x 3 "
+                          "training seeds, and the loop figures: about three minutes of fitting)")
     exp.set_defaults(func=cmd_experiments)
 
     build = sub.add_parser("build", help="build and validate GrindingController.fmu and PneumaticPlant.fmu")

@@ -281,7 +281,7 @@ def identification_section(out_dir: str | Path, *, seed: int = 0, variants=VARIA
               "| variant | seed | Case 1: dRNN-PI / RBF-PI / PI [bar] | Case 2: dRNN-PI / RBF-PI / PI [bar] |",
               "|---|---|---|---|"]
     for run in robust["runs"]:
-        cells = [" / ".join(f"{run['rmse'][c][k]:.4f}" for k in KINDS) for c in ("case1", "case2")]
+        cells = [" / ".join(f"{run['rmse'][c][k]:.4f}" for k in ("drnn-pi", "rbf-pi", "pi")) for c in ("case1", "case2")]
         lines.append(f"| {run['variant']} | {run['seed']} | {cells[0]} | {cells[1]} |")
     rbf2 = robust["summary"]["case2"]["vs_rbf-pi"]["mean_pct"]
     lines += ["", "**Why the multisine stays at the RBF-PI's level.** Case 2 moves slowly (at most about 200 N/s, "
