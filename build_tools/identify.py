@@ -188,17 +188,6 @@ def drnn_hidden(model: DRNNPIModel, force: Any) -> np.ndarray:
     return out
 
 
-def _recur(pre: np.ndarray, alpha: np.ndarray, beta: np.ndarray, h0: np.ndarray) -> np.ndarray:
-    """``h_k = tanh((pre_k + alpha*h_{k-1}) + beta)`` over the first axis of ``pre`` (numpy's tanh: fast, not bit-exact)."""
-    out = np.empty_like(pre)
-    h = h0.astype(float).copy()
-    tanh = np.tanh
-    for k in range(len(pre)):
-        h = tanh(pre[k] + alpha * h + beta)
-        out[k] = h
-    return out
-
-
 def rbf_features(model: RBFPIModel | DRNNPIModel, force: Any) -> np.ndarray:
     r"""Gaussian RBFs of the input rate, :math:`\varphi_j(\dot v_k)`, shape ``(N, J)`` [-], bit-exact."""
     rate = input_rate(force, model.sample_period)
@@ -596,13 +585,12 @@ class _Ridge:
     r"""Ridge least squares on standardised columns, for many ridge weights at the price of one Gram matrix.
 
     Minimises :math:`\|A c - b\|^2 + N \sum_j \lambda_j (s_j c_j)^2` with
-    :math:`s_j` the RMS of column j (or the ``scale`` given), so a ridge weight
-    is relative to the data. ``free`` columns are not penalised.
+    :math:`s_j` the RMS of column j, so a ridge weight is relative to the
+    data. ``free`` columns are not penalised.
     """
 
-    def __init__(self, A: np.ndarray, b: np.ndarray, free: Sequence[int] = (),
-                 scale: np.ndarray | None = None):
-        s = np.sqrt(np.mean(A * A, axis=0)) if scale is None else np.array(scale, dtype=float)
+    def __init__(self, A: np.ndarray, b: np.ndarray, free: Sequence[int] = ()):
+        s = np.sqrt(np.mean(A * A, axis=0))
         s[s == 0.0] = 1.0
         self.s = s
         As = A / s
@@ -960,14 +948,18 @@ class _Correction:
 
     The dRNN is driven by the input rate (its gains on the scaled input stay 0),
     so its rest state :math:`\bar h` does not depend on the input and the
-    correction vanishes wherever the input rests: in quasi-static motion the
-    dRNN-PI is its RBF-PI, and the correction adds what an instantaneous
+    correction vanishes wherever the input rests. It adds what an instantaneous
     function of the rate lacks, the memory of the recent rate (the line fills
-    and empties with a lag, so the pressure depends on how the force got
-    where it is). Fitted with the input as well, the correction also bent the
-    quasi-static loops, which no validation block can check for every slow
-    motion: on held-out slow multisines of generated cylinders it made the
-    RMSE up to 1.7 times the RBF-PI's while it lowered the fast chirp's.
+    and empties with a lag, so the pressure depends on how the force got where
+    it is). It is fitted to the RBF-PI's residual on the fastest third of the
+    fitting block (by :func:`local_speed`) and to zero on the two slower
+    thirds, so in slow motion the dRNN-PI keeps the RBF-PI's quasi-static
+    loops. No validation block can check those for every slow motion; on
+    development cylinders (``plant_variant(100)`` to ``(104)``, never the
+    reported ones), held-out slow multisines came out at up to 1.74 times the
+    RBF-PI's RMSE with a correction fitted everywhere and driven by the input
+    level too, 1.08 times with one fitted everywhere on the rate, and 1.01
+    times with this one, while the fast chirp gained in all three.
     """
 
     def __init__(self, rbf: _RBFDesign, base: np.ndarray, m: int):
