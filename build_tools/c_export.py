@@ -6,7 +6,7 @@ bit. Its ``modelDescription.xml`` comes from the same interface spec
 (:mod:`fmu_src.interface`) as the Python FMU's, with ``needsExecutionTool="false"``
 and a ``SourceFiles`` list. ``sources/`` holds plain C99:
 
-* ``fmi2_framework.c`` / ``.h`` (hand-written, ``build_tools/c_src``): the FMI functions, the
+* ``fmi2_framework.c`` / ``.h`` (hand-written, ``fmu_src/c``): the FMI functions, the
   state machine, the argument checks, the FMU states and the logging;
 * ``controller_model.c`` or ``plant_model.c`` (hand-written): the equations, in the
   operation order of ``fmu_src``;
@@ -35,6 +35,7 @@ from typing import Mapping
 
 import fmpy
 
+import fmu_src
 from fmu_src import plant as plant_module
 from fmu_src.hysteresis import DRNNPIModel, PIModel, RBFPIModel, load_model
 from fmu_src.interface import SPECS, ModelSpec, Variable
@@ -51,10 +52,10 @@ from .export import ZIP_DATE, ensure_built, read_planner, with_start_values
 from .files import atomic_path
 
 #: hand-written C: the framework and one model file per FMU
-C_SOURCE_DIR = Path(__file__).parent / "c_src"
+C_SOURCE_DIR = Path(fmu_src.__file__).parent / "c"
 FMI_HEADER_DIR = Path(fmpy.__file__).parent / "c-code"
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-FRAMEWORK = ("fmi2_framework.c", "fmi2_framework.h")
+FRAMEWORK = ("fmi2_framework.c", "fmi2_framework.h", "backend_native.c")
 MODEL_FILES = {"GrindingController": ("controller_model.c", "controller_model.h"),
                "PneumaticPlant": ("plant_model.c", "plant_model.h")}
 #: the parameter dataclasses of each FMU, in the order the Python slave checks them (params_of)
@@ -77,7 +78,7 @@ def gcc_command(model_name: str) -> str:
     """The one-line gcc command that builds the binary, run in the folder the FMU was unzipped into."""
     model_c = MODEL_FILES[model_name][0]
     return " ".join(("gcc", *CFLAGS, "-shared", "-Isources", f"-o binaries/linux64/{model_name}.so",
-                     "sources/fmi2_framework.c", f"sources/{model_c}", "-lm"))
+                     "sources/fmi2_framework.c", "sources/backend_native.c", f"sources/{model_c}", "-lm"))
 
 
 # --------------------------------------------------------------------------- C literals
@@ -400,7 +401,7 @@ def plan_c_build(model_name: str, *, start_values: Mapping[str, object] | None =
         except ValueError as exc:
             raise BuildError(f"planner: {exc}") from None
         planner_json = (json.dumps(model.to_dict(), indent=2, allow_nan=False) + "\n").encode()
-    source_files = ("fmi2_framework.c", MODEL_FILES[model_name][0])
+    source_files = ("fmi2_framework.c", "backend_native.c", MODEL_FILES[model_name][0])
     xml = model_description_xml(spec, needs_execution_tool=False, source_files=source_files)
     guid = re.search(rb'guid="([^"]+)"', xml).group(1).decode()
     digest = _digest(spec, planner_json, planner_name if model is not None else None)

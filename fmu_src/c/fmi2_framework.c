@@ -1,12 +1,11 @@
 /* fmi2_framework.c: FMI 2.0 co-simulation functions, state machine, argument checks and logging.
  *
- * It is the C counterpart of fmu_src/slaves/base.py (SpecSlave). The rules for
- * values are the Python twin's (RELIABILITY.md): inputs may be set at any time;
+ * The rules for values (RELIABILITY.md): inputs may be set at any time;
  * parameters before the end of initialization, tunable ones also later (taken
  * over at the next step); outputs never. A refused call is logged with a message
- * naming the variable and returns fmi2Error (the Python twin can only return
- * fmi2Discard from doStep). A refused call changes nothing, and the instance stays
- * usable: the next good call continues, as in the Python twin.
+ * naming the variable and returns fmi2Error. A refused call changes nothing, and
+ * the instance stays usable: the next good call continues. The back end (see
+ * fmi2_framework.h) only computes: it never sees an FMI call it should refuse.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -19,11 +18,12 @@
 
 #define INSTANCE_MAGIC 0x47524e44u  /* "GRND" */
 #define SERIAL_MAGIC "GRINDFMU"
-#define SERIAL_VERSION 1u
+#define SERIAL_VERSION 2u
 #define GUID_FIELD 48
 #define DIGEST_FIELD 24
 #define HEADER_SIZE (8 + 4 + 4 + GUID_FIELD + DIGEST_FIELD)
-#define SERIAL_SIZE (HEADER_SIZE + sizeof(Snapshot) + 8)
+/* a serialized state: header, Snapshot, the back end's byte count (8) and bytes, checksum (8) */
+#define SERIAL_FIXED (HEADER_SIZE + sizeof(Snapshot) + 8 + 8)
 
 /* log categories, in the order of modeldescription.writer.LOG_CATEGORIES */
 static const char *const CATEGORIES[] = {
@@ -77,8 +77,7 @@ FW_INTERNAL void fw_log(ModelInstance *comp, fmi2Status status, const char *form
     emit(comp, status);
 }
 
-/* an error outside fmi2DoStep: also on stderr, so it is visible with logging off (as in the Python twin) */
-static void report_init_error(ModelInstance *comp, const char *format, ...) {
+FW_INTERNAL void fw_report_error(ModelInstance *comp, const char *format, ...) {
     va_list args;
     va_start(args, format);
     vsnprintf(comp->message, sizeof comp->message, format, args);
@@ -267,6 +266,13 @@ static int not_null(ModelInstance *comp, const char *function, const void *point
     return 0;
 }
 
+static void release(ModelInstance *comp) {
+    fmi2CallbackFreeMemory free_memory = comp->free_memory;
+    comp->magic = 0;
+    if (free_memory) free_memory(comp);
+    else free(comp);
+}
+
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -276,7 +282,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     ModelInstance *comp;
     const char *problem = NULL;
-    (void)fmuResourceLocation;  /* the planner model is baked in: no resource is read */
     (void)visible;
     if (functions == NULL) {
         fprintf(stderr, "[%s] fmi2Instantiate: argument functions is NULL\n", MODEL_NAME);
@@ -319,17 +324,18 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     comp->categories = ALL_CATEGORIES;
     comp->state = FW_INSTANTIATED;
     set_start_values(comp);
+    if (model_instantiate(comp, fmuResourceLocation) != 0) {
+        release(comp);
+        return NULL;
+    }
     return comp;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
     ModelInstance *comp = (ModelInstance *)c;
-    fmi2CallbackFreeMemory free_memory;
     if (comp == NULL || comp->magic != INSTANCE_MAGIC) return;
-    free_memory = comp->free_memory;
-    comp->magic = 0;
-    if (free_memory) free_memory(comp);
-    else free(comp);
+    model_free(comp);
+    release(comp);
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
@@ -387,7 +393,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
         comp->d.started = 0;
         snprintf(comp->d.failure, sizeof comp->d.failure, "initialization failed: %s", why);
         model_safe_outputs(comp);
-        report_init_error(comp, "%s", comp->d.failure);
+        fw_report_error(comp, "%s", comp->d.failure);
         return fmi2Error;
     }
     comp->d.started = 1;
@@ -406,7 +412,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     comp->state = FW_INSTANTIATED;
     comp->warned = 0;
     set_start_values(comp);
-    return fmi2OK;
+    return model_reset(comp);
 }
 
 /* ======================================================================= get and set */
@@ -619,7 +625,12 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     if (!not_null(comp, "fmi2GetFMUstate", FMUstate, "FMUstate")) return fmi2Error;
     k = slot_for(comp, "fmi2GetFMUstate", FMUstate);
     if (k < 0) return fmi2Error;
+    if (comp->pool_used[k]) {  /* the master overwrites one of its states */
+        model_state_free(comp, k);
+        comp->pool_used[k] = 0;
+    }
     memcpy(&comp->pool[k], &comp->d, sizeof(Snapshot));
+    if (model_state_save(comp, k) != 0) return fmi2Error;
     comp->pool_used[k] = 1;
     *FMUstate = &comp->pool[k];
     return fmi2OK;
@@ -635,7 +646,13 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
                "the instance keeps its current state");
         return fmi2Error;
     }
+    memcpy(&comp->pool_check, &comp->d, sizeof(Snapshot));  /* to undo a restore the back end refuses */
     memcpy(&comp->d, &comp->pool[k], sizeof(Snapshot));
+    if (model_state_restore(comp, k) != 0) {
+        memcpy(&comp->d, &comp->pool_check, sizeof(Snapshot));
+        fw_log(comp, fmi2Error, "fmi2SetFMUstate: the instance keeps its current state");
+        return fmi2Error;
+    }
     return fmi2OK;
 }
 
@@ -649,19 +666,29 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
         fw_log(comp, fmi2Error, "fmi2FreeFMUstate: argument FMUstate is not a state of this instance");
         return fmi2Error;
     }
+    model_state_free(comp, k);
     comp->pool_used[k] = 0;
     *FMUstate = NULL;
     return fmi2OK;
 }
 
+static size_t serialized_size(ModelInstance *comp, int k) {
+    const unsigned char *data;
+    size_t extra;
+    model_state_bytes(comp, k, &data, &extra);
+    return SERIAL_FIXED + extra;
+}
+
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    int k;
     CHECK_COMPONENT(c);
     if (!not_null(comp, "fmi2SerializedFMUstateSize", size, "size")) return fmi2Error;
-    if (slot_of(comp, FMUstate) < 0) {
+    k = slot_of(comp, FMUstate);
+    if (k < 0) {
         fw_log(comp, fmi2Error, "fmi2SerializedFMUstateSize: argument FMUstate is not a state of this instance");
         return fmi2Error;
     }
-    *size = SERIAL_SIZE;
+    *size = serialized_size(comp, k);
     return fmi2OK;
 }
 
@@ -686,7 +713,9 @@ static void write_header(unsigned char *out) {
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
     unsigned char *out = (unsigned char *)serializedState;
-    unsigned long long checksum;
+    const unsigned char *extra;
+    unsigned long long checksum, extra_size;
+    size_t n, total;
     int k;
     CHECK_COMPONENT(c);
     if (!not_null(comp, "fmi2SerializeFMUstate", serializedState, "serializedState")) return fmi2Error;
@@ -695,15 +724,20 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
         fw_log(comp, fmi2Error, "fmi2SerializeFMUstate: argument FMUstate is not a state of this instance");
         return fmi2Error;
     }
-    if (size < SERIAL_SIZE) {
+    model_state_bytes(comp, k, &extra, &n);
+    total = SERIAL_FIXED + n;
+    if (size < total) {
         fw_log(comp, fmi2Error, "fmi2SerializeFMUstate: argument size = %lu is below the %lu bytes "
-               "fmi2SerializedFMUstateSize gives", (unsigned long)size, (unsigned long)SERIAL_SIZE);
+               "fmi2SerializedFMUstateSize gives", (unsigned long)size, (unsigned long)total);
         return fmi2Error;
     }
     write_header(out);
     memcpy(out + HEADER_SIZE, &comp->pool[k], sizeof(Snapshot));
-    checksum = fnv1a(out, HEADER_SIZE + sizeof(Snapshot));
-    memcpy(out + HEADER_SIZE + sizeof(Snapshot), &checksum, 8);
+    extra_size = n;
+    memcpy(out + HEADER_SIZE + sizeof(Snapshot), &extra_size, 8);
+    if (n > 0) memcpy(out + HEADER_SIZE + sizeof(Snapshot) + 8, extra, n);
+    checksum = fnv1a(out, total - 8);
+    memcpy(out + total - 8, &checksum, 8);
     return fmi2OK;
 }
 
@@ -728,7 +762,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
                                    fmi2FMUstate *FMUstate) {
     const unsigned char *in = (const unsigned char *)serializedState;
     unsigned char header[HEADER_SIZE];
-    unsigned long long checksum;
+    unsigned long long checksum, extra_size = 0;
     const char *problem = NULL;
     int k;
     CHECK_COMPONENT(c);
@@ -737,31 +771,44 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         || !not_null(comp, "fmi2DeSerializeFMUstate", FMUstate, "FMUstate"))
         return fmi2Error;
     write_header(header);
-    if (size != SERIAL_SIZE) problem = "its size is not the size of a serialized state of this FMU";
+    if (size < SERIAL_FIXED) problem = "it is shorter than a serialized state of this FMU";
     else if (memcmp(in, header, 8) != 0) problem = "it is not a serialized grindfmu state";
     else if (memcmp(in + 8, header + 8, 8) != 0) problem = "it has another version or layout";
     else if (memcmp(in + 16, header + 16, GUID_FIELD) != 0) problem = "it was made by an FMU with another GUID";
     else if (memcmp(in + 16 + GUID_FIELD, header + 16 + GUID_FIELD, DIGEST_FIELD) != 0)
         problem = "it was made by another build of this FMU";
     else {
-        memcpy(&checksum, in + HEADER_SIZE + sizeof(Snapshot), 8);
-        if (checksum != fnv1a(in, HEADER_SIZE + sizeof(Snapshot))) problem = "its checksum does not match (corrupt)";
+        memcpy(&extra_size, in + HEADER_SIZE + sizeof(Snapshot), 8);
+        if (extra_size != size - SERIAL_FIXED) problem = "its size does not match the size it records (truncated?)";
+    }
+    if (problem == NULL) {
+        memcpy(&checksum, in + size - 8, 8);
+        if (checksum != fnv1a(in, size - 8)) problem = "its checksum does not match (corrupt)";
     }
     if (problem == NULL) {
         memcpy(&comp->pool_check, in + HEADER_SIZE, sizeof(Snapshot));
         problem = snapshot_problem(&comp->pool_check);
     }
-    if (problem == NULL) {
-        k = slot_for(comp, "fmi2DeSerializeFMUstate", FMUstate);
-        if (k < 0) return fmi2Error;
-        memcpy(&comp->pool[k], &comp->pool_check, sizeof(Snapshot));
-        comp->pool_used[k] = 1;
-        *FMUstate = &comp->pool[k];
-        return fmi2OK;
+    if (problem != NULL) {
+        fw_log(comp, fmi2Error, "fmi2DeSerializeFMUstate: the serialized state is refused: %s; "
+               "the instance keeps its current state", problem);
+        return fmi2Error;
     }
-    fw_log(comp, fmi2Error, "fmi2DeSerializeFMUstate: the serialized state is refused: %s; "
-           "the instance keeps its current state", problem);
-    return fmi2Error;
+    k = slot_for(comp, "fmi2DeSerializeFMUstate", FMUstate);
+    if (k < 0) return fmi2Error;
+    if (comp->pool_used[k]) {
+        model_state_free(comp, k);
+        comp->pool_used[k] = 0;
+    }
+    if (model_state_load(comp, k, in + HEADER_SIZE + sizeof(Snapshot) + 8, (size_t)extra_size) != 0) {
+        fw_log(comp, fmi2Error, "fmi2DeSerializeFMUstate: the serialized state is refused; "
+               "the instance keeps its current state");
+        return fmi2Error;
+    }
+    memcpy(&comp->pool[k], &comp->pool_check, sizeof(Snapshot));
+    comp->pool_used[k] = 1;
+    *FMUstate = &comp->pool[k];
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,

@@ -1,19 +1,24 @@
-/* fmi2_framework.h: the FMI 2.0 co-simulation framework shared by the grindfmu C twins.
+/* fmi2_framework.h: the FMI 2.0 co-simulation framework of every grindfmu FMU.
  *
  * The framework (fmi2_framework.c) owns everything FMI: the instance, the state
  * machine, the argument checks, the variable store, the FMU states and the
- * logging. A model (controller_model.c, plant_model.c) only implements the hooks
- * at the end of this file, as the pythonfmu slaves of fmu_src/slaves/ implement
- * start, apply_params, advance and safe_outputs.
+ * logging. Behind it sits one back end, which implements the hooks at the end of
+ * this file:
+ *   - the native back end (backend_native.c with controller_model.c or plant_model.c):
+ *     the C twins, plain C99 models;
+ *   - the Python back end (backend_python.c): the models of fmu_src/, run by an
+ *     embedded CPython through the slave classes of fmu_src/slaves/.
+ * No back end knows which FMI version called it.
  *
  * config.h, generated from the interface spec (fmu_src/interface.py), gives the
  * value references, the store sizes and MODEL_HEADER, the header of the model's
  * own state (ModelData).
  *
- * Discipline: one allocation per instance (in fmi2Instantiate, with the host's
- * allocateMemory or calloc); the FMU states live in a fixed pool inside it; no
- * global mutable state; no file or OS call in fmi2DoStep (messages go to the
- * host's logger only).
+ * Discipline of the framework and the native back end: one allocation per
+ * instance (in fmi2Instantiate, with the host's allocateMemory or calloc); the FMU
+ * states live in a fixed pool inside it; no global mutable state; no file or OS
+ * call in fmi2DoStep (messages go to the host's logger only). The Python back end
+ * keeps its own data behind ModelInstance.backend.
  */
 #ifndef FMI2_FRAMEWORK_H
 #define FMI2_FRAMEWORK_H
@@ -109,6 +114,7 @@ typedef struct ModelInstance {
     Snapshot pool_check;                    /* a deserialized state, checked before it is taken */
     char message[MESSAGE_LENGTH];
     char escaped[2 * MESSAGE_LENGTH];
+    void *backend;                          /* the back end's own data (NULL in the native back end) */
 } ModelInstance;
 
 /* Store access by variable name, e.g. VALUE_R(comp, pressure), PARAM_R(comp, kp). */
@@ -125,6 +131,9 @@ typedef struct ModelInstance {
 /* Log a printf-style message. Errors always reach the host's logger; warnings and
  * information only with logging on and their category enabled. Never writes a file. */
 FW_INTERNAL void fw_log(ModelInstance *comp, fmi2Status status, const char *format, ...);
+
+/* fw_log for an error outside fmi2DoStep: also on stderr, so that it is visible with logging off. */
+FW_INTERNAL void fw_report_error(ModelInstance *comp, const char *format, ...);
 
 /* Python's repr() of a float (shortest round-trip digits), for messages that read as
  * the Python twin's. Returns buffer. */
@@ -151,7 +160,27 @@ FW_INTERNAL void fw_clear_warning(ModelInstance *comp, unsigned key);
 /* SpecSlave.fail: refuse every further step with message; safe outputs; log the error. */
 FW_INTERNAL void fw_fail(ModelInstance *comp, const char *message);
 
-/* ------------------------------------------------------------------ model hooks */
+/* ------------------------------------------------------------------ back-end hooks */
+
+/* fmi2Instantiate, after the framework has set the start values: 0, or 1 after logging why. */
+FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resource_location);
+
+/* fmi2FreeInstance, before the instance's memory is released. */
+FW_INTERNAL void model_free(ModelInstance *comp);
+
+/* fmi2Reset, after the framework has set the start values: fmi2OK, or fmi2Error after logging why. */
+FW_INTERNAL fmi2Status model_reset(ModelInstance *comp);
+
+/* FMU states. The framework copies comp->d (a Snapshot) into pool[slot] and back; a back end
+ * whose model state lives outside the Snapshot keeps it beside the slot with these hooks.
+ * Each returns 0, or 1 after logging why (the framework then undoes its own part). */
+FW_INTERNAL int model_state_save(ModelInstance *comp, int slot);       /* comp->d was copied to pool[slot] */
+FW_INTERNAL int model_state_restore(ModelInstance *comp, int slot);    /* pool[slot] was copied to comp->d */
+FW_INTERNAL void model_state_free(ModelInstance *comp, int slot);      /* the slot is released */
+/* the back end's bytes of a saved state, for fmi2SerializeFMUstate (none: size 0) */
+FW_INTERNAL void model_state_bytes(ModelInstance *comp, int slot, const unsigned char **data, size_t *size);
+/* take over the back end's bytes of a deserialized state for pool[slot], checking them */
+FW_INTERNAL int model_state_load(ModelInstance *comp, int slot, const unsigned char *data, size_t size);
 
 /* exitInitializationMode: check the parameters, build the model, compute the initial
  * outputs. Returns 0 on success, else 1 with the reason in why (naming the parameter). */

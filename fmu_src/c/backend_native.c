@@ -1,0 +1,57 @@
+/* backend_native.c: the native back end of the framework, for the C twins.
+ *
+ * The model (controller_model.c or plant_model.c) implements model_start,
+ * model_apply_params, model_do_step and model_safe_outputs. Its whole state is
+ * ModelData inside the framework's Snapshot, so the instance and FMU-state hooks
+ * have nothing to add: no resource is read (a planner model is baked in), no
+ * memory is allocated, and an FMU state is the Snapshot alone.
+ */
+#include "fmi2_framework.h"
+
+FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resource_location) {
+    (void)comp;
+    (void)resource_location;
+    return 0;
+}
+
+FW_INTERNAL void model_free(ModelInstance *comp) { (void)comp; }
+
+FW_INTERNAL fmi2Status model_reset(ModelInstance *comp) {
+    (void)comp;
+    return fmi2OK;
+}
+
+FW_INTERNAL int model_state_save(ModelInstance *comp, int slot) {
+    (void)comp;
+    (void)slot;
+    return 0;
+}
+
+FW_INTERNAL int model_state_restore(ModelInstance *comp, int slot) {
+    (void)comp;
+    (void)slot;
+    return 0;
+}
+
+FW_INTERNAL void model_state_free(ModelInstance *comp, int slot) {
+    (void)comp;
+    (void)slot;
+}
+
+FW_INTERNAL void model_state_bytes(ModelInstance *comp, int slot, const unsigned char **data, size_t *size) {
+    (void)comp;
+    (void)slot;
+    *data = NULL;
+    *size = 0;
+}
+
+FW_INTERNAL int model_state_load(ModelInstance *comp, int slot, const unsigned char *data, size_t size) {
+    (void)slot;
+    (void)data;
+    if (size != 0) {
+        fw_log(comp, fmi2Error, "fmi2DeSerializeFMUstate: a native state carries no back-end bytes, this one has %lu",
+               (unsigned long)size);
+        return 1;
+    }
+    return 0;
+}
