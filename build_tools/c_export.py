@@ -25,225 +25,35 @@ import dataclasses
 import hashlib
 import json
 import re
-import shlex
-import shutil
-import subprocess
-import tempfile
-import zipfile
 from pathlib import Path
 from typing import Mapping
 
-import fmpy
-
-import fmu_src
-from fmu_src import plant as plant_module
 from fmu_src.hysteresis import DRNNPIModel, PIModel, RBFPIModel, load_model
-from fmu_src.interface import SPECS, ModelSpec, Variable
-from fmu_src.parameters import fmi_name
-from fmu_src.planner import PlannerParams
-from fmu_src.plant import PlantParams
-from fmu_src.slaves.controller import STEP_TOLERANCE
-from fmu_src.trackers import TrackerParams
+from fmu_src.interface import SPECS, ModelSpec
 from modeldescription import model_description_xml
 
 from . import export as _export
+from . import fmu_build
 from .errors import BuildError
-from .export import ZIP_DATE, ensure_built, read_planner, with_start_values
-from .files import atomic_path
+from .export import read_planner
+from .fmu_build import (C_SOURCE_DIR, _c_array, _c_double, _c_matrix, _c_string, compile_and_pack, config_header,
+                        ensure_built, fmi_headers, variables_header, with_start_values)
 
-#: hand-written C: the framework and one model file per FMU
-C_SOURCE_DIR = Path(fmu_src.__file__).parent / "c"
-FMI_HEADER_DIR = Path(fmpy.__file__).parent / "c-code"
-FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-FRAMEWORK = ("fmi2_framework.c", "fmi2_framework.h", "backend_native.c")
+#: hand-written C of the native back end: one model file per FMU, beside the framework
 MODEL_FILES = {"GrindingController": ("controller_model.c", "controller_model.h"),
                "PneumaticPlant": ("plant_model.c", "plant_model.h")}
-#: the parameter dataclasses of each FMU, in the order the Python slave checks them (params_of)
-PARAMETER_GROUPS = {"GrindingController": (TrackerParams, PlannerParams), "PneumaticPlant": (PlantParams,)}
-#: C flags: C99, no contraction into FMA and no fast-math, so the arithmetic is Python's
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra")
+NATIVE_FILES = ("fmi2_framework.c", "fmi2_framework.h", "backend_native.c")
 DEFAULT_PLANNER_NAME = "planner.json"
-MAX_STRING_LENGTH = 256  # fmi2_framework.h
-
-_C_KEYWORDS = frozenset(
-    "auto break case char const continue default do double else enum extern float for goto if inline int "
-    "long register restrict return short signed sizeof static struct switch typedef union unsigned void "
-    "volatile while _Bool _Complex _Imaginary".split())
-_TYPES = {"Real": "TYPE_REAL", "Integer": "TYPE_INTEGER", "Enumeration": "TYPE_ENUMERATION",
-          "Boolean": "TYPE_BOOLEAN", "String": "TYPE_STRING"}
-_STORE = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S"}
 
 
 def gcc_command(model_name: str) -> str:
-    """The one-line gcc command that builds the binary, run in the folder the FMU was unzipped into."""
-    model_c = MODEL_FILES[model_name][0]
-    return " ".join(("gcc", *CFLAGS, "-shared", "-Isources", f"-o binaries/linux64/{model_name}.so",
-                     "sources/fmi2_framework.c", "sources/backend_native.c", f"sources/{model_c}", "-lm"))
+    """The one-line gcc command that builds a C twin's binary, run in the folder it was unzipped into."""
+    return fmu_build.gcc_command(model_name, native_sources(model_name), ("-lm",))
 
 
-# --------------------------------------------------------------------------- C literals
-
-def _c_double(value: float) -> str:
-    """A C double literal that reads back exactly (Python's repr is the shortest round-trip form)."""
-    value = float(value)
-    if value != value or value in (float("inf"), float("-inf")):
-        raise BuildError(f"{value!r} has no C literal here (values must be finite)")
-    text = repr(value)
-    return text if any(c in text for c in ".en") else text + ".0"
-
-
-def _c_string(text: str) -> str:
-    if not text.isascii() or any(ord(c) < 32 for c in text):
-        raise BuildError(f"string {text!r} must be printable ASCII to be a C literal")
-    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
-
-
-def _c_array(values) -> str:
-    values = list(values) or [0.0]
-    return "{" + ", ".join(_c_double(v) for v in values) + "}"
-
-
-def _c_matrix(rows, cols: int) -> str:
-    rows = [list(r) for r in rows] or [[0.0] * max(cols, 1)]
-    return "{" + ", ".join(_c_array(r if r else [0.0]) for r in rows) + "}"
-
-
-def _identifier(spec: ModelSpec, v: Variable) -> str:
-    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", v.name) or v.name in _C_KEYWORDS:
-        raise BuildError(f"{spec.model_name}: variable name {v.name!r} is not usable as a C identifier")
-    return v.name
-
-
-# --------------------------------------------------------------------------- generated headers
-
-def _slots(spec: ModelSpec) -> dict[str, int]:
-    """Each variable's slot in the store of its type (R, I, B or S)."""
-    counters = {"R": 0, "I": 0, "B": 0, "S": 0}
-    slots = {}
-    for v in spec.variables:
-        store = _STORE[v.type]
-        slots[v.name] = counters[store]
-        counters[store] += 1
-    return slots
-
-
-def _counts(spec: ModelSpec) -> dict[str, int]:
-    counts = {"R": 0, "I": 0, "B": 0, "S": 0}
-    for v in spec.variables:
-        counts[_STORE[v.type]] += 1
-    return counts
-
-
-def config_header(spec: ModelSpec, guid: str, digest: str) -> str:
-    """``config.h``: identity, value references, store slots and sizes, enumerations, constants."""
-    slots, counts = _slots(spec), _counts(spec)
-    model_h = MODEL_FILES[spec.model_name][1]
-    inputs = [v for v in spec.variables if v.causality == "input"]
-    for v in inputs:
-        if v.type != "Real":
-            raise BuildError(f"{spec.model_name}: input {v.name!r} is {v.type}; the C framework checks Real inputs")
-    lines = [
-        f"/* config.h: {spec.model_name}, generated by grindfmu (build_tools/c_export.py) from the",
-        " * interface spec fmu_src/interface.py. Do not edit: rebuild the FMU instead. */",
-        "#ifndef CONFIG_H",
-        "#define CONFIG_H",
-        "",
-        f"#define MODEL_NAME {_c_string(spec.model_name)}",
-        f"#define MODEL_GUID {_c_string(guid)}",
-        f"#define MODEL_BUILD_DIGEST {_c_string(digest)}",
-        f"#define MODEL_HEADER {_c_string(model_h)}",
-        "",
-        "/* value references: the positions in the interface spec */",
-    ]
-    for vr, v in enumerate(spec.variables):
-        lines.append(f"#define VR_{_identifier(spec, v)} {vr}u")
-    lines += [f"#define NUMBER_OF_VARIABLES {len(spec.variables)}", "",
-              "/* each variable's slot in the store of its type (r Real, i Integer and Enumeration, b Boolean, s String) */"]
-    for v in spec.variables:
-        lines.append(f"#define {_STORE[v.type]}_{v.name} {slots[v.name]}")
-    for store, name in (("R", "REALS"), ("I", "INTEGERS"), ("B", "BOOLEANS"), ("S", "STRINGS")):
-        lines.append(f"#define N_{name} {counts[store]}")
-        lines.append(f"#define N_{name}_ALLOC {max(counts[store], 1)}")
-    lines += [f"#define N_INPUTS {len(inputs)}", f"#define N_INPUTS_ALLOC {max(len(inputs), 1)}", "",
-              "/* declared bounds */"]
-    for v in spec.variables:
-        if v.min is not None:
-            lines.append(f"#define MIN_{v.name} {_c_double(v.min)}")
-        if v.max is not None:
-            lines.append(f"#define MAX_{v.name} {_c_double(v.max)}")
-    lines += ["", "/* enumeration items */"]
-    for v in spec.variables:
-        if v.type == "Enumeration":
-            for k, item in enumerate(v.enum):
-                lines.append(f"#define {v.name.upper()}_{item.upper()} {k}")
-            lines.append(f"#define ENUM_COUNT_{v.name} {len(v.enum)}")
-            choices = ", ".join(f"{k} ({item})" for k, item in enumerate(v.enum))
-            lines.append(f"#define ENUM_CHOICES_{v.name} {_c_string(choices)}")
-    groups = PARAMETER_GROUPS[spec.model_name]
-    lines += ["", "/* parameter groups: the parameter dataclasses, checked in this order */", "enum {"]
-    lines += [f"    GROUP_{cls.__name__} = {k}," for k, cls in enumerate(groups)]
-    lines += ["};", f"#define N_PARAMETER_GROUPS {len(groups)}", "",
-              "/* constants of the Python model */",
-              f"#define BAR {_c_double(plant_module.BAR)}  /* Pa per bar */",
-              f"#define STEP_TOLERANCE {_c_double(STEP_TOLERANCE)}  /* step = n T, relative to the step */",
-              "", "#endif", ""]
-    return "\n".join(lines)
-
-
-def variables_header(spec: ModelSpec) -> str:
-    """``variables.h``: the variable table, start values, inputs and parameter bounds (framework only)."""
-    causality = {"parameter": "CAUSALITY_PARAMETER", "input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT",
-                 "local": "CAUSALITY_LOCAL"}
-    variability = {"fixed": "VARIABILITY_FIXED", "tunable": "VARIABILITY_TUNABLE",
-                   "discrete": "VARIABILITY_DISCRETE", "continuous": "VARIABILITY_CONTINUOUS"}
-    for v in spec.variables:
-        if v.causality not in causality or v.variability not in variability:
-            raise BuildError(f"{spec.model_name}: variable {v.name!r} is {v.causality}/{v.variability}, "
-                             "which the C framework does not handle")
-    lines = [f"/* variables.h: {spec.model_name}, generated by grindfmu from fmu_src/interface.py. Do not edit. */",
-             "#ifndef VARIABLES_H", "#define VARIABLES_H", "",
-             "static const VariableInfo VARIABLES[NUMBER_OF_VARIABLES] = {"]
-    for v in spec.variables:
-        lines.append(f"    {{{_c_string(v.name)}, {_TYPES[v.type]}, {causality[v.causality]}, "
-                     f"{variability[v.variability]}, {_STORE[v.type]}_{v.name}}},")
-    lines.append("};")
-
-    def starts(types):
-        return [v for v in spec.variables if v.type in types]
-    reals = starts(("Real",))
-    integers = starts(("Integer", "Enumeration"))
-    booleans = starts(("Boolean",))
-    strings = starts(("String",))
-    for v in strings:
-        if len(str(v.start)) >= MAX_STRING_LENGTH:
-            raise BuildError(f"start value of {v.name} is longer than {MAX_STRING_LENGTH - 1} characters")
-    lines.append("static const fmi2Real REAL_START[N_REALS_ALLOC] = {"
-                 + (", ".join(_c_double(v.start) for v in reals) or "0.0") + "};")
-    lines.append("static const fmi2Integer INTEGER_START[N_INTEGERS_ALLOC] = {"
-                 + (", ".join(str(int(v.start)) for v in integers) or "0") + "};")
-    lines.append("static const fmi2Boolean BOOLEAN_START[N_BOOLEANS_ALLOC] = {"
-                 + (", ".join("fmi2True" if v.start else "fmi2False" for v in booleans) or "fmi2False") + "};")
-    lines.append("static const char *const STRING_START[N_STRINGS_ALLOC] = {"
-                 + (", ".join(_c_string(str(v.start)) for v in strings) or '""') + "};")
-    inputs = [v for v in spec.variables if v.causality == "input"]
-    lines.append("static const unsigned INPUT_VRS[N_INPUTS_ALLOC] = {"
-                 + (", ".join(f"VR_{v.name}" for v in inputs) or "0") + "};")
-    lines.append("")
-    groups = PARAMETER_GROUPS[spec.model_name]
-    for cls in groups:
-        lines.append(f"static const ParameterBound {cls.__name__}_BOUNDS[] = {{")
-        for f in dataclasses.fields(cls):
-            v = spec.variable(fmi_name(f.name))
-            lo, hi = f.metadata.get("min"), f.metadata.get("max")
-            lines.append(f"    {{VR_{v.name}, {int(lo is not None)}, {_c_double(lo or 0.0)}, "
-                         f"{int(hi is not None)}, {_c_double(hi or 0.0)}}},")
-        lines.append("};")
-    lines.append("static const ParameterGroup PARAMETER_GROUPS[N_PARAMETER_GROUPS] = {")
-    for cls in groups:
-        lines.append(f"    {{{_c_string(cls.__name__)}, {cls.__name__}_BOUNDS, "
-                     f"{len(dataclasses.fields(cls))}}},")
-    lines += ["};", "", "#endif", ""]
-    return "\n".join(lines)
+def native_sources(model_name: str) -> tuple[str, ...]:
+    """The C files of a C twin: the framework, the native back end and the model."""
+    return ("fmi2_framework.c", "backend_native.c", MODEL_FILES[model_name][0])
 
 
 _PLANNER_KINDS = {PIModel: "PLANNER_PI", RBFPIModel: "PLANNER_RBF_PI", DRNNPIModel: "PLANNER_DRNN_PI"}
@@ -401,19 +211,15 @@ def plan_c_build(model_name: str, *, start_values: Mapping[str, object] | None =
         except ValueError as exc:
             raise BuildError(f"planner: {exc}") from None
         planner_json = (json.dumps(model.to_dict(), indent=2, allow_nan=False) + "\n").encode()
-    source_files = ("fmi2_framework.c", "backend_native.c", MODEL_FILES[model_name][0])
+    source_files = native_sources(model_name)
     xml = model_description_xml(spec, needs_execution_tool=False, source_files=source_files)
     guid = re.search(rb'guid="([^"]+)"', xml).group(1).decode()
     digest = _digest(spec, planner_json, planner_name if model is not None else None)
     files = {"modelDescription.xml": xml}
-    for name in FRAMEWORK + MODEL_FILES[model_name]:
+    for name in NATIVE_FILES + MODEL_FILES[model_name]:
         files[f"sources/{name}"] = (C_SOURCE_DIR / name).read_bytes()
-    for name in FMI_HEADERS:
-        path = FMI_HEADER_DIR / name
-        if not path.exists():
-            raise BuildError(f"the FMI 2.0 header {path} is missing (it ships with fmpy)")
-        files[f"sources/{name}"] = path.read_bytes()
-    files["sources/config.h"] = config_header(spec, guid, digest).encode()
+    files.update(fmi_headers())
+    files["sources/config.h"] = config_header(spec, guid, digest, model_header=MODEL_FILES[model_name][1]).encode()
     files["sources/variables.h"] = variables_header(spec).encode()
     if model_name == "GrindingController":
         files["sources/planner_data.h"] = planner_header(model, planner_name).encode()
@@ -421,35 +227,6 @@ def plan_c_build(model_name: str, *, start_values: Mapping[str, object] | None =
             files[f"sources/{planner_name}"] = planner_json
     files["sources/README.txt"] = _readme(spec, planner_name if model is not None else None).encode()
     return CBuildPlan(spec, files, digest, guid)
-
-
-def compile_binary(folder: str | Path, model_name: str) -> str:
-    """Run :func:`gcc_command` in an unzipped C FMU ``folder``; returns gcc's messages (warnings).
-
-    Raises
-    ------
-    BuildError
-        If gcc is missing or the compilation fails.
-    """
-    folder = Path(folder)
-    (folder / "binaries" / "linux64").mkdir(parents=True, exist_ok=True)
-    if shutil.which("gcc") is None:
-        raise BuildError("gcc is needed to build the C twin of the FMUs, and it is not on PATH")
-    result = subprocess.run(shlex.split(gcc_command(model_name)), cwd=folder, capture_output=True, text=True)
-    if result.returncode != 0:
-        raise BuildError(f"gcc could not build {model_name}:\n{result.stderr.strip()}")
-    return result.stderr
-
-
-def pack_fmu(entries: Mapping[str, bytes], target: str | Path) -> Path:
-    """Write ``entries`` as a zip with sorted names and fixed timestamps, atomically."""
-    with atomic_path(target) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
-            dst.writestr(info, entries[name])
-    return Path(target)
 
 
 def build_c_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str, object] | None = None,
@@ -485,33 +262,12 @@ def build_c_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[s
         On an unknown FMU or variable, a bad planner, or a failed compilation.
     """
     plan = plan_c_build(model_name, start_values=start_values, planner=planner, planner_name=planner_name)
-    with tempfile.TemporaryDirectory(prefix="grindfmu_c_build_") as tmp:
-        stage = Path(tmp)
-        for name, data in plan.files.items():
-            (stage / name).parent.mkdir(parents=True, exist_ok=True)
-            (stage / name).write_bytes(data)
-        compile_binary(stage, model_name)
-        binary = f"binaries/linux64/{model_name}.so"
-        entries = dict(plan.files)
-        entries[binary] = (stage / binary).read_bytes()
-    return pack_fmu(entries, Path(out_dir) / f"{model_name}.fmu")
-
-
-def built_c_digest(fmu_path: str | Path) -> str | None:
-    """The build digest a C FMU carries in its ``sources/config.h``, or None if unreadable."""
-    try:
-        with zipfile.ZipFile(fmu_path) as z:
-            text = z.read("sources/config.h").decode()
-    except (OSError, KeyError, zipfile.BadZipFile):
-        return None
-    match = re.search(r'#define MODEL_BUILD_DIGEST "([0-9a-f]+)"', text)
-    return match.group(1) if match else None
+    return compile_and_pack(plan.files, model_name, gcc_command(model_name), Path(out_dir) / f"{model_name}.fmu")
 
 
 def ensure_c_fmus(cache_dir: str | Path) -> dict[str, Path]:
     """Both default C FMUs in ``cache_dir``, rebuilt only when missing or stale (their digest differs)."""
-    return ensure_built(cache_dir, lambda name, path: built_c_digest(path) == plan_c_build(name).digest,
-                        build_c_fmu)
+    return ensure_built(cache_dir, lambda name: plan_c_build(name).digest, build_c_fmu)
 
 
 def build_all_c(out_dir: str | Path, *, planner: str | Path | None = None) -> dict[str, Path]:

@@ -1,11 +1,19 @@
-"""The FMU exporter: pythonfmu builds each FMU, then its modelDescription.xml is replaced by ours.
+"""The exporter of the Python-backed FMUs: fmu_src on the embedded-Python runtime of our C framework.
 
-Module isolation. All pythonfmu FMUs in one process share one interpreter and one
-``sys.modules``, and a module name loaded by one FMU is silently reused by the
-next. So each FMU bundles ``fmu_src`` under a name unique to its content,
-``_grindfmu_<model>_<hash>``, and its slave script is ``<model>_<hash>.py``: two
-different FMUs (or two builds with different defaults) never share a module,
-and two identical builds share identical code.
+Each FMU holds
+* ``resources/_grindfmu_<model>_<digest>/``: the ``fmu_src`` package, standard library only,
+  under a name unique to its content, so that two different FMUs in one process never
+  share a module, and two identical builds share identical code;
+* ``resources/python_runtime.txt``: the libpython and prefix of the interpreter that built
+  it, the runtime's second choice after ``$GRINDFMU_PYTHON_LIBRARY`` (see
+  ``fmu_src/c/backend_python.c``);
+* ``resources/drnn_pi.json`` (controller): the shipped dRNN-PI planner, and any planner given
+  with ``grindfmu build --planner``;
+* ``sources/``: the C framework, the Python back end and the headers generated from the
+  spec, with the one-line gcc command in ``README.txt``;
+* ``binaries/linux64/<model>.so``, compiled here with exactly that command;
+* ``modelDescription.xml`` from the interface spec (:mod:`modeldescription`), with
+  ``needsExecutionTool="false"``.
 
 The build is deterministic: the same sources, spec and options give the same
 bytes (fixed zip timestamps, a content-derived GUID, no build date).
@@ -15,31 +23,35 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import shutil
+import re
 import sys
-import tempfile
-import zipfile
+import sysconfig
 from pathlib import Path
 from typing import Mapping
 
 import fmu_src
 from fmu_src.interface import SPECS, ModelSpec
-from fmu_src.slaves.base import START_VALUES_FILE
 from modeldescription import model_description_xml
 
+from . import fmu_build
 from .errors import BuildError
-from .files import atomic_path
+from .fmu_build import C_SOURCE_DIR, ensure_built, with_start_values
 
-#: slave class of each FMU, as ``module:Class`` inside the bundled package
-SLAVES = {"GrindingController": "slaves.controller:GrindingController",
-          "PneumaticPlant": "slaves.plant:PneumaticPlant"}
+#: slave class of each FMU inside the bundled package: (module, class)
+SLAVES = {"GrindingController": ("slaves.controller", "GrindingController"),
+          "PneumaticPlant": ("slaves.plant", "PneumaticPlant")}
 SOURCE_DIR = Path(fmu_src.__file__).parent
 DATA_DIR = Path(__file__).parent / "data"
 #: the dRNN-PI identified on the default plant, shipped in every controller FMU (see data/README.md)
 DEFAULT_PLANNER = DATA_DIR / "drnn_pi.json"
 #: resource name of a planner given with ``grindfmu build --planner``
 PLANNER_RESOURCE = "planner.json"
-ZIP_DATE = (2024, 2, 21, 0, 0, 0)  # the paper's publication date, for reproducible zips
+#: the C files of the runtime, in fmu_src/c
+RUNTIME_SOURCES = ("fmi2_framework.c", "backend_python.c")
+RUNTIME_HEADERS = ("fmi2_framework.h", "backend_python.h")
+RUNTIME_LIBRARIES = ("-ldl", "-lpthread")
+#: the interpreter record the runtime reads (key=value lines)
+PYTHON_RECORD = "python_runtime.txt"
 
 
 def source_files() -> list[Path]:
@@ -47,23 +59,19 @@ def source_files() -> list[Path]:
     return sorted(p for p in SOURCE_DIR.rglob("*.py") if "__pycache__" not in p.parts)
 
 
-def with_start_values(spec: ModelSpec, start_values: Mapping[str, object]) -> ModelSpec:
-    """The spec with some start values replaced (unknown names raise BuildError)."""
-    names = {v.name for v in spec.variables}
-    unknown = sorted(set(start_values) - names)
-    if unknown:
-        raise BuildError(f"{spec.model_name} has no variable {', '.join(unknown)}")
-    variables = tuple(dataclasses.replace(v, start=type(v.start)(start_values[v.name]))
-                      if v.name in start_values else v for v in spec.variables)
-    return dataclasses.replace(spec, variables=variables)
+def gcc_command(model_name: str) -> str:
+    """The gcc command that builds a Python-backed FMU's binary from its ``sources/``."""
+    return fmu_build.gcc_command(model_name, RUNTIME_SOURCES, RUNTIME_LIBRARIES)
 
 
 def content_hash(spec: ModelSpec, resources: Mapping[str, bytes]) -> str:
-    """First 10 hex digits of a SHA-256 over the sources, the spec and the resources."""
+    """First 10 hex digits of a SHA-256 over the sources, the runtime, the spec and the resources."""
     h = hashlib.sha256()
-    for path in source_files():
+    for path in source_files() + sorted(C_SOURCE_DIR.glob("*.[ch]")):
         h.update(str(path.relative_to(SOURCE_DIR)).encode())
         h.update(path.read_bytes())
+    for module in (__file__, fmu_build.__file__):
+        h.update(Path(module).read_bytes())
     h.update(repr(spec).encode())
     for name in sorted(resources):
         h.update(name.encode())
@@ -71,68 +79,83 @@ def content_hash(spec: ModelSpec, resources: Mapping[str, bytes]) -> str:
     return h.hexdigest()[:10]
 
 
-def _stage(stage: Path, spec: ModelSpec, digest: str, resources: Mapping[str, bytes]):
-    package = f"_grindfmu_{spec.model_name}_{digest}"
-    module = f"{spec.model_name}_{digest}"
-    shutil.copytree(SOURCE_DIR, stage / package, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-    slave_module, slave_class = SLAVES[spec.model_name].split(":")
-    script = stage / f"{module}.py"
-    script.write_text(f'"""{spec.model_name} FMU entry point, generated by grindfmu build."""\n'
-                      f"from {package}.{slave_module} import {slave_class}  # noqa: F401\n"
-                      f"from {package}.slaves.base import hold_slave_namespace\n"
-                      "\n"
-                      "hold_slave_namespace(globals())  # works around a pythonfmu 0.7.0 reference leak\n")
-    extra = [stage / package]
-    for name, data in resources.items():
-        (stage / name).write_bytes(data)
-        extra.append(stage / name)
-    return script, extra, (package, module)
+def python_record() -> bytes:
+    """``python_runtime.txt``: the shared libpython and the prefix of the interpreter running this build."""
+    libdir, soname = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME")
+    library = str(Path(libdir, soname)) if libdir and soname and Path(libdir, soname).exists() else ""
+    lines = [f"version={sys.version_info[0]}.{sys.version_info[1]}", f"library={library}",
+             f"home={sys.base_prefix}"]
+    return ("\n".join(lines) + "\n").encode()
 
 
-def _forget_modules(prefixes: tuple[str, ...], stage: Path) -> None:
-    for name in [m for m in sys.modules if m.split(".")[0] in prefixes]:
-        del sys.modules[name]
-    sys.path[:] = [p for p in sys.path if not p.startswith(str(stage))]
+def _readme(spec: ModelSpec, package: str) -> str:
+    return f"""{spec.model_name}: a Python-backed FMU of grindfmu, on its embedded-Python runtime.
 
+The model is plain Python (resources/{package}/, standard library only). The binary is
+the grindfmu C framework with its Python back end; it needs a Python 3.10 or newer
+shared library on the machine (libpython3.X.so), not a Python in the host process.
+It finds one in this order: the host's own interpreter; $GRINDFMU_PYTHON_LIBRARY;
+the library named in resources/{PYTHON_RECORD}; libpython3.14 down to 3.10 by their
+usual names.
 
-def _repack(built: Path, target: Path, xml: bytes) -> None:
-    """Copy the pythonfmu zip with our modelDescription.xml, sorted and with fixed timestamps."""
-    with zipfile.ZipFile(built) as src:
-        entries = {i.filename: src.read(i) for i in src.infolist()
-                   if not i.is_dir() and i.filename != "modelDescription.xml"}
-    entries["modelDescription.xml"] = xml
-    with atomic_path(target) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
-            dst.writestr(info, entries[name])
+Build the binary from these sources alone. In the folder the FMU was unzipped into
+(binaries/linux64/ is part of the FMU), run this one line:
+
+    {gcc_command(spec.model_name)}
+
+then zip that folder again (modelDescription.xml at the top of the zip) to get the FMU.
+No Python headers are needed: the CPython functions are looked up at run time.
+
+Files:
+  fmi2_framework.c/.h  the FMI 2.0 functions, state machine, argument checks, FMU states, logging
+  backend_python.c/.h  the Python back end: finds and enters Python, calls the slave object
+  config.h             generated from the interface spec: identity, value references, sizes
+  variables.h          generated: variable table, start values, parameter bounds
+  fmi2*.h              the FMI 2.0 headers
+"""
 
 
 @dataclasses.dataclass(frozen=True)
 class BuildPlan:
-    """What one FMU build will contain; its digest names the bundled modules."""
+    """The files of one Python-backed FMU before compilation (``files``: path in the FMU -> bytes)."""
 
     spec: ModelSpec
-    resources: dict[str, bytes]
+    files: dict[str, bytes]
     digest: str
 
     @property
-    def slave_module(self) -> str:
-        return f"{self.spec.model_name}_{self.digest}"
+    def package(self) -> str:
+        """The content-unique name of the bundled ``fmu_src``."""
+        return f"_grindfmu_{self.spec.model_name}_{self.digest}"
 
 
 def plan_build(model_name: str, *, start_values: Mapping[str, object] | None = None,
                resources: Mapping[str, bytes] | None = None) -> BuildPlan:
-    """Resolve the spec, resources and content digest of one FMU."""
+    """Resolve the spec, resources and content digest of one FMU, and collect its files."""
     if model_name not in SPECS:
         raise BuildError(f"unknown FMU {model_name!r}; choose one of {', '.join(SPECS)}")
-    start_values = dict(start_values or {})
-    spec = with_start_values(SPECS[model_name], start_values)
+    spec = with_start_values(SPECS[model_name], dict(start_values or {}))
     resources = {**shipped_resources(model_name), **(resources or {})}
-    if start_values:
-        resources[START_VALUES_FILE] = json.dumps(start_values, sort_keys=True).encode()
-    return BuildPlan(spec, resources, content_hash(spec, resources))
+    digest = content_hash(spec, resources)
+    package = f"_grindfmu_{model_name}_{digest}"
+    module, cls = SLAVES[model_name]
+    xml = model_description_xml(spec, needs_execution_tool=False, source_files=RUNTIME_SOURCES)
+    guid = re.search(rb'guid="([^"]+)"', xml).group(1).decode()
+    files = {"modelDescription.xml": xml}
+    for path in source_files():
+        files[f"resources/{package}/{path.relative_to(SOURCE_DIR).as_posix()}"] = path.read_bytes()
+    for name, data in resources.items():
+        files[f"resources/{name}"] = data
+    files[f"resources/{PYTHON_RECORD}"] = python_record()
+    for name in RUNTIME_SOURCES + RUNTIME_HEADERS:
+        files[f"sources/{name}"] = (C_SOURCE_DIR / name).read_bytes()
+    files.update(fmu_build.fmi_headers())
+    defines = {"PY_PACKAGE": package, "PY_SLAVE_MODULE": module, "PY_SLAVE_CLASS": cls}
+    files["sources/config.h"] = fmu_build.config_header(spec, guid, digest, model_header="backend_python.h",
+                                                       defines=defines).encode()
+    files["sources/variables.h"] = fmu_build.variables_header(spec).encode()
+    files["sources/README.txt"] = _readme(spec, package).encode()
+    return BuildPlan(spec, files, digest)
 
 
 def shipped_resources(model_name: str) -> dict[str, bytes]:
@@ -163,18 +186,9 @@ def planner_options(planner_file: str | Path) -> tuple[dict, dict]:
     return {"planner_model": PLANNER_RESOURCE}, {PLANNER_RESOURCE: data}
 
 
-def built_slave_module(fmu_path: str | Path) -> str | None:
-    """The slave module an FMU was built with (it carries the digest), or None if unreadable."""
-    try:
-        with zipfile.ZipFile(fmu_path) as z:
-            return z.read("resources/slavemodule.txt").decode().strip()
-    except (OSError, KeyError, zipfile.BadZipFile):
-        return None
-
-
 def build_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str, object] | None = None,
               resources: Mapping[str, bytes] | None = None) -> Path:
-    """Build one FMU with pythonfmu and our model description.
+    """Build one Python-backed FMU.
 
     Parameters
     ----------
@@ -184,7 +198,7 @@ def build_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str
         Folder for ``<model_name>.fmu`` (written atomically).
     start_values : mapping, optional
         Start values to change, by variable name; they go into the XML and into the
-        ``start_values.json`` resource the slave reads.
+        runtime's generated start values.
     resources : mapping, optional
         Extra resource files, name -> bytes (e.g. an identified planner model).
 
@@ -192,45 +206,20 @@ def build_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str
     -------
     Path
         The FMU.
-    """
-    from pythonfmu.builder import FmuBuilder  # imported here: it is only needed to build
 
+    Raises
+    ------
+    BuildError
+        On an unknown FMU or variable, or a failed compilation (gcc is needed).
+    """
     plan = plan_build(model_name, start_values=start_values, resources=resources)
-    xml = model_description_xml(plan.spec)
-    target = Path(out_dir) / f"{model_name}.fmu"
-    with tempfile.TemporaryDirectory(prefix="grindfmu_build_") as tmp:
-        stage = Path(tmp)
-        script, extra, names = _stage(stage, plan.spec, plan.digest, plan.resources)
-        try:
-            built = FmuBuilder.build_FMU(script, dest=stage / "out", project_files=extra)
-        except Exception as exc:
-            raise BuildError(f"pythonfmu could not build {model_name}: {exc}") from exc
-        finally:
-            _forget_modules(names, stage)
-        _repack(Path(built), target, xml)
-    return target
+    return fmu_build.compile_and_pack(plan.files, model_name, gcc_command(model_name),
+                                     Path(out_dir) / f"{model_name}.fmu")
 
 
 def ensure_fmus(cache_dir: str | Path) -> dict[str, Path]:
-    """Both default FMUs in ``cache_dir``, rebuilt only when missing or stale.
-
-    An FMU is stale when the digest in its slave module name differs from the
-    digest of the current sources and spec.
-    """
-    return ensure_built(cache_dir, lambda name, path: built_slave_module(path) == plan_build(name).slave_module,
-                        build_fmu)
-
-
-def ensure_built(cache_dir: str | Path, is_current, build) -> dict[str, Path]:
-    """``cache_dir/<model>.fmu`` for every FMU, calling ``build(model, cache_dir)`` where
-    ``is_current(model, path)`` is false (missing or stale)."""
-    paths = {}
-    for model_name in SPECS:
-        path = Path(cache_dir) / f"{model_name}.fmu"
-        if not is_current(model_name, path):
-            build(model_name, cache_dir)
-        paths[model_name] = path
-    return paths
+    """Both default FMUs in ``cache_dir``, rebuilt only when missing or stale (their digest differs)."""
+    return ensure_built(cache_dir, lambda name: plan_build(name).digest, build_fmu)
 
 
 def build_all(out_dir: str | Path, *, planner: str | Path | None = None) -> dict[str, Path]:

@@ -1,4 +1,4 @@
-"""Atomic output files and CSV time series: a temporary file in the target folder, then a rename."""
+"""Atomic output files, CSV time series and deterministic zips: a temporary file in the target folder, then a rename."""
 from __future__ import annotations
 
 import contextlib
@@ -6,8 +6,9 @@ import csv
 import io
 import os
 import tempfile
+import zipfile
 from pathlib import Path
-from typing import Iterator, Mapping, Sequence
+from typing import Container, Iterator, Mapping, Sequence
 
 
 @contextlib.contextmanager
@@ -42,6 +43,31 @@ def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
 def write_text(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     return write_bytes(path, text.encode("utf-8"))
+
+
+#: the timestamp of every zip entry (the paper's publication date): the same inputs give the same bytes
+ZIP_DATE = (2024, 2, 21, 0, 0, 0)
+
+
+def write_zip(path: str | os.PathLike, entries: Mapping[str, bytes], *, stored: Container[str] = (),
+              executable_prefix: str | None = None) -> Path:
+    """Write a deterministic zip atomically: sorted names, fixed timestamps, fixed permissions.
+
+    Parameters
+    ----------
+    entries : mapping
+        Name in the zip -> bytes; deflated unless the name is in ``stored``.
+    executable_prefix : str, optional
+        Entries under it get mode 755 (an FMU's ``binaries/``), the others 644.
+    """
+    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w") as z:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_STORED if name in stored else zipfile.ZIP_DEFLATED
+            executable = executable_prefix is not None and name.startswith(executable_prefix)
+            info.external_attr = (0o755 if executable else 0o644) << 16
+            z.writestr(info, entries[name])
+    return Path(path)
 
 
 def write_csv(path: str | os.PathLike, series: Mapping[str, Sequence[float]]) -> Path:

@@ -46,8 +46,7 @@ from lxml import etree
 
 from .cases import Case, get_case
 from .errors import BuildError, SimulationError
-from .export import ZIP_DATE
-from .files import atomic_path
+from .files import write_zip
 from .system import COMPONENTS, CONNECTIONS, CONTROLLER, EXPERIMENT_INPUTS
 
 #: XML namespaces of SSP 1.0, plus the OSP annotation that libcosim reads
@@ -238,12 +237,6 @@ def _check_step(description: ModelDescription, step: float) -> None:
                          "which the controller refuses")
 
 
-def _zip_info(name: str) -> zipfile.ZipInfo:
-    info = zipfile.ZipInfo(name, date_time=ZIP_DATE)  # fixed timestamps: the same inputs give the same bytes
-    info.external_attr = 0o644 << 16
-    return info
-
-
 def write_ssp(path: str | Path, fmus: Mapping[str, str | Path], *, step: float = 1e-3,
               stop_time: float = 2.0, case: str | Case | None = None) -> Path:
     """Write the closed loop as an SSP 1.0 package (a zip), atomically.
@@ -287,13 +280,9 @@ def write_ssp(path: str | Path, fmus: Mapping[str, str | Path], *, step: float =
     for component, values in bound.items():
         units = {v.name: _unit_of(v) for v in descriptions[component].modelVariables}
         entries[parameter_source(component)] = ssv_xml(case.name, values, units)
-    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        for name in sorted(entries):
-            z.writestr(_zip_info(name), entries[name], zipfile.ZIP_DEFLATED)
-        for component in COMPONENTS:  # an FMU is compressed already
-            data = Path(fmus[component]).read_bytes()
-            z.writestr(_zip_info(fmu_source(component)), data, zipfile.ZIP_STORED)
-    return path
+    stored = {fmu_source(component) for component in COMPONENTS}  # an FMU is compressed already
+    entries.update({fmu_source(component): Path(fmus[component]).read_bytes() for component in COMPONENTS})
+    return write_zip(path, entries, stored=stored)
 
 
 def read_experiment(ssp_path: str | Path) -> tuple[float | None, float | None]:

@@ -3,7 +3,7 @@
 The slaves register their variables from these specs, :mod:`modeldescription`
 writes modelDescription.xml from them, and the docs and tests read them.
 Value references are the positions in :attr:`ModelSpec.variables`, in order
-(pythonfmu numbers variables in registration order); they are never written by hand.
+and the slots of the runtime's value arrays follow from the same order; they are never written by hand.
 
 Parameters are not listed here: they come from the parameter dataclasses
 (:class:`~fmu_src.plant.PlantParams`, :class:`~fmu_src.trackers.TrackerParams`,
@@ -45,6 +45,10 @@ UNITS: dict[str, dict[str, Any]] = {
     "V/(bar.s)": {"m": 3, "s": -2, "A": -1, "factor": 1e-5},
     "V.s/bar": {"m": 3, "A": -1, "factor": 1e-5},
 }
+
+
+#: the value array of the runtime that holds each FMI type
+STORE_OF_TYPE = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S"}
 
 
 @dataclass(frozen=True)
@@ -117,6 +121,28 @@ class ModelSpec:
     def names(self, causality: str) -> tuple[str, ...]:
         """Names of the variables of one causality, in order."""
         return tuple(v.name for v in self.variables if v.causality == causality)
+
+    def slots(self) -> dict[str, tuple[str, int]]:
+        """Each variable's place in the runtime's value arrays: name -> (store, index).
+
+        The store is ``R`` (Real), ``I`` (Integer and Enumeration), ``B`` (Boolean) or
+        ``S`` (String); the index counts the variables of that store in spec order.
+        The C framework's generated ``config.h`` and the Python slaves both use this.
+        """
+        counters = {"R": 0, "I": 0, "B": 0, "S": 0}
+        slots = {}
+        for v in self.variables:
+            store = STORE_OF_TYPE[v.type]
+            slots[v.name] = (store, counters[store])
+            counters[store] += 1
+        return slots
+
+    def store_sizes(self) -> dict[str, int]:
+        """Number of variables in each store (``R``, ``I``, ``B``, ``S``)."""
+        sizes = {"R": 0, "I": 0, "B": 0, "S": 0}
+        for v in self.variables:
+            sizes[STORE_OF_TYPE[v.type]] += 1
+        return sizes
 
 
 def parameters_of(params_class, exclude: tuple[str, ...] = ()) -> tuple[Variable, ...]:

@@ -202,7 +202,7 @@ def _model_structure(root, spec: ModelSpec) -> None:
 
 
 def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
-                          needs_execution_tool: bool = True,
+                          needs_execution_tool: bool = False,
                           can_get_and_set_fmu_state: bool = True,
                           can_serialize_fmu_state: bool = True,
                           model_identifier: str | None = None,
@@ -220,7 +220,7 @@ def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
     generation_tool : str
         ``generationTool`` attribute.
     needs_execution_tool : bool
-        ``needsExecutionTool``: pythonfmu FMUs need a Python interpreter in the host.
+        ``needsExecutionTool``: whether the FMU needs a tool in the host (none of ours does).
     can_get_and_set_fmu_state, can_serialize_fmu_state : bool
         FMU-state capability flags; they must match how the FMU was built.
     model_identifier : str, optional

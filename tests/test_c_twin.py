@@ -18,7 +18,8 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from lxml import etree
 
-from build_tools.c_export import build_all_c, build_c_fmu, gcc_command, pack_fmu, shipped_planner
+from build_tools.c_export import build_all_c, build_c_fmu, gcc_command, shipped_planner
+from build_tools.fmu_build import pack_fmu
 from build_tools.cases import CASES, get_case
 from build_tools.cli import main
 from build_tools.cosim import Component, cosimulate

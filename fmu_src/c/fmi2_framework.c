@@ -393,7 +393,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
         comp->d.started = 0;
         snprintf(comp->d.failure, sizeof comp->d.failure, "initialization failed: %s", why);
         model_safe_outputs(comp);
-        fw_report_error(comp, "%s", comp->d.failure);
+        fw_report_error(comp, "initialization failed: %s", why);
         return fmi2Error;
     }
     comp->d.started = 1;

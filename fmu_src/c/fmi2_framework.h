@@ -40,7 +40,8 @@
 #define MAX_FMU_STATES 16           /* FMU states an instance can hold at once */
 #endif
 #define MAX_STRING_LENGTH 256       /* longest String value, with its terminating NUL */
-#define MESSAGE_LENGTH 1024         /* longest log message */
+#define MESSAGE_LENGTH 4096         /* longest log message (a Python traceback fits) */
+#define FAILURE_LENGTH 1024         /* longest failure message an FMU state keeps */
 #define INSTANCE_NAME_LENGTH 128    /* longer instance names are truncated */
 #define REPR_LENGTH 40              /* buffer for fw_repr */
 
@@ -90,7 +91,7 @@ typedef struct {
     int started;            /* the model was built at exitInitializationMode */
     int failed;             /* initialization (or a step) failed: every step is refused */
     int params_changed;     /* a tunable parameter was set; taken over at the next step */
-    char failure[MESSAGE_LENGTH];
+    char failure[FAILURE_LENGTH];
     ModelData model;
 } Snapshot;
 

@@ -1,1 +1,1 @@
-"""pythonfmu slaves: thin FMI adapters around the physics and control classes of fmu_src."""
+"""The Python slaves of the embedded-Python runtime (fmu_src/c/backend_python.c): thin adapters around the models."""

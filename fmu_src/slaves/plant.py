@@ -1,11 +1,15 @@
 """PneumaticPlant FMU: valve, line, cylinder and load end behind the spec's ports."""
 from __future__ import annotations
 
-from pythonfmu.enums import Fmi2Status
-
 from ..interface import PLANT
 from ..plant import PlantParams, PneumaticPlantModel
-from .base import SpecSlave
+from .base import ERROR, OK, SpecSlave
+
+_SLOTS = PLANT.slots()
+_INPUTS = tuple(_SLOTS[n][1] for n in ("voltage", "angle", "surface_offset", "disturbance_force",
+                                        "valve_disturbance"))
+_PRESSURE, _FORCE, _POSITION, _CYLINDER_FORCE = (_SLOTS[n][1] for n in ("pressure", "force", "position",
+                                                                        "cylinder_force"))
 
 
 class PneumaticPlant(SpecSlave):
@@ -13,39 +17,39 @@ class PneumaticPlant(SpecSlave):
 
     It starts in equilibrium at the inputs it has at the end of initialization and
     accepts any positive communication step (RK4 substeps of at most ``internal_step``).
-    A step size <= 0 or a non-finite input is refused (fmi2Discard, an error message
+    A step size <= 0 or a non-finite input is refused (fmi2Error, an error message
     naming it, the outputs and the state unchanged). Any finite angle is physical
     (only its cosine enters), and a voltage outside ``[u_min, u_max]`` saturates as the valve does.
     """
 
     spec = PLANT
 
-    def start(self) -> None:
-        self.model = PneumaticPlantModel(self.params_of(PlantParams))
-        self.model.reset(self.angle, self.surface_offset)
+    def build(self) -> PneumaticPlantModel:
+        return PneumaticPlantModel(self.params_of(PlantParams))
+
+    def initial_outputs(self) -> None:
+        self.model.reset(self.value("angle"), self.value("surface_offset"))
         self._outputs()
 
     def apply_params(self) -> None:
         self.model.params = self.params_of(PlantParams)
 
     def _outputs(self) -> None:
-        m = self.model
-        self.force, self.cylinder_force = m.output_forces()
-        self.pressure, self.position = m.p, m.x
+        m, r = self.model, self.r
+        r[_FORCE], r[_CYLINDER_FORCE] = m.output_forces()
+        r[_PRESSURE], r[_POSITION] = m.p, m.x
 
-    def safe_outputs(self) -> None:
-        """The plant has no safe state of its own; its outputs keep their last values."""
-
-    def advance(self, current_time: float, step_size: float) -> bool:
-        why = self.refuse_step(current_time, step_size)
+    def do_step(self) -> int:
+        t, h = self.call
+        why = self.refuse_step(h)
         if why is not None:
-            self.report(f"doStep at t = {current_time} refused: {why}", Fmi2Status.error)
-            return False
+            self.log(ERROR, f"doStep at t = {t!r} refused: {why}")
+            return ERROR
+        r = self.r
         try:
-            self.model.step(step_size, self.voltage, self.angle, self.surface_offset,
-                            self.disturbance_force, self.valve_disturbance)
+            self.model.step(h, *(r[k] for k in _INPUTS))
         except FloatingPointError as exc:
-            self.report(f"doStep at t = {current_time} refused: {exc}; the outputs hold their last values")
-            return False
+            self.log(ERROR, f"doStep at t = {t!r} refused: {exc}; the outputs hold their last values")
+            return ERROR
         self._outputs()
-        return True
+        return OK
