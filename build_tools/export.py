@@ -130,20 +130,28 @@ class BuildPlan:
 
 
 def plan_build(model_name: str, *, start_values: Mapping[str, object] | None = None,
-               resources: Mapping[str, bytes] | None = None) -> BuildPlan:
-    """Resolve the spec, resources and content digest of one FMU, and collect its files."""
+               resources: Mapping[str, bytes] | None = None, slave: tuple[str, str] | None = None,
+               modules: Mapping[str, bytes] | None = None) -> BuildPlan:
+    """Resolve the spec, resources and content digest of one FMU, and collect its files.
+
+    ``slave`` and ``modules`` (see :func:`build_fmu`) replace the slave class and add modules.
+    """
     if model_name not in SPECS:
         raise BuildError(f"unknown FMU {model_name!r}; choose one of {', '.join(SPECS)}")
     spec = with_start_values(SPECS[model_name], dict(start_values or {}))
     resources = {**shipped_resources(model_name), **(resources or {})}
-    digest = content_hash(spec, resources)
+    modules = dict(modules or {})
+    module, cls = slave or SLAVES[model_name]
+    digest = content_hash(spec, {**resources, **{f"module:{k}": v for k, v in modules.items()},
+                                 "slave": f"{module}:{cls}".encode()})
     package = f"_grindfmu_{model_name}_{digest}"
-    module, cls = SLAVES[model_name]
     xml = model_description_xml(spec, needs_execution_tool=False, source_files=RUNTIME_SOURCES)
     guid = re.search(rb'guid="([^"]+)"', xml).group(1).decode()
     files = {"modelDescription.xml": xml}
     for path in source_files():
         files[f"resources/{package}/{path.relative_to(SOURCE_DIR).as_posix()}"] = path.read_bytes()
+    for name, data in modules.items():
+        files[f"resources/{package}/{name}"] = data
     for name, data in resources.items():
         files[f"resources/{name}"] = data
     files[f"resources/{PYTHON_RECORD}"] = python_record()
@@ -187,7 +195,8 @@ def planner_options(planner_file: str | Path) -> tuple[dict, dict]:
 
 
 def build_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str, object] | None = None,
-              resources: Mapping[str, bytes] | None = None) -> Path:
+              resources: Mapping[str, bytes] | None = None, slave: tuple[str, str] | None = None,
+              modules: Mapping[str, bytes] | None = None) -> Path:
     """Build one Python-backed FMU.
 
     Parameters
@@ -201,6 +210,12 @@ def build_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str
         runtime's generated start values.
     resources : mapping, optional
         Extra resource files, name -> bytes (e.g. an identified planner model).
+    slave : (str, str), optional
+        The slave class as (module inside the bundled package, class name); the model's own
+        slave (:data:`SLAVES`) if omitted. It must serve the same interface spec.
+    modules : mapping, optional
+        More modules for the bundled package, path inside it -> source bytes (e.g. a
+        slave subclass).
 
     Returns
     -------
@@ -212,7 +227,7 @@ def build_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str
     BuildError
         On an unknown FMU or variable, or a failed compilation (gcc is needed).
     """
-    plan = plan_build(model_name, start_values=start_values, resources=resources)
+    plan = plan_build(model_name, start_values=start_values, resources=resources, slave=slave, modules=modules)
     return fmu_build.compile_and_pack(plan.files, model_name, gcc_command(model_name),
                                      Path(out_dir) / f"{model_name}.fmu")
 

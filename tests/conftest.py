@@ -1,10 +1,10 @@
-"""Shared fixtures: FMUs built once per test session into a temporary folder."""
+"""Shared fixtures: the FMUs of both runtimes, built once per test session into a temporary folder."""
 import pytest
 
 
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
-    """The two default FMUs, freshly built: model name -> path."""
+    """The two default Python-backed FMUs, freshly built: model name -> path."""
     from build_tools.export import build_all
     return build_all(tmp_path_factory.mktemp("fmus"))
 
@@ -13,3 +13,21 @@ def fmus(tmp_path_factory):
 def loop_fmus(fmus):
     """The default FMUs keyed by component name, as the master takes them."""
     return {"controller": fmus["GrindingController"], "plant": fmus["PneumaticPlant"]}
+
+
+@pytest.fixture(scope="session")
+def c_fmus(tmp_path_factory):
+    """Both default C twins: model name -> path."""
+    from build_tools.c_export import build_all_c
+    return build_all_c(tmp_path_factory.mktemp("c_fmus"))
+
+
+@pytest.fixture(scope="session")
+def c_loop(c_fmus):
+    return {"controller": c_fmus["GrindingController"], "plant": c_fmus["PneumaticPlant"]}
+
+
+@pytest.fixture(params=["python", "c"])
+def runtime_fmus(request, fmus, c_fmus):
+    """The default FMUs of each runtime in turn (the embedded-Python one and the C twins)."""
+    return fmus if request.param == "python" else c_fmus

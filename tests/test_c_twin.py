@@ -1,7 +1,5 @@
 """The C-source twins of the FMUs: equal to the Python FMUs at every step, valid, total, native, rebuildable."""
-import ctypes
 import json
-import math
 import re
 import shlex
 import shutil
@@ -10,20 +8,17 @@ import sys
 import zipfile
 from pathlib import Path
 
-import fmpy
 import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from lxml import etree
 
-from build_tools.c_export import build_all_c, build_c_fmu, gcc_command, shipped_planner
-from build_tools.fmu_build import pack_fmu
+from build_tools.c_export import build_c_fmu, gcc_command, shipped_planner
 from build_tools.cases import CASES, get_case
 from build_tools.cli import main
 from build_tools.cosim import Component, cosimulate
 from build_tools.export import build_fmu
+from build_tools.fmu_build import pack_fmu
+from fmi_harness import H, OK, Slave, native_master, unzip
 from fmu_src.controller import GrindingControllerModel
 from fmu_src.hysteresis import PIModel, RBFPIModel
 from fmu_src.interface import SPECS
@@ -35,9 +30,6 @@ from modeldescription import fmu_problems
 pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[1]
-MASTER_C = ROOT / "examples" / "c_master" / "master.c"
-H = 1e-3
-OK, ERROR = 0, 3
 #: agreement demanded of the C twin: |dV| <= 1e-9 V; plant outputs within 1e-9 relative,
 #: plus an absolute floor of 1e-12 (bar, N or m) for values near zero
 VOLTAGE_TOLERANCE = 1e-9
@@ -55,17 +47,6 @@ PLANNERS = ["static", "drnn"] + (["shipped"] if SHIPPED_MODEL is not None else [
 
 
 # ------------------------------------------------------------------ fixtures
-@pytest.fixture(scope="module")
-def c_fmus(tmp_path_factory):
-    """Both default C FMUs: model name -> path."""
-    return build_all_c(tmp_path_factory.mktemp("c_fmus"))
-
-
-@pytest.fixture(scope="module")
-def c_loop(c_fmus):
-    return {"controller": c_fmus["GrindingController"], "plant": c_fmus["PneumaticPlant"]}
-
-
 @pytest.fixture(scope="module")
 def drnn_controllers(tmp_path_factory):
     """The dRNN-PI controller as a Python FMU and as a C FMU, both planning with it by default."""
@@ -265,87 +246,12 @@ def test_fmu_state_round_trip_is_bit_identical(c_loop, drnn_controllers, seriali
         assert max(first["force"]) - min(first["force"]) > 5.0  # the window was eventful
 
 
-class Slave:
-    """One C FMU instance with every log message captured, statuses returned rather than raised."""
-
-    def __init__(self, fmu_path, *, unzipdir=None, name="test", logging_on=True):
-        self.md = read_model_description(str(fmu_path))
-        self.spec = SPECS[self.md.modelName]
-        self.own_dir = unzipdir is None
-        self.unzipdir = extract(str(fmu_path)) if unzipdir is None else unzipdir
-        self.messages = []
-
-        def log(component, instance, status, category, message):
-            self.messages.append((status, message.decode().replace("%%", "%")))
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(log)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=logging_on)
-
-    def vr(self, name):
-        return self.spec.value_reference(name)
-
-    def call(self, method, *args):
-        """The status of an FMI call (fmpy raises on error; the value if it returns one)."""
-        try:
-            result = getattr(self.fmu, method)(*args)
-        except FMICallException as exc:
-            return exc.status
-        return OK if result is None else result
-
-    def start(self, **values):
-        self.fmu.setupExperiment(startTime=0.0)
-        for name, value in values.items():
-            setter = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger",
-                      "Boolean": "setBoolean", "String": "setString"}[self.spec.variable(name).type]
-            getattr(self.fmu, setter)([self.vr(name)], [value])
-        self.fmu.enterInitializationMode()
-        return self.call("exitInitializationMode")
-
-    def set(self, **values):
-        return self.call("setReal", [self.vr(n) for n in values], list(values.values()))
-
-    def get(self, name):
-        return self.fmu.getReal([self.vr(name)])[0]
-
-    def step(self, t=0.0, h=H):
-        return self.call("doStep", t, h)
-
-    def errors(self):
-        return [m for s, m in self.messages if s == ERROR]
-
-    def free(self):
-        self.fmu.freeInstance()
-        if self.own_dir:
-            shutil.rmtree(self.unzipdir, ignore_errors=True)
-
-
 @pytest.fixture
 def slaves():
     made = []
     yield made
     for s in made:
         s.free()
-
-
-def test_a_corrupt_serialized_state_is_refused_and_the_current_state_kept(c_fmus, slaves):
-    c = Slave(c_fmus["GrindingController"])
-    slaves.append(c)
-    c.start(pressure=1.0)
-    for k in range(10):
-        c.set(force_ref=40.0, pressure=1.0 + 0.01 * k)
-        assert c.step(k * H) == OK
-    blob = bytearray(c.fmu.serializeFMUstate(c.fmu.getFMUstate()))
-    for corrupt in (bytes(blob[:-1]), bytes(blob[:100]) + bytes([blob[100] ^ 1]) + bytes(blob[101:]), b"x" * len(blob)):
-        assert c.call("deSerializeFMUstate", corrupt) == ERROR
-    assert any("fmi2DeSerializeFMUstate: the serialized state is refused" in m and "keeps its current state" in m
-               for m in c.errors())
-    before = c.get("voltage")
-    c.set(force_ref=40.0, pressure=1.1)
-    assert c.step(10 * H) == OK and c.get("voltage") != before  # still running from its own state
 
 
 # ------------------------------------------------------------------ discipline
@@ -405,115 +311,6 @@ def test_the_binaries_have_no_writable_globals_and_do_not_link_libpython(model, 
     assert len(functions) == 34 and all(f.startswith("fmi2") for f in functions)  # the FMI functions only
 
 
-# ------------------------------------------------------------------ bad inputs and misuse
-@pytest.mark.parametrize("name", CONTROLLER_IN)
-@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
-def test_a_non_finite_controller_input_is_an_error_naming_it_the_voltage_holds_and_the_next_step_continues(
-        c_fmus, slaves, name, bad):
-    c = Slave(c_fmus["GrindingController"])
-    slaves.append(c)
-    assert c.start(pressure=1.0) == OK
-    for k in range(20):
-        c.set(force_ref=40.0, pressure=1.0 + 0.01 * k)
-        assert c.step(k * H) == OK
-    held = c.get("voltage")
-    c.set(**{name: bad})
-    assert c.step(0.02) == ERROR  # the Python twin returns fmi2Discard here
-    assert c.get("voltage") == held and 0.0 <= held <= 10.0
-    assert any(f"input {name} = {bad}" in m and f"voltage held at {held!r} V" in m for m in c.errors())
-    c.set(**{name: {"pressure": 1.2, "force": 0.0, "angle": 0.0, "force_ref": 40.0}[name]})
-    c.set(force_ref=40.0, pressure=1.2)
-    assert c.step(0.021) == OK and math.isfinite(c.get("voltage"))
-
-
-def test_controller_refusals_and_clamps_follow_the_python_rules(c_fmus, slaves):
-    c = Slave(c_fmus["GrindingController"])
-    slaves.append(c)
-    assert c.step() == ERROR  # before initialization
-    assert any("doStep at t = 0.0 refused: exitInitializationMode was not called" in m for m in c.errors())
-    assert c.start(pressure=1.0) == OK
-    assert c.get("voltage") == pytest.approx(1.0 / 0.6)  # the holding voltage, before the first step
-    for h in (0.0, -1e-3, 1.5e-3, 1e-9, math.nan, math.inf):
-        assert c.step(h=h) == ERROR
-    assert sum("communication step" in m for m in c.errors()) == 6
-    assert c.set(angle=90.0) == OK and c.step() == ERROR
-    assert any("input angle = 90.0 rad is outside [-pi, pi] (degrees given for radians?)" in m for m in c.errors())
-    c.set(angle=0.0)
-    for k in range(5):  # clamped, with one warning per episode
-        c.set(force_ref=-5.0, pressure=9.0)
-        assert c.step(k * H) == OK
-    warnings = [m for s, m in c.messages if s == 1]
-    assert len(warnings) == 2
-    assert any("force_ref = -5.0 N is negative" in w for w in warnings)
-    assert any("pressure = 9.0 bar is outside the valve range [0.0, 6.5] bar" in w for w in warnings)
-    # a step of 2 T (with libcosim-style rounding) runs two samples
-    one, two = Slave(c_fmus["GrindingController"], name="one"), Slave(c_fmus["GrindingController"], name="two")
-    slaves.extend([one, two])
-    for s in (one, two):
-        s.start(pressure=1.0)
-        s.set(force_ref=40.0, pressure=1.0)
-    assert one.step(0.0) == OK and one.step(H) == OK
-    assert two.step(0.0, 2e-3 * (1 + 1e-12)) == OK
-    assert two.get("voltage") == one.get("voltage")
-
-
-def test_misuse_of_variables_is_an_error_naming_the_variable_and_is_ignored(c_fmus, slaves):
-    c = Slave(c_fmus["GrindingController"])
-    slaves.append(c)
-    c.start()
-    f = c.fmu
-    assert c.call("setReal", [c.vr("voltage")], [99.0]) == ERROR          # an output
-    assert c.call("setReal", [c.vr("T")], [0.5]) == ERROR                 # a fixed parameter after init
-    assert c.call("setString", [c.vr("planner_model")], ["x.json"]) == ERROR
-    assert c.call("setInteger", [c.vr("pressure")], [1]) == ERROR         # the wrong type
-    assert c.call("setReal", [10_000], [1.0]) == ERROR                    # no such variable
-    errors = "\n".join(c.errors())
-    for text in ("output voltage (value reference 4) cannot be set", "fixed parameter T (value reference 9) "
-                 "cannot be set after initialization", "fixed parameter planner_model",
-                 "variable pressure (value reference 1) is a Real, not an Integer",
-                 "value reference 10000 is not a variable of GrindingController"):
-        assert text in errors
-    assert f.getReal([c.vr("voltage")]) == [0.0] and f.getReal([c.vr("T")]) == [0.001]
-    assert c.call("getReal", [c.vr("tracker")]) == ERROR
-    assert c.call("setReal", [c.vr("kp"), c.vr("voltage")], [3.5, 1.0]) == ERROR  # the good one is still set
-    assert f.getReal([c.vr("kp")]) == [3.5]
-
-
-def test_a_tunable_parameter_takes_effect_at_the_next_step_and_a_bad_one_is_refused_naming_it(c_fmus, slaves):
-    a, b = Slave(c_fmus["GrindingController"], name="a"), Slave(c_fmus["GrindingController"], name="b")
-    slaves.extend([a, b])
-    for s in (a, b):
-        s.start(pressure=1.0)
-        s.set(force_ref=40.0, pressure=1.0)
-        s.step(0.0)
-    assert b.set(kp=6.0) == OK
-    assert a.step(H) == OK and b.step(H) == OK
-    assert a.get("voltage") != b.get("voltage")
-    assert b.set(kp=-1.0) == OK and b.step(2 * H) == ERROR
-    assert any("doStep at t = 0.002: parameter kp = -1.0 is below its minimum 0.0" in m for m in b.errors())
-    assert b.step(2 * H) == ERROR  # refused until the value is fixed, as the Python twin
-    assert b.set(kp=6.0) == OK and b.step(2 * H) == OK
-
-
-@pytest.mark.parametrize("values, match", [
-    ({"T": 0.0}, "parameter T = 0.0 is below its minimum 1e-06"),
-    ({"lambda": -0.01}, "parameter lambda = -0.01 is below its minimum 1e-06"),
-    ({"u_min": 6.0, "u_max": 5.0}, "u_min = 6.0 must be below u_max = 5.0"),
-    ({"m0": 0.0}, "parameter m0 = 0.0 is below its minimum 1e-09"),
-    ({"tracker": 7}, "parameter tracker = 7 is not one of 0 (psmc), 1 (pid), 2 (pd)"),
-    ({"F": math.nan}, "parameter F = nan is not finite"),
-    ({"planner_model": "missing.json"}, "parameter planner_model = 'missing.json': no planner model"),
-])
-def test_a_bad_controller_parameter_is_an_error_at_initialization_naming_it(c_fmus, slaves, capfd, values, match):
-    c = Slave(c_fmus["GrindingController"])
-    slaves.append(c)
-    assert c.start(pressure=1.0, **values) == ERROR
-    assert any(m.startswith("initialization failed: ") and match in m for m in c.errors()), c.errors()
-    assert match in capfd.readouterr().err  # also visible with logging off
-    assert c.get("voltage") == 0.0  # the safe state: the valve vents
-    assert c.step() == ERROR and "refused: initialization failed" in c.errors()[-1]
-
-
 def test_the_drnn_controller_takes_its_baked_planner_or_the_static_line(drnn_controllers, c_fmus, slaves):
     static = Slave(c_fmus["GrindingController"], name="static")
     drnn = Slave(drnn_controllers["c"], name="drnn")
@@ -528,77 +325,11 @@ def test_the_drnn_controller_takes_its_baked_planner_or_the_static_line(drnn_con
         assert "#define PLANNER_MODEL PLANNER_DRNN_PI" in z.read("sources/planner_data.h").decode()
 
 
-@pytest.mark.parametrize("name", PLANT_IN)
-def test_the_plant_refuses_a_non_finite_input_naming_it_and_keeps_its_outputs(c_fmus, slaves, name):
-    p = Slave(c_fmus["PneumaticPlant"])
-    slaves.append(p)
-    assert p.start() == OK
-    p.set(voltage=3.0)
-    assert p.step() == OK
-    before = [p.get(n) for n in PLANT_OUT]
-    p.set(**{name: math.nan})
-    assert p.step(H) == ERROR
-    assert [p.get(n) for n in PLANT_OUT] == before
-    assert any(f"input {name} = nan is not finite" in m for m in p.errors())
-
-
-def test_the_plant_takes_any_positive_step_and_refuses_a_bad_parameter_naming_it(c_fmus, slaves):
-    for h in (1e-5, 3.7e-4, 0.0123, 0.1):
-        p = Slave(c_fmus["PneumaticPlant"], name=f"h{h}")
-        slaves.append(p)
-        p.start()
-        p.set(voltage=3.0)
-        assert p.step(0.0, h) == OK
-        assert all(math.isfinite(p.get(n)) for n in PLANT_OUT)
-    bad = Slave(c_fmus["PneumaticPlant"], name="bad")
-    slaves.append(bad)
-    assert bad.start(contact_mode=3, m_l=-1.0) == ERROR
-    assert any("parameter m_l = -1.0 is below its minimum 0.0; parameter contact_mode = 3 is not 0" in m
-               for m in bad.errors())
-    diverging = Slave(c_fmus["PneumaticPlant"], name="diverging")
-    slaves.append(diverging)
-    diverging.start()
-    diverging.set(disturbance_force=1e6)
-    assert diverging.step(0.0, 0.05) == ERROR
-    assert any("the plant state diverged in a 0.05 s step even with 51200 substeps" in m for m in diverging.errors())
-
-
-def test_null_and_foreign_arguments_are_errors_and_never_crash(c_fmus, slaves):
-    c = Slave(c_fmus["GrindingController"])
-    slaves.append(c)
-    lib = ctypes.CDLL(str(Path(c.unzipdir) / "binaries" / "linux64" / "GrindingController.so"))
-    lib.fmi2DoStep.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
-    lib.fmi2GetReal.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p]
-    lib.fmi2Instantiate.restype = ctypes.c_void_p
-    lib.fmi2FreeInstance.argtypes = [ctypes.c_void_p]
-    assert lib.fmi2DoStep(None, 0.0, H, 1) == ERROR
-    assert lib.fmi2GetReal(None, None, 1, None) == ERROR
-    lib.fmi2FreeInstance(None)  # a no-op
-    component = c.fmu.component
-    assert lib.fmi2GetReal(component, None, 1, None) == ERROR
-    assert "fmi2GetReal is not allowed in state instantiated" in c.errors()[-1]
-    c.start()
-    assert lib.fmi2GetReal(component, None, 1, None) == ERROR
-    assert "fmi2GetReal: argument vr is NULL" in c.errors()[-1]
-    assert lib.fmi2Instantiate(b"x", 1, b"{not the guid}", b"", ctypes.byref(c.callbacks), 0, 0) is None
-    assert "does not match the GUID" in c.messages[-1][1]
-    assert lib.fmi2Instantiate(b"x", 1, c.md.guid.encode(), b"", None, 0, 0) is None
-    assert lib.fmi2Instantiate(b"x", 0, c.md.guid.encode(), b"", ctypes.byref(c.callbacks), 0, 0) is None  # ME
-
-
 # ------------------------------------------------------------------ no Python needed
-def _unzip(fmu, folder):
-    with zipfile.ZipFile(fmu) as z:
-        z.extractall(folder)
-    return folder
-
-
 def test_the_native_c_master_runs_the_step_without_python_and_matches_fmpy(c_fmus, c_loop, python_runs, tmp_path):
-    controller = _unzip(c_fmus["GrindingController"], tmp_path / "GrindingController")
-    plant = _unzip(c_fmus["PneumaticPlant"], tmp_path / "PneumaticPlant")
-    master = tmp_path / "master"
-    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-I", str(controller / "sources"),
-                    "-o", str(master), str(MASTER_C), "-ldl", "-lm"], check=True)
+    controller = unzip(c_fmus["GrindingController"], tmp_path / "GrindingController")
+    plant = unzip(c_fmus["PneumaticPlant"], tmp_path / "PneumaticPlant")
+    master = native_master(tmp_path, controller / "sources")
     for binary in (master, controller / "binaries/linux64/GrindingController.so",
                    plant / "binaries/linux64/PneumaticPlant.so"):
         assert "libpython" not in subprocess.run(["ldd", str(binary)], capture_output=True, text=True).stdout
@@ -616,7 +347,7 @@ def test_the_native_c_master_runs_the_step_without_python_and_matches_fmpy(c_fmu
 def test_an_fmu_rebuilt_from_its_sources_with_the_documented_command_runs_identically(c_fmus, c_loop, tmp_path):
     rebuilt = {}
     for model, fmu in c_fmus.items():
-        folder = _unzip(fmu, tmp_path / model)
+        folder = unzip(fmu, tmp_path / model)
         readme = (folder / "sources" / "README.txt").read_text()
         commands = [line.strip() for line in readme.splitlines() if line.strip().startswith("gcc ")]
         assert commands == [gcc_command(model)]  # one line, the one the builder ran

@@ -137,17 +137,15 @@ def _imports(source: str):
 
 
 @pytest.mark.parametrize("model", ["GrindingController", "PneumaticPlant"])
-def test_bundled_python_imports_only_the_standard_library_and_pythonfmu(fmus, model):
+def test_bundled_python_imports_only_the_standard_library(fmus, model):
     with zipfile.ZipFile(fmus[model]) as z:
         files = {n: z.read(n).decode() for n in z.namelist() if n.endswith(".py")}
-    own = {n.split("/")[1] for n in files if n.count("/") >= 2} | {Path(n).stem for n in files}
-    allowed = set(sys.stdlib_module_names) | {"pythonfmu", "__future__"} | own
+    allowed = set(sys.stdlib_module_names) | {"__future__"}
     offenders = {(name, mod) for name, src in files.items() for mod, level in _imports(src)
                  if level == 0 and mod not in allowed}
-    # pythonfmu's own builder tools are bundled by pythonfmu but never imported by the FMU
-    offenders = {o for o in offenders if not o[0].startswith("resources/pythonfmu/")}
-    assert offenders == set()
+    assert offenders == set()  # and every import inside the package is relative
     assert any("hysteresis.py" in n for n in files) and any("plant.py" in n for n in files)
+    assert all(n.startswith("resources/_grindfmu_") for n in files)
 
 
 CORRUPT = r'''
@@ -158,7 +156,8 @@ from fmpy.fmi2 import FMU2Slave
 fmu = sys.argv[1]
 md = read_model_description(fmu)
 d = extract(fmu)
-Path(d, "resources", "start_values.json").write_text("{not json")
+slave = next(Path(d, "resources").glob("_grindfmu_*/slaves/controller.py"))
+slave.write_text("def broken(:\n")
 s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="c")
 try:
     s.instantiate(loggingOn=False)
@@ -167,12 +166,12 @@ except Exception as e:
 '''
 
 
-def test_a_corrupt_resource_is_reported_on_stderr_with_logging_off(fmus):
+def test_a_corrupt_bundled_module_is_reported_on_stderr_with_logging_off(fmus):
     result = subprocess.run([sys.executable, "-c", CORRUPT, str(fmus["GrindingController"])],
                             capture_output=True, text=True)
     assert result.returncode == 0  # the host survives
     assert "refused" in result.stdout
-    assert "cannot be instantiated" in result.stderr and "Expecting property name" in result.stderr
+    assert "instance c cannot be instantiated" in result.stderr and "SyntaxError" in result.stderr
 
 
 BAD_PARAMETER = r'''

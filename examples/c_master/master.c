@@ -1,26 +1,33 @@
-/* master.c: a small native FMI 2.0 co-simulation master for the C twins of grindfmu, no Python anywhere.
+/* master.c: a small native FMI 2.0 co-simulation master for grindfmu's FMUs, a host with no Python of its own.
  *
- * It loads the two C FMUs (unzipped) with dlopen, connects them as build_tools/system.py
+ * It loads two FMUs (unzipped) with dlopen, either runtime: the C twins, which need no
+ * Python at all, or the Python-backed FMUs, whose runtime finds and starts a libpython
+ * itself. It connects them as build_tools/system.py
  * does (controller.voltage -> plant.voltage, plant.pressure -> controller.pressure,
  * plant.force -> controller.force), and runs the 40 N step (SYSTEM.md section 8, case 1)
  * in the Gauss-Seidel order of build_tools/cosim.py: at each t_k the controller reads the
  * plant's outputs at t_k and steps, then the plant reads the new voltage and steps to t_k+1.
  * So it gives the same numbers as `grindfmu run --case step` with the same FMUs.
  *
- * Build (the FMI headers are in any grindfmu C FMU's sources/ folder):
+ * Build (the FMI headers are in any grindfmu FMU's sources/ folder):
  *
- *     gcc -std=c99 -O2 -Wall -Wextra -I GrindingController/sources -o master examples/c_master/master.c -ldl -lm
+ *     gcc -std=c99 -O2 -Wall -Wextra -I GrindingController/sources -o master examples/c_master/master.c -ldl -lm -lpthread
  *
  * Run, with the FMUs unzipped into folders:
  *
- *     ./master GrindingController PneumaticPlant [stop_time_s [step_s]]
+ *     ./master GrindingController PneumaticPlant [stop_time_s [step_s [thread]]]
  *
- * It prints the final contact force, the per-step cost, and whether libpython is mapped
- * into the process (it never is: the C twins need no Python).
+ * With "thread" the loop runs in a second host thread, one that the FMUs have never
+ * seen (for a Python-backed FMU: a thread without a Python thread state). It prints the
+ * final contact force, the cost per step of the loop and of the controller's calls alone
+ * (set inputs, doStep, get outputs), and whether libpython is mapped into the process
+ * (never for the C twins; for the Python-backed FMUs their runtime loaded it).
  */
-#define _POSIX_C_SOURCE 200809L
+#define _XOPEN_SOURCE 700
 
 #include <dlfcn.h>
+#include <limits.h>
+#include <pthread.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -129,7 +136,7 @@ static void *symbol(Fmu *fmu, const char *name) {
 }
 
 static void load(Fmu *fmu, const char *folder, const fmi2CallbackFunctions *callbacks, const char *instance_name) {
-    char path[4096], uri[4200];
+    char path[4096], uri[4200], absolute[PATH_MAX];
     const char *cosimulation;
     snprintf(path, sizeof path, "%s/modelDescription.xml", folder);
     fmu->xml = read_file(path);
@@ -150,7 +157,8 @@ static void load(Fmu *fmu, const char *folder, const fmi2CallbackFunctions *call
     *(void **)&fmu->set_real = symbol(fmu, "fmi2SetReal");
     *(void **)&fmu->get_real = symbol(fmu, "fmi2GetReal");
     *(void **)&fmu->do_step = symbol(fmu, "fmi2DoStep");
-    snprintf(uri, sizeof uri, "file://%s/resources", folder);
+    if (realpath(folder, absolute) == NULL) fail("cannot resolve %s", folder);
+    snprintf(uri, sizeof uri, "file://%s/resources", absolute);
     fmu->instance = fmu->instantiate(instance_name, fmi2CoSimulation, fmu->guid, uri, callbacks, fmi2False, fmi2False);
     if (fmu->instance == NULL) fail("fmi2Instantiate of %s failed", fmu->identifier);
 }
@@ -172,77 +180,112 @@ static int libpython_mapped(void) {
 #endif
 }
 
+static double seconds(const struct timespec *a, const struct timespec *b) {
+    return (double)(b->tv_sec - a->tv_sec) + (double)(b->tv_nsec - a->tv_nsec) * 1e-9;
+}
+
+typedef struct {
+    Fmu *controller, *plant;
+    double stop_time, step;
+    fmi2ValueReference c_in[4], c_out[3], p_in[5], p_out[4];
+    double c_values[3], p_values[4];
+    long n;
+    double loop_s, controller_s;
+} Run;
+
+/* the Gauss-Seidel loop of build_tools/cosim.py, timed */
+static void *run_loop(void *argument) {
+    Run *r = (Run *)argument;
+    Fmu *controller = r->controller, *plant = r->plant;
+    double in[5];
+    long k;
+    struct timespec t0, t1, c0, c1;
+    r->n = (long)nearbyint(r->stop_time / r->step) + 1;
+    r->controller_s = 0.0;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    for (k = 0; k < r->n; k++) {
+        double t = (double)k * r->step;
+        in[0] = force_ref_of(t); in[1] = 0.0; in[2] = r->p_values[0]; in[3] = r->p_values[1];
+        clock_gettime(CLOCK_MONOTONIC, &c0);
+        check(controller->set_real(controller->instance, r->c_in, 4, in), "controller setReal");
+        check(controller->do_step(controller->instance, t, r->step, fmi2True), "controller doStep");
+        check(controller->get_real(controller->instance, r->c_out, 3, r->c_values), "controller getReal");
+        clock_gettime(CLOCK_MONOTONIC, &c1);
+        r->controller_s += seconds(&c0, &c1);
+        in[0] = 0.0; in[1] = 0.0; in[2] = 0.0; in[3] = 0.0; in[4] = r->c_values[0];
+        check(plant->set_real(plant->instance, r->p_in, 5, in), "plant setReal");
+        if (k < r->n - 1) {  /* the last row records the plant at stop_time without stepping past it */
+            check(plant->do_step(plant->instance, t, r->step, fmi2True), "plant doStep");
+            check(plant->get_real(plant->instance, r->p_out, 4, r->p_values), "plant getReal");
+        }
+    }
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    r->loop_s = seconds(&t0, &t1);
+    return NULL;
+}
+
 int main(int argc, char **argv) {
     fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     Fmu controller = {0}, plant = {0};
-    double stop_time = argc > 3 ? atof(argv[3]) : 2.0, step = argc > 4 ? atof(argv[4]) : 1e-3;
-    long n, k;
-    struct timespec t0, t1;
-    /* controller inputs and outputs */
-    fmi2ValueReference c_in[4], c_out[3];
-    /* plant inputs (angle, surface_offset, disturbance_force, valve_disturbance, voltage) and outputs */
-    fmi2ValueReference p_in[5], p_out[4];
-    double c_values[3] = {0.0, 0.0, 0.0}, p_values[4] = {0.0, 0.0, 0.0, 0.0}, in[5];
+    Run r = {0};
+    int threaded = argc > 5 && strcmp(argv[5], "thread") == 0;
+    double in[5];
     if (argc < 3) {
-        fprintf(stderr, "usage: %s CONTROLLER_DIR PLANT_DIR [stop_time_s [step_s]]\n", argv[0]);
+        fprintf(stderr, "usage: %s CONTROLLER_DIR PLANT_DIR [stop_time_s [step_s [thread]]]\n", argv[0]);
         return 2;
     }
-    if (!(stop_time > 0.0) || !(step > 0.0)) fail("stop time and step must be positive");
+    r.stop_time = argc > 3 ? atof(argv[3]) : 2.0;
+    r.step = argc > 4 ? atof(argv[4]) : 1e-3;
+    if (!(r.stop_time > 0.0) || !(r.step > 0.0)) fail("stop time and step must be positive");
+    r.controller = &controller;
+    r.plant = &plant;
     load(&controller, argv[1], &callbacks, "controller");
     load(&plant, argv[2], &callbacks, "plant");
-    c_in[0] = value_reference(&controller, "force_ref");
-    c_in[1] = value_reference(&controller, "angle");
-    c_in[2] = value_reference(&controller, "pressure");
-    c_in[3] = value_reference(&controller, "force");
-    c_out[0] = value_reference(&controller, "voltage");
-    c_out[1] = value_reference(&controller, "pressure_ref");
-    c_out[2] = value_reference(&controller, "cylinder_force_ref");
-    p_in[0] = value_reference(&plant, "angle");
-    p_in[1] = value_reference(&plant, "surface_offset");
-    p_in[2] = value_reference(&plant, "disturbance_force");
-    p_in[3] = value_reference(&plant, "valve_disturbance");
-    p_in[4] = value_reference(&plant, "voltage");
-    p_out[0] = value_reference(&plant, "pressure");
-    p_out[1] = value_reference(&plant, "force");
-    p_out[2] = value_reference(&plant, "position");
-    p_out[3] = value_reference(&plant, "cylinder_force");
+    r.c_in[0] = value_reference(&controller, "force_ref");
+    r.c_in[1] = value_reference(&controller, "angle");
+    r.c_in[2] = value_reference(&controller, "pressure");
+    r.c_in[3] = value_reference(&controller, "force");
+    r.c_out[0] = value_reference(&controller, "voltage");
+    r.c_out[1] = value_reference(&controller, "pressure_ref");
+    r.c_out[2] = value_reference(&controller, "cylinder_force_ref");
+    r.p_in[0] = value_reference(&plant, "angle");
+    r.p_in[1] = value_reference(&plant, "surface_offset");
+    r.p_in[2] = value_reference(&plant, "disturbance_force");
+    r.p_in[3] = value_reference(&plant, "valve_disturbance");
+    r.p_in[4] = value_reference(&plant, "voltage");
+    r.p_out[0] = value_reference(&plant, "pressure");
+    r.p_out[1] = value_reference(&plant, "force");
+    r.p_out[2] = value_reference(&plant, "position");
+    r.p_out[3] = value_reference(&plant, "cylinder_force");
 
     check(controller.setup_experiment(controller.instance, fmi2False, 0.0, 0.0, fmi2False, 0.0), "controller setup");
     check(controller.enter_initialization_mode(controller.instance), "controller enterInitializationMode");
     check(plant.setup_experiment(plant.instance, fmi2False, 0.0, 0.0, fmi2False, 0.0), "plant setup");
     check(plant.enter_initialization_mode(plant.instance), "plant enterInitializationMode");
     /* the plant initializes first; the controller then reads its initial outputs */
-    in[0] = 0.0; in[1] = 0.0; in[2] = 0.0; in[3] = 0.0; in[4] = c_values[0];
-    check(plant.set_real(plant.instance, p_in, 5, in), "plant setReal");
+    in[0] = 0.0; in[1] = 0.0; in[2] = 0.0; in[3] = 0.0; in[4] = r.c_values[0];
+    check(plant.set_real(plant.instance, r.p_in, 5, in), "plant setReal");
     check(plant.exit_initialization_mode(plant.instance), "plant exitInitializationMode");
-    check(plant.get_real(plant.instance, p_out, 4, p_values), "plant getReal");
-    in[0] = force_ref_of(0.0); in[1] = 0.0; in[2] = p_values[0]; in[3] = p_values[1];
-    check(controller.set_real(controller.instance, c_in, 4, in), "controller setReal");
+    check(plant.get_real(plant.instance, r.p_out, 4, r.p_values), "plant getReal");
+    in[0] = force_ref_of(0.0); in[1] = 0.0; in[2] = r.p_values[0]; in[3] = r.p_values[1];
+    check(controller.set_real(controller.instance, r.c_in, 4, in), "controller setReal");
     check(controller.exit_initialization_mode(controller.instance), "controller exitInitializationMode");
-    check(controller.get_real(controller.instance, c_out, 3, c_values), "controller getReal");
+    check(controller.get_real(controller.instance, r.c_out, 3, r.c_values), "controller getReal");
 
-    n = (long)nearbyint(stop_time / step) + 1;
-    clock_gettime(CLOCK_MONOTONIC, &t0);
-    for (k = 0; k < n; k++) {
-        double t = (double)k * step;
-        in[0] = force_ref_of(t); in[1] = 0.0; in[2] = p_values[0]; in[3] = p_values[1];
-        check(controller.set_real(controller.instance, c_in, 4, in), "controller setReal");
-        check(controller.do_step(controller.instance, t, step, fmi2True), "controller doStep");
-        check(controller.get_real(controller.instance, c_out, 3, c_values), "controller getReal");
-        in[0] = 0.0; in[1] = 0.0; in[2] = 0.0; in[3] = 0.0; in[4] = c_values[0];
-        check(plant.set_real(plant.instance, p_in, 5, in), "plant setReal");
-        if (k < n - 1) {  /* the last row records the plant at stop_time without stepping past it */
-            check(plant.do_step(plant.instance, t, step, fmi2True), "plant doStep");
-            check(plant.get_real(plant.instance, p_out, 4, p_values), "plant getReal");
-        }
+    if (threaded) {
+        pthread_t thread;
+        if (pthread_create(&thread, NULL, run_loop, &r) != 0) fail("cannot start a thread");
+        pthread_join(thread, NULL);
+    } else {
+        run_loop(&r);
     }
-    clock_gettime(CLOCK_MONOTONIC, &t1);
 
-    printf("40 N step, %g s at %g s, %ld steps\n", stop_time, step, n);
-    printf("force = %.17g N\n", p_values[1]);
-    printf("pressure = %.17g bar\n", p_values[0]);
-    printf("voltage = %.17g V\n", c_values[0]);
-    printf("us per step = %.4f\n", ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec)) / 1e3 / (double)n);
+    printf("40 N step, %g s at %g s, %ld steps%s\n", r.stop_time, r.step, r.n, threaded ? ", in a second thread" : "");
+    printf("force = %.17g N\n", r.p_values[1]);
+    printf("pressure = %.17g bar\n", r.p_values[0]);
+    printf("voltage = %.17g V\n", r.c_values[0]);
+    printf("us per step = %.4f\n", r.loop_s * 1e6 / (double)r.n);
+    printf("controller us per step = %.4f\n", r.controller_s * 1e6 / (double)r.n);
     printf("libpython: %s\n", libpython_mapped() == 1 ? "loaded" : libpython_mapped() == 0 ? "not loaded" : "unknown");
 
     check(controller.terminate(controller.instance), "controller terminate");

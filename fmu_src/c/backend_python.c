@@ -47,7 +47,6 @@ typedef int PyGILState_STATE;
 #define PY_FILE_INPUT 257
 #define PYBUF_READ 0x100
 #define PYBUF_WRITE 0x200
-#define PYGILSTATE_UNLOCKED 1
 
 static struct {
     int (*Py_IsInitialized)(void);
@@ -84,6 +83,8 @@ static struct {
     void (*PyErr_NormalizeException)(PyObject **, PyObject **, PyObject **);
     int (*PyException_SetTraceback)(PyObject *, PyObject *);
     void (*PyErr_Clear)(void);
+    void (*PyThreadState_Clear)(PyThreadState *);
+    void (*PyThreadState_Delete)(PyThreadState *);
     void (*Py_IncRef)(PyObject *);
     void (*Py_DecRef)(PyObject *);
 } py;
@@ -98,8 +99,8 @@ static const struct { const char *name; void (**slot)(void); } API_TABLE[] = {
     API(PyUnicode_FromString), API(PyUnicode_AsUTF8AndSize), API(PyLong_FromLong), API(PyLong_AsLong),
     API(PyBytes_FromStringAndSize), API(PyBytes_AsStringAndSize), API(PyMemoryView_FromMemory),
     API(PyList_Size), API(PyList_GetItem), API(PyList_SetSlice), API(PyErr_Occurred), API(PyErr_Fetch),
-    API(PyErr_NormalizeException), API(PyException_SetTraceback), API(PyErr_Clear), API(Py_IncRef),
-    API(Py_DecRef),
+    API(PyErr_NormalizeException), API(PyException_SetTraceback), API(PyErr_Clear), API(PyThreadState_Clear),
+    API(PyThreadState_Delete), API(Py_IncRef), API(Py_DecRef),
 };
 #define N_API (sizeof API_TABLE / sizeof API_TABLE[0])
 
@@ -128,8 +129,13 @@ static const char BOOTSTRAP[] =
 static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
 static int python_ready;             /* py is resolved and the interpreter initialized */
 static PyObject *boot_load, *boot_describe;
-static pthread_key_t thread_key;     /* the thread states this library made, cleared at thread exit */
+static pthread_key_t thread_key;     /* the thread state this library made for a host thread */
 static int thread_key_made;
+/* thread states of host threads that have exited, deleted at the next entry (with the GIL) */
+#define GRAVEYARD_SIZE 64
+static pthread_mutex_t graveyard_lock = PTHREAD_MUTEX_INITIALIZER;
+static PyThreadState *graveyard[GRAVEYARD_SIZE];
+static volatile int graveyard_count;
 
 /* ======================================================================= threads and the GIL */
 
@@ -137,6 +143,17 @@ typedef struct {
     int fresh;                       /* the thread had no Python thread state: it got one, kept */
     PyGILState_STATE state;
 } Gil;
+
+/* delete the thread states of exited host threads; the caller holds the GIL */
+static void bury(void) {
+    pthread_mutex_lock(&graveyard_lock);
+    while (graveyard_count > 0) {
+        PyThreadState *state = graveyard[--graveyard_count];
+        py.PyThreadState_Clear(state);
+        py.PyThreadState_Delete(state);
+    }
+    pthread_mutex_unlock(&graveyard_lock);
+}
 
 static void enter(Gil *g) {
     if (py.PyGILState_GetThisThreadState() == NULL) {
@@ -147,6 +164,7 @@ static void enter(Gil *g) {
         g->fresh = 0;
         g->state = py.PyGILState_Ensure();
     }
+    if (graveyard_count > 0) bury();
 }
 
 static void leave(Gil *g) {
@@ -154,11 +172,13 @@ static void leave(Gil *g) {
     else py.PyGILState_Release(g->state);
 }
 
-/* a host thread that got a thread state here exits: delete it (count 1 -> 0) */
+/* a host thread that got a thread state here exits. Python's own thread-local value may
+ * already be gone, so the state cannot be released here: it is deleted at the next entry
+ * by any thread (a host with more than GRAVEYARD_SIZE exits in between leaks the rest). */
 static void thread_exit(void *state) {
-    if (state == NULL || py.Py_IsInitialized == NULL || !py.Py_IsInitialized()) return;
-    py.PyEval_RestoreThread((PyThreadState *)state);
-    py.PyGILState_Release(PYGILSTATE_UNLOCKED);
+    pthread_mutex_lock(&graveyard_lock);
+    if (graveyard_count < GRAVEYARD_SIZE) graveyard[graveyard_count++] = (PyThreadState *)state;
+    pthread_mutex_unlock(&graveyard_lock);
 }
 
 /* the library is unloaded: no thread may call thread_exit in it any more (the states stay valid) */

@@ -150,7 +150,11 @@ class SpecSlave:
         """fmi2ExitInitializationMode: build the model from the parameters and write the initial outputs."""
         self.model = None
         self.model = self.build()
+        self.bind()
         self.initial_outputs()
+
+    def bind(self) -> None:
+        """Cache what :meth:`do_step` needs from a new model or new parameters (nothing by default)."""
 
     def build(self):
         """A new model from the current parameters (ModelError naming a bad one)."""
@@ -205,6 +209,7 @@ class SpecSlave:
         model = self.build()
         model.set_state(state["model"])
         self.model = model
+        self.bind()
 
     def close(self) -> None:
         """fmi2FreeInstance: release the views on the instance's memory, which the runtime frees next."""

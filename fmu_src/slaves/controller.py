@@ -78,36 +78,62 @@ class GrindingController(SpecSlave):
     def apply_params(self) -> None:
         tracker, planner = self.params_of(TrackerParams), self.params_of(PlannerParams)  # both or neither
         self.model.tracker.params, self.model.planner.params = tracker, planner
+        self.bind()
+
+    def bind(self) -> None:
+        m = self.model
+        self._period, self._step, self._planner = m.period, m.step, m.planner
+        self._lo, self._hi = m.planner.params.p_min, m.planner.params.p_max
 
     def safe_outputs(self) -> None:
         """Voltage at the declared minimum of ``voltage`` (0 V): the valve vents, the tool backs off."""
         self.r[_VOLTAGE] = self.spec.variable("voltage").min
 
+    def samples(self, h: float) -> int:
+        """Controller samples in a communication step ``h``: ``n`` if ``h = n T`` (within
+        :data:`STEP_TOLERANCE`, at most :data:`MAX_SAMPLES_PER_STEP`), else 0."""
+        period = self._period
+        if not 0.0 < h < math.inf:
+            return 0
+        n = round(h / period)
+        if n < 1 or abs(h - n * period) > STEP_TOLERANCE * h or n > MAX_SAMPLES_PER_STEP:
+            return 0
+        return n
+
     def do_step(self) -> int:
         t, h = self.call
-        m, r = self.model, self.r
-        why = self.refuse_step(h)
-        period = m.period
-        n = 0 if why is not None else round(h / period)
-        if why is None and (n < 1 or abs(h - n * period) > STEP_TOLERANCE * h):
-            why = f"communication step {h!r} s is not a positive multiple of the controller period T = {period!r} s"
-        if why is None and n > MAX_SAMPLES_PER_STEP:
-            why = f"communication step {h!r} s is more than 1e15 controller periods"
-        angle = r[_ANGLE]
-        if why is None and not -math.pi <= angle <= math.pi:
-            why = f"input angle = {angle!r} rad is outside [-pi, pi] (degrees given for radians?)"
-        if why is not None:
-            self.log(ERROR, f"doStep at t = {t!r} refused: {why}; voltage held at {r[_VOLTAGE]!r} V")
+        r = self.r
+        force_ref, pressure, angle, force = r[_FORCE_REF], r[_PRESSURE], r[_ANGLE], r[_FORCE]
+        n = 1 if h == self._period else self.samples(h)
+        if n == 0 or not (force_ref - force_ref == 0.0 and pressure - pressure == 0.0 and angle - angle == 0.0
+                          and force - force == 0.0 and -math.pi <= angle <= math.pi):
+            self.log(ERROR, f"doStep at t = {t!r} refused: {self._why_refused(h, angle)}; "
+                            f"voltage held at {r[_VOLTAGE]!r} V")
             return ERROR
-        force_ref, pressure = self._plausible(t, r[_FORCE_REF], r[_PRESSURE])
-        force = r[_FORCE]
-        step = m.step
-        for _ in range(n):
+        if force_ref < 0.0 or not self._lo <= pressure <= self._hi or self._warned:
+            force_ref, pressure = self._plausible(t, force_ref, pressure)
+        step = self._step
+        voltage = step(force_ref, pressure, angle, force)
+        for _ in range(n - 1):
             voltage = step(force_ref, pressure, angle, force)
         r[_VOLTAGE] = voltage
-        r[_PRESSURE_REF] = m.planner.pressure_ref
-        r[_CYLINDER_FORCE_REF] = m.planner.cylinder_force_ref
+        planner = self._planner
+        r[_PRESSURE_REF] = planner.pressure_ref
+        r[_CYLINDER_FORCE_REF] = planner.cylinder_force_ref
         return OK
+
+    def _why_refused(self, h: float, angle: float) -> str:
+        """The first reason, in the C twin's order, why a step is refused."""
+        why = self.refuse_step(h)
+        if why is not None:
+            return why
+        period = self._period
+        n = round(h / period)
+        if n < 1 or abs(h - n * period) > STEP_TOLERANCE * h:
+            return f"communication step {h!r} s is not a positive multiple of the controller period T = {period!r} s"
+        if n > MAX_SAMPLES_PER_STEP:
+            return f"communication step {h!r} s is more than 1e15 controller periods"
+        return f"input angle = {angle!r} rad is outside [-pi, pi] (degrees given for radians?)"
 
     def _plausible(self, t: float, force_ref: float, pressure: float) -> tuple[float, float]:
         """force_ref and pressure, clamped to their plausible ranges (with a warning per episode)."""
@@ -115,13 +141,13 @@ class GrindingController(SpecSlave):
             self.warn_once("force_ref", f"t = {t!r}: input force_ref = {force_ref!r} N is negative (a contact "
                                         "force cannot pull); using 0 N")
             force_ref = 0.0
-        elif self._warned:
+        else:
             self.clear_warning("force_ref")
-        lo, hi = self.model.planner.params.p_min, self.model.planner.params.p_max
+        lo, hi = self._lo, self._hi
         if not lo <= pressure <= hi:
             self.warn_once("pressure", f"t = {t!r}: input pressure = {pressure!r} bar is outside the valve range "
                                        f"[{lo!r}, {hi!r}] bar; clamped")
             pressure = min(max(pressure, lo), hi)
-        elif self._warned:
+        else:
             self.clear_warning("pressure")
         return force_ref, pressure

@@ -6,8 +6,8 @@ from ..plant import PlantParams, PneumaticPlantModel
 from .base import ERROR, OK, SpecSlave
 
 _SLOTS = PLANT.slots()
-_INPUTS = tuple(_SLOTS[n][1] for n in ("voltage", "angle", "surface_offset", "disturbance_force",
-                                        "valve_disturbance"))
+_VOLTAGE, _ANGLE, _SURFACE_OFFSET, _DISTURBANCE_FORCE, _VALVE_DISTURBANCE = (
+    _SLOTS[n][1] for n in ("voltage", "angle", "surface_offset", "disturbance_force", "valve_disturbance"))
 _PRESSURE, _FORCE, _POSITION, _CYLINDER_FORCE = (_SLOTS[n][1] for n in ("pressure", "force", "position",
                                                                         "cylinder_force"))
 
@@ -47,7 +47,8 @@ class PneumaticPlant(SpecSlave):
             return ERROR
         r = self.r
         try:
-            self.model.step(h, *(r[k] for k in _INPUTS))
+            self.model.step(h, r[_VOLTAGE], r[_ANGLE], r[_SURFACE_OFFSET], r[_DISTURBANCE_FORCE],
+                            r[_VALVE_DISTURBANCE])
         except FloatingPointError as exc:
             self.log(ERROR, f"doStep at t = {t!r} refused: {exc}; the outputs hold their last values")
             return ERROR
