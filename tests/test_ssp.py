@@ -91,7 +91,7 @@ def test_fmpy_simulate_ssp_runs_the_package_with_its_bindings(ssp):
 def test_fmpy_ssp_reproduces_the_step_of_the_fmpy_master(ssp, master_force):
     result = simulate_ssp_fmpy(ssp, STOP, STEP)
     assert len(result["time"]) == 2000 and result["time"][-1] == pytest.approx(STOP)
-    assert result["plant.force"][-1] == pytest.approx(master_force, abs=1.0)
+    assert result["plant.force"][-1] == pytest.approx(master_force, abs=1e-3)
     assert 34.0 < master_force < 37.0
 
 
@@ -100,7 +100,7 @@ def test_libcosim_reproduces_the_step_of_the_fmpy_master(ssp, master_force):
     assert len(result["time"]) == 2000 and result["time"][-1] == pytest.approx(STOP)
     # libcosim applied the SSV binding itself: nothing else sets force_ref
     assert result["controller.pressure_ref"][0] > 1.5
-    assert result["plant.force"][-1] == pytest.approx(master_force, abs=1.0)
+    assert result["plant.force"][-1] == pytest.approx(master_force, abs=1e-3)
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -14,7 +14,10 @@ FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resource_loca
     return 0;
 }
 
-FW_INTERNAL void model_free(ModelInstance *comp) { (void)comp; }
+FW_INTERNAL int model_free(ModelInstance *comp) {
+    (void)comp;
+    return 0;
+}
 
 FW_INTERNAL fmi2Status model_reset(ModelInstance *comp) {
     (void)comp;

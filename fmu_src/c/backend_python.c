@@ -515,6 +515,10 @@ FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resource_loca
     }
     decref(args);
     decref(cls);
+    if (failed && b->slave != NULL) {  /* the views go before the instance's memory does */
+        char ignored[64];
+        decref(call_slave(b, "close", NULL, ignored, sizeof ignored));
+    }
     if (failed) release_backend(b);
     leave(&g);
     if (failed) {
@@ -526,20 +530,24 @@ FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resource_loca
     return 0;
 }
 
-FW_INTERNAL void model_free(ModelInstance *comp) {
+FW_INTERNAL int model_free(ModelInstance *comp) {
     Backend *b = (Backend *)comp->backend;
     char why[MESSAGE_LENGTH];
     PyObject *result;
     Gil g;
-    if (b == NULL) return;
+    if (b == NULL) return 0;
     enter(&g);
     result = call_slave(b, "close", NULL, why, sizeof why);  /* releases the memoryviews on this instance */
-    if (result == NULL) fw_log(comp, fmi2Error, "fmi2FreeInstance: %s", why);
+    drain(comp, b, 0);
     decref(result);
     release_backend(b);
     leave(&g);
     comp->backend = NULL;
-    if (result != NULL) free(b);  /* else a view may still point into the instance: leak it rather than crash */
+    free(b);
+    if (result != NULL) return 0;
+    fw_log(comp, fmi2Error, "fmi2FreeInstance: %s; the instance's memory is kept, not freed, because Python "
+           "may still refer to it", why);
+    return 1;
 }
 
 /* call a slave method without arguments that returns nothing; 0, or 1 with why */

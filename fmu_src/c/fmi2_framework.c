@@ -334,8 +334,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 void fmi2FreeInstance(fmi2Component c) {
     ModelInstance *comp = (ModelInstance *)c;
     if (comp == NULL || comp->magic != INSTANCE_MAGIC) return;
-    model_free(comp);
-    release(comp);
+    if (model_free(comp) == 0) release(comp);
+    else comp->magic = 0;  /* kept, but no longer an instance */
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,

@@ -166,8 +166,9 @@ FW_INTERNAL void fw_fail(ModelInstance *comp, const char *message);
 /* fmi2Instantiate, after the framework has set the start values: 0, or 1 after logging why. */
 FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resource_location);
 
-/* fmi2FreeInstance, before the instance's memory is released. */
-FW_INTERNAL void model_free(ModelInstance *comp);
+/* fmi2FreeInstance, before the instance's memory is released: 0, or 1 if the memory must be kept
+ * (leaked) because the back end could not make sure that nothing refers to it any more. */
+FW_INTERNAL int model_free(ModelInstance *comp);
 
 /* fmi2Reset, after the framework has set the start values: fmi2OK, or fmi2Error after logging why. */
 FW_INTERNAL fmi2Status model_reset(ModelInstance *comp);

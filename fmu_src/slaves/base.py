@@ -212,7 +212,10 @@ class SpecSlave:
         self.bind()
 
     def close(self) -> None:
-        """fmi2FreeInstance: release the views on the instance's memory, which the runtime frees next."""
+        """fmi2FreeInstance: release the views on the instance's memory, which the runtime frees next.
+
+        Afterwards any access to a value raises ValueError instead of touching freed memory.
+        """
         for view in (self.r, self.i, self.b, self.call) + self._bases:
             view.release()
         self.model = None
