@@ -1,17 +1,24 @@
-"""Benchmark: per-step costs of the FMU closed loop and the plain-Python loop, measured side by side.
+"""Benchmark: per-step costs of the FMUs, their loops and the plain models, measured side by side.
 
-Each configuration runs the step case ``repeats`` times, interleaved with the
-others, and the median wall time is reported; ratios are taken between medians
-of the same run, so a shared, noisy machine shifts them far less than absolute
-times. Nothing here is a test: it prints numbers.
+Each configuration runs the 40 N step ``repeats`` times, interleaved with the
+others, and the median wall time is reported; ratios are taken between medians of
+the same run, so a shared, noisy machine shifts them far less than absolute times.
+Nothing here is a test: it prints numbers.
 
-The C-source twins (:mod:`build_tools.c_export`) are measured the same way, each
-FMU alone and the all-C loop under the same fmpy master, when gcc can build them
-(into ``<fmu_dir>/c``); without gcc their rows are left out.
+The rows, all in microseconds per communication step:
+
+* the Python-backed FMUs (the embedded-Python runtime) under the fmpy master
+  (:class:`build_tools.cosim.ClosedLoop`, raw FMI calls with arrays made once), as a
+  closed loop and each FMU alone (set inputs, doStep, get outputs);
+* the same FMUs in the native C master (:mod:`build_tools.native`), a host with no
+  Python of its own: the loop, and the controller's calls alone;
+* the models themselves in plain Python, and the plain-Python closed loop;
+* the C twins under fmpy and in the native master (when gcc can build them).
 """
 from __future__ import annotations
 
 import statistics
+import tempfile
 import time
 from pathlib import Path
 from typing import Callable
@@ -24,10 +31,33 @@ from .cases import get_case
 from .cosim import ClosedLoop, Component
 from .errors import BuildError
 from .export import ensure_fmus
+from .native import compile_master, run_master, unzip_fmus
 from .system import CONTROLLER, PLANT
 
+CONTROLLER_IN, CONTROLLER_OUT = ("force_ref", "pressure", "angle", "force"), ("voltage", "pressure_ref",
+                                                                             "cylinder_force_ref")
+PLANT_IN, PLANT_OUT = ("voltage",), ("pressure", "force", "position", "cylinder_force")
 
-def _timed_alone(path: Path, name: str, inputs: dict[str, list[float]], outputs: list[str],
+LABELS = {
+    "fmu_loop_us": "FMU closed loop (fmpy master, both Python FMUs)",
+    "python_loop_us": "plain-Python closed loop (no FMU)",
+    "controller_fmu_us": "controller FMU alone (fmpy)",
+    "plant_fmu_us": "plant FMU alone (fmpy)",
+    "controller_model_us": "controller model, plain Python",
+    "plant_model_us": "plant model, plain Python",
+    "native_loop_us": "FMU closed loop in the native C master",
+    "native_controller_fmu_us": "controller FMU alone in the native C master",
+}
+#: rows of the C-source twins (present when gcc could build them)
+C_LABELS = {
+    "c_fmu_loop_us": "C FMU closed loop (fmpy master)",
+    "c_controller_fmu_us": "C controller FMU alone (fmpy)",
+    "c_plant_fmu_us": "C plant FMU alone (fmpy)",
+    "c_native_loop_us": "C FMU closed loop in the native C master",
+}
+
+
+def _timed_alone(path: Path, name: str, inputs: dict[str, list[float]], outputs: tuple[str, ...],
                  step: float) -> float:
     """Wall time of stepping one FMU through recorded inputs (set-up excluded) [s]."""
     comp = Component(name, path)
@@ -35,16 +65,15 @@ def _timed_alone(path: Path, name: str, inputs: dict[str, list[float]], outputs:
         s = comp.slave
         s.setupExperiment(startTime=0.0)
         s.enterInitializationMode()
-        in_vrs = [comp.vr(n) for n in inputs]
-        out_vrs = [comp.vr(n) for n in outputs]
+        io = comp.real_io([comp.vr(n) for n in inputs], [comp.vr(n) for n in outputs])
         rows = [list(r) for r in zip(*inputs.values())]
-        s.setReal(in_vrs, rows[0])
+        io.set(rows[0])
         s.exitInitializationMode()
         t0 = time.perf_counter()
         for k, row in enumerate(rows):
-            s.setReal(in_vrs, row)
-            s.doStep(currentCommunicationPoint=k * step, communicationStepSize=step)
-            s.getReal(out_vrs)
+            io.set(row)
+            io.step(k * step, step)
+            io.get()
         return time.perf_counter() - t0
     finally:
         comp.free()
@@ -70,35 +99,37 @@ def _timed(fn: Callable) -> float:
 
 
 def benchmark(fmu_dir: str | Path = "out/fmus", *, stop_time: float = 2.0, step: float = 1e-3,
-              repeats: int = 5) -> dict[str, float]:
+              repeats: int = 5) -> dict:
     """Measure the per-step costs on the 40 N step.
 
     Returns
     -------
     dict
-        Microseconds per communication step of: ``fmu_loop``, ``python_loop``,
-        ``controller_fmu``, ``plant_fmu``, ``controller_model``, ``plant_model``; and
-        ``fmi_overhead`` (fmu_loop / python_loop), ``real_time_factor``
-        (simulated time / stepping wall time of the FMU loop) and ``setup_ms``
-        (extracting, instantiating and initializing both FMUs, not in the per-step figures).
-        With the C twins (see :data:`C_LABELS`): ``c_controller_fmu``, ``c_plant_fmu``,
-        ``c_fmu_loop`` [us per step], ``c_real_time_factor`` (of the all-C loop), and the
-        Python / C cost ratios ``controller_fmu_ratio``, ``plant_fmu_ratio``, ``fmu_loop_ratio``.
-        Without gcc, ``c_twin_missing`` holds the reason instead.
+        The rows of :data:`LABELS` and :data:`C_LABELS` [us per step]; the ratios
+        ``fmi_overhead_ratio`` (FMU loop under fmpy / plain-Python loop),
+        ``native_overhead_ratio`` (the controller FMU in the native master / the
+        controller model in plain Python) and the Python / C cost ratios
+        ``controller_fmu_ratio``, ``plant_fmu_ratio``, ``fmu_loop_ratio``; the real-time
+        factors ``real_time_factor`` (FMU loop under fmpy), ``native_real_time_factor``
+        and ``c_real_time_factor``; ``setup_ms`` (extracting, instantiating and
+        initializing both FMUs). Without gcc for the C twins, ``c_twin_missing`` holds
+        the reason instead of their rows.
     """
+    if not (stop_time > 0.0 and step > 0.0 and repeats >= 1):
+        raise ValueError(f"stop time {stop_time}, step {step} and repeats {repeats} must be positive")
     from .c_export import ensure_c_fmus  # imported here: bench works without the C twin too
 
     fmus = ensure_fmus(fmu_dir)
     try:
-        c_fmus = ensure_c_fmus(Path(fmu_dir) / "c")
+        c_fmus, c_missing = ensure_c_fmus(Path(fmu_dir) / "c"), None
     except BuildError as exc:
         c_fmus, c_missing = None, str(exc)
     case = get_case("step")
     loop_fmus = {CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]}
     reference = run_closed_loop(case.signals, stop_time, step=step)
     n = len(reference["time"])
-    controller_inputs = {k: reference[k] for k in ("force_ref", "pressure", "angle", "force")}
-    plant_inputs = {"voltage": reference["voltage"]}
+    controller_inputs = {k: reference[k] for k in CONTROLLER_IN}
+    plant_inputs = {k: reference[k] for k in PLANT_IN}
 
     def controller_model():
         m = GrindingControllerModel()
@@ -110,78 +141,72 @@ def benchmark(fmu_dir: str | Path = "out/fmus", *, stop_time: float = 2.0, step:
         for u in reference["voltage"]:
             p.step(step, u)
 
-    times: dict[str, list[float]] = {k: [] for k in LABELS}
-    if c_fmus is not None:
-        times.update({k: [] for k in C_LABELS})
-        c_loop_fmus = {CONTROLLER: c_fmus["GrindingController"], PLANT: c_fmus["PneumaticPlant"]}
+    keys = list(LABELS) + (list(C_LABELS) if c_fmus is not None else [])
+    times: dict[str, list[float]] = {k: [] for k in keys}
     setup = []
-    for _ in range(repeats):
-        t_setup, t_loop = _timed_loop(loop_fmus, case.signals, stop_time, step)
-        setup.append(t_setup)
-        times["fmu_loop"].append(t_loop)
-        times["python_loop"].append(_timed(lambda: run_closed_loop(case.signals, stop_time, step=step)))
-        times["controller_fmu"].append(_timed_alone(
-            fmus["GrindingController"], CONTROLLER, controller_inputs,
-            ["voltage", "pressure_ref", "cylinder_force_ref"], step))
-        times["plant_fmu"].append(_timed_alone(
-            fmus["PneumaticPlant"], PLANT, plant_inputs, ["pressure", "force", "position", "cylinder_force"], step))
-        times["controller_model"].append(_timed(controller_model))
-        times["plant_model"].append(_timed(plant_model))
-        if c_fmus is not None:
-            times["c_fmu_loop"].append(_timed_loop(c_loop_fmus, case.signals, stop_time, step)[1])
-            times["c_controller_fmu"].append(_timed_alone(
-                c_fmus["GrindingController"], CONTROLLER, controller_inputs,
-                ["voltage", "pressure_ref", "cylinder_force_ref"], step))
-            times["c_plant_fmu"].append(_timed_alone(
-                c_fmus["PneumaticPlant"], PLANT, plant_inputs, ["pressure", "force", "position", "cylinder_force"],
-                step))
-    us = {name: statistics.median(v) / n * 1e6 for name, v in times.items()}
-    us["fmi_overhead"] = us["fmu_loop"] / us["python_loop"]
-    us["real_time_factor"] = step * 1e6 / us["fmu_loop"]
-    us["setup_ms"] = statistics.median(setup) * 1e3
+    with tempfile.TemporaryDirectory(prefix="grindfmu_bench_") as tmp:
+        native = unzip_fmus(fmus, Path(tmp) / "python")
+        master = compile_master(tmp, native["GrindingController"] / "sources")
+        native_c = unzip_fmus(c_fmus, Path(tmp) / "c") if c_fmus is not None else None
+        for _ in range(repeats):
+            t_setup, t_loop = _timed_loop(loop_fmus, case.signals, stop_time, step)
+            setup.append(t_setup)
+            times["fmu_loop_us"].append(t_loop / n)
+            times["python_loop_us"].append(_timed(lambda: run_closed_loop(case.signals, stop_time, step=step)) / n)
+            times["controller_fmu_us"].append(_timed_alone(fmus["GrindingController"], CONTROLLER,
+                                                           controller_inputs, CONTROLLER_OUT, step) / n)
+            times["plant_fmu_us"].append(_timed_alone(fmus["PneumaticPlant"], PLANT, plant_inputs, PLANT_OUT,
+                                                      step) / n)
+            times["controller_model_us"].append(_timed(controller_model) / n)
+            times["plant_model_us"].append(_timed(plant_model) / n)
+            run = run_master(master, native["GrindingController"], native["PneumaticPlant"], stop_time=stop_time,
+                             step=step)
+            times["native_loop_us"].append(run.loop_us * 1e-6)
+            times["native_controller_fmu_us"].append(run.controller_us * 1e-6)
+            if c_fmus is not None:
+                c_loop = {CONTROLLER: c_fmus["GrindingController"], PLANT: c_fmus["PneumaticPlant"]}
+                times["c_fmu_loop_us"].append(_timed_loop(c_loop, case.signals, stop_time, step)[1] / n)
+                times["c_controller_fmu_us"].append(_timed_alone(c_fmus["GrindingController"], CONTROLLER,
+                                                                 controller_inputs, CONTROLLER_OUT, step) / n)
+                times["c_plant_fmu_us"].append(_timed_alone(c_fmus["PneumaticPlant"], PLANT, plant_inputs,
+                                                            PLANT_OUT, step) / n)
+                times["c_native_loop_us"].append(run_master(master, native_c["GrindingController"],
+                                                            native_c["PneumaticPlant"], stop_time=stop_time,
+                                                            step=step).loop_us * 1e-6)
+    result: dict = {name: statistics.median(v) * 1e6 for name, v in times.items()}
+    result["fmi_overhead_ratio"] = result["fmu_loop_us"] / result["python_loop_us"]
+    result["native_overhead_ratio"] = result["native_controller_fmu_us"] / result["controller_model_us"]
+    result["real_time_factor"] = step * 1e6 / result["fmu_loop_us"]
+    result["native_real_time_factor"] = step * 1e6 / result["native_loop_us"]
+    result["setup_ms"] = statistics.median(setup) * 1e3
     if c_fmus is not None:
-        us["c_real_time_factor"] = step * 1e6 / us["c_fmu_loop"]
-        us["controller_fmu_ratio"] = us["controller_fmu"] / us["c_controller_fmu"]
-        us["plant_fmu_ratio"] = us["plant_fmu"] / us["c_plant_fmu"]
-        us["fmu_loop_ratio"] = us["fmu_loop"] / us["c_fmu_loop"]
+        result["c_real_time_factor"] = step * 1e6 / result["c_fmu_loop_us"]
+        result["controller_fmu_ratio"] = result["controller_fmu_us"] / result["c_controller_fmu_us"]
+        result["plant_fmu_ratio"] = result["plant_fmu_us"] / result["c_plant_fmu_us"]
+        result["fmu_loop_ratio"] = result["fmu_loop_us"] / result["c_fmu_loop_us"]
     else:
-        us["c_twin_missing"] = c_missing
-    return us
+        result["c_twin_missing"] = c_missing
+    return result
 
 
-LABELS = {
-    "fmu_loop": "FMU closed loop (fmpy FMU2Slave, both FMUs)",
-    "python_loop": "plain-Python closed loop (no FMU)",
-    "controller_fmu": "controller FMU alone",
-    "plant_fmu": "plant FMU alone",
-    "controller_model": "controller model, plain Python",
-    "plant_model": "plant model, plain Python",
-}
-
-#: rows of the C-source twins (present when gcc could build them)
-C_LABELS = {
-    "c_fmu_loop": "C FMU closed loop (fmpy FMU2Slave, both C FMUs)",
-    "c_controller_fmu": "C controller FMU alone",
-    "c_plant_fmu": "C plant FMU alone",
-}
-
-
-def format_benchmark(result: dict[str, float]) -> str:
+def format_benchmark(result: dict) -> str:
     """The benchmark as a table."""
-    lines = [f"  {'per communication step':<48} {'us':>8}"]
-    for key, label in LABELS.items():
-        lines.append(f"  {label:<48} {result[key]:>8.1f}")
-    lines.append(f"  {'FMI overhead (FMU loop / plain loop)':<48} {result['fmi_overhead']:>8.2f}x")
-    lines.append(f"  {'real-time factor of the FMU loop':<48} {result['real_time_factor']:>8.1f}")
-    lines.append(f"  {'set-up of both FMUs (once per run) [ms]':<48} {result['setup_ms']:>8.1f}")
-    if "c_fmu_loop" in result:
+    lines = [f"  {'per communication step':<52} {'us':>8}"]
+    lines += [f"  {label:<52} {result[key]:>8.2f}" for key, label in LABELS.items()]
+    rows = (("FMI overhead (FMU loop under fmpy / plain loop)", "fmi_overhead_ratio", "x"),
+            ("native controller FMU / controller model", "native_overhead_ratio", "x"),
+            ("real-time factor of the FMU loop (fmpy)", "real_time_factor", ""),
+            ("real-time factor of the FMU loop (native master)", "native_real_time_factor", ""),
+            ("set-up of both FMUs (once per run) [ms]", "setup_ms", ""))
+    lines += [f"  {label:<52} {result[key]:>8.2f}{unit}" for label, key, unit in rows]
+    if "c_fmu_loop_us" in result:
         lines.append("  C-source twins")
-        for key, label in C_LABELS.items():
-            lines.append(f"  {label:<48} {result[key]:>8.1f}")
-        lines.append(f"  {'Python / C cost, controller FMU alone':<48} {result['controller_fmu_ratio']:>8.1f}x")
-        lines.append(f"  {'Python / C cost, plant FMU alone':<48} {result['plant_fmu_ratio']:>8.1f}x")
-        lines.append(f"  {'Python / C cost, closed loop':<48} {result['fmu_loop_ratio']:>8.1f}x")
-        lines.append(f"  {'real-time factor of the all-C loop':<48} {result['c_real_time_factor']:>8.1f}")
+        lines += [f"  {label:<52} {result[key]:>8.2f}" for key, label in C_LABELS.items()]
+        for label, key in (("Python / C cost, controller FMU alone", "controller_fmu_ratio"),
+                           ("Python / C cost, plant FMU alone", "plant_fmu_ratio"),
+                           ("Python / C cost, closed loop", "fmu_loop_ratio")):
+            lines.append(f"  {label:<52} {result[key]:>8.2f}x")
+        lines.append(f"  {'real-time factor of the all-C loop (fmpy)':<52} {result['c_real_time_factor']:>8.1f}")
     elif "c_twin_missing" in result:
         lines.append(f"  C-source twins not measured: {result['c_twin_missing']}")
     return "\n".join(lines)

@@ -10,12 +10,13 @@ extra delay from the co-simulation (a Jacobi master, like libcosim, adds one ste
 """
 from __future__ import annotations
 
+import ctypes
 import shutil
 from pathlib import Path
 from typing import Callable, Mapping
 
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 
 from .errors import SimulationError
 from .system import COMPONENTS, CONNECTIONS, EXPERIMENT_INPUTS, STEP_ORDER
@@ -67,6 +68,47 @@ class Component:
             self.slave.freeInstance()
             shutil.rmtree(self.unzipdir, ignore_errors=True)
 
+    def real_io(self, inputs: list[int], outputs: list[int]) -> "RealIO":
+        """Prepared calls that set ``inputs``, step and get ``outputs`` (value references)."""
+        return RealIO(self, inputs, outputs)
+
+
+class RealIO:
+    """The per-step FMI calls of one instance with their ctypes arguments made once.
+
+    fmpy's ``FMU2Slave.setReal``/``getReal`` build new ctypes arrays on every call; a
+    co-simulation loop calls them thousands of times a second. These call the raw
+    ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` of the FMU's library with arrays
+    allocated here, and check each status as fmpy does (above fmi2Warning is an error).
+    """
+
+    def __init__(self, component: Component, inputs: list[int], outputs: list[int]):
+        dll, self.name = component.slave.dll, component.name
+        self._set, self._step, self._get = (dll[f] for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
+        for function in (self._set, self._step, self._get):
+            function.restype = ctypes.c_int
+        self._instance = ctypes.c_void_p(component.slave.component)
+        self._in_vrs = (fmi2ValueReference * len(inputs))(*inputs)
+        self._in = (fmi2Real * len(inputs))()
+        self._n_in = ctypes.c_size_t(len(inputs))
+        self._out_vrs = (fmi2ValueReference * len(outputs))(*outputs)
+        self._out = (fmi2Real * len(outputs))()
+        self._n_out = ctypes.c_size_t(len(outputs))
+
+    def set(self, values: list[float]) -> None:
+        self._in[:] = values
+        if self._set(self._instance, self._in_vrs, self._n_in, self._in) > 1:
+            raise SimulationError(f"{self.name}: fmi2SetReal was refused; its message is on stderr")
+
+    def step(self, t: float, h: float) -> None:
+        if self._step(self._instance, ctypes.c_double(t), ctypes.c_double(h), 1) > 1:
+            raise SimulationError(f"{self.name}: doStep at t = {t:g} s was refused; its message is on stderr")
+
+    def get(self) -> list[float]:
+        if self._get(self._instance, self._out_vrs, self._n_out, self._out) > 1:
+            raise SimulationError(f"{self.name}: fmi2GetReal was refused; its message is on stderr")
+        return self._out[:]
+
 
 class ClosedLoop:
     """The connected FMUs of :mod:`build_tools.system`, stepped one communication step at a time.
@@ -110,18 +152,17 @@ class ClosedLoop:
             links = [(c.source, comps[c.source].outputs.index(c.source_variable)) for c in CONNECTIONS
                      if c.target == name]
             in_vrs = [vr for _, vr in feeds] + [comp.vr(c.target_variable) for c in CONNECTIONS if c.target == name]
-            self._plan.append((comp, [f for f, _ in feeds], links, in_vrs))
+            self._plan.append((comp, [f for f, _ in feeds], links, comp.real_io(in_vrs, comp.output_vrs)))
         #: each component's outputs as last read (after initialization or its last step)
         self.latest: dict[str, list[float]] = {}
 
     def _set_inputs(self, entry, signals):
-        comp, feed_names, links, in_vrs = entry
+        comp, feed_names, links, io = entry
         latest = self.latest
-        values = [signals.get(f, 0.0) for f in feed_names] + [latest[src][i] for src, i in links]
-        comp.slave.setReal(in_vrs, values)
+        io.set([signals.get(f, 0.0) for f in feed_names] + [latest[src][i] for src, i in links])
 
-    def _read_outputs(self, comp: Component) -> list[float]:
-        values = self.latest[comp.name] = comp.slave.getReal(comp.output_vrs)
+    def _read_outputs(self, entry) -> list[float]:
+        values = self.latest[entry[0].name] = entry[3].get()
         return values
 
     def initialize(self, signals: Mapping[str, float]) -> None:
@@ -139,7 +180,7 @@ class ClosedLoop:
         for entry in reversed(self._plan):
             self._set_inputs(entry, signals)
             entry[0].slave.exitInitializationMode()
-            self._read_outputs(entry[0])
+            self._read_outputs(entry)
 
     def step(self, t: float, signals: Mapping[str, float], *, advance_last: bool = True) -> list[float]:
         """One Gauss-Seidel communication step from ``t``; returns the row recorded at ``t``.
@@ -151,25 +192,18 @@ class ClosedLoop:
         """
         row = [t] + [signals.get(name, 0.0) for name in EXPERIMENT_INPUTS]
         last = len(self._plan) - 1
+        h = self.step_size
         for i, entry in enumerate(self._plan):
-            comp = entry[0]
             self._set_inputs(entry, signals)
             if i == last:
-                row += self.latest[comp.name]
+                row += self.latest[entry[0].name]
                 if advance_last:
-                    self._do_step(comp, t)
-                    self._read_outputs(comp)
+                    entry[3].step(t, h)
+                    self._read_outputs(entry)
             else:
-                self._do_step(comp, t)
-                row += self._read_outputs(comp)
+                entry[3].step(t, h)
+                row += self._read_outputs(entry)
         return row
-
-    def _do_step(self, comp: Component, t: float) -> None:
-        try:
-            comp.slave.doStep(currentCommunicationPoint=t, communicationStepSize=self.step_size)
-        except Exception as exc:
-            raise SimulationError(f"{comp.name}: doStep at t = {t:g} s was refused ({exc}); "
-                                  "its message is on stderr") from exc
 
     def run(self, signals: Callable[[float], Mapping[str, float]], start_step: int, stop_time: float,
             out: dict[str, list[float]]) -> None:

@@ -1,6 +1,5 @@
 """A test harness for one FMU instance under fmpy: every log message captured, statuses returned, not raised."""
 import shutil
-import subprocess
 import zipfile
 from pathlib import Path
 
@@ -12,8 +11,6 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 
 from fmu_src.interface import SPECS
 
-ROOT = Path(__file__).resolve().parents[1]
-MASTER_C = ROOT / "examples" / "c_master" / "master.c"
 H = 1e-3
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
 SETTERS = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger", "Boolean": "setBoolean",
@@ -85,11 +82,3 @@ def unzip(fmu, folder):
     with zipfile.ZipFile(fmu) as z:
         z.extractall(folder)
     return Path(folder)
-
-
-def native_master(tmp_path, sources):
-    """Compile examples/c_master/master.c against the FMI headers in ``sources``; returns the binary."""
-    master = Path(tmp_path) / "master"
-    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-I", str(sources), "-o", str(master),
-                    str(MASTER_C), "-ldl", "-lm", "-lpthread"], check=True)
-    return master

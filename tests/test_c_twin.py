@@ -1,6 +1,5 @@
 """The C-source twins of the FMUs: equal to the Python FMUs at every step, valid, total, native, rebuildable."""
 import json
-import re
 import shlex
 import shutil
 import subprocess
@@ -18,7 +17,8 @@ from build_tools.cli import main
 from build_tools.cosim import Component, cosimulate
 from build_tools.export import build_fmu
 from build_tools.fmu_build import pack_fmu
-from fmi_harness import H, OK, Slave, native_master, unzip
+from build_tools.native import compile_master, run_master
+from fmi_harness import H, OK, Slave, unzip
 from fmu_src.controller import GrindingControllerModel
 from fmu_src.hysteresis import PIModel, RBFPIModel
 from fmu_src.interface import SPECS
@@ -329,19 +329,16 @@ def test_the_drnn_controller_takes_its_baked_planner_or_the_static_line(drnn_con
 def test_the_native_c_master_runs_the_step_without_python_and_matches_fmpy(c_fmus, c_loop, python_runs, tmp_path):
     controller = unzip(c_fmus["GrindingController"], tmp_path / "GrindingController")
     plant = unzip(c_fmus["PneumaticPlant"], tmp_path / "PneumaticPlant")
-    master = native_master(tmp_path, controller / "sources")
+    master = compile_master(tmp_path, controller / "sources")
     for binary in (master, controller / "binaries/linux64/GrindingController.so",
                    plant / "binaries/linux64/PneumaticPlant.so"):
         assert "libpython" not in subprocess.run(["ldd", str(binary)], capture_output=True, text=True).stdout
-    result = subprocess.run([str(master), str(controller), str(plant), "2.0", "0.001"], capture_output=True,
-                            text=True, env={"PATH": "/usr/bin:/bin"}, timeout=60)
-    assert result.returncode == 0, result.stderr
-    assert "libpython: not loaded" in result.stdout
-    force = float(re.search(r"^force = (\S+) N$", result.stdout, re.M).group(1))
+    run = run_master(master, controller, plant)
+    assert not run.libpython_loaded
     fmpy_c = cosimulate(c_loop, get_case("step").signals, 2.0)["force"][-1]
     fmpy_python = python_runs["static", "step"]["force"][-1]
-    assert abs(force - fmpy_c) <= 1e-9 and abs(force - fmpy_python) <= 1e-9
-    assert 30.0 < force < 40.0
+    assert abs(run.force - fmpy_c) <= 1e-9 and abs(run.force - fmpy_python) <= 1e-9
+    assert 30.0 < run.force < 40.0
 
 
 def test_an_fmu_rebuilt_from_its_sources_with_the_documented_command_runs_identically(c_fmus, c_loop, tmp_path):
@@ -361,11 +358,3 @@ def test_an_fmu_rebuilt_from_its_sources_with_the_documented_command_runs_identi
     signals = get_case("step").signals
     again = cosimulate({"controller": rebuilt["GrindingController"], "plant": rebuilt["PneumaticPlant"]}, signals, 2.0)
     assert again == cosimulate(c_loop, signals, 2.0)
-
-
-def test_bench_reports_the_c_twin_rows(fmus):
-    from build_tools.bench import C_LABELS, benchmark, format_benchmark
-    result = benchmark(next(iter(fmus.values())).parent, stop_time=0.05, repeats=1)
-    assert all(result[k] > 0 for k in C_LABELS)
-    assert result["controller_fmu_ratio"] == pytest.approx(result["controller_fmu"] / result["c_controller_fmu"])
-    assert "real-time factor of the all-C loop" in format_benchmark(result)

@@ -16,7 +16,8 @@ from build_tools.cases import get_case
 from build_tools.cosim import cosimulate
 from build_tools.export import build_fmu, gcc_command
 from build_tools.fmu_build import pack_fmu
-from fmi_harness import ERROR, H, OK, Slave, native_master, unzip
+from build_tools.native import compile_master, run_master
+from fmi_harness import ERROR, H, OK, Slave, unzip
 
 pytestmark = pytest.mark.integration
 
@@ -277,46 +278,35 @@ def unzipped(fmus, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def master(unzipped, tmp_path_factory):
-    return native_master(tmp_path_factory.mktemp("master"), unzipped["GrindingController"] / "sources")
+    return compile_master(tmp_path_factory.mktemp("master"), unzipped["GrindingController"] / "sources")
 
 
-def run_master(master, unzipped, *extra, env=None):
-    result = subprocess.run([str(master), str(unzipped["GrindingController"]), str(unzipped["PneumaticPlant"]),
-                             "2.0", "0.001", *extra], capture_output=True, text=True, timeout=120,
-                            env=env or {"PATH": "/usr/bin:/bin"})
-    assert result.returncode == 0, result.stdout + result.stderr
-    return result.stdout
+@pytest.fixture(scope="module")
+def fmpy_force(loop_fmus):
+    return cosimulate(loop_fmus, get_case("step").signals, 2.0)["force"][-1]
 
 
-def final_force(stdout):
-    return float(re.search(r"^force = (\S+) N$", stdout, re.M).group(1))
-
-
-@pytest.mark.parametrize("mode", ["main thread", "second thread"])
-def test_the_native_c_master_runs_the_python_fmus_without_any_python_setup(master, unzipped, loop_fmus, mode):
-    out = run_master(master, unzipped, *(["thread"] if mode == "second thread" else []))
-    assert "libpython: loaded" in out  # by the FMUs' runtime, in a process that started without it
+@pytest.mark.parametrize("thread", [False, True], ids=["main thread", "second thread"])
+def test_the_native_c_master_runs_the_python_fmus_without_any_python_setup(master, unzipped, fmpy_force, thread):
+    run = run_master(master, unzipped["GrindingController"], unzipped["PneumaticPlant"], thread=thread)
+    assert run.libpython_loaded  # by the FMUs' runtime, in a process that started without it
     assert "libpython" not in subprocess.run(["ldd", str(master)], capture_output=True, text=True).stdout
-    fmpy_force = cosimulate(loop_fmus, get_case("step").signals, 2.0)["force"][-1]
-    assert abs(final_force(out) - fmpy_force) <= 1e-9
+    assert abs(run.force - fmpy_force) <= 1e-9
 
 
-def test_without_its_record_the_runtime_finds_a_system_libpython_by_name(master, unzipped, loop_fmus, tmp_path):
-    system = Path("/usr/lib/x86_64-linux-gnu/libpython3.11.so.1.0")
-    if not system.exists():
+def test_without_its_record_the_runtime_finds_a_system_libpython_by_name(master, loop_fmus, fmpy_force, tmp_path):
+    if not Path("/usr/lib/x86_64-linux-gnu/libpython3.11.so.1.0").exists():
         pytest.skip("this machine has no system libpython3.11")  # pragma: no cover
-    bare = {m: unzip(p, tmp_path / m) for m, p in
-            {"GrindingController": loop_fmus["controller"], "PneumaticPlant": loop_fmus["plant"]}.items()}
+    bare = {m: unzip(p, tmp_path / m) for m, p in loop_fmus.items()}
     for folder in bare.values():
         (folder / "resources" / "python_runtime.txt").unlink()
-    out = run_master(master, bare)
-    assert abs(final_force(out) - cosimulate(loop_fmus, get_case("step").signals, 2.0)["force"][-1]) <= 1e-9
+    assert abs(run_master(master, bare["controller"], bare["plant"]).force - fmpy_force) <= 1e-9
 
 
-def test_a_library_that_is_not_python_is_skipped_and_named(master, unzipped):
-    env = {"PATH": "/usr/bin:/bin", "GRINDFMU_PYTHON_LIBRARY": "libm.so.6"}
-    out = run_master(master, unzipped, env=env)  # it falls back to the recorded library
-    assert final_force(out) > 30.0
+def test_a_library_that_is_not_python_is_skipped(master, unzipped, fmpy_force):
+    env = {"PATH": "/usr/bin:/bin", "GRINDFMU_PYTHON_LIBRARY": "libm.so.6"}  # it falls back to the recorded one
+    run = run_master(master, unzipped["GrindingController"], unzipped["PneumaticPlant"], env=env)
+    assert abs(run.force - fmpy_force) <= 1e-9
 
 
 def test_a_python_fmu_rebuilt_from_its_sources_with_the_documented_command_is_byte_identical(fmus, tmp_path):
@@ -356,7 +346,7 @@ def _loop_connections():
             ("plant", "force", "controller", "force"))
 
 
-def test_ecos_runs_the_python_fmus_to_the_fmpy_steady_state(loop_fmus):
+def test_ecos_runs_the_python_fmus_to_the_fmpy_steady_state(loop_fmus, fmpy_force):
     from ecospy import EcosSimulation, EcosSimulationStructure
     structure = EcosSimulationStructure()
     for name, path in loop_fmus.items():
@@ -373,5 +363,4 @@ def test_ecos_runs_the_python_fmus_to_the_fmpy_steady_state(loop_fmus):
     finally:
         sim.terminate()
         sim.free()
-    fmpy_force = cosimulate(loop_fmus, get_case("step").signals, 2.0)["force"][-1]
     assert abs(force - fmpy_force) <= 1e-3  # ecos steps in parallel (Jacobi): the steady state agrees

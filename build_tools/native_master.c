@@ -1,4 +1,4 @@
-/* master.c: a small native FMI 2.0 co-simulation master for grindfmu's FMUs, a host with no Python of its own.
+/* native_master.c: a small native FMI 2.0 co-simulation master for grindfmu's FMUs, a host with no Python of its own.
  *
  * It loads two FMUs (unzipped) with dlopen, either runtime: the C twins, which need no
  * Python at all, or the Python-backed FMUs, whose runtime finds and starts a libpython
@@ -11,7 +11,7 @@
  *
  * Build (the FMI headers are in any grindfmu FMU's sources/ folder):
  *
- *     gcc -std=c99 -O2 -Wall -Wextra -I GrindingController/sources -o master examples/c_master/master.c -ldl -lm -lpthread
+ *     gcc -std=c99 -O2 -Wall -Wextra -I GrindingController/sources -o master native_master.c -ldl -lm -lpthread
  *
  * Run, with the FMUs unzipped into folders:
  *
