@@ -218,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "to ship in the controller and select; default: the static line, with the default "
                        "dRNN-PI shipped as drnn_pi.json")
     build.add_argument("--runtime", choices=["python", "c"], default="python",
-                       help="python: Python-backed FMUs (pythonfmu); c: their C-source twins, compiled with gcc")
+                       help="python: Python-backed FMUs on the embedded-Python runtime; c: their C-source twins (both compiled with gcc)")
     build.set_defaults(func=cmd_build)
 
     validate = sub.add_parser("validate", help="check FMUs against the FMI 2.0 schema and with fmpy")
