@@ -6,8 +6,8 @@ bit. Its ``modelDescription.xml`` comes from the same interface spec
 (:mod:`fmu_src.interface`) as the Python FMU's, with ``needsExecutionTool="false"``
 and a ``SourceFiles`` list. ``sources/`` holds plain C99:
 
-* ``fmi2_framework.c`` / ``.h`` (hand-written, ``fmu_src/c``): the FMI functions, the
-  state machine, the argument checks, the FMU states and the logging;
+* ``framework.c`` / ``.h`` and ``fmi2_functions.c`` (hand-written, ``fmu_src/c``): the FMI
+  functions, the state machine, the argument checks, the FMU states and the logging;
 * ``controller_model.c`` or ``plant_model.c`` (hand-written): the equations, in the
   operation order of ``fmu_src``;
 * ``config.h`` and ``variables.h`` (generated here from the spec): value references,
@@ -42,7 +42,7 @@ from .fmu_build import (C_SOURCE_DIR, _c_array, _c_double, _c_matrix, _c_string,
 #: hand-written C of the native back end: one model file per FMU, beside the framework
 MODEL_FILES = {"GrindingController": ("controller_model.c", "controller_model.h"),
                "PneumaticPlant": ("plant_model.c", "plant_model.h")}
-NATIVE_FILES = ("fmi2_framework.c", "fmi2_framework.h", "backend_native.c")
+NATIVE_FILES = ("framework.c", "framework.h", "fmi2_functions.c", "backend_native.c")
 DEFAULT_PLANNER_NAME = "planner.json"
 
 
@@ -53,7 +53,7 @@ def gcc_command(model_name: str) -> str:
 
 def native_sources(model_name: str) -> tuple[str, ...]:
     """The C files of a C twin: the framework, the native back end and the model."""
-    return ("fmi2_framework.c", "backend_native.c", MODEL_FILES[model_name][0])
+    return ("framework.c", "fmi2_functions.c", "backend_native.c", MODEL_FILES[model_name][0])
 
 
 _PLANNER_KINDS = {PIModel: "PLANNER_PI", RBFPIModel: "PLANNER_RBF_PI", DRNNPIModel: "PLANNER_DRNN_PI"}
@@ -135,7 +135,8 @@ then zip that folder again (modelDescription.xml at the top of the zip) to get t
 -fvisibility=hidden exports the fmi2 functions only.
 
 Files:
-  fmi2_framework.c/.h  the FMI 2.0 functions, state machine, argument checks, FMU states, logging
+  framework.c/.h       the framework: state machine, argument checks, FMU states, logging
+  fmi2_functions.c     the FMI 2.0 functions
   {model_c:<20} the equations (fmu_src/ in C, in the same operation order)
   {model_h:<20} the model's state
   config.h             generated from the interface spec: identity, value references, sizes

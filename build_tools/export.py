@@ -47,8 +47,8 @@ DEFAULT_PLANNER = DATA_DIR / "drnn_pi.json"
 #: resource name of a planner given with ``grindfmu build --planner``
 PLANNER_RESOURCE = "planner.json"
 #: the C files of the runtime, in fmu_src/c
-RUNTIME_SOURCES = ("fmi2_framework.c", "backend_python.c")
-RUNTIME_HEADERS = ("fmi2_framework.h", "backend_python.h")
+RUNTIME_SOURCES = ("framework.c", "fmi2_functions.c", "backend_python.c")
+RUNTIME_HEADERS = ("framework.h", "backend_python.h")
 RUNTIME_LIBRARIES = ("-ldl", "-lpthread")
 #: the interpreter record the runtime reads (key=value lines)
 PYTHON_RECORD = "python_runtime.txt"
@@ -107,7 +107,8 @@ then zip that folder again (modelDescription.xml at the top of the zip) to get t
 No Python headers are needed: the CPython functions are looked up at run time.
 
 Files:
-  fmi2_framework.c/.h  the FMI 2.0 functions, state machine, argument checks, FMU states, logging
+  framework.c/.h       the framework: state machine, argument checks, FMU states, logging
+  fmi2_functions.c     the FMI 2.0 functions
   backend_python.c/.h  the Python back end: finds and enters Python, calls the slave object
   config.h             generated from the interface spec: identity, value references, sizes
   variables.h          generated: variable table, start values, parameter bounds

@@ -2,7 +2,7 @@
 
 The two runtimes of an FMU, the native C twins (:mod:`build_tools.c_export`) and the
 embedded-Python runtime (:mod:`build_tools.export`), both compile the C framework
-``fmu_src/c/fmi2_framework.c`` with a back end. This module writes what the
+``fmu_src/c/framework.c`` with a back end. This module writes what the
 framework needs from the interface spec, ``config.h`` (identity, value references,
 store slots and sizes, enumerations, constants) and ``variables.h`` (the variable
 table, start values and parameter bounds); compiles with one documented gcc
@@ -43,7 +43,7 @@ FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 PARAMETER_GROUPS = {"GrindingController": (TrackerParams, PlannerParams), "PneumaticPlant": (PlantParams,)}
 #: C flags: C99, no contraction into FMA and no fast-math, so the arithmetic is Python's
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra")
-MAX_STRING_LENGTH = 256  # fmi2_framework.h
+MAX_STRING_LENGTH = 256  # framework.h
 
 _C_KEYWORDS = frozenset(
     "auto break case char const continue default do double else enum extern float for goto if inline int "

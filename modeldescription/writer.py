@@ -9,7 +9,7 @@ from lxml.etree import Element, SubElement, tostring
 
 from fmu_src.interface import UNITS, ModelSpec, Variable
 
-#: Log categories of every grindfmu FMU, in the order of the C framework (fmu_src/c/fmi2_framework.c).
+#: Log categories of every grindfmu FMU, in the order of the C framework (fmu_src/c/framework.c).
 LOG_CATEGORIES = (
     ("logStatusWarning", "Log messages with fmi2Warning status."),
     ("logStatusDiscard", "Log messages with fmi2Discard status."),

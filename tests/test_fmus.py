@@ -1,5 +1,6 @@
 """The built FMUs: validation, units, isolation, reload, full state, stdlib-only bundles, errors."""
 import ast
+import re
 import subprocess
 import sys
 import zipfile
@@ -91,6 +92,12 @@ def _drive(controllers, plant, steps):
     return inputs, voltages
 
 
+def _package_of(fmu):
+    """The content-unique name of the package an FMU bundles (from its generated config.h)."""
+    with zipfile.ZipFile(fmu) as z:
+        return re.search(r'#define PY_PACKAGE "([^"]+)"', z.read("sources/config.h").decode()).group(1)
+
+
 def test_two_controllers_and_a_plant_in_one_process_each_return_their_own_outputs(fmus, tmp_path):
     other = build_fmu("GrindingController", tmp_path, start_values={"kp": 5.0})
     comps = [Component("a", fmus["GrindingController"]), Component("b", other),
@@ -100,8 +107,8 @@ def test_two_controllers_and_a_plant_in_one_process_each_return_their_own_output
     finally:
         for c in comps:
             c.free()
-    loaded = {m.split(".")[0] for m in sys.modules if m.startswith("_grindfmu_GrindingController_")}
-    assert len(loaded) == 2  # each controller FMU runs its own copy of the modules
+    packages = {_package_of(fmus["GrindingController"]), _package_of(other)}
+    assert len(packages) == 2 and packages <= set(sys.modules)  # each controller FMU runs its own copy
     for gains, volts in ((TrackerParams(), va), (TrackerParams(kp=5.0), vb)):
         model = GrindingControllerModel(gains)
         expected = [model.step(*u) for u in inputs]

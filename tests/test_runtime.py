@@ -181,7 +181,7 @@ def test_an_exception_in_close_keeps_the_memory_and_the_host_survives_collection
     messages = s.messages
     fault("close")
     free_and_collect(s)
-    assert any("fmi2FreeInstance: Traceback" in m and "memory is kept" in m for _, m in messages)
+    assert any("freeing the instance: Traceback" in m and "memory is kept" in m for _, m in messages)
     fault()
     again = running(faulty, "again")  # the process goes on
     free_and_collect(again)

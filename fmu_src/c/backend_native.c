@@ -6,7 +6,7 @@
  * have nothing to add: no resource is read (a planner model is baked in), no
  * memory is allocated, and an FMU state is the Snapshot alone.
  */
-#include "fmi2_framework.h"
+#include "framework.h"
 
 FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resource_location) {
     (void)comp;
@@ -52,7 +52,7 @@ FW_INTERNAL int model_state_load(ModelInstance *comp, int slot, const unsigned c
     (void)slot;
     (void)data;
     if (size != 0) {
-        fw_log(comp, fmi2Error, "fmi2DeSerializeFMUstate: a native state carries no back-end bytes, this one has %lu",
+        fw_log(comp, fmi2Error, "a native FMU state carries no back-end bytes, this one has %lu",
                (unsigned long)size);
         return 1;
     }

@@ -35,7 +35,7 @@
 #include <sys/types.h>
 #include <unistd.h>
 
-#include "fmi2_framework.h"
+#include "framework.h"
 
 /* ======================================================================= the stable ABI */
 
@@ -427,25 +427,6 @@ static PyObject *call_slave(Backend *b, const char *method, PyObject *args, char
     return result;
 }
 
-/* file:///a%20b/c, file://localhost/a, file:/a -> /a b/c; 0 if it is not a local file URI */
-static int uri_to_path(const char *uri, char *out, size_t size) {
-    const char *p;
-    size_t j = 0;
-    if (uri == NULL) return 0;
-    if (strncmp(uri, "file://localhost/", 17) == 0) p = uri + 16;
-    else if (strncmp(uri, "file:///", 8) == 0) p = uri + 7;
-    else if (strncmp(uri, "file:/", 6) == 0) p = uri + 5;
-    else return 0;
-    for (; *p && j + 1 < size; p++) {
-        unsigned hex;
-        if (*p == '%' && p[1] && p[2] && sscanf(p + 1, "%2x", &hex) == 1) { out[j++] = (char)hex; p += 2; }
-        else out[j++] = *p;
-    }
-    while (j > 1 && out[j - 1] == '/') j--;
-    out[j] = '\0';
-    return 1;
-}
-
 static PyObject *memory(void *data, size_t size, int flags) {
     return py.PyMemoryView_FromMemory((char *)data, (Py_ssize_t)size, flags);
 }
@@ -459,16 +440,15 @@ static void release_backend(Backend *b) {
     b->messages = b->do_step = b->slave = NULL;
 }
 
-FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resource_location) {
-    char resources[4096], package_dir[4400], why[MESSAGE_LENGTH] = "";
+FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resources) {
+    char package_dir[4400], why[MESSAGE_LENGTH] = "";
     PyObject *cls = NULL, *args = NULL, *slave = NULL;
     Backend *b;
     Gil g;
     int k, failed = 0;
-    if (!uri_to_path(resource_location, resources, sizeof resources)) {
-        fw_report_error(comp, "%s cannot be instantiated: fmuResourceLocation %s is not a file URI; this FMU runs "
-                        "Python code from its resources folder", MODEL_NAME,
-                        resource_location ? resource_location : "NULL");
+    if (resources == NULL) {
+        fw_report_error(comp, "%s cannot be instantiated: the host gave no resources folder (a local file), "
+                        "and this FMU runs Python code from it", MODEL_NAME);
         return 1;
     }
     if (load_python(comp, resources) != 0) return 1;
@@ -545,7 +525,7 @@ FW_INTERNAL int model_free(ModelInstance *comp) {
     comp->backend = NULL;
     free(b);
     if (result != NULL) return 0;
-    fw_log(comp, fmi2Error, "fmi2FreeInstance: %s; the instance's memory is kept, not freed, because Python "
+    fw_log(comp, fmi2Error, "freeing the instance: %s; the instance's memory is kept, not freed, because Python "
            "may still refer to it", why);
     return 1;
 }
@@ -579,7 +559,7 @@ FW_INTERNAL void model_safe_outputs(ModelInstance *comp) {
 FW_INTERNAL fmi2Status model_reset(ModelInstance *comp) {
     char why[MESSAGE_LENGTH];
     if (run(comp, "reset", why, sizeof why, 0) == 0) return fmi2OK;
-    fw_log(comp, fmi2Error, "fmi2Reset: %s", why);
+    fw_log(comp, fmi2Error, "reset: %s", why);
     return fmi2Error;
 }
 
@@ -635,7 +615,7 @@ FW_INTERNAL int model_state_save(ModelInstance *comp, int slot) {
     decref(b->states[slot]);
     b->states[slot] = state;
     leave(&g);
-    if (state == NULL) fw_log(comp, fmi2Error, "fmi2GetFMUstate: %s", why);
+    if (state == NULL) fw_log(comp, fmi2Error, "saving the FMU state: %s", why);
     return state == NULL;
 }
 
@@ -657,7 +637,7 @@ FW_INTERNAL int model_state_restore(ModelInstance *comp, int slot) {
     decref(result);
     decref(args);
     leave(&g);
-    if (result == NULL) fw_log(comp, fmi2Error, "fmi2SetFMUstate: the state cannot be restored: %s", why);
+    if (result == NULL) fw_log(comp, fmi2Error, "the state cannot be restored: %s", why);
     return result == NULL;
 }
 
@@ -708,6 +688,6 @@ FW_INTERNAL int model_state_load(ModelInstance *comp, int slot, const unsigned c
     decref(result);
     decref(args);
     leave(&g);
-    if (result == NULL) fw_log(comp, fmi2Error, "fmi2DeSerializeFMUstate: the model state is refused: %s", why);
+    if (result == NULL) fw_log(comp, fmi2Error, "the model state in the serialized state is refused: %s", why);
     return result == NULL;
 }

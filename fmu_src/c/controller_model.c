@@ -16,7 +16,7 @@
 #include <string.h>
 
 #define PLANNER_DEFINE_TABLES  /* the baked planner's arrays, from planner_data.h */
-#include "fmi2_framework.h"
+#include "framework.h"
 
 #define PI_RAD 3.141592653589793        /* math.pi */
 #define MAX_SAMPLES_PER_STEP 1e15       /* a longer step is refused instead of run for ages */

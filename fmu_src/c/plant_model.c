@@ -15,7 +15,7 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "fmi2_framework.h"
+#include "framework.h"
 
 #define MAX_SUBSTEPS 1e9    /* a step needing more RK4 substeps is refused instead of run for ages */
 

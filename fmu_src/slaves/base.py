@@ -1,7 +1,7 @@
 """The Python side of the embedded-Python FMU runtime: a slave whose variables live in C.
 
 ``fmu_src/c/backend_python.c`` makes one slave per FMU instance. The C framework
-(``fmu_src/c/fmi2_framework.c``) owns the FMI state machine, the argument checks,
+(``fmu_src/c/framework.c``) owns the FMI state machine, the argument checks,
 the logging and the values of every variable; the slave gets memoryviews on those
 value arrays and is called at these points only:
 
@@ -40,7 +40,7 @@ from ..parameters import check_bounds, fmi_name
 
 #: FMI 2.0 statuses (fmi2Status)
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
-#: bytes per String value in the runtime's store, its terminating NUL included (fmi2_framework.h)
+#: bytes per String value in the runtime's store, its terminating NUL included (framework.h)
 STRING_LENGTH = 256
 #: version tag of the slave's part of a serialized FMU state
 STATE_FORMAT = "grindfmu-slave-state-1"

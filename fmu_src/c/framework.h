@@ -1,9 +1,10 @@
-/* fmi2_framework.h: the FMI 2.0 co-simulation framework of every grindfmu FMU.
+/* framework.h: the FMI co-simulation framework of every grindfmu FMU, one core for FMI 2.0 and 3.0.
  *
- * The framework (fmi2_framework.c) owns everything FMI: the instance, the state
- * machine, the argument checks, the variable store, the FMU states and the
- * logging. Behind it sits one back end, which implements the hooks at the end of
- * this file:
+ * The framework owns everything FMI: the instance, the state machine, the argument
+ * checks, the variable store, the FMU states and the logging. framework.c is the
+ * version-neutral core; a front end per FMI version turns the standard's functions
+ * into calls of it: fmi2_functions.c (FMI 2.0) and fmi3_functions.c (FMI 3.0). Behind
+ * it sits one back end, which implements the hooks at the end of this file:
  *   - the native back end (backend_native.c with controller_model.c or plant_model.c):
  *     the C twins, plain C99 models;
  *   - the Python back end (backend_python.c): the models of fmu_src/, run by an
@@ -15,17 +16,19 @@
  * own state (ModelData).
  *
  * Discipline of the framework and the native back end: one allocation per
- * instance (in fmi2Instantiate, with the host's allocateMemory or calloc); the FMU
+ * instance (at instantiation, with the host's allocateMemory or calloc); the FMU
  * states live in a fixed pool inside it; no global mutable state; no file or OS
  * call in fmi2DoStep (messages go to the host's logger only). The Python back end
  * keeps its own data behind ModelInstance.backend.
  */
-#ifndef FMI2_FRAMEWORK_H
-#define FMI2_FRAMEWORK_H
+#ifndef FRAMEWORK_H
+#define FRAMEWORK_H
 
 #include <stddef.h>
 
-#include "fmi2Functions.h"
+/* The core and the back ends speak in the FMI 2.0 types (fmi2Status, fmi2Real, ...), which the
+ * front ends convert; FMI 3.0 numbers its statuses the same way. */
+#include "fmi2FunctionTypes.h"
 #include "config.h"
 
 /* Functions shared between the framework and the model files are hidden, so that
@@ -96,16 +99,23 @@ typedef struct {
 } Snapshot;
 
 typedef enum {
-    FW_INSTANTIATED = 1, FW_INITIALIZATION = 2, FW_STEP_COMPLETE = 4, FW_TERMINATED = 8
+    FW_INSTANTIATED = 1, FW_INITIALIZATION = 2, FW_STEP_COMPLETE = 4, FW_TERMINATED = 8,
+    FW_CONFIGURATION = 16   /* FMI 3.0 only */
 } FmiState;
+
+struct ModelInstance;
+/* A front end's bridge to the host's logger: one finished message, not a format. */
+typedef void (*FwSink)(struct ModelInstance *comp, fmi2Status status, const char *category, const char *message);
 
 typedef struct ModelInstance {
     unsigned magic;
+    int fmi_version;                        /* 2 or 3: the front end that made the instance */
     char instance_name[INSTANCE_NAME_LENGTH];
-    fmi2CallbackLogger logger;
-    fmi2CallbackFreeMemory free_memory;     /* NULL: allocated with calloc */
-    fmi2ComponentEnvironment environment;
-    fmi2Boolean logging_on;
+    FwSink sink;
+    void (*host_logger)(void);              /* the host's logger, called by sink with its own signature */
+    void *environment;                      /* the host's environment pointer, passed back to it */
+    void (*free_memory)(void *);            /* NULL: allocated with calloc */
+    int logging_on;
     unsigned categories;                    /* one bit per log category */
     FmiState state;
     unsigned warned;                        /* warn_once keys (not part of an FMU state) */
@@ -114,7 +124,7 @@ typedef struct ModelInstance {
     unsigned char pool_used[MAX_FMU_STATES];
     Snapshot pool_check;                    /* a deserialized state, checked before it is taken */
     char message[MESSAGE_LENGTH];
-    char escaped[2 * MESSAGE_LENGTH];
+    char escaped[2 * MESSAGE_LENGTH];       /* scratch of the sink */
     void *backend;                          /* the back end's own data (NULL in the native back end) */
 } ModelInstance;
 
@@ -161,16 +171,71 @@ FW_INTERNAL void fw_clear_warning(ModelInstance *comp, unsigned key);
 /* SpecSlave.fail: refuse every further step with message; safe outputs; log the error. */
 FW_INTERNAL void fw_fail(ModelInstance *comp, const char *message);
 
+/* ------------------------------------------------------------------ the core, for the front ends */
+
+/* NULL or not an instance of this FMU: nothing to log to */
+#define CHECK_COMPONENT(c) \
+    if ((c) == NULL || ((ModelInstance *)(c))->magic != INSTANCE_MAGIC) return fmi2Error; \
+    ModelInstance *comp = (ModelInstance *)(c)
+#define INSTANCE_MAGIC 0x47524e44u  /* "GRND" */
+
+#define GET_STATES (FW_INITIALIZATION | FW_STEP_COMPLETE | FW_TERMINATED)
+#define SET_STATES (FW_INSTANTIATED | FW_INITIALIZATION | FW_STEP_COMPLETE)
+#define STATE_STATES (FW_INSTANTIATED | FW_INITIALIZATION | FW_STEP_COMPLETE | FW_TERMINATED)
+#define TYPE_BIT(t) (1u << (t))
+
+/* A new instance with the start values, its back end instantiated; NULL after logging why.
+ * allocate/release: the host's memory functions, or NULL for calloc/free. resources: the
+ * FMU's resources folder (a path), or NULL. */
+FW_INTERNAL ModelInstance *fw_instantiate(const char *instance_name, int fmi_version, FwSink sink,
+                                          void (*host_logger)(void), void *environment,
+                                          void *(*allocate)(size_t, size_t), void (*release)(void *),
+                                          int logging_on, const char *resources);
+FW_INTERNAL void fw_free_instance(ModelInstance *comp);
+/* log "function is not allowed in state ..." unless the instance is in one of states */
+FW_INTERNAL int fw_allowed(ModelInstance *comp, const char *function, unsigned states);
+FW_INTERNAL int fw_not_null(ModelInstance *comp, const char *function, const void *pointer, const char *argument);
+FW_INTERNAL fmi2Status fw_set_debug_logging(ModelInstance *comp, const char *function, int logging_on,
+                                            size_t n_categories, const char *const categories[]);
+FW_INTERNAL fmi2Status fw_enter_initialization(ModelInstance *comp, const char *function, double start_time);
+FW_INTERNAL fmi2Status fw_exit_initialization(ModelInstance *comp, const char *function);
+FW_INTERNAL fmi2Status fw_terminate(ModelInstance *comp, const char *function);
+FW_INTERNAL fmi2Status fw_reset(ModelInstance *comp);
+FW_INTERNAL fmi2Status fw_do_step(ModelInstance *comp, const char *function, double current_time, double step_size);
+/* the variable behind vr if its type is in types (TYPE_BIT masks), else NULL after logging that it
+ * is not a `wanted` variable */
+FW_INTERNAL const VariableInfo *fw_variable(ModelInstance *comp, const char *function, unsigned vr,
+                                            unsigned types, const char *wanted);
+/* whether v may be set now (logs why not) */
+FW_INTERNAL int fw_settable(ModelInstance *comp, const char *function, const VariableInfo *v, unsigned vr);
+/* after a value was set: a parameter set after initialization is taken over at the next step */
+FW_INTERNAL void fw_value_set(ModelInstance *comp, const VariableInfo *v);
+/* set a String variable, checking its length; fmi2OK or fmi2Error (logged) */
+FW_INTERNAL fmi2Status fw_set_string(ModelInstance *comp, const char *function, const VariableInfo *v,
+                                     const char *value);
+/* FMU states: the pool of the instance */
+FW_INTERNAL fmi2Status fw_get_state(ModelInstance *comp, const char *function, void **state);
+FW_INTERNAL fmi2Status fw_set_state(ModelInstance *comp, const char *function, void *state);
+FW_INTERNAL fmi2Status fw_free_state(ModelInstance *comp, const char *function, void **state);
+FW_INTERNAL fmi2Status fw_serialized_size(ModelInstance *comp, const char *function, void *state, size_t *size);
+FW_INTERNAL fmi2Status fw_serialize(ModelInstance *comp, const char *function, void *state, unsigned char *out,
+                                    size_t size);
+FW_INTERNAL fmi2Status fw_deserialize(ModelInstance *comp, const char *function, const unsigned char *in,
+                                      size_t size, void **state);
+/* log that function is not provided, with why, and return fmi2Error */
+FW_INTERNAL fmi2Status fw_not_provided(ModelInstance *comp, const char *function, const char *why);
+
 /* ------------------------------------------------------------------ back-end hooks */
 
-/* fmi2Instantiate, after the framework has set the start values: 0, or 1 after logging why. */
-FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resource_location);
+/* Instantiation, after the framework has set the start values: 0, or 1 after logging why.
+ * resources: the FMU's resources folder (a path, not a URI), or NULL if the host gave none. */
+FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resources);
 
-/* fmi2FreeInstance, before the instance's memory is released: 0, or 1 if the memory must be kept
+/* Freeing, before the instance's memory is released: 0, or 1 if the memory must be kept
  * (leaked) because the back end could not make sure that nothing refers to it any more. */
 FW_INTERNAL int model_free(ModelInstance *comp);
 
-/* fmi2Reset, after the framework has set the start values: fmi2OK, or fmi2Error after logging why. */
+/* Reset, after the framework has set the start values: fmi2OK, or fmi2Error after logging why. */
 FW_INTERNAL fmi2Status model_reset(ModelInstance *comp);
 
 /* FMU states. The framework copies comp->d (a Snapshot) into pool[slot] and back; a back end
@@ -179,7 +244,7 @@ FW_INTERNAL fmi2Status model_reset(ModelInstance *comp);
 FW_INTERNAL int model_state_save(ModelInstance *comp, int slot);       /* comp->d was copied to pool[slot] */
 FW_INTERNAL int model_state_restore(ModelInstance *comp, int slot);    /* pool[slot] was copied to comp->d */
 FW_INTERNAL void model_state_free(ModelInstance *comp, int slot);      /* the slot is released */
-/* the back end's bytes of a saved state, for fmi2SerializeFMUstate (none: size 0) */
+/* the back end's bytes of a saved state, for serialization (none: size 0) */
 FW_INTERNAL void model_state_bytes(ModelInstance *comp, int slot, const unsigned char **data, size_t *size);
 /* take over the back end's bytes of a deserialized state for pool[slot], checking them */
 FW_INTERNAL int model_state_load(ModelInstance *comp, int slot, const unsigned char *data, size_t size);
