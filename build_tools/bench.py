@@ -62,13 +62,11 @@ def _timed_alone(path: Path, name: str, inputs: dict[str, list[float]], outputs:
     """Wall time of stepping one FMU through recorded inputs (set-up excluded) [s]."""
     comp = Component(name, path)
     try:
-        s = comp.slave
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
+        comp.enter_initialization(0.0)
         io = comp.real_io([comp.vr(n) for n in inputs], [comp.vr(n) for n in outputs])
         rows = [list(r) for r in zip(*inputs.values())]
         io.set(rows[0])
-        s.exitInitializationMode()
+        comp.slave.exitInitializationMode()
         t0 = time.perf_counter()
         for k, row in enumerate(rows):
             io.set(row)

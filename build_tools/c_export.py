@@ -30,30 +30,31 @@ from typing import Mapping
 
 from fmu_src.hysteresis import DRNNPIModel, PIModel, RBFPIModel, load_model
 from fmu_src.interface import SPECS, ModelSpec
-from modeldescription import model_description_xml
 
 from . import export as _export
 from . import fmu_build
 from .errors import BuildError
 from .export import read_planner
-from .fmu_build import (C_SOURCE_DIR, _c_array, _c_double, _c_matrix, _c_string, compile_and_pack, config_header,
-                        ensure_built, fmi_headers, variables_header, with_start_values)
+from .fmu_build import (C_SOURCE_DIR, _c_array, _c_double, _c_matrix, _c_string, check_fmi_version,
+                        compile_and_pack, ensure_built, source_build, with_start_values)
 
 #: hand-written C of the native back end: one model file per FMU, beside the framework
 MODEL_FILES = {"GrindingController": ("controller_model.c", "controller_model.h"),
                "PneumaticPlant": ("plant_model.c", "plant_model.h")}
-NATIVE_FILES = ("framework.c", "framework.h", "fmi2_functions.c", "backend_native.c")
 DEFAULT_PLANNER_NAME = "planner.json"
 
 
-def gcc_command(model_name: str) -> str:
+LIBRARIES = ("-lm",)
+
+
+def gcc_command(model_name: str, fmi_version: int = 2) -> str:
     """The one-line gcc command that builds a C twin's binary, run in the folder it was unzipped into."""
-    return fmu_build.gcc_command(model_name, native_sources(model_name), ("-lm",))
+    return fmu_build.gcc_command(model_name, fmi_version, native_sources(model_name, fmi_version), LIBRARIES)
 
 
-def native_sources(model_name: str) -> tuple[str, ...]:
-    """The C files of a C twin: the framework, the native back end and the model."""
-    return ("framework.c", "fmi2_functions.c", "backend_native.c", MODEL_FILES[model_name][0])
+def native_sources(model_name: str, fmi_version: int = 2) -> tuple[str, ...]:
+    """The C files of a C twin: the framework, its front end, the native back end and the model."""
+    return fmu_build.framework_sources(fmi_version, ("backend_native.c", MODEL_FILES[model_name][0]))
 
 
 _PLANNER_KINDS = {PIModel: "PLANNER_PI", RBFPIModel: "PLANNER_RBF_PI", DRNNPIModel: "PLANNER_DRNN_PI"}
@@ -114,7 +115,7 @@ def planner_header(model, name: str) -> str:
     return "\n".join(lines)
 
 
-def _readme(spec: ModelSpec, planner_name: str | None) -> str:
+def _readme(spec: ModelSpec, planner_name: str | None, command: str, fmi_version: int) -> str:
     model_c, model_h = MODEL_FILES[spec.model_name]
     planner = ""
     if spec.model_name == "GrindingController":
@@ -122,35 +123,42 @@ def _readme(spec: ModelSpec, planner_name: str | None) -> str:
                    + (f"planner_model = \"{planner_name}\" runs the model baked into planner_data.h "
                       f"(generated from {planner_name}, kept beside it for reference; the binary reads no file)."
                       if planner_name else "no other model is baked into this FMU.")
-                   + "\nAny other value is an error at fmi2ExitInitializationMode naming planner_model.\n")
+                   + f"\nAny other value is an error at fmi{fmi_version}ExitInitializationMode naming planner_model.\n")
     return f"""{spec.model_name}: the C-source twin of the Python-backed {spec.model_name} FMU (grindfmu).
 
 Build the binary from these sources alone. In the folder the FMU was unzipped into
-(binaries/linux64/ is part of the FMU), run this one line:
+({fmu_build.BINARY_DIRS[fmi_version]}/ under binaries/ is part of the FMU), run this one line:
 
-    {gcc_command(spec.model_name)}
+    {command}
 
 then zip that folder again (modelDescription.xml at the top of the zip) to get the FMU.
 -ffp-contract=off and no -ffast-math keep the arithmetic the Python twin's, bit for bit;
--fvisibility=hidden exports the fmi2 functions only.
+-fvisibility=hidden exports the fmi{fmi_version} functions only.{BUILD_DESCRIPTION if fmi_version == 3 else ""}
 
 Files:
   framework.c/.h       the framework: state machine, argument checks, FMU states, logging
-  fmi2_functions.c     the FMI 2.0 functions
+  {fmu_build.FRONT_ENDS[fmi_version]:<20} the FMI {fmi_version}.0 functions
   {model_c:<20} the equations (fmu_src/ in C, in the same operation order)
   {model_h:<20} the model's state
   config.h             generated from the interface spec: identity, value references, sizes
   variables.h          generated: variable table, start values, parameter bounds
-{"  planner_data.h       generated: the baked planner model" + chr(10) if spec.model_name == "GrindingController" else ""}  fmi2*.h              the FMI 2.0 headers
+{"  planner_data.h       generated: the baked planner model" + chr(10) if spec.model_name == "GrindingController" else ""}  fmi*.h               the FMI headers
 {planner}
-Statuses: a refused call (misuse, a non-finite input, a bad step) returns fmi2Error with a
+Statuses: a refused call (misuse, a non-finite input, a bad step) returns fmi{fmi_version}Error with a
 message naming the variable; the instance stays usable and the next good call continues.
 """
 
 
+#: the README's note on sources/buildDescription.xml (FMI 3.0)
+BUILD_DESCRIPTION = """
+sources/buildDescription.xml lists the same files for tools that compile from source
+(fmpy's build, HIL cross-compilers); on x86-64 no FMA is used by default, so those
+builds give the same numbers without -ffp-contract=off."""
+
+
 # --------------------------------------------------------------------------- the build
 
-def _digest(spec: ModelSpec, planner_json: bytes, planner_name: str | None) -> str:
+def _digest(spec: ModelSpec, planner_json: bytes, planner_name: str | None, fmi_version: int) -> str:
     h = hashlib.sha256()
     for path in sorted(C_SOURCE_DIR.iterdir()):
         if path.suffix in (".c", ".h"):
@@ -158,8 +166,10 @@ def _digest(spec: ModelSpec, planner_json: bytes, planner_name: str | None) -> s
             h.update(path.read_bytes())
     h.update(Path(__file__).read_bytes())
     h.update(repr(spec).encode())
+    h.update(Path(fmu_build.__file__).read_bytes())
     h.update(planner_json)
     h.update(repr(planner_name).encode())
+    h.update(f"fmi{fmi_version}".encode())
     return h.hexdigest()[:16]
 
 
@@ -171,6 +181,8 @@ class CBuildPlan:
     files: dict[str, bytes]
     digest: str
     guid: str
+    command: str
+    fmi_version: int
 
 
 def shipped_planner(model_name: str) -> tuple[dict | None, str | None]:
@@ -188,7 +200,8 @@ def shipped_planner(model_name: str) -> tuple[dict | None, str | None]:
 
 
 def plan_c_build(model_name: str, *, start_values: Mapping[str, object] | None = None,
-                 planner: Mapping | None = None, planner_name: str = DEFAULT_PLANNER_NAME) -> CBuildPlan:
+                 planner: Mapping | None = None, planner_name: str = DEFAULT_PLANNER_NAME,
+                 fmi_version: int = 2) -> CBuildPlan:
     """Resolve the spec, generate the model description and headers, and collect the sources.
 
     Without ``planner``, the controller bakes the planner the Python FMU ships
@@ -212,26 +225,24 @@ def plan_c_build(model_name: str, *, start_values: Mapping[str, object] | None =
         except ValueError as exc:
             raise BuildError(f"planner: {exc}") from None
         planner_json = (json.dumps(model.to_dict(), indent=2, allow_nan=False) + "\n").encode()
-    source_files = native_sources(model_name)
-    xml = model_description_xml(spec, needs_execution_tool=False, source_files=source_files)
-    guid = re.search(rb'guid="([^"]+)"', xml).group(1).decode()
-    digest = _digest(spec, planner_json, planner_name if model is not None else None)
-    files = {"modelDescription.xml": xml}
-    for name in NATIVE_FILES + MODEL_FILES[model_name]:
-        files[f"sources/{name}"] = (C_SOURCE_DIR / name).read_bytes()
-    files.update(fmi_headers())
-    files["sources/config.h"] = config_header(spec, guid, digest, model_header=MODEL_FILES[model_name][1]).encode()
-    files["sources/variables.h"] = variables_header(spec).encode()
+    check_fmi_version(fmi_version)
+    digest = _digest(spec, planner_json, planner_name if model is not None else None, fmi_version)
+    model_c, model_h = MODEL_FILES[model_name]
+    build = source_build(spec, fmi_version=fmi_version, digest=digest, back_end=("backend_native.c", model_c),
+                         headers=(model_h,), libraries=LIBRARIES, model_header=model_h)
+    files = dict(build.files)
     if model_name == "GrindingController":
         files["sources/planner_data.h"] = planner_header(model, planner_name).encode()
         if model is not None:
             files[f"sources/{planner_name}"] = planner_json
-    files["sources/README.txt"] = _readme(spec, planner_name if model is not None else None).encode()
-    return CBuildPlan(spec, files, digest, guid)
+    files["sources/README.txt"] = _readme(spec, planner_name if model is not None else None, build.command,
+                                          fmi_version).encode()
+    return CBuildPlan(spec, files, digest, build.guid, build.command, fmi_version)
 
 
 def build_c_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str, object] | None = None,
-                planner: Mapping | None = None, planner_name: str = DEFAULT_PLANNER_NAME) -> Path:
+                planner: Mapping | None = None, planner_name: str = DEFAULT_PLANNER_NAME,
+                fmi_version: int = 2) -> Path:
     """Build the C-source twin of one FMU.
 
     Parameters
@@ -251,6 +262,8 @@ def build_c_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[s
         controller bakes the planner the Python FMU ships (``drnn_pi.json``), under its name.
     planner_name : str
         The ``planner_model`` value that selects the baked model (when ``planner`` is given).
+    fmi_version : int
+        2 or 3.
 
     Returns
     -------
@@ -262,16 +275,18 @@ def build_c_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[s
     BuildError
         On an unknown FMU or variable, a bad planner, or a failed compilation.
     """
-    plan = plan_c_build(model_name, start_values=start_values, planner=planner, planner_name=planner_name)
-    return compile_and_pack(plan.files, model_name, gcc_command(model_name), Path(out_dir) / f"{model_name}.fmu")
+    plan = plan_c_build(model_name, start_values=start_values, planner=planner, planner_name=planner_name,
+                        fmi_version=fmi_version)
+    return compile_and_pack(plan.files, model_name, plan.command, Path(out_dir) / f"{model_name}.fmu", fmi_version)
 
 
-def ensure_c_fmus(cache_dir: str | Path) -> dict[str, Path]:
+def ensure_c_fmus(cache_dir: str | Path, *, fmi_version: int = 2) -> dict[str, Path]:
     """Both default C FMUs in ``cache_dir``, rebuilt only when missing or stale (their digest differs)."""
-    return ensure_built(cache_dir, lambda name: plan_c_build(name).digest, build_c_fmu)
+    return ensure_built(cache_dir, lambda name: plan_c_build(name, fmi_version=fmi_version).digest,
+                        lambda name, folder: build_c_fmu(name, folder, fmi_version=fmi_version))
 
 
-def build_all_c(out_dir: str | Path, *, planner: str | Path | None = None) -> dict[str, Path]:
+def build_all_c(out_dir: str | Path, *, planner: str | Path | None = None, fmi_version: int = 2) -> dict[str, Path]:
     """Build both C FMUs into ``out_dir``; returns model name -> path (``grindfmu build --runtime c``).
 
     Parameters
@@ -285,5 +300,5 @@ def build_all_c(out_dir: str | Path, *, planner: str | Path | None = None) -> di
     if planner is not None:
         _, model = read_planner(planner)
         controller = {"start_values": {"planner_model": DEFAULT_PLANNER_NAME}, "planner": model.to_dict()}
-    return {"GrindingController": build_c_fmu("GrindingController", out_dir, **controller),
-            "PneumaticPlant": build_c_fmu("PneumaticPlant", out_dir)}
+    return {"GrindingController": build_c_fmu("GrindingController", out_dir, fmi_version=fmi_version, **controller),
+            "PneumaticPlant": build_c_fmu("PneumaticPlant", out_dir, fmi_version=fmi_version)}

@@ -7,6 +7,9 @@ and steps; then the plant reads the controller's new voltage and steps to t_k+1.
 The controller's voltage computed from p(t_k) therefore acts on the plant from
 t_k on: one sample of computation delay, as on a real digital controller, and no
 extra delay from the co-simulation (a Jacobi master, like libcosim, adds one step).
+
+FMI 2.0 and FMI 3.0 FMUs are both accepted (fmpy's ``FMU2Slave`` and ``FMU3Slave``);
+:class:`Component` hides the difference.
 """
 from __future__ import annotations
 
@@ -17,16 +20,20 @@ from typing import Callable, Mapping
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
+from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
 
 from .errors import SimulationError
 from .system import COMPONENTS, CONNECTIONS, EXPERIMENT_INPUTS, STEP_ORDER
 
-_SETTERS = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger",
-            "Boolean": "setBoolean", "String": "setString"}
+#: fmpy's setter of each variable type, by FMI version
+_SETTERS = {2: {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger",
+                "Boolean": "setBoolean", "String": "setString"},
+            3: {"Float64": "setFloat64", "Int32": "setInt32", "Enumeration": "setInt64",
+                "Boolean": "setBoolean", "String": "setString"}}
 
 
 class Component:
-    """One instantiated FMU with its variables looked up by name."""
+    """One instantiated FMU (FMI 2.0 or 3.0) with its variables looked up by name."""
 
     def __init__(self, name: str, fmu_path: str | Path, *, logging_on: bool = False):
         self.name = name
@@ -35,10 +42,11 @@ class Component:
             raise SimulationError(f"{name}: FMU {self.path} does not exist")
         self.description = read_model_description(str(self.path))
         self.variables = {v.name: v for v in self.description.modelVariables}
+        self.fmi_version = 3 if self.description.fmiVersion.startswith("3") else 2
         self.unzipdir = extract(str(self.path))
-        self.slave = FMU2Slave(guid=self.description.guid, unzipDirectory=self.unzipdir,
-                               modelIdentifier=self.description.coSimulation.modelIdentifier,
-                               instanceName=name)
+        cls = FMU3Slave if self.fmi_version == 3 else FMU2Slave
+        self.slave = cls(guid=self.description.guid, unzipDirectory=self.unzipdir,
+                         modelIdentifier=self.description.coSimulation.modelIdentifier, instanceName=name)
         try:
             self.slave.instantiate(loggingOn=logging_on)
         except Exception as exc:
@@ -59,7 +67,29 @@ class Component:
             if name not in self.variables:
                 raise SimulationError(f"{self.name} has no variable {name!r}")
             v = self.variables[name]
-            getattr(self.slave, _SETTERS[v.type])([v.valueReference], [value])
+            getattr(self.slave, _SETTERS[self.fmi_version][v.type])([v.valueReference], [value])
+
+    def enter_initialization(self, start_time: float = 0.0, start_values: Mapping[str, object] | None = None) -> None:
+        """Set up the experiment at ``start_time``, set ``start_values`` and enter initialization mode."""
+        if self.fmi_version == 2:
+            self.slave.setupExperiment(startTime=start_time)
+            self.set(start_values or {})
+            self.slave.enterInitializationMode()
+        else:
+            self.set(start_values or {})
+            self.slave.enterInitializationMode(startTime=start_time)
+
+    def get_state(self):
+        return self.slave.getFMUstate() if self.fmi_version == 2 else self.slave.getFMUState()
+
+    def set_state(self, state) -> None:
+        (self.slave.setFMUstate if self.fmi_version == 2 else self.slave.setFMUState)(state)
+
+    def serialize(self, state) -> bytes:
+        return (self.slave.serializeFMUstate if self.fmi_version == 2 else self.slave.serializeFMUState)(state)
+
+    def deserialize(self, blob: bytes):
+        return (self.slave.deSerializeFMUstate if self.fmi_version == 2 else self.slave.deserializeFMUState)(blob)
 
     def free(self) -> None:
         try:
@@ -83,30 +113,42 @@ class RealIO:
     """
 
     def __init__(self, component: Component, inputs: list[int], outputs: list[int]):
-        dll, self.name = component.slave.dll, component.name
-        self._set, self._step, self._get = (dll[f] for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
+        dll, self.name, v = component.slave.dll, component.name, component.fmi_version
+        names = (("fmi2SetReal", "fmi2DoStep", "fmi2GetReal") if v == 2 else
+                 ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64"))
+        self._set, self._step, self._get = (dll[f] for f in names)
+        self._names = names
         for function in (self._set, self._step, self._get):
             function.restype = ctypes.c_int
         self._instance = ctypes.c_void_p(component.slave.component)
-        self._in_vrs = (fmi2ValueReference * len(inputs))(*inputs)
+        self._in_vrs = (fmi2ValueReference * len(inputs))(*inputs)  # fmi3ValueReference is the same uint32
         self._in = (fmi2Real * len(inputs))()
         self._n_in = ctypes.c_size_t(len(inputs))
         self._out_vrs = (fmi2ValueReference * len(outputs))(*outputs)
         self._out = (fmi2Real * len(outputs))()
         self._n_out = ctypes.c_size_t(len(outputs))
+        if v == 2:
+            self._set_args = (self._instance, self._in_vrs, self._n_in, self._in)
+            self._get_args = (self._instance, self._out_vrs, self._n_out, self._out)
+            self._flags = ()
+        else:
+            self._set_args = (self._instance, self._in_vrs, self._n_in, self._in, self._n_in)
+            self._get_args = (self._instance, self._out_vrs, self._n_out, self._out, self._n_out)
+            self._flags = tuple(ctypes.byref(x) for x in (fmi3Boolean(), fmi3Boolean(), fmi3Boolean(),
+                                                           fmi3Float64()))
 
     def set(self, values: list[float]) -> None:
         self._in[:] = values
-        if self._set(self._instance, self._in_vrs, self._n_in, self._in) > 1:
-            raise SimulationError(f"{self.name}: fmi2SetReal was refused; its message is on stderr")
+        if self._set(*self._set_args) > 1:
+            raise SimulationError(f"{self.name}: {self._names[0]} was refused; its message is on stderr")
 
     def step(self, t: float, h: float) -> None:
-        if self._step(self._instance, ctypes.c_double(t), ctypes.c_double(h), 1) > 1:
+        if self._step(self._instance, ctypes.c_double(t), ctypes.c_double(h), 1, *self._flags) > 1:
             raise SimulationError(f"{self.name}: doStep at t = {t:g} s was refused; its message is on stderr")
 
     def get(self) -> list[float]:
-        if self._get(self._instance, self._out_vrs, self._n_out, self._out) > 1:
-            raise SimulationError(f"{self.name}: fmi2GetReal was refused; its message is on stderr")
+        if self._get(*self._get_args) > 1:
+            raise SimulationError(f"{self.name}: {self._names[2]} was refused; its message is on stderr")
         return self._out[:]
 
 
@@ -172,9 +214,7 @@ class ClosedLoop:
         and the experiment inputs); the controller then reads them.
         """
         for comp in self.components.values():
-            comp.slave.setupExperiment(startTime=0.0)
-            comp.set(self.start_values.get(comp.name, {}))
-            comp.slave.enterInitializationMode()
+            comp.enter_initialization(0.0, self.start_values.get(comp.name, {}))
         for name in STEP_ORDER:
             self.latest[name] = [0.0] * len(self.components[name].outputs)
         for entry in reversed(self._plan):
@@ -218,13 +258,13 @@ class ClosedLoop:
 
     def get_state(self) -> dict:
         """fmi2GetFMUstate of every component, with the master's copy of their outputs."""
-        return {"fmus": {name: c.slave.getFMUstate() for name, c in self.components.items()},
+        return {"fmus": {name: c.get_state() for name, c in self.components.items()},
                 "latest": {name: list(v) for name, v in self.latest.items()}}
 
     def set_state(self, state: Mapping) -> None:
         """fmi2SetFMUstate of every component, and the master's copy of their outputs."""
         for name, s in state["fmus"].items():
-            self.components[name].slave.setFMUstate(s)
+            self.components[name].set_state(s)
         self.latest = {name: list(v) for name, v in state["latest"].items()}
 
     def free(self) -> None:

@@ -23,7 +23,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import re
 import sys
 import sysconfig
 from pathlib import Path
@@ -31,7 +30,6 @@ from typing import Mapping
 
 import fmu_src
 from fmu_src.interface import SPECS, ModelSpec
-from modeldescription import model_description_xml
 
 from . import fmu_build
 from .errors import BuildError
@@ -47,8 +45,8 @@ DEFAULT_PLANNER = DATA_DIR / "drnn_pi.json"
 #: resource name of a planner given with ``grindfmu build --planner``
 PLANNER_RESOURCE = "planner.json"
 #: the C files of the runtime, in fmu_src/c
-RUNTIME_SOURCES = ("framework.c", "fmi2_functions.c", "backend_python.c")
-RUNTIME_HEADERS = ("framework.h", "backend_python.h")
+RUNTIME_SOURCES = ("backend_python.c",)
+RUNTIME_HEADERS = ("backend_python.h",)
 RUNTIME_LIBRARIES = ("-ldl", "-lpthread")
 #: the interpreter record the runtime reads (key=value lines)
 PYTHON_RECORD = "python_runtime.txt"
@@ -59,9 +57,10 @@ def source_files() -> list[Path]:
     return sorted(p for p in SOURCE_DIR.rglob("*.py") if "__pycache__" not in p.parts)
 
 
-def gcc_command(model_name: str) -> str:
+def gcc_command(model_name: str, fmi_version: int = 2) -> str:
     """The gcc command that builds a Python-backed FMU's binary from its ``sources/``."""
-    return fmu_build.gcc_command(model_name, RUNTIME_SOURCES, RUNTIME_LIBRARIES)
+    return fmu_build.gcc_command(model_name, fmi_version, fmu_build.framework_sources(fmi_version, RUNTIME_SOURCES),
+                                 RUNTIME_LIBRARIES)
 
 
 def content_hash(spec: ModelSpec, resources: Mapping[str, bytes]) -> str:
@@ -88,7 +87,7 @@ def python_record() -> bytes:
     return ("\n".join(lines) + "\n").encode()
 
 
-def _readme(spec: ModelSpec, package: str) -> str:
+def _readme(spec: ModelSpec, package: str, command: str, fmi_version: int) -> str:
     return f"""{spec.model_name}: a Python-backed FMU of grindfmu, on its embedded-Python runtime.
 
 The model is plain Python (resources/{package}/, standard library only). The binary is
@@ -99,20 +98,20 @@ the library named in resources/{PYTHON_RECORD}; libpython3.14 down to 3.10 by th
 usual names.
 
 Build the binary from these sources alone. In the folder the FMU was unzipped into
-(binaries/linux64/ is part of the FMU), run this one line:
+({fmu_build.BINARY_DIRS[fmi_version]}/ under binaries/ is part of the FMU), run this one line:
 
-    {gcc_command(spec.model_name)}
+    {command}
 
 then zip that folder again (modelDescription.xml at the top of the zip) to get the FMU.
 No Python headers are needed: the CPython functions are looked up at run time.
 
 Files:
   framework.c/.h       the framework: state machine, argument checks, FMU states, logging
-  fmi2_functions.c     the FMI 2.0 functions
+  {fmu_build.FRONT_ENDS[fmi_version]:<20} the FMI {fmi_version}.0 functions
   backend_python.c/.h  the Python back end: finds and enters Python, calls the slave object
   config.h             generated from the interface spec: identity, value references, sizes
   variables.h          generated: variable table, start values, parameter bounds
-  fmi2*.h              the FMI 2.0 headers
+  fmi*.h               the FMI headers
 """
 
 
@@ -123,6 +122,8 @@ class BuildPlan:
     spec: ModelSpec
     files: dict[str, bytes]
     digest: str
+    command: str
+    fmi_version: int
 
     @property
     def package(self) -> str:
@@ -132,7 +133,7 @@ class BuildPlan:
 
 def plan_build(model_name: str, *, start_values: Mapping[str, object] | None = None,
                resources: Mapping[str, bytes] | None = None, slave: tuple[str, str] | None = None,
-               modules: Mapping[str, bytes] | None = None) -> BuildPlan:
+               modules: Mapping[str, bytes] | None = None, fmi_version: int = 2) -> BuildPlan:
     """Resolve the spec, resources and content digest of one FMU, and collect its files.
 
     ``slave`` and ``modules`` (see :func:`build_fmu`) replace the slave class and add modules.
@@ -143,12 +144,15 @@ def plan_build(model_name: str, *, start_values: Mapping[str, object] | None = N
     resources = {**shipped_resources(model_name), **(resources or {})}
     modules = dict(modules or {})
     module, cls = slave or SLAVES[model_name]
+    fmu_build.check_fmi_version(fmi_version)
     digest = content_hash(spec, {**resources, **{f"module:{k}": v for k, v in modules.items()},
-                                 "slave": f"{module}:{cls}".encode()})
+                                 "slave": f"{module}:{cls}".encode(), "fmi": f"{fmi_version}".encode()})
     package = f"_grindfmu_{model_name}_{digest}"
-    xml = model_description_xml(spec, needs_execution_tool=False, source_files=RUNTIME_SOURCES)
-    guid = re.search(rb'guid="([^"]+)"', xml).group(1).decode()
-    files = {"modelDescription.xml": xml}
+    defines = {"PY_PACKAGE": package, "PY_SLAVE_MODULE": module, "PY_SLAVE_CLASS": cls}
+    build = fmu_build.source_build(spec, fmi_version=fmi_version, digest=digest, back_end=RUNTIME_SOURCES,
+                                   headers=RUNTIME_HEADERS, libraries=RUNTIME_LIBRARIES,
+                                   model_header="backend_python.h", defines=defines)
+    files = dict(build.files)
     for path in source_files():
         files[f"resources/{package}/{path.relative_to(SOURCE_DIR).as_posix()}"] = path.read_bytes()
     for name, data in modules.items():
@@ -156,15 +160,8 @@ def plan_build(model_name: str, *, start_values: Mapping[str, object] | None = N
     for name, data in resources.items():
         files[f"resources/{name}"] = data
     files[f"resources/{PYTHON_RECORD}"] = python_record()
-    for name in RUNTIME_SOURCES + RUNTIME_HEADERS:
-        files[f"sources/{name}"] = (C_SOURCE_DIR / name).read_bytes()
-    files.update(fmu_build.fmi_headers())
-    defines = {"PY_PACKAGE": package, "PY_SLAVE_MODULE": module, "PY_SLAVE_CLASS": cls}
-    files["sources/config.h"] = fmu_build.config_header(spec, guid, digest, model_header="backend_python.h",
-                                                       defines=defines).encode()
-    files["sources/variables.h"] = fmu_build.variables_header(spec).encode()
-    files["sources/README.txt"] = _readme(spec, package).encode()
-    return BuildPlan(spec, files, digest)
+    files["sources/README.txt"] = _readme(spec, package, build.command, fmi_version).encode()
+    return BuildPlan(spec, files, digest, build.command, fmi_version)
 
 
 def shipped_resources(model_name: str) -> dict[str, bytes]:
@@ -197,7 +194,7 @@ def planner_options(planner_file: str | Path) -> tuple[dict, dict]:
 
 def build_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str, object] | None = None,
               resources: Mapping[str, bytes] | None = None, slave: tuple[str, str] | None = None,
-              modules: Mapping[str, bytes] | None = None) -> Path:
+              modules: Mapping[str, bytes] | None = None, fmi_version: int = 2) -> Path:
     """Build one Python-backed FMU.
 
     Parameters
@@ -217,6 +214,8 @@ def build_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str
     modules : mapping, optional
         More modules for the bundled package, path inside it -> source bytes (e.g. a
         slave subclass).
+    fmi_version : int
+        2 or 3: the front end and the model description.
 
     Returns
     -------
@@ -228,17 +227,19 @@ def build_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str
     BuildError
         On an unknown FMU or variable, or a failed compilation (gcc is needed).
     """
-    plan = plan_build(model_name, start_values=start_values, resources=resources, slave=slave, modules=modules)
-    return fmu_build.compile_and_pack(plan.files, model_name, gcc_command(model_name),
-                                     Path(out_dir) / f"{model_name}.fmu")
+    plan = plan_build(model_name, start_values=start_values, resources=resources, slave=slave, modules=modules,
+                      fmi_version=fmi_version)
+    return fmu_build.compile_and_pack(plan.files, model_name, plan.command, Path(out_dir) / f"{model_name}.fmu",
+                                     fmi_version)
 
 
-def ensure_fmus(cache_dir: str | Path) -> dict[str, Path]:
+def ensure_fmus(cache_dir: str | Path, *, fmi_version: int = 2) -> dict[str, Path]:
     """Both default FMUs in ``cache_dir``, rebuilt only when missing or stale (their digest differs)."""
-    return ensure_built(cache_dir, lambda name: plan_build(name).digest, build_fmu)
+    return ensure_built(cache_dir, lambda name: plan_build(name, fmi_version=fmi_version).digest,
+                        lambda name, folder: build_fmu(name, folder, fmi_version=fmi_version))
 
 
-def build_all(out_dir: str | Path, *, planner: str | Path | None = None) -> dict[str, Path]:
+def build_all(out_dir: str | Path, *, planner: str | Path | None = None, fmi_version: int = 2) -> dict[str, Path]:
     """Build both FMUs into ``out_dir``; returns model name -> path.
 
     Parameters
@@ -249,6 +250,6 @@ def build_all(out_dir: str | Path, *, planner: str | Path | None = None) -> dict
     start_values, resources = planner_options(planner) if planner is not None else ({}, {})
     return {
         "GrindingController": build_fmu("GrindingController", out_dir, start_values=start_values,
-                                        resources=resources),
-        "PneumaticPlant": build_fmu("PneumaticPlant", out_dir),
+                                        resources=resources, fmi_version=fmi_version),
+        "PneumaticPlant": build_fmu("PneumaticPlant", out_dir, fmi_version=fmi_version),
     }

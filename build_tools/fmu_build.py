@@ -38,7 +38,15 @@ from .files import write_zip
 #: the C framework and its back ends
 C_SOURCE_DIR = Path(fmu_src.__file__).parent / "c"
 FMI_HEADER_DIR = Path(fmpy.__file__).parent / "c-code"
-FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+#: the FMI headers (from fmpy) each version's sources need; the core speaks in the FMI 2.0 types
+FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+               3: ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h", "fmi3Functions.h", "fmi3FunctionTypes.h",
+                   "fmi3PlatformTypes.h")}
+#: the framework's front end of each FMI version
+FRONT_ENDS = {2: "fmi2_functions.c", 3: "fmi3_functions.c"}
+#: the folder of the 64-bit Linux binary, as each version names it
+BINARY_DIRS = {2: "linux64", 3: "x86_64-linux"}
+FMI_VERSIONS = (2, 3)
 #: the parameter dataclasses of each FMU, in the order its slave checks them (params_of)
 PARAMETER_GROUPS = {"GrindingController": (TrackerParams, PlannerParams), "PneumaticPlant": (PlantParams,)}
 #: C flags: C99, no contraction into FMA and no fast-math, so the arithmetic is Python's
@@ -53,19 +61,38 @@ _TYPES = {"Real": "TYPE_REAL", "Integer": "TYPE_INTEGER", "Enumeration": "TYPE_E
           "Boolean": "TYPE_BOOLEAN", "String": "TYPE_STRING"}
 
 
-def gcc_command(model_name: str, sources: tuple[str, ...], libraries: tuple[str, ...]) -> str:
+def check_fmi_version(fmi_version: int) -> int:
+    """``fmi_version`` if it is 2 or 3 (BuildError otherwise)."""
+    if fmi_version not in FMI_VERSIONS:
+        raise BuildError(f"FMI version {fmi_version!r} is not supported; choose 2 or 3")
+    return fmi_version
+
+
+def binary_path(model_name: str, fmi_version: int) -> str:
+    """Where an FMU keeps its 64-bit Linux binary."""
+    return f"binaries/{BINARY_DIRS[fmi_version]}/{model_name}.so"
+
+
+def framework_sources(fmi_version: int, back_end: tuple[str, ...]) -> tuple[str, ...]:
+    """The C files an FMU compiles: the core, the front end of its FMI version and the back end's files."""
+    return ("framework.c", FRONT_ENDS[fmi_version], *back_end)
+
+
+def gcc_command(model_name: str, fmi_version: int, sources: tuple[str, ...], libraries: tuple[str, ...]) -> str:
     """The one-line gcc command that builds an FMU's binary, run in the folder it was unzipped into.
 
     Parameters
     ----------
     model_name : str
-        The FMU (its binary is ``binaries/linux64/<model_name>.so``).
+        The FMU (its binary is :func:`binary_path`).
+    fmi_version : int
+        2 or 3.
     sources : tuple of str
         The C files in ``sources/``.
     libraries : tuple of str
         Linker flags after the sources.
     """
-    return " ".join(("gcc", *CFLAGS, "-shared", "-Isources", f"-o binaries/linux64/{model_name}.so",
+    return " ".join(("gcc", *CFLAGS, "-shared", "-Isources", f"-o {binary_path(model_name, fmi_version)}",
                      *(f"sources/{name}" for name in sources), *libraries))
 
 
@@ -241,18 +268,73 @@ def variables_header(spec: ModelSpec) -> str:
     return "\n".join(lines)
 
 
-def fmi_headers() -> dict[str, bytes]:
-    """The FMI 2.0 headers (from fmpy) as ``sources/`` entries of an FMU."""
+def fmi_headers(fmi_version: int) -> dict[str, bytes]:
+    """The FMI headers (from fmpy) one version's sources need, as ``sources/`` entries of an FMU."""
     files = {}
-    for name in FMI_HEADERS:
+    for name in FMI_HEADERS[fmi_version]:
         path = FMI_HEADER_DIR / name
         if not path.exists():
-            raise BuildError(f"the FMI 2.0 header {path} is missing (it ships with fmpy)")
+            raise BuildError(f"the FMI header {path} is missing (it ships with fmpy)")
         files[f"sources/{name}"] = path.read_bytes()
     return files
 
 
-def compile_binary(folder: str | Path, model_name: str, command: str) -> str:
+@dataclasses.dataclass(frozen=True)
+class SourceBuild:
+    """The model description and ``sources/`` of an FMU on the framework, and the command that compiles them."""
+
+    files: dict[str, bytes]
+    guid: str
+    command: str
+
+
+def source_build(spec: ModelSpec, *, fmi_version: int, digest: str, back_end: tuple[str, ...],
+                 headers: tuple[str, ...], libraries: tuple[str, ...], model_header: str,
+                 defines: Mapping[str, str] | None = None) -> SourceBuild:
+    """The modelDescription.xml and ``sources/`` of an FMU on the C framework.
+
+    Parameters
+    ----------
+    spec : ModelSpec
+        The interface spec, start values applied.
+    fmi_version : int
+        2 (``SourceFiles`` in the model description) or 3 (``sources/buildDescription.xml``).
+    digest : str
+        The build digest ``config.h`` carries (the build cache compares it).
+    back_end : tuple of str
+        The back end's C files in ``fmu_src/c``, compiled after the core and the front end.
+    headers : tuple of str
+        The back end's headers in ``fmu_src/c``.
+    libraries : tuple of str
+        Linker flags (``-lm``, ...).
+    model_header, defines
+        As :func:`config_header` takes them.
+    """
+    from modeldescription import model_description_xml
+    from modeldescription.fmi3 import build_description_xml, model_description_xml as model_description3_xml
+    check_fmi_version(fmi_version)
+    sources = framework_sources(fmi_version, back_end)
+    if fmi_version == 2:
+        xml = model_description_xml(spec, needs_execution_tool=False, source_files=sources)
+        guid = re.search(rb'guid="([^"]+)"', xml).group(1).decode()
+    else:
+        xml = model_description3_xml(spec)
+        guid = re.search(rb'instantiationToken="([^"]+)"', xml).group(1).decode()
+    files = {"modelDescription.xml": xml}
+    for name in sources + ("framework.h",) + headers:
+        files[f"sources/{name}"] = (C_SOURCE_DIR / name).read_bytes()
+    files.update(fmi_headers(fmi_version))
+    files["sources/config.h"] = config_header(spec, guid, digest, model_header=model_header,
+                                              defines=defines).encode()
+    files["sources/variables.h"] = variables_header(spec).encode()
+    if fmi_version == 3:
+        files["sources/buildDescription.xml"] = build_description_xml(
+            spec.model_name, sources, libraries=[flag[2:] for flag in libraries if flag.startswith("-l")],
+            compiler_options=" ".join(CFLAGS))
+    return SourceBuild(files, guid, gcc_command(spec.model_name, fmi_version, sources, libraries))
+
+
+def compile_binary(folder: str | Path, model_name: str, command: str, fmi_version: int = 2) -> str:
     """Run a gcc ``command`` (:func:`gcc_command`) in an unzipped FMU ``folder``.
 
     Returns gcc's messages (warnings).
@@ -263,7 +345,7 @@ def compile_binary(folder: str | Path, model_name: str, command: str) -> str:
         If gcc is missing or the compilation fails.
     """
     folder = Path(folder)
-    (folder / "binaries" / "linux64").mkdir(parents=True, exist_ok=True)
+    (folder / binary_path(model_name, fmi_version)).parent.mkdir(parents=True, exist_ok=True)
     if shutil.which("gcc") is None:
         raise BuildError("gcc is needed to build the C twin of the FMUs, and it is not on PATH")
     result = subprocess.run(shlex.split(command), cwd=folder, capture_output=True, text=True)
@@ -277,15 +359,16 @@ def pack_fmu(entries: Mapping[str, bytes], target: str | Path) -> Path:
     return write_zip(target, entries, executable_prefix="binaries/")
 
 
-def compile_and_pack(files: Mapping[str, bytes], model_name: str, command: str, target: str | Path) -> Path:
+def compile_and_pack(files: Mapping[str, bytes], model_name: str, command: str, target: str | Path,
+                     fmi_version: int = 2) -> Path:
     """Write ``files`` into a stage folder, run the gcc ``command`` there, and zip it all with the binary."""
     with tempfile.TemporaryDirectory(prefix="grindfmu_build_") as tmp:
         stage = Path(tmp)
         for name, data in files.items():
             (stage / name).parent.mkdir(parents=True, exist_ok=True)
             (stage / name).write_bytes(data)
-        compile_binary(stage, model_name, command)
-        binary = f"binaries/linux64/{model_name}.so"
+        compile_binary(stage, model_name, command, fmi_version)
+        binary = binary_path(model_name, fmi_version)
         entries = dict(files)
         entries[binary] = (stage / binary).read_bytes()
     return pack_fmu(entries, target)

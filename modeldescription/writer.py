@@ -11,10 +11,10 @@ from fmu_src.interface import UNITS, ModelSpec, Variable
 
 #: Log categories of every grindfmu FMU, in the order of the C framework (fmu_src/c/framework.c).
 LOG_CATEGORIES = (
-    ("logStatusWarning", "Log messages with fmi2Warning status."),
-    ("logStatusDiscard", "Log messages with fmi2Discard status."),
-    ("logStatusError", "Log messages with fmi2Error status."),
-    ("logStatusFatal", "Log messages with fmi2Fatal status."),
+    ("logStatusWarning", "Log messages with Warning status."),
+    ("logStatusDiscard", "Log messages with Discard status."),
+    ("logStatusError", "Log messages with Error status."),
+    ("logStatusFatal", "Log messages with Fatal status."),
     ("logAll", "Log all messages."),
 )
 

@@ -29,10 +29,10 @@ def state_round_trip(loop_fmus, case, stop: float, *, split_step: int = 500, ser
         loop.run(case.signals, 0, (split_step - 1) * loop.step_size, prefix)
         state = loop.get_state()
         if serialized:
-            slaves = {n: loop.components[n].slave for n in state["fmus"]}
-            blobs = {n: slaves[n].serializeFMUstate(s) for n, s in state["fmus"].items()}
-            state["fmus"] = {n: slaves[n].deSerializeFMUstate(b) for n, b in blobs.items()}
-            assert {n: slaves[n].serializeFMUstate(s) for n, s in state["fmus"].items()} == blobs
+            comps = loop.components
+            blobs = {n: comps[n].serialize(s) for n, s in state["fmus"].items()}
+            state["fmus"] = {n: comps[n].deserialize(b) for n, b in blobs.items()}
+            assert {n: comps[n].serialize(s) for n, s in state["fmus"].items()} == blobs
         loop.run(case.signals, split_step, stop, first)
         loop.set_state(state)
         loop.run(case.signals, split_step, stop, second)
