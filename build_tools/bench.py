@@ -13,7 +13,8 @@ The rows, all in microseconds per communication step:
 * the same FMUs in the native C master (:mod:`build_tools.native`), a host with no
   Python of its own: the loop, and the controller's calls alone;
 * the models themselves in plain Python, and the plain-Python closed loop;
-* the C twins under fmpy and in the native master (when gcc can build them).
+* the C twins under fmpy and in the native master (when gcc can build them);
+* the FMI 3.0 builds of both runtimes, the loop under fmpy and in the native master.
 """
 from __future__ import annotations
 
@@ -54,6 +55,12 @@ C_LABELS = {
     "c_controller_fmu_us": "C controller FMU alone (fmpy)",
     "c_plant_fmu_us": "C plant FMU alone (fmpy)",
     "c_native_loop_us": "C FMU closed loop in the native C master",
+}
+#: the same FMUs as FMI 3.0 (present with the C twins)
+FMI3_LABELS = {
+    "fmi3_fmu_loop_us": "FMI 3.0: FMU closed loop (fmpy master, Python FMUs)",
+    "fmi3_native_loop_us": "FMI 3.0: FMU closed loop in the native C master",
+    "fmi3_c_fmu_loop_us": "FMI 3.0: C FMU closed loop (fmpy master)",
 }
 
 
@@ -120,8 +127,10 @@ def benchmark(fmu_dir: str | Path = "out/fmus", *, stop_time: float = 2.0, step:
     fmus = ensure_fmus(fmu_dir)
     try:
         c_fmus, c_missing = ensure_c_fmus(Path(fmu_dir) / "c"), None
+        fmi3 = {"python": ensure_fmus(Path(fmu_dir) / "fmi3", fmi_version=3),
+                "c": ensure_c_fmus(Path(fmu_dir) / "fmi3" / "c", fmi_version=3)}
     except BuildError as exc:
-        c_fmus, c_missing = None, str(exc)
+        c_fmus, fmi3, c_missing = None, None, str(exc)
     case = get_case("step")
     loop_fmus = {CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]}
     reference = run_closed_loop(case.signals, stop_time, step=step)
@@ -139,13 +148,14 @@ def benchmark(fmu_dir: str | Path = "out/fmus", *, stop_time: float = 2.0, step:
         for u in reference["voltage"]:
             p.step(step, u)
 
-    keys = list(LABELS) + (list(C_LABELS) if c_fmus is not None else [])
+    keys = list(LABELS) + (list(C_LABELS) + list(FMI3_LABELS) if c_fmus is not None else [])
     times: dict[str, list[float]] = {k: [] for k in keys}
     setup = []
     with tempfile.TemporaryDirectory(prefix="grindfmu_bench_") as tmp:
         native = unzip_fmus(fmus, Path(tmp) / "python")
-        master = compile_master(tmp, native["GrindingController"] / "sources")
+        master = compile_master(tmp)
         native_c = unzip_fmus(c_fmus, Path(tmp) / "c") if c_fmus is not None else None
+        native_3 = unzip_fmus(fmi3["python"], Path(tmp) / "fmi3") if fmi3 is not None else None
         for _ in range(repeats):
             t_setup, t_loop = _timed_loop(loop_fmus, case.signals, stop_time, step)
             setup.append(t_setup)
@@ -171,6 +181,12 @@ def benchmark(fmu_dir: str | Path = "out/fmus", *, stop_time: float = 2.0, step:
                 times["c_native_loop_us"].append(run_master(master, native_c["GrindingController"],
                                                             native_c["PneumaticPlant"], stop_time=stop_time,
                                                             step=step).loop_us * 1e-6)
+                for key, three in (("fmi3_fmu_loop_us", fmi3["python"]), ("fmi3_c_fmu_loop_us", fmi3["c"])):
+                    three_loop = {CONTROLLER: three["GrindingController"], PLANT: three["PneumaticPlant"]}
+                    times[key].append(_timed_loop(three_loop, case.signals, stop_time, step)[1] / n)
+                times["fmi3_native_loop_us"].append(run_master(master, native_3["GrindingController"],
+                                                               native_3["PneumaticPlant"], stop_time=stop_time,
+                                                               step=step).loop_us * 1e-6)
     result: dict = {name: statistics.median(v) * 1e6 for name, v in times.items()}
     result["fmi_overhead_ratio"] = result["fmu_loop_us"] / result["python_loop_us"]
     result["native_overhead_ratio"] = result["native_controller_fmu_us"] / result["controller_model_us"]
@@ -205,6 +221,8 @@ def format_benchmark(result: dict) -> str:
                            ("Python / C cost, closed loop", "fmu_loop_ratio")):
             lines.append(f"  {label:<52} {result[key]:>8.2f}x")
         lines.append(f"  {'real-time factor of the all-C loop (fmpy)':<52} {result['c_real_time_factor']:>8.1f}")
+        lines.append("  FMI 3.0 (the same FMUs, the other front end)")
+        lines += [f"  {label:<52} {result[key]:>8.2f}" for key, label in FMI3_LABELS.items()]
     elif "c_twin_missing" in result:
         lines.append(f"  C-source twins not measured: {result['c_twin_missing']}")
     return "\n".join(lines)

@@ -53,7 +53,7 @@ def cmd_build(args: argparse.Namespace) -> int:
         from .export import build_all
     from modeldescription import fmu_problems
     bad = 0
-    for name, path in build_all(args.out, planner=args.planner).items():
+    for name, path in build_all(args.out, planner=args.planner, fmi_version=args.fmi_version).items():
         problems = fmu_problems(path)
         bad += len(problems)
         print(f"wrote {path}" + (f" ({len(problems)} validation problems)" if problems else ""))
@@ -92,7 +92,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     settings = SimulationSettings(stop_time=args.stop, step=args.step, engine=args.engine,
-                                  fmu_dir=Path(args.out) / "fmus")
+                                  fmu_dir=Path(args.out) / ("fmus" if args.fmi_version == 2 else "fmus3"),
+                                  fmi_version=args.fmi_version)
     case = case_from_csv(args.input, step=args.step) if args.input else args.case
     values = {"planner_model": PLANNERS[args.planner], **(FORCE_TRIM if args.force_trim else {})}
     result = run_case(case, args.tracker, settings, out_dir=args.out, controller_values=values)
@@ -118,7 +119,7 @@ def cmd_ssp(args: argparse.Namespace) -> int:
     from .export import ensure_fmus
     from .ssp import write_ssp
     from .system import CONTROLLER, PLANT
-    fmus = ensure_fmus(args.fmu_dir)
+    fmus = ensure_fmus(args.fmu_dir, fmi_version=args.fmi_version)
     path = write_ssp(args.out, {CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},
                      step=args.step, stop_time=args.stop)
     print(f"wrote {path}")
@@ -200,6 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--force-trim", action="store_true",
                      help="close a PI loop on the measured contact force: " + ", ".join(
                          f"{k} = {v:g}" for k, v in FORCE_TRIM.items()) + " (default: off, open loop)")
+    run.add_argument("--fmi-version", type=int, choices=[2, 3], default=2,
+                     help="FMI version of the FMUs the fmu engine builds and runs")
     run.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     run.set_defaults(func=cmd_run)
 
@@ -219,6 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "dRNN-PI shipped as drnn_pi.json")
     build.add_argument("--runtime", choices=["python", "c"], default="python",
                        help="python: Python-backed FMUs on the embedded-Python runtime; c: their C-source twins (both compiled with gcc)")
+    build.add_argument("--fmi-version", type=int, choices=[2, 3], default=2, help="FMI version of the FMUs")
     build.set_defaults(func=cmd_build)
 
     validate = sub.add_parser("validate", help="check FMUs against the FMI 2.0 schema and with fmpy")
@@ -250,6 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
     ssp.add_argument("--stop", type=float, default=2.0, help="default experiment stop time [s]")
     ssp.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
     ssp.add_argument("--fmu-dir", default="out/fmus", help="FMU cache (built when missing or stale)")
+    ssp.add_argument("--fmi-version", type=int, choices=[2, 3], default=2, help="FMI version of the FMUs inside")
     ssp.set_defaults(func=cmd_ssp)
 
     bench = sub.add_parser("bench", help="per-step costs: FMU loop vs plain-Python loop, each FMU, real-time factor")

@@ -37,12 +37,15 @@ class SimulationSettings:
         plain-Python closed loop (same models, no FMU).
     fmu_dir : path
         Cache of built FMUs for the ``fmu`` engine (rebuilt when stale).
+    fmi_version : int
+        FMI version of the FMUs the ``fmu`` engine builds and runs (2 or 3).
     """
 
     stop_time: float | None = None
     step: float = 1e-3
     engine: str = "fmu"
     fmu_dir: Path = Path("out/fmus")
+    fmi_version: int = 2
 
 
 @dataclass
@@ -87,7 +90,7 @@ def run_case(case: Case | str, tracker: str, settings: SimulationSettings = Simu
         raise ValueError(f"step {settings.step} must be positive")
     values = {"tracker": index, "T": settings.step, **(controller_values or {})}
     if settings.engine == "fmu":
-        fmus = ensure_fmus(settings.fmu_dir)
+        fmus = ensure_fmus(settings.fmu_dir, fmi_version=settings.fmi_version)
         wall = time.perf_counter()
         series = cosimulate({CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},
                             case.signals, stop, step=settings.step, start_values={CONTROLLER: values})

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Mapping
 
 from .errors import BuildError, SimulationError
+from .fmu_build import FMI_HEADER_DIR
 
 MASTER_SOURCE = Path(__file__).parent / "native_master.c"
 #: the environment of a host that knows nothing of Python
@@ -32,8 +33,8 @@ class NativeRun:
     stdout: str
 
 
-def compile_master(folder: str | Path, fmi_headers: str | Path) -> Path:
-    """Compile the native master into ``folder/master``, with the FMI headers of ``fmi_headers``."""
+def compile_master(folder: str | Path, fmi_headers: str | Path = FMI_HEADER_DIR) -> Path:
+    """Compile the native master into ``folder/master``, with the FMI 2.0 and 3.0 headers in ``fmi_headers``."""
     master = Path(folder) / "master"
     master.parent.mkdir(parents=True, exist_ok=True)
     result = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-I", str(fmi_headers), "-o", str(master),

@@ -1,15 +1,16 @@
-/* native_master.c: a small native FMI 2.0 co-simulation master for grindfmu's FMUs, a host with no Python of its own.
+/* native_master.c: a small native FMI co-simulation master for grindfmu's FMUs, a host with no Python of its own.
  *
- * It loads two FMUs (unzipped) with dlopen, either runtime: the C twins, which need no
- * Python at all, or the Python-backed FMUs, whose runtime finds and starts a libpython
- * itself. It connects them as build_tools/system.py
- * does (controller.voltage -> plant.voltage, plant.pressure -> controller.pressure,
- * plant.force -> controller.force), and runs the 40 N step (SYSTEM.md section 8, case 1)
- * in the Gauss-Seidel order of build_tools/cosim.py: at each t_k the controller reads the
- * plant's outputs at t_k and steps, then the plant reads the new voltage and steps to t_k+1.
- * So it gives the same numbers as `grindfmu run --case step` with the same FMUs.
+ * It loads two FMUs (unzipped) with dlopen, FMI 2.0 or 3.0 (read from each
+ * modelDescription.xml) and either runtime: the C twins, which need no Python at
+ * all, or the Python-backed FMUs, whose runtime finds and starts a libpython itself.
+ * It connects them as build_tools/system.py does (controller.voltage -> plant.voltage,
+ * plant.pressure -> controller.pressure, plant.force -> controller.force), and runs
+ * the 40 N step (SYSTEM.md section 8, case 1) in the Gauss-Seidel order of
+ * build_tools/cosim.py: at each t_k the controller reads the plant's outputs at t_k
+ * and steps, then the plant reads the new voltage and steps to t_k+1. So it gives the
+ * same numbers as `grindfmu run --case step` with the same FMUs.
  *
- * Build (the FMI headers are in any grindfmu FMU's sources/ folder):
+ * Build (the FMI 2.0 and 3.0 headers are in the sources/ folder of any FMI 3.0 FMU of grindfmu):
  *
  *     gcc -std=c99 -O2 -Wall -Wextra -I GrindingController/sources -o master native_master.c -ldl -lm -lpthread
  *
@@ -36,36 +37,50 @@
 #include <time.h>
 
 #include "fmi2FunctionTypes.h"
+#include "fmi3FunctionTypes.h"
 
-/* the FMI functions this master calls */
+/* the FMI functions this master calls, in the version of the FMU */
 typedef struct {
+    int version;                /* 2 or 3 */
     void *library;
     char guid[128];
     char identifier[128];
     char *xml;
-    fmi2InstantiateTYPE *instantiate;
-    fmi2FreeInstanceTYPE *free_instance;
-    fmi2SetupExperimentTYPE *setup_experiment;
-    fmi2EnterInitializationModeTYPE *enter_initialization_mode;
-    fmi2ExitInitializationModeTYPE *exit_initialization_mode;
-    fmi2TerminateTYPE *terminate;
-    fmi2SetRealTYPE *set_real;
-    fmi2GetRealTYPE *get_real;
-    fmi2DoStepTYPE *do_step;
-    fmi2Component instance;
+    void *instance;
+    fmi2FreeInstanceTYPE *free2;
+    fmi2SetupExperimentTYPE *setup_experiment2;
+    fmi2EnterInitializationModeTYPE *enter_initialization2;
+    fmi2ExitInitializationModeTYPE *exit_initialization2;
+    fmi2TerminateTYPE *terminate2;
+    fmi2SetRealTYPE *set_real2;
+    fmi2GetRealTYPE *get_real2;
+    fmi2DoStepTYPE *do_step2;
+    fmi3FreeInstanceTYPE *free3;
+    fmi3EnterInitializationModeTYPE *enter_initialization3;
+    fmi3ExitInitializationModeTYPE *exit_initialization3;
+    fmi3TerminateTYPE *terminate3;
+    fmi3SetFloat64TYPE *set_real3;
+    fmi3GetFloat64TYPE *get_real3;
+    fmi3DoStepTYPE *do_step3;
 } Fmu;
 
-static void logger(fmi2ComponentEnvironment environment, fmi2String instance_name, fmi2Status status,
-                   fmi2String category, fmi2String message, ...) {
-    static const char *const labels[] = {"OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"};
+static const char *const LABELS[] = {"OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"};
+
+static void logger2(fmi2ComponentEnvironment environment, fmi2String instance_name, fmi2Status status,
+                    fmi2String category, fmi2String message, ...) {
     va_list args;
     (void)environment;
     (void)category;
-    fprintf(stderr, "[%s] %s: ", status <= fmi2Pending ? labels[status] : "?", instance_name);
+    fprintf(stderr, "[%s] %s: ", status <= fmi2Pending ? LABELS[status] : "?", instance_name);
     va_start(args, message);
     vfprintf(stderr, message, args);
     va_end(args);
     fputc('\n', stderr);
+}
+
+static void logger3(fmi3InstanceEnvironment environment, fmi3Status status, fmi3String category, fmi3String message) {
+    (void)category;
+    fprintf(stderr, "[%s] %s: %s\n", status <= fmi3Fatal ? LABELS[status] : "?", (const char *)environment, message);
 }
 
 static void fail(const char *format, ...) {
@@ -78,8 +93,8 @@ static void fail(const char *format, ...) {
     exit(1);
 }
 
-static void check(fmi2Status status, const char *what) {
-    if (status > fmi2Warning) fail("%s returned status %d", what, (int)status);
+static void check(int status, const char *what) {
+    if (status > 1) fail("%s returned status %d", what, status);
 }
 
 static char *read_file(const char *path) {
@@ -114,15 +129,16 @@ static int attribute(const char *element, const char *name, char *out, size_t si
     return 1;
 }
 
-/* value reference of the variable called `name`, from modelDescription.xml */
-static fmi2ValueReference value_reference(const Fmu *fmu, const char *name) {
+/* value reference of the variable called `name`, from modelDescription.xml (any FMI version's elements) */
+static unsigned value_reference(const Fmu *fmu, const char *name) {
     const char *p = fmu->xml;
     char text[128];
-    while ((p = strstr(p, "<ScalarVariable")) != NULL) {
-        if (attribute(p, "name", text, sizeof text) && strcmp(text, name) == 0) {
-            if (!attribute(p, "valueReference", text, sizeof text)) break;
-            return (fmi2ValueReference)strtoul(text, NULL, 10);
-        }
+    while ((p = strstr(p, " name=\"")) != NULL) {
+        const char *element = p;
+        while (element > fmu->xml && *element != '<') element--;
+        if (attribute(element, "name", text, sizeof text) && strcmp(text, name) == 0
+            && attribute(element, "valueReference", text, sizeof text))
+            return (unsigned)strtoul(text, NULL, 10);
         p++;
     }
     fail("%s has no variable %s", fmu->identifier, name);
@@ -135,32 +151,92 @@ static void *symbol(Fmu *fmu, const char *name) {
     return f;
 }
 
+#define LOAD(field, name) *(void **)&fmu->field = symbol(fmu, name)
+
 static void load(Fmu *fmu, const char *folder, const fmi2CallbackFunctions *callbacks, const char *instance_name) {
-    char path[4096], uri[4200], absolute[PATH_MAX];
-    const char *cosimulation;
+    char path[4096], uri[4200], absolute[PATH_MAX], version[16];
+    const char *cosimulation, *root;
     snprintf(path, sizeof path, "%s/modelDescription.xml", folder);
     fmu->xml = read_file(path);
-    if (!attribute(strstr(fmu->xml, "<fmiModelDescription"), "guid", fmu->guid, sizeof fmu->guid))
-        fail("%s has no guid", path);
+    root = strstr(fmu->xml, "<fmiModelDescription");
+    if (root == NULL || !attribute(root, "fmiVersion", version, sizeof version)) fail("%s is not a model description", path);
+    fmu->version = version[0] == '3' ? 3 : 2;
+    if (!attribute(root, fmu->version == 3 ? "instantiationToken" : "guid", fmu->guid, sizeof fmu->guid))
+        fail("%s has no guid or instantiationToken", path);
     cosimulation = strstr(fmu->xml, "<CoSimulation");
     if (cosimulation == NULL || !attribute(cosimulation, "modelIdentifier", fmu->identifier, sizeof fmu->identifier))
         fail("%s is not a co-simulation FMU", path);
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", folder, fmu->identifier);
+    snprintf(path, sizeof path, "%s/binaries/%s/%s.so", folder, fmu->version == 3 ? "x86_64-linux" : "linux64",
+             fmu->identifier);
     fmu->library = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (fmu->library == NULL) fail("cannot load %s: %s", path, dlerror());
-    *(void **)&fmu->instantiate = symbol(fmu, "fmi2Instantiate");
-    *(void **)&fmu->free_instance = symbol(fmu, "fmi2FreeInstance");
-    *(void **)&fmu->setup_experiment = symbol(fmu, "fmi2SetupExperiment");
-    *(void **)&fmu->enter_initialization_mode = symbol(fmu, "fmi2EnterInitializationMode");
-    *(void **)&fmu->exit_initialization_mode = symbol(fmu, "fmi2ExitInitializationMode");
-    *(void **)&fmu->terminate = symbol(fmu, "fmi2Terminate");
-    *(void **)&fmu->set_real = symbol(fmu, "fmi2SetReal");
-    *(void **)&fmu->get_real = symbol(fmu, "fmi2GetReal");
-    *(void **)&fmu->do_step = symbol(fmu, "fmi2DoStep");
     if (realpath(folder, absolute) == NULL) fail("cannot resolve %s", folder);
-    snprintf(uri, sizeof uri, "file://%s/resources", absolute);
-    fmu->instance = fmu->instantiate(instance_name, fmi2CoSimulation, fmu->guid, uri, callbacks, fmi2False, fmi2False);
-    if (fmu->instance == NULL) fail("fmi2Instantiate of %s failed", fmu->identifier);
+    if (fmu->version == 2) {
+        fmi2InstantiateTYPE *instantiate;
+        *(void **)&instantiate = symbol(fmu, "fmi2Instantiate");
+        LOAD(free2, "fmi2FreeInstance");
+        LOAD(setup_experiment2, "fmi2SetupExperiment");
+        LOAD(enter_initialization2, "fmi2EnterInitializationMode");
+        LOAD(exit_initialization2, "fmi2ExitInitializationMode");
+        LOAD(terminate2, "fmi2Terminate");
+        LOAD(set_real2, "fmi2SetReal");
+        LOAD(get_real2, "fmi2GetReal");
+        LOAD(do_step2, "fmi2DoStep");
+        snprintf(uri, sizeof uri, "file://%s/resources", absolute);
+        fmu->instance = instantiate(instance_name, fmi2CoSimulation, fmu->guid, uri, callbacks, fmi2False, fmi2False);
+    } else {
+        fmi3InstantiateCoSimulationTYPE *instantiate;
+        *(void **)&instantiate = symbol(fmu, "fmi3InstantiateCoSimulation");
+        LOAD(free3, "fmi3FreeInstance");
+        LOAD(enter_initialization3, "fmi3EnterInitializationMode");
+        LOAD(exit_initialization3, "fmi3ExitInitializationMode");
+        LOAD(terminate3, "fmi3Terminate");
+        LOAD(set_real3, "fmi3SetFloat64");
+        LOAD(get_real3, "fmi3GetFloat64");
+        LOAD(do_step3, "fmi3DoStep");
+        snprintf(uri, sizeof uri, "%s/resources/", absolute);  /* FMI 3.0: a path, with a trailing separator */
+        fmu->instance = instantiate(instance_name, fmu->guid, uri, fmi3False, fmi3False, fmi3False, fmi3False,
+                                    NULL, 0, (fmi3InstanceEnvironment)instance_name, logger3, NULL);
+    }
+    if (fmu->instance == NULL) fail("the instantiation of %s failed", fmu->identifier);
+}
+
+/* the calls of the loop, in the FMU's version */
+static int set_real(Fmu *f, const unsigned *vr, size_t n, const double *values) {
+    return f->version == 2 ? f->set_real2(f->instance, vr, n, values) : f->set_real3(f->instance, vr, n, values, n);
+}
+
+static int get_real(Fmu *f, const unsigned *vr, size_t n, double *values) {
+    return f->version == 2 ? f->get_real2(f->instance, vr, n, values) : f->get_real3(f->instance, vr, n, values, n);
+}
+
+static int do_step(Fmu *f, double t, double h) {
+    fmi3Boolean event, terminate, early;
+    fmi3Float64 last;
+    if (f->version == 2) return f->do_step2(f->instance, t, h, fmi2True);
+    return f->do_step3(f->instance, t, h, fmi3True, &event, &terminate, &early, &last);
+}
+
+static void enter_initialization(Fmu *f) {
+    if (f->version == 2) {
+        check(f->setup_experiment2(f->instance, fmi2False, 0.0, 0.0, fmi2False, 0.0), "setupExperiment");
+        check(f->enter_initialization2(f->instance), "enterInitializationMode");
+    } else {
+        check(f->enter_initialization3(f->instance, fmi3False, 0.0, 0.0, fmi3False, 0.0), "enterInitializationMode");
+    }
+}
+
+static void exit_initialization(Fmu *f) {
+    check(f->version == 2 ? f->exit_initialization2(f->instance) : f->exit_initialization3(f->instance),
+          "exitInitializationMode");
+}
+
+static void finish(Fmu *f) {
+    check(f->version == 2 ? f->terminate2(f->instance) : f->terminate3(f->instance), "terminate");
+    if (f->version == 2) f->free2(f->instance);
+    else f->free3(f->instance);
+    dlclose(f->library);
+    free(f->xml);
 }
 
 static double force_ref_of(double t) { return t > 0.0 ? 40.0 : 0.0; }  /* build_tools.cases.step_force */
@@ -187,7 +263,7 @@ static double seconds(const struct timespec *a, const struct timespec *b) {
 typedef struct {
     Fmu *controller, *plant;
     double stop_time, step;
-    fmi2ValueReference c_in[4], c_out[3], p_in[5], p_out[4];
+    unsigned c_in[4], c_out[3], p_in[5], p_out[4];
     double c_values[3], p_values[4];
     long n;
     double loop_s, controller_s;
@@ -207,16 +283,16 @@ static void *run_loop(void *argument) {
         double t = (double)k * r->step;
         in[0] = force_ref_of(t); in[1] = 0.0; in[2] = r->p_values[0]; in[3] = r->p_values[1];
         clock_gettime(CLOCK_MONOTONIC, &c0);
-        check(controller->set_real(controller->instance, r->c_in, 4, in), "controller setReal");
-        check(controller->do_step(controller->instance, t, r->step, fmi2True), "controller doStep");
-        check(controller->get_real(controller->instance, r->c_out, 3, r->c_values), "controller getReal");
+        check(set_real(controller, r->c_in, 4, in), "controller set");
+        check(do_step(controller, t, r->step), "controller doStep");
+        check(get_real(controller, r->c_out, 3, r->c_values), "controller get");
         clock_gettime(CLOCK_MONOTONIC, &c1);
         r->controller_s += seconds(&c0, &c1);
         in[0] = 0.0; in[1] = 0.0; in[2] = 0.0; in[3] = 0.0; in[4] = r->c_values[0];
-        check(plant->set_real(plant->instance, r->p_in, 5, in), "plant setReal");
+        check(set_real(plant, r->p_in, 5, in), "plant set");
         if (k < r->n - 1) {  /* the last row records the plant at stop_time without stepping past it */
-            check(plant->do_step(plant->instance, t, r->step, fmi2True), "plant doStep");
-            check(plant->get_real(plant->instance, r->p_out, 4, r->p_values), "plant getReal");
+            check(do_step(plant, t, r->step), "plant doStep");
+            check(get_real(plant, r->p_out, 4, r->p_values), "plant get");
         }
     }
     clock_gettime(CLOCK_MONOTONIC, &t1);
@@ -225,7 +301,7 @@ static void *run_loop(void *argument) {
 }
 
 int main(int argc, char **argv) {
-    fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    fmi2CallbackFunctions callbacks = {logger2, calloc, free, NULL, NULL};
     Fmu controller = {0}, plant = {0};
     Run r = {0};
     int threaded = argc > 5 && strcmp(argv[5], "thread") == 0;
@@ -258,19 +334,17 @@ int main(int argc, char **argv) {
     r.p_out[2] = value_reference(&plant, "position");
     r.p_out[3] = value_reference(&plant, "cylinder_force");
 
-    check(controller.setup_experiment(controller.instance, fmi2False, 0.0, 0.0, fmi2False, 0.0), "controller setup");
-    check(controller.enter_initialization_mode(controller.instance), "controller enterInitializationMode");
-    check(plant.setup_experiment(plant.instance, fmi2False, 0.0, 0.0, fmi2False, 0.0), "plant setup");
-    check(plant.enter_initialization_mode(plant.instance), "plant enterInitializationMode");
+    enter_initialization(&controller);
+    enter_initialization(&plant);
     /* the plant initializes first; the controller then reads its initial outputs */
     in[0] = 0.0; in[1] = 0.0; in[2] = 0.0; in[3] = 0.0; in[4] = r.c_values[0];
-    check(plant.set_real(plant.instance, r.p_in, 5, in), "plant setReal");
-    check(plant.exit_initialization_mode(plant.instance), "plant exitInitializationMode");
-    check(plant.get_real(plant.instance, r.p_out, 4, r.p_values), "plant getReal");
+    check(set_real(&plant, r.p_in, 5, in), "plant set");
+    exit_initialization(&plant);
+    check(get_real(&plant, r.p_out, 4, r.p_values), "plant get");
     in[0] = force_ref_of(0.0); in[1] = 0.0; in[2] = r.p_values[0]; in[3] = r.p_values[1];
-    check(controller.set_real(controller.instance, r.c_in, 4, in), "controller setReal");
-    check(controller.exit_initialization_mode(controller.instance), "controller exitInitializationMode");
-    check(controller.get_real(controller.instance, r.c_out, 3, r.c_values), "controller getReal");
+    check(set_real(&controller, r.c_in, 4, in), "controller set");
+    exit_initialization(&controller);
+    check(get_real(&controller, r.c_out, 3, r.c_values), "controller get");
 
     if (threaded) {
         pthread_t thread;
@@ -280,7 +354,8 @@ int main(int argc, char **argv) {
         run_loop(&r);
     }
 
-    printf("40 N step, %g s at %g s, %ld steps%s\n", r.stop_time, r.step, r.n, threaded ? ", in a second thread" : "");
+    printf("40 N step, %g s at %g s, %ld steps, FMI %d.0 and %d.0%s\n", r.stop_time, r.step, r.n, controller.version,
+           plant.version, threaded ? ", in a second thread" : "");
     printf("force = %.17g N\n", r.p_values[1]);
     printf("pressure = %.17g bar\n", r.p_values[0]);
     printf("voltage = %.17g V\n", r.c_values[0]);
@@ -288,13 +363,7 @@ int main(int argc, char **argv) {
     printf("controller us per step = %.4f\n", r.controller_s * 1e6 / (double)r.n);
     printf("libpython: %s\n", libpython_mapped() == 1 ? "loaded" : libpython_mapped() == 0 ? "not loaded" : "unknown");
 
-    check(controller.terminate(controller.instance), "controller terminate");
-    check(plant.terminate(plant.instance), "plant terminate");
-    controller.free_instance(controller.instance);
-    plant.free_instance(plant.instance);
-    dlclose(controller.library);
-    dlclose(plant.library);
-    free(controller.xml);
-    free(plant.xml);
+    finish(&controller);
+    finish(&plant);
     return 0;
 }

@@ -183,7 +183,7 @@ def ssd_xml(descriptions: Mapping[str, ModelDescription], *, step: float, stop_t
                                    implementation="CoSimulation")
         connectors = etree.SubElement(element, _q("ssd", "Connectors"))
         for v in connector_variables(component, description):
-            if v.type != "Real":
+            if v.type not in ("Real", "Float64"):  # FMI 2.0 and 3.0 spell the same type
                 raise BuildError(f"{component}.{v.name} is {v.type}; the loop connects only Real variables")
             connector = etree.SubElement(connectors, _q("ssd", "Connector"), name=v.name, kind=v.causality)
             real = etree.SubElement(connector, _q("ssc", "Real"))

@@ -1,4 +1,4 @@
-"""FMI 2.0 modelDescription.xml from the interface specs: writer, validation and docs tables."""
+"""modelDescription.xml (FMI 2.0 and 3.0) from the interface specs: writers, validation and docs tables."""
 from .docs import ports_markdown
 from .validation import fmu_problems, schema_problems, spec_problems
 from .writer import model_description_xml

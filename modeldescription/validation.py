@@ -1,4 +1,4 @@
-"""Validation of modelDescription.xml: the FMI 2.0 XSD first, then semantic checks, as one list of messages."""
+"""Validation of modelDescription.xml: the XSD first, then semantic checks, as one list of messages (FMI 2.0 and 3.0)."""
 from __future__ import annotations
 
 import functools
@@ -12,6 +12,7 @@ from lxml import etree
 
 from fmu_src.interface import ModelSpec
 
+from . import fmi3 as fmi3_checks
 from .writer import INITIAL_DEFAULTS, is_initial_unknown
 
 #: The FMI 2.0 model description schema shipped with fmpy (it includes the other fmi2*.xsd files).
@@ -205,7 +206,8 @@ def spec_problems(spec: ModelSpec, xml_bytes: bytes) -> list[str]:
 def fmu_problems(fmu_path: str | os.PathLike, *, spec: ModelSpec | None = None) -> list[str]:
     """Every problem of an FMU's model description, in one list.
 
-    First the FMI 2.0 XSD (:func:`schema_problems`); if that passes, fmpy's
+    FMI 2.0 and 3.0 alike (the version is read from the document). First the XSD
+    (:func:`schema_problems`, :func:`modeldescription.fmi3.schema_problems`); if that passes, fmpy's
     :func:`fmpy.validation.validate_fmu` (names, ModelStructure, start values, causality and
     variability, units), which stops at schema errors and so would only repeat them otherwise.
     With ``spec``, :func:`spec_problems` is added.
@@ -231,9 +233,10 @@ def fmu_problems(fmu_path: str | os.PathLike, *, spec: ModelSpec | None = None) 
                 xml_bytes = zf.read("modelDescription.xml")
     except (OSError, KeyError, zipfile.BadZipFile) as e:
         return [f"{path}: cannot read modelDescription.xml ({e})"]
-    problems = schema_problems(xml_bytes)
+    fmi3 = b'fmiVersion="3.0"' in xml_bytes[:400]
+    problems = fmi3_checks.schema_problems(xml_bytes) if fmi3 else schema_problems(xml_bytes)
     if not problems:
         problems = list(validate_fmu(str(path)))
     if spec is not None:
-        problems += spec_problems(spec, xml_bytes)
+        problems += (fmi3_checks.spec_problems if fmi3 else spec_problems)(spec, xml_bytes)
     return problems

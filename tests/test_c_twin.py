@@ -329,7 +329,7 @@ def test_the_drnn_controller_takes_its_baked_planner_or_the_static_line(drnn_con
 def test_the_native_c_master_runs_the_step_without_python_and_matches_fmpy(c_fmus, c_loop, python_runs, tmp_path):
     controller = unzip(c_fmus["GrindingController"], tmp_path / "GrindingController")
     plant = unzip(c_fmus["PneumaticPlant"], tmp_path / "PneumaticPlant")
-    master = compile_master(tmp_path, controller / "sources")
+    master = compile_master(tmp_path)
     for binary in (master, controller / "binaries/linux64/GrindingController.so",
                    plant / "binaries/linux64/PneumaticPlant.so"):
         assert "libpython" not in subprocess.run(["ldd", str(binary)], capture_output=True, text=True).stdout

@@ -278,7 +278,7 @@ def unzipped(fmus, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def master(unzipped, tmp_path_factory):
-    return compile_master(tmp_path_factory.mktemp("master"), unzipped["GrindingController"] / "sources")
+    return compile_master(tmp_path_factory.mktemp("master"))
 
 
 @pytest.fixture(scope="module")
