@@ -161,7 +161,32 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import run_sweep
+    from .sweep_file import read_sweep
+    sweep = read_sweep(args.file).replace(samples=args.samples, seed=args.seed, stop=args.stop)
+    out = Path(args.out) if args.out else Path("out") / f"sweep_{sweep.name}"
+    outcome = run_sweep(sweep, out, engine=args.engine, runtime=args.runtime, scheduler=args.scheduler,
+                        workers=args.workers, batch_size=args.batch_size, retries=args.retries,
+                        fmu_dir=args.fmu_dir, table_format=args.format, retry_failed=args.retry_failed,
+                        progress=not args.quiet)
+    print(f"{sweep.name}: {outcome.samples} samples, {outcome.ok} ok, {outcome.failed} failed; ran {outcome.ran} "
+          f"in {outcome.run_time_s:.1f} s ({outcome.samples_per_s:.2f} samples/s)")
+    for path in (outcome.results, outcome.summary, *outcome.plots):
+        print(f"wrote {path}")
+    if args.json:
+        print(json.dumps(outcome.to_json()))
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.sweep:
+        from .bench_sweep import format_sweep_benchmark, sweep_benchmark
+        result = sweep_benchmark(args.fmu_dir, samples=args.samples, stop_time=args.stop)
+        print(format_sweep_benchmark(result))
+        if args.json:
+            print(json.dumps(result))
+        return 0
     if args.fits:
         from .bench_fits import fit_benchmark, format_fit_benchmark
         times = fit_benchmark()
@@ -258,8 +283,39 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeats", type=int, default=5)
     bench.add_argument("--fits", action="store_true",
                        help="instead: fit time of each hysteresis model against the number of samples")
+    bench.add_argument("--sweep", action="store_true",
+                       help="instead: samples per second of grindfmu sweep, serially and on a LocalCluster of "
+                            "1 .. cores workers, Python FMUs and C twins, and its per-sample overhead over a bare run")
+    bench.add_argument("--samples", type=int, default=32, help="samples per sweep of --sweep")
     bench.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     bench.set_defaults(func=cmd_bench)
+
+    from .sweep import FORMATS
+    sweep = sub.add_parser("sweep", help="a Monte-Carlo or grid study of the closed loop on Dask (see examples/sweep_*.toml)")
+    sweep.add_argument("file", help="sweep file, TOML or JSON")
+    sweep.add_argument("--samples", type=int, help="random draws per grid point (default: the file's)")
+    sweep.add_argument("--seed", type=int, help="seed of the draws (default: the file's)")
+    sweep.add_argument("--stop", type=float, help="simulated time of each case [s] (default: the file's, or the case's)")
+    sweep.add_argument("--out", help="sweep folder: table, summary.md, plots, finished parts (default: out/sweep_NAME); "
+                       "rerunning into it runs only the samples it lacks")
+    sweep.add_argument("--engine", choices=["fmu", "python"], default="fmu",
+                       help="fmu: co-simulate the two FMUs with fmpy; python: the plain-Python closed loop")
+    sweep.add_argument("--runtime", choices=["python", "c"], default="python",
+                       help="python: the Python-backed FMUs; c: their C-source twins (fmu engine)")
+    sweep.add_argument("--scheduler", default="local", metavar="{local,synchronous,tcp://HOST:PORT}",
+                       help="local: a LocalCluster of worker processes; synchronous: in this process; "
+                            "an address: a running Dask scheduler")
+    sweep.add_argument("--workers", type=int, help="worker processes of the LocalCluster (default: the cores)")
+    sweep.add_argument("--batch-size", type=int, help="samples per task (default: about 4 tasks per worker, at most 16)")
+    sweep.add_argument("--retries", type=int, default=2,
+                       help="times a batch is given to another worker after its worker died (default 2)")
+    sweep.add_argument("--format", choices=FORMATS, default="auto",
+                       help="results table: parquet (needs pyarrow), csv, or auto (parquet if pyarrow is installed)")
+    sweep.add_argument("--retry-failed", action="store_true", help="run the samples whose row says failed again")
+    sweep.add_argument("--fmu-dir", help="FMU cache (default: OUT/fmus; the C twins in its c/ folder)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.add_argument("--json", action="store_true", help="print a JSON object on the last line")
+    sweep.set_defaults(func=cmd_sweep)
 
     info = sub.add_parser("info", help="print an FMU's ports with their units")
     info.add_argument("fmu")

@@ -141,6 +141,20 @@ class ClosedLoop:
             entry[0].slave.exitInitializationMode()
             self._read_outputs(entry[0])
 
+    def reset(self, signals: Mapping[str, float],
+              start_values: Mapping[str, Mapping[str, object]] | None = None) -> None:
+        """fmi2Reset every component, then set the start values and initialize again.
+
+        The next run starts exactly as on freshly instantiated FMUs, without
+        extracting or instantiating them again. ``start_values`` replaces the ones
+        given at construction (parameters not named go back to the FMU's defaults).
+        """
+        for comp in self.components.values():
+            comp.slave.reset()
+        if start_values is not None:
+            self.start_values = start_values
+        self.initialize(signals)
+
     def step(self, t: float, signals: Mapping[str, float], *, advance_last: bool = True) -> list[float]:
         """One Gauss-Seidel communication step from ``t``; returns the row recorded at ``t``.
 
