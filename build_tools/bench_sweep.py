@@ -18,6 +18,7 @@ be measured. Nothing here is a test: it prints numbers.
 """
 from __future__ import annotations
 
+import importlib
 import os
 import tempfile
 import time
@@ -60,7 +61,7 @@ def _bare(paths, spec, samples, case, stop, *, reuse: bool) -> float:
 
 
 def _warm_up() -> None:
-    import build_tools.sweep  # noqa: F401  (fmpy, numpy and the models come with it)
+    importlib.import_module("build_tools.sweep")  # fmpy, numpy and the models come with it
 
 
 def sweep_benchmark(fmu_dir: str | Path = "out/fmus", *, samples: int = 32, stop_time: float = 2.0,

@@ -203,6 +203,8 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
         metrics_table({(c, "psmc+trim"): r for c, r in trimmed.items()}), "",
     ]
     lines.append(planner_section(settings, trim=trim))
+    from .sweep_report import studies_section
+    lines.append(studies_section(out_dir, engine=settings.engine, fmu_dir=settings.fmu_dir, progress=progress))
     if identification:
         from .identification_report import identification_section
         lines.append(identification_section(out_dir, progress=progress))

@@ -30,13 +30,16 @@ refused. ``retry_failed`` runs the failed samples again.
 batch it was running: the scheduler gives the batch to another worker, at most
 ``retries`` more times (``distributed.scheduler.allowed-failures``, which this
 module sets on the clusters it starts; a running scheduler takes it from its own
-configuration), and then its rows are marked failed with the reason. A batch whose
-task itself raises is retried ``retries`` times as well.
+configuration), and then its rows are marked failed with the reason. The clusters
+started here also set ``distributed.scheduler.worker-saturation`` to 1, so that a
+worker holds only the batch it runs and a death takes no queued batch with it. A
+batch whose task itself raises is retried ``retries`` times as well.
 """
 from __future__ import annotations
 
 import contextlib
 import functools
+import importlib
 import json
 import logging
 import math
@@ -321,8 +324,9 @@ def columns(sweep: Sweep) -> list[str]:
 
 
 def has_pyarrow() -> bool:
+    """Whether pyarrow (and so Parquet) is importable."""
     try:
-        import pyarrow.parquet  # noqa: F401
+        importlib.import_module("pyarrow.parquet")
     except ImportError:
         return False
     return True
@@ -384,7 +388,9 @@ def dask_client(scheduler: str, workers: int, retries: int) -> Iterator:
     import dask
     from distributed import Client, LocalCluster
     if scheduler == "local":
-        with dask.config.set({"distributed.scheduler.allowed-failures": retries}):
+        # a worker holds only the batch it runs, so a dying worker takes no queued batch with it
+        with dask.config.set({"distributed.scheduler.allowed-failures": retries,
+                              "distributed.scheduler.worker-saturation": 1.0}):
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                    dashboard_address=None, silence_logs=logging.ERROR)
         try:

@@ -63,7 +63,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
-import itertools
 import json
 import math
 import sys
@@ -562,7 +561,3 @@ def read_sweep(path: str | Path) -> Sweep:
         raise DataError(f"sweep file {path}: not valid {kind} ({exc})") from None
     return parse_sweep(data, f"sweep file {path}", default_name=path.stem)
 
-
-def grid_product(sweep: Sweep) -> list[tuple]:
-    """The grid points, in sample order (the first axis slowest)."""
-    return list(itertools.product(*(p.values for p in sweep.grid)))

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 from scipy.stats import spearmanr
 
 from .plots import _save as save_png
@@ -191,6 +192,13 @@ def _grid_axes(n: int, width: float = 4.2, height: float = 3.2):
     return fig, list(axes.flat[:n])
 
 
+def _tidy(ax) -> None:
+    """At most 5 x ticks, and a scale factor instead of long tick labels for small or large values."""
+    ax.xaxis.set_major_locator(MaxNLocator(5))
+    ax.ticklabel_format(axis="both", style="sci", scilimits=(-3, 4), useOffset=False)
+    ax.grid(True, alpha=0.3)
+
+
 def _draw_limits(ax, sweep: Sweep, metric: str, data: np.ndarray, vertical: bool) -> str:
     """Dashed lines at a metric's limits that lie near the data; returns a note for those far off it."""
     data = data[np.isfinite(data)]
@@ -224,7 +232,7 @@ def plot_histograms(sweep: Sweep, rows: Sequence[dict], path: Path) -> Path:
             title += f"\n{_limit_text(sweep.limits[m])}: {k}/{len(rows)} pass{note}"
         ax.set_title(title, fontsize=9)
         ax.set_ylabel("samples")
-        ax.grid(True, alpha=0.3)
+        _tidy(ax)
     fig.suptitle(f"{sweep.name}: {len(rows)} samples (dashed: acceptance limits)", fontsize=10)
     fig.tight_layout()
     return save_png(fig, path)
@@ -248,7 +256,7 @@ def plot_scatter(sweep: Sweep, rows: Sequence[dict], rho: dict, path: Path) -> P
         ax.set_xlabel(p)
         ax.set_ylabel(m, fontsize=8)
         ax.set_title(f"rho = {rho[m][p]:+.2f}{note}", fontsize=9)
-        ax.grid(True, alpha=0.3)
+        _tidy(ax)
     fig.suptitle(f"{sweep.name}: each metric against its most sensitive parameter "
                  "(red: outside its limit)", fontsize=10)
     fig.tight_layout()
@@ -370,33 +378,32 @@ def write_report(sweep: Sweep, rows: Sequence[dict], out_dir: str | Path, *, res
     return write_text(out_dir / "summary.md", "\n".join(lines)), plots
 
 
-def studies_section(out_dir: str | Path, *, engine: str = "fmu", fmu_dir: str | Path | None = None,
-                    stop: float | None = None, progress: bool = False) -> str:
+def studies_section(report_dir: str | Path, *, folder: str = "sweeps", engine: str = "fmu",
+                    fmu_dir: str | Path | None = None, stop: float | None = None, progress: bool = False) -> str:
     """The shipped studies (:data:`STUDIES`), each run with a small N, as a section of the experiments report.
 
-    They run in this process (Dask's synchronous scheduler): with so few samples a
-    cluster would cost more to start than it saves, and the table is the same under
-    every scheduler.
+    Each study runs into ``report_dir/folder/<name>``; the section links its plots
+    relative to ``report_dir``, where the report goes. The studies run in this process
+    (Dask's synchronous scheduler): with so few samples a cluster would cost more to
+    start than it saves, and the table is the same under every scheduler.
     """
     from .sweep import run_sweep
-    out_dir = Path(out_dir)
     lines = ["## Parameter studies (grindfmu sweep)", "",
              "The two studies shipped in `examples/`, run with a small N; `grindfmu sweep FILE` runs them in "
              "full on a Dask cluster. Each folder has the table, `summary.md` and the plots.", ""]
     for title, (name, samples) in STUDIES.items():
         sweep = read_sweep(EXAMPLES / name).replace(samples=samples, stop=stop)
-        folder = out_dir / sweep.name
-        outcome = run_sweep(sweep, folder, engine=engine, scheduler="synchronous", fmu_dir=fmu_dir,
+        rel = f"{folder}/{sweep.name}"
+        outcome = run_sweep(sweep, Path(report_dir) / rel, engine=engine, scheduler="synchronous", fmu_dir=fmu_dir,
                             progress=progress)
         rho = rank_correlations(sweep, outcome.rows)
-        rel = folder.name if folder.parent == out_dir else str(folder)
         lines += [f"### {title}", "", f"`examples/{name}`: {outcome.samples} samples ({outcome.ok} ok); "
-                  f"results in `{out_dir.name}/{rel}/`.", ""]
+                  f"table, summary and plots in `{rel}/`.", ""]
         if sweep.limits:
             lines += pass_table(sweep, outcome.rows) + [""]
         lines += percentile_table(sweep, outcome.rows) + [""]
         leaders = [(m, most_sensitive(rho[m])) for m in sweep.metrics]
         lines += ["Most sensitive parameter (Spearman's rho): " + "; ".join(
             f"{m}: {p} ({rho[m][p]:+.2f})" for m, p in leaders if p is not None) + ".", ""]
-        lines += [f"![{p.stem}]({out_dir.name}/{rel}/{p.name})" for p in outcome.plots] + [""]
+        lines += [f"![{p.stem}]({rel}/{p.name})" for p in outcome.plots] + [""]
     return "\n".join(lines)
