@@ -290,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     bench.set_defaults(func=cmd_bench)
 
-    from .sweep import FORMATS
+    from .sweep_file import TABLE_FORMATS
     sweep = sub.add_parser("sweep", help="a Monte-Carlo or grid study of the closed loop on Dask (see examples/sweep_*.toml)")
     sweep.add_argument("file", help="sweep file, TOML or JSON")
     sweep.add_argument("--samples", type=int, help="random draws per grid point (default: the file's)")
@@ -309,7 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--batch-size", type=int, help="samples per task (default: about 4 tasks per worker, at most 16)")
     sweep.add_argument("--retries", type=int, default=2,
                        help="times a batch is given to another worker after its worker died (default 2)")
-    sweep.add_argument("--format", choices=FORMATS, default="auto",
+    sweep.add_argument("--format", choices=TABLE_FORMATS, default="auto",
                        help="results table: parquet (needs pyarrow), csv, or auto (parquet if pyarrow is installed)")
     sweep.add_argument("--retry-failed", action="store_true", help="run the samples whose row says failed again")
     sweep.add_argument("--fmu-dir", help="FMU cache (default: OUT/fmus; the C twins in its c/ folder)")

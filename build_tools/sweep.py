@@ -53,6 +53,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator, Mapping, Sequence
 
+from distributed.diagnostics.plugin import WorkerPlugin
+
 from fmu_src.closed_loop import run_closed_loop
 from fmu_src.parameters import check_bounds
 from fmu_src.plant import PneumaticPlantModel
@@ -65,11 +67,10 @@ from .experiments import FORCE_TRIM, PLANNERS, controller_model
 from .files import atomic_path, write_text
 from .metrics import tracking_metrics
 from .plant_variants import plant_params
-from .sweep_file import Sweep
+from .sweep_file import TABLE_FORMATS, Sweep
 from .system import COMPONENTS, CONTROLLER, PLANT
 
 SCHEDULERS = ("local", "synchronous")  #: besides an address such as tcp://host:port
-FORMATS = ("auto", "parquet", "csv")
 MANIFEST = "sweep.json"
 PARTS = "parts"
 #: columns of every row besides the parameters and the metrics
@@ -227,9 +228,16 @@ def worker_name() -> str:
         return f"local:{os.getpid()}"
 
 
-def run_batch(spec: RunSpec, fmus: Mapping[str, bytes] | None, batch: Sequence[tuple[int, dict]],
+def run_batch(spec: RunSpec, fmus: Mapping[str, bytes] | str | None, batch: Sequence[tuple[int, dict]],
               seed: int) -> list[dict]:
-    """Run a batch of samples on one worker; one row per sample (the Dask task)."""
+    """Run a batch of samples on one worker; one row per sample (the Dask task).
+
+    ``fmus`` is model name -> FMU bytes, or the name of the :class:`FMUFiles` plugin
+    that holds them on the worker.
+    """
+    if isinstance(fmus, str):
+        from distributed import get_worker
+        fmus = get_worker().plugins[fmus].fmus
     worker = worker_name()
     rows = []
     with BatchRunner(spec, fmus) as runner:
@@ -334,8 +342,8 @@ def has_pyarrow() -> bool:
 
 def write_table(rows: list[dict], cols: Sequence[str], out_dir: Path, table_format: str = "auto") -> Path:
     """``results.parquet`` (pyarrow) or ``results.csv``, written atomically; returns its path."""
-    if table_format not in FORMATS:
-        raise ValueError(f"unknown table format {table_format!r}; choose one of {', '.join(FORMATS)}")
+    if table_format not in TABLE_FORMATS:
+        raise ValueError(f"unknown table format {table_format!r}; choose one of {', '.join(TABLE_FORMATS)}")
     if table_format == "auto":
         table_format = "parquet" if has_pyarrow() else "csv"
     if table_format == "parquet":
@@ -392,7 +400,7 @@ def dask_client(scheduler: str, workers: int, retries: int) -> Iterator:
         with dask.config.set({"distributed.scheduler.allowed-failures": retries,
                               "distributed.scheduler.worker-saturation": 1.0}):
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
+                                   dashboard_address=":0", silence_logs=logging.ERROR)
         try:
             with Client(cluster, set_as_default=False) as client:
                 yield client
@@ -531,33 +539,63 @@ def _run_synchronous(spec: RunSpec, fmus, batches, sweep: Sweep, store: ResultSt
     return time.perf_counter() - t_run
 
 
+class FMUFiles(WorkerPlugin):
+    """The FMU bytes of one sweep, held by every worker, also by those that join or restart later.
+
+    The scheduler keeps a registered plugin and installs it on each worker as it
+    connects. So every batch finds the FMUs wherever it runs: no batch is tied to the
+    worker that holds them (as a scattered or computed dependency would tie it, for
+    locality), and no worker's death loses them.
+    """
+
+    def __init__(self, name: str, fmus: Mapping[str, bytes]):
+        self.name = name
+        self.fmus = dict(fmus)
+
+
 def _distribute(client, spec: RunSpec, fmus, batches, sweep: Sweep, store: ResultStore, bar, retries: int) -> float:
-    """Submit every batch, store each as it finishes (a lost batch as failed rows); returns the run time [s]."""
-    t_run = time.perf_counter()
-    shared = client.scatter(fmus, broadcast=True, hash=False) if fmus else None
-    token = uuid.uuid4().hex[:8]
-    futures = {}
-    for batch in batches:
-        key = f"grindfmu-sweep-{token}-samples-{batch[0][0]}-{batch[-1][0]}"
-        futures[client.submit(run_batch, spec, shared, batch, sweep.seed, key=key, retries=retries,
-                              pure=False)] = batch
-    with bar() as progress:
-        _collect(client, futures, sweep, spec, store, progress)
-    return time.perf_counter() - t_run
+    """Submit every batch, store each as it finishes (a lost batch as failed rows); returns the run time [s].
 
-
-def _collect(client, futures: dict, sweep: Sweep, spec: RunSpec, store: ResultStore, progress) -> None:
+    The FMUs go to the workers once, as a :class:`FMUFiles` plugin. A finished batch
+    whose result is lost before this process collects it (its worker died) is
+    submitted again, at most ``retries`` times.
+    """
     from distributed import as_completed
-    for future in as_completed(futures, loop=client.loop):
-        batch = futures.pop(future)
-        if future.status == "finished":
-            rows = future.result()
-        else:
-            try:
-                reason = f"batch lost: {one_line(future.exception())}"
-            except Exception as exc:  # cancelled: the scheduler forgot the task
-                reason = f"batch lost: {one_line(exc)}"
-            rows = [make_row(i, sweep.seed, v, spec.metrics, {}, "failed", reason, "", math.nan) for i, v in batch]
-        future.release()
-        store.add(rows)
-        progress.update(len(rows))
+    t_run = time.perf_counter()
+    token = uuid.uuid4().hex[:8]
+    plugin = f"grindfmu-fmus-{token}" if fmus else None
+    if plugin:
+        client.register_plugin(FMUFiles(plugin, fmus))
+
+    def submit(batch, attempt: int):
+        key = f"grindfmu-sweep-{token}-r{attempt}-samples-{batch[0][0]}-{batch[-1][0]}"
+        return client.submit(run_batch, spec, plugin, batch, sweep.seed, key=key, retries=retries, pure=False)
+
+    try:
+        futures = {submit(batch, 0): (batch, 0) for batch in batches}
+        pending = as_completed(list(futures), loop=client.loop)
+        with bar() as progress:
+            for future in pending:
+                batch, attempt = futures.pop(future)
+                rows = reason = None
+                try:
+                    rows = future.result()
+                except Exception as exc:
+                    if future.status != "error" and attempt < retries:  # lost on the way, not failed: again
+                        again = submit(batch, attempt + 1)
+                        futures[again] = (batch, attempt + 1)
+                        pending.add(again)
+                        continue
+                    reason = f"batch lost: {one_line(exc)}"
+                finally:
+                    future.release()
+                if rows is None:
+                    rows = [make_row(i, sweep.seed, v, spec.metrics, {}, "failed", reason, "", math.nan)
+                            for i, v in batch]
+                store.add(rows)
+                progress.update(len(rows))
+    finally:
+        if plugin:
+            with contextlib.suppress(Exception):
+                client.unregister_worker_plugin(plugin)
+    return time.perf_counter() - t_run

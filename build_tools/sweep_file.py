@@ -65,6 +65,7 @@ import functools
 import hashlib
 import json
 import math
+import statistics
 import sys
 import warnings
 import zlib
@@ -73,7 +74,6 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-from scipy.special import ndtr, ndtri
 
 from fmu_src.closed_loop import run_closed_loop
 from fmu_src.interface import SPECS, Variable
@@ -101,6 +101,8 @@ RANDOM = ("uniform", "normal", "lognormal", "list")
 TOP_KEYS = ("name", "description", "samples", "seed", "metrics", "run", "parameters", "limits")
 RUN_KEYS = ("case", "cases", "tracker", "planner", "force_trim", "stop", "step")
 MIN_MASS = 1e-9  #: least probability a truncated law may keep inside its bounds
+TABLE_FORMATS = ("auto", "parquet", "csv")  #: the results table: auto = Parquet if pyarrow is installed, else CSV
+_STD_NORMAL = statistics.NormalDist()
 
 
 def _fail(where: str, message: str):
@@ -195,7 +197,7 @@ class Parameter:
             return o["low"] + (o["high"] - o["low"]) * u
         # truncated normal of x (normal) or of ln x (lognormal), by the inverse CDF
         a, b = o["cdf"]
-        x = o["mu"] + o["sd"] * float(ndtri(a + (b - a) * (u + 2.0 ** -54)))  # u + 2^-54 is in (0, 1)
+        x = o["mu"] + o["sd"] * _STD_NORMAL.inv_cdf(a + (b - a) * (u + 2.0 ** -54))  # u + 2^-54 is in (0, 1)
         x = min(max(x, o["tlow"]), o["thigh"])  # only rounding can put x outside
         return math.exp(x) if self.distribution == "lognormal" else x
 
@@ -321,7 +323,7 @@ def parse_parameter(name: str, spec, where: str) -> Parameter:
             tlow, thigh = (math.log(low) if low > 0.0 else -math.inf), math.log(high)
         else:
             mu, sd, tlow, thigh = centre, spread, low, high
-        a, b = float(ndtr((tlow - mu) / sd)), float(ndtr((thigh - mu) / sd))
+        a, b = (_STD_NORMAL.cdf(t) if math.isfinite(t) else float(t > 0) for t in ((tlow - mu) / sd, (thigh - mu) / sd))
         if not b - a > MIN_MASS:
             _fail(where, f"the bounds [{low:g}, {high:g}] keep almost none of the {dist} law")
         o.update(mu=mu, sd=sd, tlow=tlow, thigh=thigh, cdf=(a, b), **{centre_key: centre, spread_key: spread})

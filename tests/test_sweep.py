@@ -394,7 +394,7 @@ def test_the_summary_counts_the_table_against_the_limits(tmp_path):
     text = (tmp_path / "summary.md").read_text()
     assert f"| steady_state_force_error_N | -5 … 5 | {within} / 12 |" in text
     median = float(np.percentile([r["rise_time_s"] for r in rows], 50))
-    assert f"| rise_time_s | 12 | " in text and f"{median:.4g}" in text
+    assert "| rise_time_s | 12 | " in text and f"{median:.4g}" in text
     assert "## Worst samples" in text and "## Rank correlations" in text
 
 
