@@ -70,7 +70,6 @@ from .plant_variants import plant_params
 from .sweep_file import TABLE_FORMATS, Sweep
 from .system import COMPONENTS, CONTROLLER, PLANT
 
-SCHEDULERS = ("local", "synchronous")  #: besides an address such as tcp://host:port
 MANIFEST = "sweep.json"
 PARTS = "parts"
 #: columns of every row besides the parameters and the metrics

@@ -2,6 +2,7 @@
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -83,7 +84,7 @@ def test_a_local_cluster_sweep_prints_one_json_object_last_and_a_table_with_a_ro
     assert all(r["wall_time_s"] > 0 for r in rows)
     for name in ("histograms", "scatter", "tornado"):
         assert (out / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
-    assert "sample/s" in done.stderr  # the tqdm bar shows the rate
+    assert re.search(r"\d+/16 \[.*(sample/s|s/sample)\]", done.stderr)  # the tqdm bar shows the rate
 
 
 def test_rerunning_into_the_same_folder_runs_nothing_and_keeps_the_table(local_run, fmu_dir):
@@ -121,8 +122,10 @@ def cluster(tmp_path_factory):
            "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION": "1.0"}
     dask = [sys.executable, "-m", "dask"]
     log = open(folder / "cluster.log", "w")
+    # each in its own process group, so that a nanny and the worker it spawned stop together
     procs = [subprocess.Popen([*dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                               "--scheduler-file", str(scheduler_file)], env=env, stdout=log, stderr=log)]
+                               "--scheduler-file", str(scheduler_file)], env=env, stdout=log, stderr=log,
+                              start_new_session=True)]
     try:
         deadline = time.monotonic() + 60
         while not scheduler_file.exists():
@@ -131,18 +134,18 @@ def cluster(tmp_path_factory):
         for i in range(2):
             procs.append(subprocess.Popen(
                 [*dask, "worker", "--scheduler-file", str(scheduler_file), "--nthreads", "1", "--nworkers", "1",
-                 "--no-dashboard", "--host", "127.0.0.1", "--name", f"w{i}"], env=env, stdout=log, stderr=log))
+                 "--no-dashboard", "--host", "127.0.0.1", "--name", f"w{i}"], env=env, stdout=log, stderr=log,
+                start_new_session=True))
         with Client(scheduler_file=str(scheduler_file), timeout=30) as client:
             client.wait_for_workers(2, timeout=60)
             yield client.scheduler.address, scheduler_file
+            client.shutdown()  # the scheduler closes the nannies and their workers, then itself
     finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in reversed(procs):
+        for p in procs:
             try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
+                p.wait(timeout=3)
+            except subprocess.TimeoutExpired:  # a nanny still restarting a worker: stop its group
+                os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
         log.close()
 
