@@ -18,8 +18,10 @@ be measured. Nothing here is a test: it prints numbers.
 """
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -65,18 +67,23 @@ def _warm_up() -> None:
 
 
 def sweep_benchmark(fmu_dir: str | Path = "out/fmus", *, samples: int = 32, stop_time: float = 2.0,
-                    max_workers: int | None = None) -> dict:
-    """Measure the sweep against bare runs, for each runtime.
+                    max_workers: int | None = None, repeats: int = 3) -> dict:
+    """Measure the sweep against bare runs, for each runtime: the median of ``repeats`` interleaved runs.
+
+    The LocalClusters of every size are started once per runtime (their start-up is
+    reported apart) and stay up while the configurations take turns, so a load that
+    comes and goes on a shared machine shifts them alike.
 
     Returns
     -------
     dict
-        ``samples``, ``stop_time_s``, ``cores``, ``workers`` (the LocalCluster sizes), and
-        per runtime ``R`` (``python``, ``c``): ``R_bare_fresh_ms``, ``R_bare_reset_ms``,
-        ``R_sync_ms``, ``R_local<w>_ms`` [ms per sample], the same as ``..._per_s``
-        [samples per second], ``R_local<w>_startup_s`` (starting the cluster),
-        ``R_overhead_sync_ms`` and ``R_overhead_local1_ms`` (sweep minus the reset loop,
-        per sample). Without gcc, ``c_missing`` holds the reason instead of the C rows.
+        ``samples``, ``stop_time_s``, ``cores``, ``workers`` (the LocalCluster sizes),
+        ``repeats``, and per runtime ``R`` (``python``, ``c``): ``R_bare_fresh_ms``,
+        ``R_bare_reset_ms``, ``R_sync_ms``, ``R_local<w>_ms`` [ms per sample], the same as
+        ``..._per_s`` [samples per second], ``R_local<w>_startup_s`` (starting the cluster
+        and importing grindfmu on its workers), and ``R_overhead_sync_ms`` and
+        ``R_overhead_local1_ms`` (sweep minus the reset loop, per sample). Without gcc,
+        ``c_missing`` holds the reason instead of the C rows.
     """
     cores = os.cpu_count() or 1
     workers = list(range(1, min(cores, max_workers or cores) + 1))
@@ -84,12 +91,8 @@ def sweep_benchmark(fmu_dir: str | Path = "out/fmus", *, samples: int = 32, stop
     case = CASES[sweep.cases[0]]
     spec = run_spec(sweep, "fmu")
     drawn = sweep.draw_all()
-    out: dict = {"samples": samples, "stop_time_s": stop_time, "cores": cores, "workers": workers}
-
-    def record(name: str, seconds: float) -> None:
-        out[f"{name}_ms"] = seconds / samples * 1e3
-        out[f"{name}_per_s"] = samples / seconds
-
+    out: dict = {"samples": samples, "stop_time_s": stop_time, "cores": cores, "workers": workers,
+                 "repeats": repeats}
     for runtime in RUNTIMES:
         try:
             fmu_bytes(runtime, fmu_dir)  # builds when missing or stale
@@ -98,20 +101,28 @@ def sweep_benchmark(fmu_dir: str | Path = "out/fmus", *, samples: int = 32, stop
             continue
         paths = {c: (Path(fmu_dir) / ("c" if runtime == "c" else "") / f"{m}.fmu") for c, m in COMPONENTS.items()}
         _bare(paths, spec, drawn[:1], case, stop_time, reuse=False)  # warm up: imports, first loads
-        record(f"{runtime}_bare_fresh", _bare(paths, spec, drawn, case, stop_time, reuse=False))
-        record(f"{runtime}_bare_reset", _bare(paths, spec, drawn, case, stop_time, reuse=True))
-        with tempfile.TemporaryDirectory(prefix="grindfmu_bench_sweep_") as tmp:
-            common = dict(engine="fmu", runtime=runtime, fmu_dir=fmu_dir, progress=False, report=False)
-            o = run_sweep(sweep, Path(tmp) / "sync", scheduler="synchronous", **common)
-            record(f"{runtime}_sync", o.run_time_s)
+        times: dict[str, list[float]] = {}
+        with contextlib.ExitStack() as stack, tempfile.TemporaryDirectory(prefix="grindfmu_bench_sweep_") as tmp:
+            clients = {}
             for w in workers:
                 t0 = time.perf_counter()
-                with dask_client("local", w, 2) as client:
-                    client.wait_for_workers(w)
-                    client.run(_warm_up)  # imports on the workers, as a long sweep amortises them
-                    out[f"{runtime}_local{w}_startup_s"] = time.perf_counter() - t0
-                    o = run_sweep(sweep, Path(tmp) / f"local{w}", client=client, **common)
-                record(f"{runtime}_local{w}", o.run_time_s)
+                clients[w] = stack.enter_context(dask_client("local", w, 2))
+                clients[w].wait_for_workers(w)
+                clients[w].run(_warm_up)  # imports on the workers, as a long sweep amortises them
+                out[f"{runtime}_local{w}_startup_s"] = time.perf_counter() - t0
+            common = dict(engine="fmu", runtime=runtime, fmu_dir=fmu_dir, progress=False, report=False)
+            for r in range(repeats):
+                times.setdefault("bare_fresh", []).append(_bare(paths, spec, drawn, case, stop_time, reuse=False))
+                times.setdefault("bare_reset", []).append(_bare(paths, spec, drawn, case, stop_time, reuse=True))
+                o = run_sweep(sweep, Path(tmp) / f"sync{r}", scheduler="synchronous", **common)
+                times.setdefault("sync", []).append(o.run_time_s)
+                for w, client in clients.items():
+                    o = run_sweep(sweep, Path(tmp) / f"local{w}-{r}", client=client, **common)
+                    times.setdefault(f"local{w}", []).append(o.run_time_s)
+        for name, values in times.items():
+            seconds = statistics.median(values)
+            out[f"{runtime}_{name}_ms"] = seconds / samples * 1e3
+            out[f"{runtime}_{name}_per_s"] = samples / seconds
         for config in ("sync", "local1"):
             out[f"{runtime}_overhead_{config}_ms"] = out[f"{runtime}_{config}_ms"] - out[f"{runtime}_bare_reset_ms"]
     return out
@@ -125,7 +136,8 @@ def format_sweep_benchmark(result: dict) -> str:
             ("sweep, synchronous scheduler", "sync")]
     rows += [(f"sweep, LocalCluster, {w} worker{'s' if w > 1 else ''}", f"local{w}") for w in result["workers"]]
     lines = [f"grindfmu sweep: {result['samples']} samples of the robustness study (40 N step, "
-             f"{result['stop_time_s']:g} s at 1 ms each), on {result['cores']} cores",
+             f"{result['stop_time_s']:g} s at 1 ms each), on {result['cores']} cores; "
+             f"median of {result['repeats']} interleaved runs",
              f"  {'':<52}" + "".join(f"{RUNTIMES[r]:>24}" for r in runtimes),
              f"  {'':<52}" + "".join(f"{'ms/sample':>12}{'samples/s':>12}" for _ in runtimes)]
     for label, key in rows:

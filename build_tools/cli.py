@@ -182,7 +182,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.sweep:
         from .bench_sweep import format_sweep_benchmark, sweep_benchmark
-        result = sweep_benchmark(args.fmu_dir, samples=args.samples, stop_time=args.stop)
+        result = sweep_benchmark(args.fmu_dir, samples=args.samples, stop_time=args.stop, repeats=args.repeats or 3)
         print(format_sweep_benchmark(result))
         if args.json:
             print(json.dumps(result))
@@ -196,8 +196,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
             print(json.dumps(times))
         return 0
     from .bench import benchmark, format_benchmark
-    result = benchmark(args.fmu_dir, stop_time=args.stop, repeats=args.repeats)
-    print(f"40 N step, {args.stop:g} s at 1 ms, median of {args.repeats} interleaved runs")
+    repeats = args.repeats or 5
+    result = benchmark(args.fmu_dir, stop_time=args.stop, repeats=repeats)
+    print(f"40 N step, {args.stop:g} s at 1 ms, median of {repeats} interleaved runs")
     print(format_benchmark(result))
     if args.json:
         print(json.dumps(result))
@@ -280,7 +281,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="per-step costs: FMU loop vs plain-Python loop, each FMU, real-time factor")
     bench.add_argument("--fmu-dir", default="out/fmus", help="FMU cache (built when missing or stale)")
     bench.add_argument("--stop", type=float, default=2.0, help="simulated time per run [s]")
-    bench.add_argument("--repeats", type=int, default=5)
+    bench.add_argument("--repeats", type=int, default=None, help="interleaved runs of each configuration "
+                       "(default: 5; 3 with --sweep)")
     bench.add_argument("--fits", action="store_true",
                        help="instead: fit time of each hysteresis model against the number of samples")
     bench.add_argument("--sweep", action="store_true",

@@ -415,7 +415,7 @@ def test_the_shipped_studies_run_as_a_section_of_the_experiments_report(tmp_path
 
 def test_the_sweep_benchmark_reports_every_configuration(fmu_dir):
     from build_tools.bench_sweep import format_sweep_benchmark, sweep_benchmark
-    result = sweep_benchmark(fmu_dir, samples=2, stop_time=0.1, max_workers=1)
+    result = sweep_benchmark(fmu_dir, samples=2, stop_time=0.1, max_workers=1, repeats=1)
     for runtime in ("python", "c"):
         for key in ("bare_fresh", "bare_reset", "sync", "local1"):
             assert result[f"{runtime}_{key}_per_s"] > 0
