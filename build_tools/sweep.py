@@ -15,7 +15,7 @@ process with Dask's synchronous scheduler (for a debugger). Any other value is t
 address of a running scheduler (``tcp://host:port``).
 
 **Results.** Every finished batch is written at once, atomically, to
-``OUT/parts/part-NNNNNN.json``. At the end the rows of the requested samples go to one
+``OUT/parts/part-NNNNNN-*.json``. At the end the rows of the requested samples go to one
 table, ``OUT/results.parquet`` (with pyarrow) or ``OUT/results.csv``, one row per
 sample: ``sample``, ``seed``, the parameters by qualified name, the metrics,
 ``status``, ``error``, ``worker`` and ``wall_time_s`` (the sample's own run time).
@@ -283,7 +283,7 @@ def fmu_bytes(runtime: str, fmu_dir: str | Path) -> dict[str, bytes]:
 class ResultStore:
     """The rows of a sweep folder: a manifest, one atomically written JSON part per finished batch."""
 
-    def __init__(self, out_dir: str | Path, sweep: Sweep, manifest: dict):
+    def __init__(self, out_dir: str | Path, manifest: dict):
         self.dir = Path(out_dir)
         self.parts = self.dir / PARTS
         path = self.dir / MANIFEST
@@ -298,6 +298,7 @@ class ResultStore:
         write_text(path, json.dumps(manifest, indent=2, default=str) + "\n")
         self.rows: dict[tuple[int, int], dict] = {}
         self.next_part = 1
+        self.token = uuid.uuid4().hex[:8]
         for part in sorted(self.parts.glob("part-*.json")) if self.parts.exists() else ():
             try:
                 data = json.loads(part.read_text(encoding="utf-8"))
@@ -315,7 +316,10 @@ class ResultStore:
         """Write one batch's rows as a new part, atomically, and keep them."""
         if not rows:
             return
-        write_text(self.parts / f"part-{self.next_part:06d}.json", json.dumps({"rows": rows}) + "\n")
+        # numbered in order (a later row of a sample replaces an earlier one when read back), and named
+        # apart per process, so that two sweeps writing into one folder never overwrite each other's parts
+        name = f"part-{self.next_part:06d}-{self.token}.json"
+        write_text(self.parts / name, json.dumps({"rows": rows}) + "\n")
         self.next_part += 1
         for row in rows:
             self.rows[(row["sample"], row["seed"])] = row
@@ -499,7 +503,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, engine: str = "fmu", runtime
     spec = run_spec(sweep, engine)
     digest = sweep.digest({"engine": engine, "runtime": runtime if engine == "fmu" else None,
                            "models": model_digests(runtime)})
-    store = ResultStore(out_dir, sweep, {"name": sweep.name, "digest": digest, "definition": sweep.definition(),
+    store = ResultStore(out_dir, {"name": sweep.name, "digest": digest, "definition": sweep.definition(),
                                          "engine": engine, "runtime": runtime})
     todo = [(i, v) for i, v in sweep.draw_all() if not store.done(i, sweep.seed, retry_failed=retry_failed)]
     run_time = 0.0

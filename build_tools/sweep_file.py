@@ -409,13 +409,6 @@ class Sweep:
         """Every sample, ``(index, values)``, drawn up front from the seed."""
         return [(i, self.sample(i)) for i in range(self.total)]
 
-    def metric_case(self, column: str) -> tuple[str, str]:
-        """(case, run --json key) of a metric column."""
-        if len(self.cases) == 1:
-            return self.cases[0], column
-        case, key = column.split(".", 1)
-        return case, key
-
     def definition(self) -> dict:
         """Everything that decides a sample's result, except the seed and the number of samples."""
         return {"cases": list(self.cases), "tracker": self.tracker, "planner": self.planner,

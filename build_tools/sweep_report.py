@@ -18,6 +18,7 @@ From the rows of the results table:
 from __future__ import annotations
 
 import math
+import shutil
 from pathlib import Path
 from typing import Sequence
 
@@ -34,7 +35,7 @@ WORST = 3  #: worst samples listed per metric
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 #: the shipped studies of the experiments report: title -> (sweep file, samples in the report)
 STUDIES = {"Robustness of the default PSMC over ±20 % plant tolerances": ("sweep_robustness.toml", 16),
-           "Gain map of λ × kp: step overshoot and chirp error": ("sweep_gain_map.toml", None)}
+           "Gain map of λ × kp: step force overshoot and chirp error": ("sweep_gain_map.toml", None)}
 
 
 def _fmt(x) -> str:
@@ -382,7 +383,7 @@ def studies_section(report_dir: str | Path, *, folder: str = "sweeps", engine: s
                     fmu_dir: str | Path | None = None, stop: float | None = None, progress: bool = False) -> str:
     """The shipped studies (:data:`STUDIES`), each run with a small N, as a section of the experiments report.
 
-    Each study runs into ``report_dir/folder/<name>``; the section links its plots
+    Each study runs into ``report_dir/folder/<name>``, emptied first; the section links its plots
     relative to ``report_dir``, where the report goes. The studies run in this process
     (Dask's synchronous scheduler): with so few samples a cluster would cost more to
     start than it saves, and the table is the same under every scheduler.
@@ -394,6 +395,7 @@ def studies_section(report_dir: str | Path, *, folder: str = "sweeps", engine: s
     for title, (name, samples) in STUDIES.items():
         sweep = read_sweep(EXAMPLES / name).replace(samples=samples, stop=stop)
         rel = f"{folder}/{sweep.name}"
+        shutil.rmtree(Path(report_dir) / rel, ignore_errors=True)  # the report's figures come from this run
         outcome = run_sweep(sweep, Path(report_dir) / rel, engine=engine, scheduler="synchronous", fmu_dir=fmu_dir,
                             progress=progress)
         rho = rank_correlations(sweep, outcome.rows)
