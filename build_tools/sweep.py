@@ -266,7 +266,7 @@ def model_digests(runtime: str) -> dict[str, str]:
         from .c_export import plan_c_build
         return {m: plan_c_build(m).digest for m in COMPONENTS.values()}
     from .export import plan_build
-    return {m: plan_build(m).slave_module for m in COMPONENTS.values()}
+    return {m: plan_build(m).digest for m in COMPONENTS.values()}
 
 
 def fmu_bytes(runtime: str, fmu_dir: str | Path) -> dict[str, bytes]:
