@@ -92,6 +92,17 @@ def test_controller_refusals_and_clamps(runtime_fmus, slaves):
     assert two.get("voltage") == one.get("voltage")
 
 
+@pytest.mark.parametrize("angle, status", [
+    (math.pi, OK), (-math.pi, OK), (math.nextafter(math.pi, 0.0), OK), (3.1, OK), (-3.1, OK),
+    (math.nextafter(math.pi, 4.0), ERROR), (math.nextafter(-math.pi, -4.0), ERROR), (3.2, ERROR)])
+def test_the_angle_guard_is_exactly_the_closed_interval_from_minus_pi_to_pi(runtime_fmus, slaves, angle, status):
+    c = make(slaves, runtime_fmus["GrindingController"])
+    c.start(pressure=1.0)
+    c.set(force_ref=40.0, pressure=1.0, angle=angle)
+    assert c.step() == status
+    assert (status == ERROR) == any("outside [-pi, pi]" in m for m in c.errors())
+
+
 def test_misuse_of_variables_is_an_error_naming_the_variable_and_is_ignored(runtime_fmus, slaves):
     c = make(slaves, runtime_fmus["GrindingController"])
     c.start()
