@@ -53,7 +53,7 @@ def cmd_build(args: argparse.Namespace) -> int:
         from .export import build_all
     from modeldescription import fmu_problems
     bad = 0
-    for name, path in build_all(args.out, planner=args.planner).items():
+    for name, path in build_all(args.out, planner=args.planner, fmi_version=args.fmi_version).items():
         problems = fmu_problems(path)
         bad += len(problems)
         print(f"wrote {path}" + (f" ({len(problems)} validation problems)" if problems else ""))
@@ -92,7 +92,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     settings = SimulationSettings(stop_time=args.stop, step=args.step, engine=args.engine,
-                                  fmu_dir=Path(args.out) / "fmus")
+                                  fmu_dir=Path(args.out) / ("fmus" if args.fmi_version == 2 else "fmus3"),
+                                  fmi_version=args.fmi_version)
     case = case_from_csv(args.input, step=args.step) if args.input else args.case
     values = {"planner_model": PLANNERS[args.planner], **(FORCE_TRIM if args.force_trim else {})}
     result = run_case(case, args.tracker, settings, out_dir=args.out, controller_values=values)
@@ -118,7 +119,7 @@ def cmd_ssp(args: argparse.Namespace) -> int:
     from .export import ensure_fmus
     from .ssp import write_ssp
     from .system import CONTROLLER, PLANT
-    fmus = ensure_fmus(args.fmu_dir)
+    fmus = ensure_fmus(args.fmu_dir, fmi_version=args.fmi_version)
     path = write_ssp(args.out, {CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},
                      step=args.step, stop_time=args.stop)
     print(f"wrote {path}")
@@ -188,7 +189,32 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import run_sweep
+    from .sweep_file import read_sweep
+    sweep = read_sweep(args.file).replace(samples=args.samples, seed=args.seed, stop=args.stop)
+    out = Path(args.out) if args.out else Path("out") / f"sweep_{sweep.name}"
+    outcome = run_sweep(sweep, out, engine=args.engine, runtime=args.runtime, scheduler=args.scheduler,
+                        workers=args.workers, batch_size=args.batch_size, retries=args.retries,
+                        fmu_dir=args.fmu_dir, table_format=args.format, retry_failed=args.retry_failed,
+                        progress=not args.quiet)
+    print(f"{sweep.name}: {outcome.samples} samples, {outcome.ok} ok, {outcome.failed} failed; ran {outcome.ran} "
+          f"in {outcome.run_time_s:.1f} s ({outcome.samples_per_s:.2f} samples/s)")
+    for path in (outcome.results, outcome.summary, *outcome.plots):
+        print(f"wrote {path}")
+    if args.json:
+        print(json.dumps(outcome.to_json()))
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.sweep:
+        from .bench_sweep import format_sweep_benchmark, sweep_benchmark
+        result = sweep_benchmark(args.fmu_dir, samples=args.samples, stop_time=args.stop, repeats=args.repeats or 3)
+        print(format_sweep_benchmark(result))
+        if args.json:
+            print(json.dumps(result))
+        return 0
     if args.fits:
         from .bench_fits import fit_benchmark, format_fit_benchmark
         print("hysteresis fits with their hyperparameter search on the seeded training record, "
@@ -199,8 +225,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
             print(json.dumps(times))
         return 0
     from .bench import benchmark, format_benchmark
-    result = benchmark(args.fmu_dir, stop_time=args.stop, repeats=args.repeats)
-    print(f"40 N step, {args.stop:g} s at 1 ms, median of {args.repeats} interleaved runs")
+    repeats = args.repeats or 5
+    result = benchmark(args.fmu_dir, stop_time=args.stop, repeats=repeats)
+    print(f"40 N step, {args.stop:g} s at 1 ms, median of {repeats} interleaved runs")
     print(format_benchmark(result))
     if args.json:
         print(json.dumps(result))
@@ -228,6 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--force-trim", action="store_true",
                      help="close a PI loop on the measured contact force: " + ", ".join(
                          f"{k} = {v:g}" for k, v in FORCE_TRIM.items()) + " (default: off, open loop)")
+    run.add_argument("--fmi-version", type=int, choices=[2, 3], default=2,
+                     help="FMI version of the FMUs the fmu engine builds and runs")
     run.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     run.set_defaults(func=cmd_run)
 
@@ -247,7 +276,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "to ship in the controller and select; default: the static line, with the default "
                        "dRNN-PI shipped as drnn_pi.json")
     build.add_argument("--runtime", choices=["python", "c"], default="python",
-                       help="python: Python-backed FMUs (pythonfmu); c: their C-source twins, compiled with gcc")
+                       help="python: Python-backed FMUs on the embedded-Python runtime; c: their C-source twins (both compiled with gcc)")
+    build.add_argument("--fmi-version", type=int, choices=[2, 3], default=2, help="FMI version of the FMUs")
     build.set_defaults(func=cmd_build)
 
     validate = sub.add_parser("validate", help="check FMUs against the FMI 2.0 schema and with fmpy")
@@ -289,17 +319,50 @@ def build_parser() -> argparse.ArgumentParser:
     ssp.add_argument("--stop", type=float, default=2.0, help="default experiment stop time [s]")
     ssp.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
     ssp.add_argument("--fmu-dir", default="out/fmus", help="FMU cache (built when missing or stale)")
+    ssp.add_argument("--fmi-version", type=int, choices=[2, 3], default=2, help="FMI version of the FMUs inside")
     ssp.set_defaults(func=cmd_ssp)
 
     bench = sub.add_parser("bench", help="per-step costs: FMU loop vs plain-Python loop, each FMU, real-time factor")
     bench.add_argument("--fmu-dir", default="out/fmus", help="FMU cache (built when missing or stale)")
     bench.add_argument("--stop", type=float, default=2.0, help="simulated time per run [s]")
-    bench.add_argument("--repeats", type=int, default=5)
+    bench.add_argument("--repeats", type=int, default=None, help="interleaved runs of each configuration "
+                       "(default: 5; 3 with --sweep)")
     bench.add_argument("--fits", action="store_true",
                        help="instead: fit time of each hysteresis model, its hyperparameter search included, "
                             "against the number of samples")
+    bench.add_argument("--sweep", action="store_true",
+                       help="instead: samples per second of grindfmu sweep, serially and on a LocalCluster of "
+                            "1 .. cores workers, Python FMUs and C twins, and its per-sample overhead over a bare run")
+    bench.add_argument("--samples", type=int, default=32, help="samples per sweep of --sweep")
     bench.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     bench.set_defaults(func=cmd_bench)
+
+    from .sweep_file import TABLE_FORMATS
+    sweep = sub.add_parser("sweep", help="a Monte-Carlo or grid study of the closed loop on Dask (see examples/sweep_*.toml)")
+    sweep.add_argument("file", help="sweep file, TOML or JSON")
+    sweep.add_argument("--samples", type=int, help="random draws per grid point (default: the file's)")
+    sweep.add_argument("--seed", type=int, help="seed of the draws (default: the file's)")
+    sweep.add_argument("--stop", type=float, help="simulated time of each case [s] (default: the file's, or the case's)")
+    sweep.add_argument("--out", help="sweep folder: table, summary.md, plots, finished parts (default: out/sweep_NAME); "
+                       "rerunning into it runs only the samples it lacks")
+    sweep.add_argument("--engine", choices=["fmu", "python"], default="fmu",
+                       help="fmu: co-simulate the two FMUs with fmpy; python: the plain-Python closed loop")
+    sweep.add_argument("--runtime", choices=["python", "c"], default="python",
+                       help="python: the Python-backed FMUs; c: their C-source twins (fmu engine)")
+    sweep.add_argument("--scheduler", default="local", metavar="{local,synchronous,tcp://HOST:PORT}",
+                       help="local: a LocalCluster of worker processes; synchronous: in this process; "
+                            "an address: a running Dask scheduler")
+    sweep.add_argument("--workers", type=int, help="worker processes of the LocalCluster (default: the cores)")
+    sweep.add_argument("--batch-size", type=int, help="samples per task (default: about 4 tasks per worker, at most 16)")
+    sweep.add_argument("--retries", type=int, default=2,
+                       help="times a batch is given to another worker after its worker died (default 2)")
+    sweep.add_argument("--format", choices=TABLE_FORMATS, default="auto",
+                       help="results table: parquet (needs pyarrow), csv, or auto (parquet if pyarrow is installed)")
+    sweep.add_argument("--retry-failed", action="store_true", help="run the samples whose row says failed again")
+    sweep.add_argument("--fmu-dir", help="FMU cache (default: OUT/fmus; the C twins in its c/ folder)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.add_argument("--json", action="store_true", help="print a JSON object on the last line")
+    sweep.set_defaults(func=cmd_sweep)
 
     info = sub.add_parser("info", help="print an FMU's ports with their units")
     info.add_argument("fmu")
