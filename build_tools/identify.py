@@ -328,7 +328,8 @@ class FitResult:
         search minimises [bar].
     search : list of dict
         Every candidate the search tried: ``{"settings": {...},
-        "validation_score_bar": x, "validation_rmse_bar": y}``.
+        "validation_score_bar": x, "validation_rmse_bar": y,
+        "validation_bands_bar": [slow, middle, fast]}``.
     """
 
     model: HysteresisModel
@@ -1254,7 +1255,7 @@ class _Progress:
 # --------------------------------------------------------------------------- fitting and scoring
 
 def _public(candidate: Mapping) -> dict:
-    """A candidate as ``--json`` reports it: its settings (unset ones left out) and validation RMSE."""
+    """A candidate as ``--json`` reports it: its settings (unset ones left out) and its scores on the held-out block."""
     settings = {k: (list(v) if isinstance(v, (tuple, np.ndarray)) else v)
                 for k, v in candidate["settings"].items() if v is not None}
     return {"settings": settings, "validation_score_bar": candidate.get("validation_score_bar"),
@@ -1369,7 +1370,6 @@ def _threshold_settings(base: Mapping) -> list[dict]:
 
 def _search_rbf(rec: _Record, bar: "_Progress") -> tuple[dict, list[dict]]:
     """Coordinate search of the RBF-PI: thresholds (at the default centres), then centres; ridges throughout."""
-    tried = []
     stage1 = _score_rbf(rec, _threshold_settings(RBF_DEFAULTS), RIDGES)
     bar.update(min(c["validation_score_bar"] for c in stage1), len(THRESHOLD_GRID))
     best = min(stage1, key=lambda c: c["validation_score_bar"])["settings"]
@@ -1387,8 +1387,10 @@ def search_model(kind: str, force: Any, pressure: Any, *, sample_period: float =
 
     The last ``validation`` of the training record is held out (no shuffling:
     the models are dynamic, and a block keeps the time series whole). Each
-    candidate is fitted on the rest and scored by its RMSE on the held-out
-    block; the best settings are then refitted on the whole record. The search
+    candidate is fitted on the rest (every :data:`SEARCH_STRIDE`-th sample,
+    weighted by :func:`speed_weights`) and scored on the held-out block, as a
+    file of its own, by :func:`speed_balanced_rmse`; the best settings are then
+    refitted on the whole record (every sample). The search
     is a fixed, bounded list, so the result depends on the data and the seed only:
 
     * **PI:** thresholds from :data:`THRESHOLD_GRID` (number, span, spacing).
@@ -1399,7 +1401,7 @@ def search_model(kind: str, force: Any, pressure: Any, *, sample_period: float =
       chosen RBF-PI with each number of hidden units of :data:`HIDDEN_GRID`
       (:func:`fit_drnn_pi`: early stopping and the correction's ridge by
       validation). The correction is kept only if it lowers the validation
-      RMSE below the RBF-PI's, so on the held-out block the dRNN-PI is never
+      score below the RBF-PI's, so on the held-out block the dRNN-PI is never
       worse than the RBF-PI.
 
     Parameters
@@ -1424,8 +1426,9 @@ def search_model(kind: str, force: Any, pressure: Any, *, sample_period: float =
     Returns
     -------
     FitResult
-        ``settings`` the chosen hyperparameters, ``validation_rmse`` their
-        validation score, ``search`` every candidate with its score.
+        ``settings`` the chosen hyperparameters, ``validation_score`` and
+        ``validation_rmse`` their scores on the held-out block, ``search`` every
+        candidate with its scores.
     """
     return search_models(force, pressure, kinds=(kind,), sample_period=sample_period, validation=validation,
                          seed=seed, max_nfev=max_nfev, stride=stride, skip=skip, progress=progress)[kind]
