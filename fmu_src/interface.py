@@ -38,6 +38,7 @@ UNITS: dict[str, dict[str, Any]] = {
     "m/s2": {"m": 1, "s": -2},
     "N/m": {"kg": 1, "s": -2},
     "N.s/m": {"kg": 1, "s": -1},
+    "bar/s": {"kg": 1, "m": -1, "s": -3, "factor": 1e5},
     "bar/s2": {"kg": 1, "m": -1, "s": -4, "factor": 1e5},
     "bar/V": {"m": -3, "s": 1, "A": 1, "factor": 1e5},
     "bar/(V.s2)": {"m": -3, "s": -1, "A": 1, "factor": 1e5},

@@ -1,53 +1,95 @@
-"""Open-loop force planner: force balance with the robot's angle, then the inverse hysteresis model.
+"""Force planner: force balance with the robot's angle, guide friction and a lead, then the inverse hysteresis model.
 
 .. math::
 
-    F_{p,ref} = F_{ref} - m g \\cos\\alpha + \\hat f + F_{trim},\\qquad
+    F_{p,ref} = F_{ref} - m g \\cos\\alpha + \\hat f + \\hat f_g\\,d + F_{lead} + F_{trim},\\qquad
     p_{ref} = \\mathrm{clamp}(H^{-1}(F_{p,ref}), p_{min}, p_{max})
 
 ``H^{-1}`` is any hysteresis model of :mod:`fmu_src.hysteresis` fitted in the
 force -> pressure direction (the paper's "direct inverse"); without one, the
-static line ``p = (F + F_0)/A`` is used.
+static line ``p = (F + F_0)/A`` is used. It maps the cylinder's rod force, so it
+carries the piston seal's friction as the bench saw it; the other terms are what
+the rod force must add on the workpiece (paper eq. 1):
 
-The optional force trim closes a loop on the measured contact force, for what
-an open-loop plan cannot reach (friction, the valve's and line's lag). It is a
-PI on the force error :math:`e = F_{ref} - F`, limited to a band so that large
-transients (a step) do not wind it up:
+* **guide friction** :math:`\\hat f_g\\,d` (``guide_friction``, the plant's 1 N by
+  default): the guide acts on the load end, so no model of the rod force knows it.
+  Its direction :math:`d \\in [-1, 1]` is that of the planned motion, from a play
+  operator of threshold ``friction_band`` on the force reference,
+  :math:`d_k = (F_{ref,k} - y_k)/r`, :math:`y_k = \\mathrm{play}_r(F_{ref})_k`; it
+  turns over continuously while the reference reverses by :math:`2r`.
+* **lead** :math:`F_{lead,k} = \\mathrm{clamp}(\\tau_{ff}(F_{ref,k} - F_{ref,k-1})/T,
+  -L, L)` (``lead_time``, ``lead_limit``): the line and the load end lag the
+  planned rod force by about 20 ms on the workpiece (``build_tools/lag_budget.py``),
+  a lag the load-cell bench on which ``H^{-1}`` is identified hardly has. The bound
+  keeps a reference step from planning a spike.
+
+The optional **force trim** closes a loop on the measured contact force, for what
+an open-loop plan cannot reach. It is a PI on the error between the force
+reference and the measured force low-passed by two first-order stages of time
+constant ``force_filter_time`` :math:`\\tau_f` (the trim must stay well below the
+pressure loop's bandwidth, and the measured force is noisy), with smooth windup
+protection instead of switching logic:
 
 .. math::
 
-    F_{trim} = K_{p,trim}\\,\\mathrm{clamp}(e, -b, b) + I,\\qquad
-    \\dot I = k_{trim}\\, e \\ \\text{while } |e| < b,\\qquad |I| \\le I_{max}
+    F_{f1,k} &= F_{f1,k-1} + c\\,(F_k - F_{f1,k-1}),\\quad
+    F_{f2,k} = F_{f2,k-1} + c\\,(F_{f1,k} - F_{f2,k-1}),\\quad c = T/(\\tau_f + T) \\\\
+    e_k &= F_{ref,k} - F_{f2,k},\\qquad w_k = 1/(1 + (e_k/b)^2)^2 \\\\
+    I_k &= \\mathrm{clamp}(I_{k-1} + T k_{trim} w_k e_k, -I_{max}, I_{max}),\\qquad
+    F_{trim,k} = I_k + K_{p,trim}\\, b \\tanh(e_k / b)
 
-with the gains ``force_trim_kp`` and ``force_trim_gain`` [1/s], the band
-``force_trim_band`` [N] and ``trim_limit`` [N]. Both gains are 0 by default, so
-the planner is open loop in force, as in the paper.
+with the gains ``force_trim_gain`` :math:`k_{trim}` [1/s] and ``force_trim_kp``,
+the band ``force_trim_band`` :math:`b` [N] and ``trim_limit`` :math:`I_{max}` [N].
+The weight :math:`w` lets the integral act fully on errors well inside the band
+and hardly on the large, transient errors of a step (which would wind it up),
+and the proportional part saturates smoothly at :math:`K_{p,trim} b`: no term
+switches, so the trim injects no steps. Both gains are 0 by default, so the
+planner is open loop in force, as in the paper.
+
+Start: on the first sample the filter starts at the measured force, the play
+operator at the force reference and the lead's previous reference at the
+reference (no lead), as if they had been held.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from .hysteresis import static_inverse
+from .hysteresis import play, static_inverse
 from .parameters import param
 
 
 @dataclass
 class PlannerParams:
-    """Model knowledge of the planner (defaults match the default plant)."""
+    """Model knowledge of the planner (defaults match the default plant) and the force trim.
+
+    ``lead_time`` and ``force_filter_time`` are outputs of ``grindfmu tune``
+    (:mod:`build_tools.tuning`); the trim gains are 0 (off) here, and the tuned
+    ones are what ``grindfmu run --force-trim`` sets.
+    """
 
     m0: float = param(1.5, "kg", "mass of the moving end", min=1e-9)
     m_l: float = param(2.0, "kg", "mass of the tool load", min=0.0)
     g: float = param(9.81, "m/s2", "gravitational acceleration")
     friction_estimate: float = param(0.0, "N", "friction estimate added to the cylinder force", tunable=True)
+    guide_friction: float = param(1.0, "N", "guide friction the plan adds in the direction of the planned motion",
+                                  min=0.0, tunable=True)
+    friction_band: float = param(1.0, "N", "reversal of the force reference over which the guide friction "
+                                 "turns over (play threshold)", min=1e-6, tunable=True)
+    lead_time: float = param(0.02, "s", "lead on the force reference (line and load-end lag)", min=0.0,
+                             tunable=True)
+    lead_limit: float = param(5.0, "N", "bound on the lead's share of the planned cylinder force", min=0.0,
+                              tunable=True)
     area: float = param(3.5e-4, "m2", "piston area, for the static inverse", min=1e-9)
     f_0: float = param(60.0, "N", "rod-side preload, for the static inverse")
     p_min: float = param(0.0, "bar", "lowest planned pressure")
     p_max: float = param(6.5, "bar", "highest planned pressure")
     force_trim_gain: float = param(0.0, "1/s", "force trim integral gain (0 = off)", min=0.0, tunable=True)
     force_trim_kp: float = param(0.0, None, "force trim proportional gain (0 = off)", min=0.0, tunable=True)
-    force_trim_band: float = param(5.0, "N", "force errors the trim acts on: the integral runs inside "
-                                   "+-band, the proportional part saturates at it", min=0.0, tunable=True)
+    force_trim_band: float = param(5.0, "N", "force trim band: the integral fades out for errors beyond it, "
+                                   "the proportional part saturates smoothly at kp times it", min=1e-6, tunable=True)
+    force_filter_time: float = param(0.002, "s", "time constant of each of the two low-pass stages on the "
+                                     "measured force (force trim)", min=0.0, tunable=True)
     trim_limit: float = param(20.0, "N", "bound on the force trim's integral", min=0.0, tunable=True)
 
     @property
@@ -68,27 +110,32 @@ class ForcePlanner:
     Parameters
     ----------
     params : PlannerParams, optional
-        Masses, friction estimate and limits.
+        Masses, friction, lead, limits and force trim.
     inverse : hysteresis model, optional
         Force -> pressure model with ``reset``/``step``/``get_state``/``set_state``;
         the static line of the default cylinder if omitted.
     """
 
+    _state_fields = ("trim", "integral", "force_filtered", "force_filtered2", "direction_play", "force_ref_prev",
+                     "cylinder_force_ref", "pressure_ref")
+
     def __init__(self, params: PlannerParams | None = None, inverse=None):
         self.params = params if params is not None else PlannerParams()
         self.inverse = inverse if inverse is not None else static_inverse(self.params.area, self.params.f_0)
-        self.trim = 0.0
+        self.reset()
         self.cylinder_force_ref = 0.0
         self.pressure_ref = 0.0
 
     def cylinder_force_for(self, force_ref: float, angle: float) -> float:
-        """Cylinder force that balances ``force_ref`` at ``angle`` [N] (paper eq. 1 at rest)."""
+        """Cylinder force that balances ``force_ref`` at ``angle`` at rest [N] (paper eq. 1, no friction, no lead)."""
         P = self.params
         return force_ref - P.mass * P.g * math.cos(angle) + P.friction_estimate
 
     def reset(self) -> None:
-        """Forget the trim and the model's history (it restarts from its next input)."""
-        self.trim = 0.0
+        """Forget the trim, the filters and the model's history (they restart from the next inputs)."""
+        self.started = False
+        self.trim = self.integral = 0.0
+        self.force_filtered = self.force_filtered2 = self.direction_play = self.force_ref_prev = 0.0
         self.inverse.restart()
 
     def step(self, force_ref: float, angle: float, force: float, T: float) -> float:
@@ -111,26 +158,40 @@ class ForcePlanner:
             Desired pressure [bar]; also kept in :attr:`pressure_ref`.
         """
         P = self.params
-        error = force_ref - force
+        if not self.started:
+            self.force_filtered = self.force_filtered2 = force
+            self.direction_play = self.force_ref_prev = force_ref
+            self.started = True
+        lead = min(max(P.lead_time * (force_ref - self.force_ref_prev) / T, -P.lead_limit), P.lead_limit)
+        self.force_ref_prev = force_ref
+        self.direction_play = play(force_ref, self.direction_play, P.friction_band)
+        direction = (force_ref - self.direction_play) / P.friction_band
+        c = T / (P.force_filter_time + T)
+        self.force_filtered += c * (force - self.force_filtered)
+        self.force_filtered2 += c * (self.force_filtered - self.force_filtered2)
         band = P.force_trim_band
-        if P.force_trim_gain > 0.0 and -band < error < band:
-            trim = self.trim + T * P.force_trim_gain * error
-            self.trim = min(max(trim, -P.trim_limit), P.trim_limit)
-        proportional = P.force_trim_kp * min(max(error, -band), band)
-        self.cylinder_force_ref = self.cylinder_force_for(force_ref, angle) + self.trim + proportional
+        error = force_ref - self.force_filtered2
+        x = error / band
+        if P.force_trim_gain > 0.0:
+            weight = 1.0 / ((1.0 + x * x) * (1.0 + x * x))
+            integral = self.integral + T * P.force_trim_gain * weight * error
+            self.integral = min(max(integral, -P.trim_limit), P.trim_limit)
+        self.trim = self.integral + P.force_trim_kp * band * math.tanh(x)
+        self.cylinder_force_ref = (self.cylinder_force_for(force_ref, angle) + P.guide_friction * direction
+                                   + lead + self.trim)
         p = self.inverse.step(self.cylinder_force_ref)
         self.pressure_ref = min(max(p, P.p_min), P.p_max)
         return self.pressure_ref
 
     def get_state(self) -> dict:
         """The complete internal state, including the inverse model's."""
-        return {"trim": self.trim, "cylinder_force_ref": self.cylinder_force_ref,
-                "pressure_ref": self.pressure_ref, "inverse": self.inverse.get_state()}
+        state = {f: getattr(self, f) for f in self._state_fields}
+        state.update(started=self.started, inverse=self.inverse.get_state())
+        return state
 
     def set_state(self, state: dict) -> None:
         """Restore a state exported by :meth:`get_state`."""
-        self.trim = float(state["trim"])
-        self.cylinder_force_ref = float(state["cylinder_force_ref"])
-        self.pressure_ref = float(state["pressure_ref"])
+        for f in self._state_fields:
+            setattr(self, f, float(state[f]))
+        self.started = bool(state["started"])
         self.inverse.set_state(state["inverse"])
-

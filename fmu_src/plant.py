@@ -19,7 +19,13 @@ Decisions where SYSTEM.md is silent (also in the README's model section):
   against a 25 us reference, the contact force of the four tracking cases differs
   by less than 1.3e-4 N (0.1 ms: 4.5e-5 N) and the load-cell forces of the chirp
   bench by less than 6e-5 N, while the plant costs 2.5 times less per step, which
-  the real-time factor of the co-simulation needs (``tests/test_plant.py`` pins this).
+  the real-time factor of the co-simulation needs (``tests/test_plant.py`` pins this);
+* optional sensor noise (``sensor_noise = gaussian``, off by default): the outputs
+  ``pressure`` and ``force`` are what a sensor reads, the true value plus
+  Gaussian noise of standard deviation ``pressure_noise`` and ``force_noise``,
+  white at the communication step (one new sample after every step and at the
+  start). A measured contact force may then read slightly below 0. The state
+  and every other output stay noise-free. See :class:`SensorNoise`.
 """
 from __future__ import annotations
 
@@ -32,6 +38,7 @@ BAR = 1e5  #: Pa per bar
 
 WORKPIECE = 0  #: contact_mode value: unilateral contact with a compliant workpiece
 LOAD_CELL = 1  #: contact_mode value: signed load-cell fixture (identification bench)
+NOISE_OFF, NOISE_GAUSSIAN = 0, 1  #: sensor_noise values
 
 
 @dataclass
@@ -84,6 +91,12 @@ class PlantParams:
     equilibrium_start: bool = param(True, None, "start at rest touching the work with zero force")
     initial_pressure: float = param(0.0, "bar", "initial pressure when equilibrium_start is false", min=0.0)
     internal_step: float = param(2.5e-4, "s", "fixed RK4 step of the internal integrator", min=1e-7)
+    # sensors
+    sensor_noise: int = param(NOISE_OFF, None, "noise on the measured pressure and force",
+                              enum=("off", "gaussian"))
+    pressure_noise: float = param(0.005, "bar", "standard deviation of the pressure sensor's noise", min=0.0)
+    force_noise: float = param(0.3, "N", "standard deviation of the force sensor's noise", min=0.0)
+    noise_seed: int = param(1, None, "seed of the sensor noise", min=0)
 
     @property
     def mass(self) -> float:
@@ -106,10 +119,59 @@ class PlantParams:
             out.append(f"parameter x_min = {self.x_min} must be below x_max = {self.x_max}")
         if self.contact_mode not in (WORKPIECE, LOAD_CELL):
             out.append(f"parameter contact_mode = {self.contact_mode} is not 0 (workpiece) or 1 (load_cell)")
+        if self.sensor_noise not in (NOISE_OFF, NOISE_GAUSSIAN):
+            out.append(f"parameter sensor_noise = {self.sensor_noise} is not 0 (off) or 1 (gaussian)")
         return out
 
 
+MASK64 = 0xFFFFFFFFFFFFFFFF  #: the 64-bit integer ring of the noise generator
+
+
+class SensorNoise:
+    """Seeded Gaussian noise, bit-identical to the C twin's (``plant_model.c``).
+
+    The generator is splitmix64 (Steele, Lea and Flood 2014) on a 64-bit state,
+    each draw mapped to a uniform double on ``[0, 1)`` by its top 53 bits; two
+    uniforms give two independent standard normals by the Box-Muller transform:
+
+    .. math::
+
+        s_{k+1} &= s_k + \\mathtt{0x9E3779B97F4A7C15} \\pmod{2^{64}} \\\\
+        z &= \\mathrm{mix}(s_{k+1}),\\qquad u = \\lfloor z / 2^{11} \\rfloor \\, 2^{-53} \\\\
+        n_1 &= \\sqrt{-2\\ln(1 - u_1)}\\,\\cos(2\\pi u_2),\\qquad
+        n_2 = \\sqrt{-2\\ln(1 - u_1)}\\,\\sin(2\\pi u_2)
+
+    with mix the splitmix64 finalizer (xor-shifts by 30, 27 and 31, multiplications
+    by 0xBF58476D1CE4E5B9 and 0x94D049BB133111EB). ``n_1`` goes to the pressure,
+    ``n_2`` to the force. Integer arithmetic is masked to 64 bits, as C's
+    ``uint64_t`` wraps, and the doubles use the same libm calls in the same order.
+    The seed is the initial state.
+    """
+
+    def __init__(self, seed: int = 0):
+        self.state = int(seed) & MASK64
+
+    def uniform(self) -> float:
+        """One uniform double on [0, 1)."""
+        self.state = (self.state + 0x9E3779B97F4A7C15) & MASK64
+        z = self.state
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK64
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK64
+        z = z ^ (z >> 31)
+        return (z >> 11) * (1.0 / 9007199254740992.0)
+
+    def normal_pair(self) -> tuple[float, float]:
+        """Two independent standard normal doubles (Box-Muller)."""
+        u1 = self.uniform()
+        u2 = self.uniform()
+        radius = math.sqrt(-2.0 * math.log(1.0 - u1))
+        angle = 2.0 * math.pi * u2
+        return radius * math.cos(angle), radius * math.sin(angle)
+
+
 STATE_NAMES = ("p", "dp", "pc", "x", "v", "z")
+#: further state: model time, the surface and its rate, the current sensor errors
+_OUTPUT_STATE = ("time", "surface", "surface_rate", "pressure_error", "force_error")
 MAX_SUBSTEPS = 1e9  #: a step that needs more would hang the host
 
 
@@ -148,6 +210,8 @@ class PneumaticPlantModel:
         self.p = self.dp = self.pc = self.x = self.v = self.z = 0.0
         self.surface = 0.0
         self.surface_rate = 0.0
+        self.noise = SensorNoise()
+        self.pressure_error = self.force_error = 0.0
         self.reset()
 
     # ------------------------------------------------------------------ set-up
@@ -184,6 +248,18 @@ class PneumaticPlantModel:
         self.p = self.pc = p0
         self.surface = surface_offset
         self.surface_rate = 0.0
+        self.noise = SensorNoise(P.noise_seed)
+        self.pressure_error = self.force_error = 0.0
+        self._draw_sensor_noise()
+
+    def _draw_sensor_noise(self) -> None:
+        """New sensor errors for the outputs (with ``sensor_noise`` off: none, and no draw)."""
+        P = self.params
+        if P.sensor_noise == NOISE_GAUSSIAN:
+            n_p, n_f = self.noise.normal_pair()
+            self.pressure_error, self.force_error = P.pressure_noise * n_p, P.force_noise * n_f
+        else:
+            self.pressure_error = self.force_error = 0.0
 
     # --------------------------------------------------------------- dynamics
     def _derivative_function(self):
@@ -287,6 +363,7 @@ class PneumaticPlantModel:
                                      "the inputs are beyond the model's range")
         self.p, self.dp, self.pc, self.x, self.v, self.z = state
         self.time += h
+        self._draw_sensor_noise()
 
     def substeps(self, h: float) -> int:
         """RK4 substeps for a step ``h``: at most ``internal_step`` long, and short enough for the bristles.
@@ -330,17 +407,17 @@ class PneumaticPlantModel:
     # ---------------------------------------------------------------- outputs
     @property
     def pressure(self) -> float:
-        """Valve pressure, as the valve measures it [bar]."""
-        return self.p
+        """Valve pressure, as the valve measures it (with the sensor noise, if on) [bar]."""
+        return self.p + self.pressure_error
 
     def output_forces(self) -> tuple[float, float]:
-        """Contact force and cylinder (rod) force at the current state [N]."""
+        """Measured contact force (with the sensor noise, if on) and cylinder (rod) force [N]."""
         r = self._derivative_function()(self.p, self.dp, self.pc, self.x, self.v, self.z, 0.0, 0.0)
-        return r[6], r[7]
+        return r[6] + self.force_error, r[7]
 
     @property
     def force(self) -> float:
-        """Contact force: >= 0 on a workpiece, signed (compression > 0) on a load cell [N]."""
+        """Measured contact force: >= 0 on a workpiece without noise, signed on a load cell [N]."""
         return self.output_forces()[0]
 
     @property
@@ -356,11 +433,12 @@ class PneumaticPlantModel:
     # ------------------------------------------------------------------ state
     def get_state(self) -> dict:
         """The complete internal state as a plain, JSON-serializable dict."""
-        state = {name: getattr(self, name) for name in STATE_NAMES}
-        state.update(time=self.time, surface=self.surface, surface_rate=self.surface_rate)
+        state = {name: getattr(self, name) for name in STATE_NAMES + _OUTPUT_STATE}
+        state["noise_state"] = self.noise.state
         return state
 
     def set_state(self, state: dict) -> None:
         """Restore a state exported by :meth:`get_state`."""
-        for name in STATE_NAMES + ("time", "surface", "surface_rate"):
+        for name in STATE_NAMES + _OUTPUT_STATE:
             setattr(self, name, float(state[name]))
+        self.noise.state = int(state["noise_state"]) & MASK64

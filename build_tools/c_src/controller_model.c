@@ -3,7 +3,9 @@
  * planner (fmu_src/planner.py):
  *     F_p,ref = F_ref - m g cos(angle) + f_hat + trim,   p_ref = clamp(H^-1(F_p,ref), p_min, p_max)
  * with H^-1 the static line (F + F_0)/(A 1e5) or the baked PI / RBF-PI / dRNN-PI model;
- * tracker (fmu_src/trackers.py): PSMC (Kikuuwe's discrete form), PID or PD;
+ * with the guide friction in the direction of the planned motion, a lead on the force
+ * reference and the optional force trim (a PI on the low-passed measured force);
+ * tracker (fmu_src/trackers.py): the 2-DOF PSMC (default), PID, PD or the classic PSMC;
  * FMI behaviour (fmu_src/slaves/controller.py): a step of n T runs n samples with the
  * inputs held; a bad step is refused with the voltage held.
  *
@@ -132,19 +134,43 @@ static int inverse_step(Inverse *inv, double v, double *out, char *why, size_t s
 
 /* ============================================================ planner.py */
 
+/* hysteresis.play: one sample of the play operator */
+static double play(double v, double y_prev, double r) {
+    double hi = v + r, y = y_prev > hi ? hi : y_prev, lo = v - r;
+    return y < lo ? lo : y;
+}
+
 /* ForcePlanner.step: the desired pressure [bar]; 0 (why set) if the inverse refuses its input */
 static int planner_step(ModelInstance *comp, double force_ref, double angle, double force, double T,
                         char *why, size_t size) {
     ModelData *m = &comp->d.model;
-    double p, error = force_ref - force, band = PARAM_R(comp, force_trim_band), proportional;
-    if (PARAM_R(comp, force_trim_gain) > 0.0 && -band < error && error < band) {
-        double trim = m->trim + T * PARAM_R(comp, force_trim_gain) * error;
-        m->trim = py_min(py_max(trim, -PARAM_R(comp, trim_limit)), PARAM_R(comp, trim_limit));
+    double p, lead, direction, c, band, error, x;
+    if (!m->planner_started) {
+        m->force_filtered = m->force_filtered2 = force;
+        m->direction_play = m->force_ref_prev = force_ref;
+        m->planner_started = 1;
     }
-    proportional = PARAM_R(comp, force_trim_kp) * py_min(py_max(error, -band), band);
+    lead = py_min(py_max(PARAM_R(comp, lead_time) * (force_ref - m->force_ref_prev) / T, -PARAM_R(comp, lead_limit)),
+                  PARAM_R(comp, lead_limit));
+    m->force_ref_prev = force_ref;
+    m->direction_play = play(force_ref, m->direction_play, PARAM_R(comp, friction_band));
+    direction = (force_ref - m->direction_play) / PARAM_R(comp, friction_band);
+    c = T / (PARAM_R(comp, force_filter_time) + T);
+    m->force_filtered += c * (force - m->force_filtered);
+    m->force_filtered2 += c * (m->force_filtered - m->force_filtered2);
+    band = PARAM_R(comp, force_trim_band);
+    error = force_ref - m->force_filtered2;
+    x = error / band;
+    if (PARAM_R(comp, force_trim_gain) > 0.0) {
+        double weight = 1.0 / ((1.0 + x * x) * (1.0 + x * x));
+        double integral = m->integral + T * PARAM_R(comp, force_trim_gain) * weight * error;
+        m->integral = py_min(py_max(integral, -PARAM_R(comp, trim_limit)), PARAM_R(comp, trim_limit));
+    }
+    m->trim = m->integral + PARAM_R(comp, force_trim_kp) * band * tanh(x);
     /* cylinder_force_for: force_ref - mass g cos(angle) + friction_estimate, mass = m0 + m_l */
     m->cylinder_force_ref = force_ref - (PARAM_R(comp, m0) + PARAM_R(comp, m_l)) * PARAM_R(comp, g) * cos(angle)
-                            + PARAM_R(comp, friction_estimate) + m->trim + proportional;
+                            + PARAM_R(comp, friction_estimate) + PARAM_R(comp, guide_friction) * direction
+                            + lead + m->trim;
     if (!inverse_step(&m->inverse, m->cylinder_force_ref, &p, why, size)) return 0;
     m->pressure_ref = py_min(py_max(p, PARAM_R(comp, p_min)), PARAM_R(comp, p_max));
     return 1;
@@ -158,15 +184,19 @@ static void tracker_start(ModelInstance *comp, double p_ref, double p) {
     ModelData *m = &comp->d.model;
     switch (PARAM_I(comp, tracker)) {
     case TRACKER_PSMC:
+        m->e_prev = m->a1 = m->a2 = 0.0;
+        m->p_prev = m->r = p;
+        break;
+    case TRACKER_CLASSIC_PSMC:
         m->e_prev = p_ref - p;
-        m->a1 = m->a2 = holding_voltage(comp, p) / PARAM_R(comp, ki);
+        m->a1 = m->a2 = holding_voltage(comp, p) / PARAM_R(comp, classic_ki);
         break;
     case TRACKER_PID: {
         double u0;
         m->e_prev = p_ref - p;
         u0 = holding_voltage(comp, p);
-        if (PARAM_R(comp, pid_ki) > 0.0) { m->integral = u0 / PARAM_R(comp, pid_ki); m->offset = 0.0; }
-        else { m->integral = 0.0; m->offset = u0; }
+        if (PARAM_R(comp, pid_ki) > 0.0) { m->integral_pid = u0 / PARAM_R(comp, pid_ki); m->offset = 0.0; }
+        else { m->integral_pid = 0.0; m->offset = u0; }
         break;
     }
     default:  /* TRACKER_PD */
@@ -175,17 +205,43 @@ static void tracker_start(ModelInstance *comp, double p_ref, double p) {
     }
 }
 
+/* PSMC._update: the two-degree-of-freedom PSMC */
 static double psmc_update(ModelInstance *comp, double p_ref, double p) {
     ModelData *m = &comp->d.model;
-    double T = PARAM_R(comp, T), lam = PARAM_R(comp, lambda), kp = PARAM_R(comp, kp);
-    double ki = PARAM_R(comp, ki), kd = PARAM_R(comp, kd);
+    double T = PARAM_R(comp, T), lam = PARAM_R(comp, lambda), kp = PARAM_R(comp, kp), ki = PARAM_R(comp, ki);
+    double lead = PARAM_R(comp, tau_lead) / PARAM_R(comp, valve_gain);
+    double k = PARAM_R(comp, kd) + lead;
+    double den = k + kp * T + ki * T * T;
+    double step = PARAM_R(comp, rate_limit) * T;
+    double r = m->r + clamp(p_ref - m->r, -step, step);
+    double e = r - p;
+    double sigma = e + lam * (e - m->e_prev) / T;
+    double q = lead * T * (p - m->p_prev);
+    double a_star = (T * T * sigma + (T + 2.0 * lam) * m->a1 - lam * m->a2) / (lam + T);
+    double f_star = (den * a_star - (2.0 * k + kp * T) * m->a1 + k * m->a2 + q) / (T * T);
+    double tau = clamp(f_star, -PARAM_R(comp, F), PARAM_R(comp, F));
+    double a = (T * T * tau + (2.0 * k + kp * T) * m->a1 - k * m->a2 - q) / den;
+    double proxy = p + (a - m->a1) / T;
+    m->a2 = m->a1;
+    m->a1 = a;
+    m->e_prev = e;
+    m->p_prev = p;
+    m->r = r;
+    return clamp(proxy / PARAM_R(comp, valve_gain) + tau, PARAM_R(comp, u_min), PARAM_R(comp, u_max));
+}
+
+/* ClassicPSMC._update: Kikuuwe's discrete PSMC without feedforward */
+static double classic_psmc_update(ModelInstance *comp, double p_ref, double p) {
+    ModelData *m = &comp->d.model;
+    double T = PARAM_R(comp, T), lam = PARAM_R(comp, classic_lambda), kp = PARAM_R(comp, classic_kp);
+    double ki = PARAM_R(comp, classic_ki), kd = PARAM_R(comp, classic_kd);
     double e = p_ref - p;
     double sigma = e + lam * (e - m->e_prev) / T;
     double lt = (lam + T) * T;
     double f_star = ((kd + kp * T + ki * T * T) / (lam + T) * sigma
                      + (kp * lam - kd + ki * T * (2.0 * lam + T)) / lt * m->a1
                      - (kp * lam - kd + ki * lam * T) / lt * m->a2);
-    double tau = clamp(f_star, -PARAM_R(comp, F), PARAM_R(comp, F));
+    double tau = clamp(f_star, -PARAM_R(comp, classic_F), PARAM_R(comp, classic_F));
     double a = ((2.0 * kd + kp * T) * m->a1 - kd * m->a2 + T * T * tau) / (kd + kp * T + ki * T * T);
     m->a2 = m->a1;
     m->a1 = a;
@@ -198,13 +254,13 @@ static double pid_update(ModelInstance *comp, double p_ref, double p) {
     double kp = PARAM_R(comp, pid_kp), ki = PARAM_R(comp, pid_ki), kd = PARAM_R(comp, pid_kd);
     double T = PARAM_R(comp, T);
     double e = p_ref - p;
-    double integral = m->integral + T * e;
+    double integral = m->integral_pid + T * e;
     double u = m->offset + kp * e + ki * integral + kd * (e - m->e_prev) / T;
     if ((u > PARAM_R(comp, u_max) && e > 0.0) || (u < PARAM_R(comp, u_min) && e < 0.0)) {
-        integral = m->integral;
+        integral = m->integral_pid;
         u = m->offset + kp * e + ki * integral + kd * (e - m->e_prev) / T;
     }
-    m->integral = integral;
+    m->integral_pid = integral;
     m->e_prev = e;
     return clamp(u, PARAM_R(comp, u_min), PARAM_R(comp, u_max));
 }
@@ -212,7 +268,8 @@ static double pid_update(ModelInstance *comp, double p_ref, double p) {
 static double pd_update(ModelInstance *comp, double p_ref, double p) {
     ModelData *m = &comp->d.model;
     double e = p_ref - p;
-    double u = holding_voltage(comp, p_ref) + PARAM_R(comp, kp) * e + PARAM_R(comp, kd) * (e - m->e_prev) / PARAM_R(comp, T);
+    double u = holding_voltage(comp, p_ref) + PARAM_R(comp, pd_kp) * e
+               + PARAM_R(comp, pd_kd) * (e - m->e_prev) / PARAM_R(comp, T);
     m->e_prev = e;
     return clamp(u, PARAM_R(comp, u_min), PARAM_R(comp, u_max));
 }
@@ -227,6 +284,7 @@ static double tracker_step(ModelInstance *comp, double p_ref, double p) {
     switch (PARAM_I(comp, tracker)) {
     case TRACKER_PSMC: m->tracker_voltage = psmc_update(comp, p_ref, p); break;
     case TRACKER_PID: m->tracker_voltage = pid_update(comp, p_ref, p); break;
+    case TRACKER_CLASSIC_PSMC: m->tracker_voltage = classic_psmc_update(comp, p_ref, p); break;
     default: m->tracker_voltage = pd_update(comp, p_ref, p); break;
     }
     return m->tracker_voltage;
@@ -243,9 +301,12 @@ static void tracker_problems(const ModelInstance *comp, char *out, size_t size) 
                   fw_repr(VALUE_R(comp, u_max), b));
     if (!(0 <= tracker && tracker < ENUM_COUNT_tracker))
         fw_append(out, size, "parameter tracker = %d is not one of %s", tracker, ENUM_CHOICES_tracker);
-    else if (tracker == TRACKER_PSMC && VALUE_R(comp, ki) <= 0.0)
-        fw_append(out, size, "parameter ki = %s must be positive for the PSMC (its proxy holds the voltage)",
-                  fw_repr(VALUE_R(comp, ki), a));
+    else if (tracker == TRACKER_CLASSIC_PSMC && VALUE_R(comp, classic_ki) <= 0.0)
+        fw_append(out, size, "parameter classic_ki = %s must be positive for the classic PSMC "
+                  "(its proxy holds the voltage)", fw_repr(VALUE_R(comp, classic_ki), a));
+    else if (tracker == TRACKER_PSMC && VALUE_R(comp, kp) == 0.0 && VALUE_R(comp, ki) == 0.0
+             && VALUE_R(comp, kd) == 0.0 && VALUE_R(comp, tau_lead) == 0.0)
+        fw_append(out, size, "parameters kp, ki, kd and tau_lead are all 0: the PSMC's proxy is tied to nothing");
 }
 
 /* PlannerParams.problems */
@@ -276,8 +337,7 @@ FW_INTERNAL int model_start(ModelInstance *comp, char *why, size_t size) {
     ModelData *m = &comp->d.model;
     const char *name = VALUE_S(comp, planner_model);
     int kind;
-    Inverse saved_inverse;
-    double saved_trim, saved_cylinder_force_ref, saved_pressure_ref;
+    ModelData saved;
     if (name[0] == '\0') {
         kind = INVERSE_STATIC;
     } else if (PLANNER_BAKED && strcmp(name, PLANNER_NAME) == 0) {
@@ -297,19 +357,13 @@ FW_INTERNAL int model_start(ModelInstance *comp, char *why, size_t size) {
         m->inverse.bias = PARAM_R(comp, f_0) / (PARAM_R(comp, area) * BAR);
     }
     /* _initial_outputs: the plan for the current inputs, then the planner as it was */
-    saved_inverse = m->inverse;
-    saved_trim = m->trim;
-    saved_cylinder_force_ref = m->cylinder_force_ref;
-    saved_pressure_ref = m->pressure_ref;
+    saved = *m;
     if (!planner_step(comp, VALUE_R(comp, force_ref), VALUE_R(comp, angle), VALUE_R(comp, force),
                       PARAM_R(comp, T), why, size))
         return 1;
     VALUE_R(comp, pressure_ref) = m->pressure_ref;
     VALUE_R(comp, cylinder_force_ref) = m->cylinder_force_ref;
-    m->inverse = saved_inverse;
-    m->trim = saved_trim;
-    m->cylinder_force_ref = saved_cylinder_force_ref;
-    m->pressure_ref = saved_pressure_ref;
+    *m = saved;
     VALUE_R(comp, voltage) = py_min(py_max(holding_voltage(comp, VALUE_R(comp, pressure)), PARAM_R(comp, u_min)),
                                     PARAM_R(comp, u_max));
     return 0;

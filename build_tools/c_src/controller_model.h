@@ -25,14 +25,16 @@ typedef struct {
 
 typedef struct {
     /* ForcePlanner */
-    double trim;
+    int planner_started;
+    double trim, integral;
+    double force_filtered, force_filtered2, direction_play, force_ref_prev;
     double cylinder_force_ref;
     double pressure_ref;
     Inverse inverse;
-    /* Tracker (PSMC, PID or PD; the fields of the one in use) */
+    /* Tracker (PSMC, PID, PD or classic PSMC; the fields of the one in use) */
     int tracker_started;
     double tracker_voltage;
-    double e_prev, a1, a2, integral, offset;
+    double e_prev, a1, a2, p_prev, r, integral_pid, offset;
     /* GrindingControllerModel */
     double voltage;
 } ModelData;

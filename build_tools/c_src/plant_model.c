@@ -8,6 +8,9 @@
  * 256 times finer if the state leaves the device's range (fmu_src/slaves/plant.py
  * refuses the step if it still does).
  *
+ * Optional sensor noise (SensorNoise): splitmix64 and the Box-Muller transform, in
+ * 64-bit unsigned arithmetic (the Python twin masks to 64 bits) and the same libm calls.
+ *
  * Every expression keeps the operation order of the Python code, so with
  * -ffp-contract=off the results are the Python twin's, bit for bit.
  */
@@ -18,6 +21,7 @@
 #include "fmi2_framework.h"
 
 #define MAX_SUBSTEPS 1e9    /* a step needing more RK4 substeps is refused instead of run for ages */
+#define PI_RAD 3.141592653589793  /* math.pi */
 
 static double py_max(double a, double b) { return b > a ? b : a; }
 static double py_min(double a, double b) { return b < a ? b : a; }
@@ -161,16 +165,42 @@ static double substeps(const ModelInstance *comp, double h) {
     return bristles > n ? bristles : n;             /* max(n, ...) */
 }
 
-/* the outputs from the same equations as the motion */
+/* SensorNoise.uniform: splitmix64, the top 53 bits as a double on [0, 1) */
+static double noise_uniform(uint64_t *state) {
+    uint64_t z;
+    *state += UINT64_C(0x9E3779B97F4A7C15);
+    z = *state;
+    z = (z ^ (z >> 30)) * UINT64_C(0xBF58476D1CE4E5B9);
+    z = (z ^ (z >> 27)) * UINT64_C(0x94D049BB133111EB);
+    z = z ^ (z >> 31);
+    return (double)(z >> 11) * (1.0 / 9007199254740992.0);
+}
+
+/* PneumaticPlantModel._draw_sensor_noise: new sensor errors (none, and no draw, with the noise off) */
+static void draw_sensor_noise(ModelInstance *comp) {
+    ModelData *m = &comp->d.model;
+    if (PARAM_I(comp, sensor_noise) == SENSOR_NOISE_GAUSSIAN) {
+        double u1 = noise_uniform(&m->noise_state);
+        double u2 = noise_uniform(&m->noise_state);
+        double radius = sqrt(-2.0 * log(1.0 - u1));
+        double angle = 2.0 * PI_RAD * u2;
+        m->pressure_error = PARAM_R(comp, pressure_noise) * (radius * cos(angle));
+        m->force_error = PARAM_R(comp, force_noise) * (radius * sin(angle));
+    } else {
+        m->pressure_error = m->force_error = 0.0;
+    }
+}
+
+/* the outputs from the same equations as the motion, with the sensor errors */
 static void plant_outputs(ModelInstance *comp) {
     const ModelData *m = &comp->d.model;
     Rhs f;
     double d[6], contact, cylinder;
     rhs_bind(&f, comp);
     rhs(&f, m->p, m->dp, m->pc, m->x, m->v, m->z, 0.0, 0.0, d, &contact, &cylinder);
-    VALUE_R(comp, force) = contact;
+    VALUE_R(comp, force) = contact + m->force_error;
     VALUE_R(comp, cylinder_force) = cylinder;
-    VALUE_R(comp, pressure) = m->p;
+    VALUE_R(comp, pressure) = m->p + m->pressure_error;
     VALUE_R(comp, position) = m->x;
 }
 
@@ -220,6 +250,8 @@ FW_INTERNAL int model_start(ModelInstance *comp, char *why, size_t size) {
     m->p = m->pc = p0;
     m->surface = surface_offset;
     m->surface_rate = 0.0;
+    m->noise_state = (uint64_t)PARAM_I(comp, noise_seed);
+    draw_sensor_noise(comp);
     plant_outputs(comp);
     return 0;
 }
@@ -282,6 +314,7 @@ FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, d
     }
     m->p = s[0]; m->dp = s[1]; m->pc = s[2]; m->x = s[3]; m->v = s[4]; m->z = s[5];
     m->time += step_size;
+    draw_sensor_noise(comp);
     plant_outputs(comp);
     return fmi2OK;
 }

@@ -31,7 +31,7 @@ class PneumaticPlant(SpecSlave):
     def _outputs(self) -> None:
         m = self.model
         self.force, self.cylinder_force = m.output_forces()
-        self.pressure, self.position = m.p, m.x
+        self.pressure, self.position = m.pressure, m.x
 
     def safe_outputs(self) -> None:
         """The plant has no safe state of its own; its outputs keep their last values."""
