@@ -11,7 +11,8 @@ from fmu_src.trackers import TRACKERS
 
 from .cases import CASES
 from .errors import GrindfmuError
-from .experiments import FORCE_TRIM, PLANNERS, SimulationSettings, run_case
+from .experiments import DEFAULT_PLANNER_CHOICE, FORCE_TRIM, PLANNERS, SENSOR_NOISE, SimulationSettings, run_case
+from .plant_variants import read_plant_params
 from .signals import case_from_csv
 
 #: metric key -> (label, format) for the printed table
@@ -25,7 +26,12 @@ METRIC_LABELS = {
     "rms_force_error_N": ("RMS force error after 0.5 s [N]", ".3f"),
     "rms_pressure_error_bar": ("RMS pressure error after 0.5 s [bar]", ".4f"),
     "control_energy_V2s": ("control energy [V^2 s]", ".2f"),
-    "disturbance_peak_deviation_N": ("disturbance peak deviation [N]", ".2f"),
+    "voltage_kick_V": ("voltage kick at the step (5 ms) [V]", ".3f"),
+    "voltage_total_variation_V": ("voltage total variation after 0.5 s [V]", ".1f"),
+    "voltage_reversals_per_s": ("voltage reversals per second", ".1f"),
+    "disturbance_peak_deviation_N": ("disturbance peak |F - F_ref| [N]", ".2f"),
+    "pressure_recovery_time_s": ("pressure recovery time (0.02 bar) [s]", ".3f"),
+    "force_recovery_time_s": ("force recovery time (1 N) [s]", ".3f"),
     "disturbance_recovery_time_s": ("disturbance recovery time (1 N) [s]", ".3f"),
     "sim_time_s": ("simulated time [s]", ".3f"),
     "wall_time_s": ("wall time [s]", ".3f"),
@@ -37,7 +43,10 @@ def format_metrics(metrics: dict) -> str:
     lines = []
     for key, value in metrics.items():
         label, fmt = METRIC_LABELS.get(key, (key, ".4g"))
-        text = "n/a" if isinstance(value, float) and math.isnan(value) else format(value, fmt)
+        if value is None:
+            text = "not recovered"
+        else:
+            text = "n/a" if isinstance(value, float) and math.isnan(value) else format(value, fmt)
         lines.append(f"  {label:<40} {text:>10}")
     return "\n".join(lines)
 
@@ -94,9 +103,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     settings = SimulationSettings(stop_time=args.stop, step=args.step, engine=args.engine,
                                   fmu_dir=Path(args.out) / "fmus")
     case = case_from_csv(args.input, step=args.step) if args.input else args.case
-    values = {"planner_model": PLANNERS[args.planner], **(FORCE_TRIM if args.force_trim else {})}
-    result = run_case(case, args.tracker, settings, out_dir=args.out, controller_values=values)
-    print(f"{result.case.title}, tracker {args.tracker.upper()}, {args.planner} planner ({args.engine} engine)")
+    plant_values = read_plant_params(args.plant_params) if args.plant_params else {}
+    if args.sensor_noise:
+        plant_values.update(SENSOR_NOISE)
+    result = run_case(case, args.tracker, settings, out_dir=args.out, planner=args.planner,
+                      force_trim=args.force_trim, plant_values=plant_values)
+    print(f"{result.case.title}, tracker {args.tracker.upper()}, {args.planner} planner, force trim "
+          f"{'on' if args.force_trim else 'off'}, sensor noise {'on' if args.sensor_noise else 'off'} "
+          f"({args.engine} engine)")
     print(format_metrics(result.metrics))
     for path in result.files:
         print(f"wrote {path}")
@@ -109,8 +123,22 @@ def cmd_experiments(args: argparse.Namespace) -> int:
     from .report import run_experiments
     settings = SimulationSettings(step=args.step, engine=args.engine, fmu_dir=Path(args.out) / "fmus")
     report = run_experiments(args.out, settings=settings, progress=not args.quiet,
-                             identification=not args.no_identification)
+                             identification=not args.no_identification, variants=args.variants)
     print(f"wrote {report}")
+    return 0
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    from .files import write_text
+    from .tuning import defaults, tune_all
+    result = tune_all(workers=args.workers, progress=not args.quiet, passes=args.passes,
+                      log=lambda line: print(line, flush=True))
+    shipped = defaults()
+    for key in ("pd", "pid", "psmc", "lead_time", "force_trim"):
+        print(f"{key:<11} tuned {json.dumps(result[key], sort_keys=True)}")
+        print(f"{'':<11} shipped {json.dumps(shipped[key], sort_keys=True)}")
+    if args.out:
+        print(f"wrote {write_text(args.out, json.dumps(result, indent=1, sort_keys=True, default=str))}")
     return 0
 
 
@@ -195,22 +223,38 @@ def build_parser() -> argparse.ArgumentParser:
                      help="fmu: co-simulate the two FMUs with fmpy (built into OUT/fmus when missing "
                           "or stale); python: the plain-Python closed loop")
     run.add_argument("--out", default="out", help="folder for the CSV and PNG files")
-    run.add_argument("--planner", choices=["static", "drnn-pi"], default="static",
-                     help="static: the line p = (F + F_0)/A; drnn-pi: the identified model the FMU ships")
+    run.add_argument("--planner", choices=list(PLANNERS), default=DEFAULT_PLANNER_CHOICE,
+                     help="drnn-pi (default): the identified model the FMU ships, the paper's planner; "
+                          "static: the line p = (F + F_0)/A")
     run.add_argument("--force-trim", action="store_true",
                      help="close a PI loop on the measured contact force: " + ", ".join(
                          f"{k} = {v:g}" for k, v in FORCE_TRIM.items()) + " (default: off, open loop)")
+    run.add_argument("--plant-params", metavar="JSON", help="a JSON object file of plant parameters by FMI "
+                     "name (e.g. a plant variant), set on the plant in both engines")
+    run.add_argument("--sensor-noise", action="store_true",
+                     help="Gaussian noise on the measured force and pressure (the plant's noise_seed, "
+                          "force_noise and pressure_noise; default: off)")
     run.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     run.set_defaults(func=cmd_run)
 
-    exp = sub.add_parser("experiments", help="run the 4 cases x 3 trackers and write OUT/report.md")
+    exp = sub.add_parser("experiments", help="run the 4 cases with every tracker (and the trim, noise, static "
+                         "planner and plant-variant rows) and write OUT/report.md")
     exp.add_argument("--out", default="out/experiments")
     exp.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
     exp.add_argument("--engine", choices=["fmu", "python"], default="fmu")
     exp.add_argument("--quiet", action="store_true", help="no progress bar")
     exp.add_argument("--no-identification", action="store_true",
                      help="leave out Experiment 1 (Table 1 and the loop figures; about 30 s of fitting)")
+    exp.add_argument("--variants", type=int, default=8, help="seeded plant variants of the robustness table")
     exp.set_defaults(func=cmd_experiments)
+
+    tune = sub.add_parser("tune", help="rerun the written tuning rules of the trackers, the planner's lead and "
+                          "the force trim (build_tools/tuning.py); prints the tuned and the shipped values")
+    tune.add_argument("--out", help="JSON file with everything each rule measured")
+    tune.add_argument("--workers", type=int, default=2, help="worker processes")
+    tune.add_argument("--passes", type=int, default=2, help="passes of the PSMC's coordinate descent")
+    tune.add_argument("--quiet", action="store_true", help="no progress bar")
+    tune.set_defaults(func=cmd_tune)
 
     build = sub.add_parser("build", help="build and validate GrindingController.fmu and PneumaticPlant.fmu")
     build.add_argument("--out", default="out/fmus", help="folder for the FMUs")

@@ -11,6 +11,7 @@ from fmu_src.controller import GrindingControllerModel
 from fmu_src.hysteresis import load_model
 from fmu_src.parameters import fmi_name
 from fmu_src.planner import PlannerParams
+from fmu_src.plant import NOISE_GAUSSIAN, PneumaticPlantModel
 from fmu_src.trackers import TrackerParams, tracker_index
 
 from .cases import Case, get_case
@@ -18,6 +19,7 @@ from .cosim import cosimulate
 from .export import DATA_DIR, DEFAULT_PLANNER, ensure_fmus
 from .files import write_csv
 from .metrics import tracking_metrics
+from .plant_variants import plant_params
 from .plots import plot_tracking
 from .system import CONTROLLER, PLANT
 
@@ -54,15 +56,28 @@ class RunResult:
     series: dict[str, list[float]]
     metrics: dict[str, float] = field(default_factory=dict)
     files: list[Path] = field(default_factory=list)
+    planner: str = "drnn-pi"
+    force_trim: bool = False
 
     def summary(self) -> dict:
         """The JSON object of ``grindfmu run --json``."""
-        return {"case": self.case.name, "tracker": self.tracker, **self.metrics}
+        return {"case": self.case.name, "tracker": self.tracker, "planner": self.planner,
+                "force_trim": self.force_trim, **self.metrics}
+
+
+PLANNERS = {"static": "", "drnn-pi": DEFAULT_PLANNER.name}  #: --planner choice -> planner_model
+DEFAULT_PLANNER_CHOICE = "drnn-pi"  #: the paper's planner, the default of run and experiments
+#: the force trim that ``--force-trim`` and the reports switch on (an option of the planner, off by
+#: default): the output of ``grindfmu tune`` (build_tools/tuning.py)
+FORCE_TRIM = {"force_trim_kp": 0.5, "force_trim_gain": 20.0, "force_trim_band": 5.0}
+#: the plant's sensor noise that ``--sensor-noise`` switches on (SYSTEM.md section 8: 0.3 N, 0.005 bar)
+SENSOR_NOISE = {"sensor_noise": NOISE_GAUSSIAN}
 
 
 def run_case(case: Case | str, tracker: str, settings: SimulationSettings = SimulationSettings(), *,
-             out_dir: str | Path | None = None,
-             controller_values: dict[str, object] | None = None) -> RunResult:
+             out_dir: str | Path | None = None, planner: str = DEFAULT_PLANNER_CHOICE, force_trim: bool = False,
+             controller_values: dict[str, object] | None = None,
+             plant_values: dict[str, object] | None = None) -> RunResult:
     """Simulate one case with one tracker; write CSV and PNG to ``out_dir`` if given.
 
     Parameters
@@ -70,47 +85,54 @@ def run_case(case: Case | str, tracker: str, settings: SimulationSettings = Simu
     case : Case or str
         A case, or the name of one of :data:`build_tools.cases.CASES`.
     tracker : str
-        ``psmc``, ``pid`` or ``pd``.
+        One of :data:`fmu_src.trackers.TRACKERS`.
     settings : SimulationSettings
         Stop time, step, engine and FMU cache.
     out_dir : path, optional
         Where ``<case>_<tracker>.csv`` and ``.png`` go.
+    planner : str
+        A key of :data:`PLANNERS`: ``drnn-pi`` (the default) or ``static``.
+    force_trim : bool
+        Switch on the force trim of :data:`FORCE_TRIM`.
     controller_values : dict, optional
-        Further controller parameters by FMI name (e.g. ``{"force_trim_gain": 5.0}``).
+        Further controller parameters by FMI name (e.g. ``{"kp": 4.0}``); they win over the above.
+    plant_values : dict, optional
+        Plant parameters by FMI name (a plant variant, the sensor noise); both engines set them.
     """
     case = get_case(case) if isinstance(case, str) else case
     index = tracker_index(tracker)
+    if planner not in PLANNERS:
+        raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
     stop = case.stop_time if settings.stop_time is None else settings.stop_time
     if not stop > 0.0:
         raise ValueError(f"stop time {stop} must be positive")
     if not settings.step > 0.0:
         raise ValueError(f"step {settings.step} must be positive")
-    values = {"tracker": index, "T": settings.step, **(controller_values or {})}
+    values = {"tracker": index, "T": settings.step, "planner_model": PLANNERS[planner],
+              **(FORCE_TRIM if force_trim else {}), **(controller_values or {})}
+    plant_values = dict(plant_values or {})
+    plant = PneumaticPlantModel(plant_params(plant_values))  # checks the values for both engines
     if settings.engine == "fmu":
         fmus = ensure_fmus(settings.fmu_dir)
         wall = time.perf_counter()
         series = cosimulate({CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},
-                            case.signals, stop, step=settings.step, start_values={CONTROLLER: values})
+                            case.signals, stop, step=settings.step,
+                            start_values={CONTROLLER: values, PLANT: plant_values})
     elif settings.engine == "python":
         wall = time.perf_counter()
-        series = run_closed_loop(case.signals, stop, step=settings.step, controller=controller_model(values))
+        series = run_closed_loop(case.signals, stop, step=settings.step, controller=controller_model(values),
+                                 plant=plant)
     else:
         raise ValueError(f"unknown engine {settings.engine!r}; choose fmu or python")
     wall = time.perf_counter() - wall
     metrics = tracking_metrics(series, is_step=case.is_step, disturbances=case.disturbances)
     metrics.update(sim_time_s=stop, wall_time_s=wall)
-    result = RunResult(case, tracker, series, metrics)
+    result = RunResult(case, tracker, series, metrics, planner=planner, force_trim=force_trim)
     if out_dir is not None:
         stem = Path(out_dir) / f"{case.name}_{tracker}"
         result.files.append(write_csv(stem.with_suffix(".csv"), series))
         result.files.append(plot_tracking({tracker.upper(): series}, stem.with_suffix(".png"), case.title))
     return result
-
-
-PLANNERS = {"static": "", "drnn-pi": DEFAULT_PLANNER.name}  #: --planner choice -> planner_model
-#: the force trim that ``--force-trim`` and the reports switch on: a PI on the contact-force error
-#: within +-5 N (an option of the planner; off by default)
-FORCE_TRIM = {"force_trim_kp": 3.0, "force_trim_gain": 30.0, "force_trim_band": 5.0}
 
 
 def controller_model(values: dict[str, object]) -> GrindingControllerModel:

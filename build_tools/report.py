@@ -1,164 +1,172 @@
-"""``grindfmu experiments``: the paper's Experiment 2 (4 cases x 3 trackers) as a Markdown report.
+"""``grindfmu experiments``: the paper's Experiment 2 as a Markdown report, with the paper's claims checked.
 
-Every number in the report is computed from the runs it describes; the
-sentences that compare trackers are generated from those numbers.
+The paper's system (the shipped dRNN-PI planner with each tracker) runs the four
+cases; the static planner, the force trim, the sensor noise and a family of
+plant variants are further rows. Every number in the report is computed from
+the runs it describes, and so is every verdict of the claims table.
 """
 from __future__ import annotations
 
 import math
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
 from fmu_src.trackers import TRACKERS
 
 from .cases import CASES
-from .experiments import FORCE_TRIM, PLANNERS, RunResult, SimulationSettings, run_case
+from .experiments import FORCE_TRIM, SENSOR_NOISE, RunResult, SimulationSettings, run_case
 from .files import write_csv, write_text
-from .metrics import RECOVERY_BAND_N
+from .metrics import RECOVERY_KEYS
+from .plant_variants import plant_variant
 from .plots import plot_tracking
 
 AREA_BAR = 3.5e-4 * 1e5  #: piston area times 1e5: newtons per bar
+PAPER_TRACKERS = ("psmc", "pid", "pd")  #: the three trackers of the paper's Fig. 8
+LABELS = {"psmc": "PSMC", "pid": "PID", "pd": "PD", "classic_psmc": "classic PSMC"}
+#: the properties the robustness rows move, each within +-20 % (seeded variants 0, 1, ...)
+ROBUST_PROPERTIES = ("valve_omega", "tau_fill", "tau_exh", "seal_friction", "tool_mass")
+ROBUST_SPREAD = 0.2
 
 FIGURES = {"step": "fig8a_step.png", "disturbance": "fig8b_disturbance.png",
            "chirp": "fig8c_chirp.png", "multisine": "fig8d_multisine.png"}
+#: time spans of the figures [s]: the step's first 0.4 s, the chirp's last 3 s (its fastest part)
+WINDOWS = {"step": (0.0, 0.4), "disturbance": (0.8, 2.0), "chirp": (7.0, 10.0), "multisine": None}
+TRIM_FIGURE, NOISE_FIGURE = "fig_trim_chirp.png", "fig_noise_chirp.png"
 
 COLUMNS = [
     ("pressure_overshoot_pct", "p overshoot [%]", ".2f"),
     ("force_overshoot_pct", "F overshoot [%]", ".2f"),
     ("rise_time_s", "rise [s]", ".3f"),
     ("settling_time_s", "settling [s]", ".3f"),
+    ("voltage_kick_V", "kick [V]", ".2f"),
     ("steady_state_force_error_N", "steady F error [N]", ".2f"),
     ("max_abs_force_error_N", "max abs F error [N]", ".2f"),
     ("rms_force_error_N", "RMS F error [N]", ".2f"),
     ("rms_pressure_error_bar", "RMS p error [bar]", ".4f"),
     ("control_energy_V2s", "energy [V^2 s]", ".1f"),
+    ("voltage_total_variation_V", "voltage TV [V]", ".1f"),
+    ("voltage_reversals_per_s", "reversals [1/s]", ".1f"),
     ("disturbance_peak_deviation_N", "dist. peak [N]", ".1f"),
-    ("disturbance_recovery_time_s", "recovery [s]", ".3f"),
+    ("pressure_recovery_time_s", "p recovery [s]", ".3f"),
+    ("force_recovery_time_s", "F recovery [s]", ".3f"),
 ]
 
 
-def _fmt(value, fmt: str) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
+def _fmt(value, fmt: str, key: str = "") -> str:
+    if value is None:
+        return "not recovered" if key in RECOVERY_KEYS else "–"
+    if isinstance(value, float) and math.isnan(value):
         return "–"
     return format(value, fmt)
 
 
-def metrics_table(results: dict[tuple[str, str], RunResult]) -> str:
-    """The metrics of every run as a Markdown table."""
-    head = "| case | tracker | " + " | ".join(label for _, label, _ in COLUMNS) + " |"
+def metrics_table(rows: dict[tuple[str, str], RunResult]) -> str:
+    """The metrics of every run as a Markdown table; a row is labelled (case, label)."""
+    head = "| case | run | " + " | ".join(label for _, label, _ in COLUMNS) + " |"
     rule = "|" + "---|" * (len(COLUMNS) + 2)
-    rows = [head, rule]
-    for (case, tracker), r in results.items():
-        rows.append(f"| {case} | {tracker.upper()} | "
-                    + " | ".join(_fmt(r.metrics.get(k), f) for k, _, f in COLUMNS) + " |")
-    return "\n".join(rows)
+    lines = [head, rule]
+    for (case, label), r in rows.items():
+        lines.append(f"| {case} | {label} | " + " | ".join(_fmt(r.metrics.get(k), f, k) for k, _, f in COLUMNS) + " |")
+    return "\n".join(lines)
 
 
-def _at(series, t: float, name: str) -> float:
-    times = np.asarray(series["time"])
-    return float(np.asarray(series[name])[int(np.argmin(np.abs(times - t)))])
+# --------------------------------------------------------------------------- the paper's claims
+
+def _three(m: dict, case: str, key: str, fmt: str) -> list[str]:
+    return [_fmt(m[(case, t)].get(key), fmt, key) for t in PAPER_TRACKERS]
 
 
-def _disturbance_rows(results) -> list[dict]:
-    case = CASES["disturbance"]
-    rows = []
-    for tracker in TRACKERS:
-        s = results[("disturbance", tracker)].series
-        t = np.asarray(s["time"])
-        p_err = np.asarray(s["pressure"]) - np.asarray(s["pressure_ref"])
-        for start, end in case.disturbances:
-            before = float(np.mean([_at(s, start - dt, "force") for dt in (0.1, 0.05, 0.001)]))
-            after = _at(s, end + 0.3, "force")
-            window = (t >= end) & (t <= end + 0.3)
-            rows.append({"tracker": tracker, "start": start, "end": end, "before": before, "after": after,
-                         "recovered": abs(after - before) <= RECOVERY_BAND_N,
-                         "p_overshoot": float(p_err[window].max())})
-    return rows
+def _lowest(m: dict, case: str, key: str) -> str:
+    return min(PAPER_TRACKERS, key=lambda t: m[(case, t)][key])
 
 
-def _disturbance_lines(rows) -> list[str]:
-    return [f"| {r['tracker'].upper()} | {r['start']:g}–{r['end']:g} s | {r['before']:.2f} | {r['after']:.2f} | "
-            f"{r['after'] - r['before']:+.2f} ({'within' if r['recovered'] else 'not within'} "
-            f"{RECOVERY_BAND_N:g} N) | {r['p_overshoot']:+.4f} |" for r in rows]
-
-
-def _disturbance_summary(rows) -> str:
-    parts = []
-    for start in sorted({r["start"] for r in rows}):
-        ok = [r["tracker"].upper() for r in rows if r["start"] == start and r["recovered"]]
-        bad = [r for r in rows if r["start"] == start and not r["recovered"]]
-        text = f"After the disturbance at {start:g} s, " + (", ".join(ok) if ok else "no tracker") + \
-            f" {'is' if len(ok) == 1 else 'are'} back within {RECOVERY_BAND_N:g} N of the force before it"
-        if bad:
-            text += "; " + ", ".join(
-                f"{r['tracker'].upper()} is not ({r['after'] - r['before']:+.2f} N, after its pressure "
-                f"rose {r['p_overshoot']:.3f} bar above the reference once the disturbance ended)" for r in bad)
-        parts.append(text + ".")
-    return " ".join(parts)
-
-
-def _ranking(results, case: str, key: str) -> list[tuple[str, float]]:
-    return sorted(((t, results[(case, t)].metrics[key]) for t in TRACKERS), key=lambda x: x[1])
-
-
-def findings(results: dict[tuple[str, str], RunResult]) -> str:
-    """The comparisons of the paper's claims, written from the numbers."""
+def claims(results: dict[tuple[str, str], RunResult]) -> list[dict]:
+    """Each claim of the paper's Fig. 8 with the three trackers' figures and a verdict from them."""
     m = {k: r.metrics for k, r in results.items()}
-    psmc, pid, pd = (m[("step", t)] for t in TRACKERS)
-    out = ["## Findings", ""]
-    out.append(f"- **Step (Fig. 8a).** The PSMC's pressure overshoot is {psmc['pressure_overshoot_pct']:.2f} % "
-               f"({'meets' if psmc['pressure_overshoot_pct'] <= 0.5 else 'misses'} ≤ 0.5 %). The PID's is "
-               f"{pid['pressure_overshoot_pct']:.2f} % ({'meets' if pid['pressure_overshoot_pct'] >= 5 else 'misses'}"
-               f" ≥ 5 %), and the PD's is {pd['pressure_overshoot_pct']:.2f} %. Force rise times, 10–90 %: "
-               f"PSMC {psmc['rise_time_s']:.3f} s, PID {pid['rise_time_s']:.3f} s, PD {pd['rise_time_s']:.3f} s. "
-               f"The PSMC settles {psmc['steady_state_force_error_N']:.2f} N short of 40 N. Seal and guide "
-               f"stiction cause this when only the pressure loop is closed (see the force-trim table).")
-    rows = _disturbance_rows(results)
-    out += ["", "- **Disturbances (Fig. 8b).** This table gives the force before each disturbance and 0.3 s "
-            "after it ends, and the pressure's largest excess over its reference in those 0.3 s:", "",
-            "| tracker | disturbance | F before [N] | F 0.3 s after [N] | change | max p − p_ref after [bar] |",
-            "|---|---|---|---|---|---|", *_disturbance_lines(rows), ""]
-    sag = [r for r in rows if r["start"] == min(x["start"] for x in rows)]
-    lowest = min(sag, key=lambda r: r["before"])
-    largest = max(sag, key=lambda r: abs(r["after"] - r["before"]))
-    out.append("  " + _disturbance_summary(rows) + " Before the valve sag the trackers hold "
-               + ", ".join(f"{r['tracker'].upper()} {r['before']:.2f} N" for r in sag)
-               + ": each is where its step response left the seal friction. After it they all settle "
-               f"between {min(r['after'] for r in sag):.2f} and {max(r['after'] for r in sag):.2f} N. "
-               "The sag and the pressure's overshoot when it ends move the piston both ways, and that "
-               "resets the friction state"
-               + (f"; {lowest['tracker'].upper()}, whose step stopped farthest below the friction-free 40 N, "
-                  "changes most" if lowest is largest else "")
-               + ". A change of the friction state is not rejected in force by a pressure loop; the force "
-               "trim acts on it, but slowly (see its table).")
-    for case in ("chirp", "multisine"):
-        rank = _ranking(results, case, "rms_force_error_N")
-        best = rank[0][0]
-        psmc_max = m[(case, "psmc")]["max_abs_force_error_N"]
-        out.append(f"- **{CASES[case].title} (Fig. 8{'c' if case == 'chirp' else 'd'}).** The RMS force "
-                   f"errors are " + ", ".join(f"{t.upper()} {v:.2f} N" for t, v in rank)
-                   + f". {best.upper()} is the lowest. The PSMC's max |error| after 0.5 s is {psmc_max:.2f} N "
-                   f"({'within' if psmc_max <= 5 else 'outside'} the paper's ±5 N).")
-    out.append("")
-    share = {c: m[(c, "psmc")]["rms_pressure_error_bar"] * AREA_BAR for c in ("chirp", "multisine")}
-    out.append("  In these cases pressure tracking accounts for at most RMS(p − p_ref)·A = "
-               + " and ".join(f"{share[c]:.2f} N ({c})" for c in share)
-               + " of the PSMC's RMS force error. The rest is the open-loop planner's: friction, and the "
-               "line's lag behind the measured valve pressure. Among the trackers, the lag of the pressure "
-               "loop decides. The PD feeds the holding voltage of the reference forward. The PID baseline "
-               "has twice the PSMC's gains. While its error is small, the PSMC is exactly a PID with its "
-               "own gains (a test pins this).")
-    return "\n".join(out)
+    s = {t: m[("step", t)] for t in PAPER_TRACKERS}
+    out = []
 
+    def row(claim, cells, ok, why):
+        out.append({"claim": claim, "cells": cells, "reproduced": bool(ok),
+                    "verdict": "reproduced" if ok else f"not reproduced, because {why}"})
+
+    os_cells = [f"p {s[t]['pressure_overshoot_pct']:.2f} %, F {s[t]['force_overshoot_pct']:.2f} %"
+                for t in PAPER_TRACKERS]
+    psmc_os = max(s["psmc"]["pressure_overshoot_pct"], s["psmc"]["force_overshoot_pct"])
+    row("8a: the PSMC does not overshoot", os_cells, psmc_os <= 0.5,
+        f"its overshoot is {psmc_os:.2f} % (> 0.5 %)")
+    rises = {t: s[t]["rise_time_s"] for t in PAPER_TRACKERS}
+    rise_cells = [f"rise {rises[t] * 1e3:.0f} ms, p overshoot {s[t]['pressure_overshoot_pct']:.1f} %"
+                  for t in PAPER_TRACKERS]
+    fastest = min(rises, key=rises.get)
+    row("8a: the PID responds fastest, but it overshoots", rise_cells,
+        fastest == "pid" and s["pid"]["pressure_overshoot_pct"] >= 5.0,
+        f"the fastest is the {LABELS[fastest]}" if fastest != "pid"
+        else f"the PID overshoots by {s['pid']['pressure_overshoot_pct']:.2f} % only")
+    pd_os = max(s["pd"]["pressure_overshoot_pct"], s["pd"]["force_overshoot_pct"])
+    row("8a: the PD does not overshoot", os_cells, pd_os <= 0.5, f"its overshoot is {pd_os:.2f} %")
+    row("8a: the PSMC responds slightly faster than the PD", [f"rise {rises[t] * 1e3:.0f} ms" for t in PAPER_TRACKERS],
+        rises["psmc"] < rises["pd"], f"its rise time is {rises['psmc'] * 1e3:.0f} ms against the PD's "
+        f"{rises['pd'] * 1e3:.0f} ms")
+    rev = {t: s[t]["voltage_reversals_per_s"] for t in PAPER_TRACKERS}
+    energy = {t: s[t]["control_energy_V2s"] for t in PAPER_TRACKERS}
+    much_more = energy["pd"] >= 1.5 * max(energy["psmc"], energy["pid"])
+    oscillates = rev["pd"] >= 2.0 * max(rev["psmc"], 1.0)
+    row("8a: the PD's voltage oscillates rapidly, so it uses much more control energy than the PSMC and the PID",
+        [f"{rev[t]:.1f} reversals/s, {energy[t]:.1f} V²s" for t in PAPER_TRACKERS], oscillates and much_more,
+        ("the energy is mostly the holding voltage's: " if not much_more else "")
+        + f"the PD uses {energy['pd'] / energy['psmc']:.2f}x the PSMC's energy and reverses its voltage "
+        f"{rev['pd']:.1f} times per second against the PSMC's {rev['psmc']:.1f} (noise-free sensors; with the "
+        "sensor noise its derivative gain makes the voltage jitter, see the noise table)")
+    rec = {t: m[("disturbance", t)]["pressure_recovery_time_s"] for t in PAPER_TRACKERS}
+    rec_cells = [_fmt(rec[t], ".3f", "pressure_recovery_time_s") + (" s" if rec[t] is not None else "")
+                 for t in PAPER_TRACKERS]
+    fast = {t: rec[t] is not None and rec[t] <= 0.3 for t in PAPER_TRACKERS}
+    row("8b: the PSMC and the PID suppress the disturbances fast; the PD diverges (pressure recovery)", rec_cells,
+        fast["psmc"] and fast["pid"] and not fast["pd"],
+        "; ".join(f"the {LABELS[t]} " + ("recovers" if fast[t] else "does not recover") + " within 0.3 s"
+                  for t in PAPER_TRACKERS if fast[t] != (t != "pd")))
+    for case, fig in (("chirp", "8c"), ("multisine", "8d")):
+        psmc_max = m[(case, "psmc")]["max_abs_force_error_N"]
+        share = m[(case, "psmc")]["rms_pressure_error_bar"] * AREA_BAR
+        row(f"{fig}: the PSMC's force error stays within ±5 N", _three(m, case, "max_abs_force_error_N", ".2f"),
+            psmc_max <= 5.0, f"its max |error| is {psmc_max:.2f} N; pressure tracking accounts for only "
+            f"RMS(p − p_ref)·A = {share:.2f} N of it, the rest is the open-loop plan's (friction, and the lag of "
+            "the inverse identified on the load cell)")
+        best_max, best_rms = _lowest(m, case, "max_abs_force_error_N"), _lowest(m, case, "rms_force_error_N")
+        row(f"{fig}: the PSMC's force error is below the PID's and the PD's",
+            [f"max {a}, RMS {b} N" for a, b in zip(_three(m, case, "max_abs_force_error_N", ".2f"),
+                                                 _three(m, case, "rms_force_error_N", ".2f"))],
+            best_max == best_rms == "psmc",
+            f"the lowest max |error| is the {LABELS[best_max]}'s and the lowest RMS the {LABELS[best_rms]}'s")
+        best_p = _lowest(m, case, "rms_pressure_error_bar")
+        row(f"{fig}: the PSMC tracks the pressure best", _three(m, case, "rms_pressure_error_bar", ".4f"),
+            best_p == "psmc", f"the {LABELS[best_p]}'s RMS pressure error is lower")
+        e = {t: m[(case, t)]["control_energy_V2s"] for t in PAPER_TRACKERS}
+        row(f"{fig}: the PSMC uses much less control energy than the PD", [f"{e[t]:.1f} V²s" for t in PAPER_TRACKERS],
+            e["psmc"] <= e["pd"] / 1.5, f"the PSMC uses {e['psmc'] / e['pd']:.2f}x the PD's energy (the holding "
+            "voltage dominates it)")
+    return out
+
+
+def claims_table(rows: list[dict]) -> str:
+    lines = ["| claim (paper's Fig.) | PSMC | PID | PD | verdict |", "|---|---|---|---|---|"]
+    lines += [f"| {r['claim']} | " + " | ".join(r["cells"]) + f" | {r['verdict']} |" for r in rows]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- the report
 
 def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = SimulationSettings(),
-                    progress: bool = True, trim: dict | None = None, identification: bool = True) -> Path:
-    """Run 4 cases x 3 trackers (and the PSMC with the force trim), write CSVs, figures and report.md.
+                    progress: bool = True, identification: bool = True, variants: int = 8) -> Path:
+    """Run the cases with every tracker and the further rows; write CSVs, figures and report.md.
 
-    With ``identification`` the report also gets Experiment 1: Table 1 and the
-    hysteresis-loop figures (:mod:`build_tools.identification_report`).
+    Runs: 4 cases x 4 trackers with the dRNN-PI planner; the PSMC with the static
+    planner and with the force trim on every case; cases 3-4 with sensor noise,
+    trim off and on; ``variants`` seeded plant variants (step, cases 3-4, and the
+    chirp with the trim). With ``identification`` the report also gets Experiment 1:
+    Table 1 and the hysteresis-loop figures (:mod:`build_tools.identification_report`).
 
     Returns
     -------
@@ -166,83 +174,126 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
         ``out_dir/report.md``.
     """
     out_dir = Path(out_dir)
-    trim = dict(FORCE_TRIM if trim is None else trim)
-    jobs = [(c, t) for c in CASES for t in TRACKERS]
-    results: dict[tuple[str, str], RunResult] = {}
-    trimmed: dict[str, RunResult] = {}
-    bar = tqdm(total=len(jobs) + len(CASES), desc="experiments", unit="run", disable=not progress)
-    for case, tracker in jobs:
-        bar.set_postfix_str(f"{case}/{tracker}")
-        results[(case, tracker)] = r = run_case(case, tracker, settings)
-        write_csv(out_dir / f"{case}_{tracker}.csv", r.series)
-        bar.update()
-    for case in CASES:
-        bar.set_postfix_str(f"{case}/psmc+trim")
-        trimmed[case] = run_case(case, "psmc", settings, controller_values=trim)
-        bar.update()
-    bar.close()
+    plants = [plant_variant(k, spread=ROBUST_SPREAD, properties=ROBUST_PROPERTIES) for k in range(variants)]
+    jobs = [((c, t), dict(case=c, tracker=t)) for c in CASES for t in TRACKERS]
+    jobs += [((c, "psmc static"), dict(case=c, tracker="psmc", planner="static")) for c in CASES]
+    jobs += [((c, "psmc + trim"), dict(case=c, tracker="psmc", force_trim=True)) for c in CASES]
+    jobs += [((c, f"psmc{' + trim' if trim else ''} + noise"),
+              dict(case=c, tracker="psmc", force_trim=trim, plant_values=SENSOR_NOISE))
+             for c in ("chirp", "multisine") for trim in (False, True)]
+    jobs += [((c, f"variant {k}{' + trim' if trim else ''}"), dict(case=c, tracker="psmc", force_trim=trim,
+                                                                    plant_values=plant))
+             for k, plant in enumerate(plants) for c, trim in (("step", False), ("chirp", False),
+                                                               ("multisine", False), ("chirp", True))]
+    runs: dict[tuple[str, str], RunResult] = {}
+    for key, kwargs in tqdm(jobs, desc="experiments", unit="run", disable=not progress):
+        kwargs = dict(kwargs)
+        runs[key] = r = run_case(kwargs.pop("case"), kwargs.pop("tracker"), settings, **kwargs)
+        write_csv(out_dir / f"{key[0]}_{key[1].replace(' + ', '_').replace(' ', '_')}.csv", r.series)
+    main = {k: runs[k] for k in ((c, t) for c in CASES for t in TRACKERS)}
     for case, figure in FIGURES.items():
-        plot_tracking({t.upper(): results[(case, t)].series for t in TRACKERS}, out_dir / figure,
-                      f"{CASES[case].title} (cf. the paper's Fig. 8)")
+        plot_tracking({LABELS[t]: runs[(case, t)].series for t in PAPER_TRACKERS}, out_dir / figure,
+                      f"{CASES[case].title}, dRNN-PI planner (cf. the paper's Fig. 8)", window=WINDOWS[case])
+    plot_tracking({"PSMC, trim off": runs[("chirp", "psmc")].series,
+                   "PSMC, trim on": runs[("chirp", "psmc + trim")].series}, out_dir / TRIM_FIGURE,
+                  "Case 3, the force trim off and on (last 3 s)", window=(7.0, 10.0))
+    plot_tracking({"trim off, noise": runs[("chirp", "psmc + noise")].series,
+                   "trim on, noise": runs[("chirp", "psmc + trim + noise")].series}, out_dir / NOISE_FIGURE,
+                  "Case 3 with sensor noise, the force trim off and on (last 3 s)", window=(7.0, 10.0))
+    trim_text = ", ".join(f"`{k} = {v:g}`" for k, v in FORCE_TRIM.items())
     lines = [
         "# Experiment 2: force and pressure tracking", "",
-        f"Generated by `grindfmu experiments --out {out_dir}`: the two FMUs co-simulated with fmpy "
-        f"({settings.engine} engine) at a {settings.step * 1e3:g} ms step, with the default "
-        "parameters and the static planner. The metric definitions are in `build_tools/metrics.py`. "
-        "Every run's series is in `<case>_<tracker>.csv` next to this file.", "",
-        "## Metrics", "", metrics_table(results), "",
+        f"Generated by `grindfmu experiments --out {out_dir}` ({settings.engine} engine, "
+        f"{settings.step * 1e3:g} ms step). Unless a row says otherwise, every run uses the paper's system: the "
+        "shipped dRNN-PI planner, the force trim off, noise-free sensors and the design plant. The metric "
+        "definitions are in `build_tools/metrics.py`, the tuning rules of the trackers in "
+        "`build_tools/tuning.py` (`grindfmu tune`). Every run's series is a CSV next to this file.", "",
+        "## The paper's claims (Fig. 8)", "", claims_table(claims(main)), "",
+        "## Metrics", "",
+        "Each tracker with the dRNN-PI planner; `classic PSMC` is the PSMC without feedforward, with "
+        "SYSTEM.md's first gains (not in the paper's figures).", "",
+        metrics_table({(c, LABELS[t]): r for (c, t), r in main.items()}), "",
         "## Figures (the paper's Fig. 8 a–d)", "",
+        "The step's first 0.4 s, the disturbances, the chirp's last 3 s (its fastest part) and the whole "
+        "multisine; the second panel is the force error.", "",
         *[f"![{c}]({f})" for c, f in FIGURES.items()], "",
-        findings(results), "",
-        "## PSMC with the force trim on (" + ", ".join(f"`{k} = {v:g}`" for k, v in trim.items()) + ")", "",
-        "It is an option of the planner (`grindfmu run --force-trim`) and off by default. It adds a PI of "
-        "the measured contact-force error to the planned cylinder force. The proportional part saturates at "
-        "the band, and the integral runs only inside it, so a step does not wind it up. The pressure "
-        "overshoot here is the PSMC following the trimmed reference. The force overshoot is the one "
-        "that touches the work.", "",
-        metrics_table({(c, "psmc+trim"): r for c, r in trimmed.items()}), "",
+        "## Ablation: the static planner", "",
+        "The PSMC with the static line p = (F + F_0)/A instead of the dRNN-PI inverse (the same guide "
+        "friction and lead).", "",
+        metrics_table({(c, f"PSMC, {p}"): runs[(c, k)] for c in CASES
+                       for p, k in (("dRNN-PI", "psmc"), ("static", "psmc static"))}), "",
+        f"## The force trim ({trim_text}) and sensor noise", "",
+        "The trim is an option of the planner (`grindfmu run --force-trim`), off by default: a PI on the "
+        "measured contact force, low-passed, with smooth windup protection (`fmu_src/planner.py`). Sensor "
+        "noise (`grindfmu run --sensor-noise`): Gaussian, seeded, σ = 0.3 N on the force and 0.005 bar on the "
+        "pressure; the errors are those of the noisy measurements.", "",
+        metrics_table({**{(c, "PSMC, trim on"): runs[(c, "psmc + trim")] for c in CASES},
+                       **{(c, label): runs[(c, k)] for c in ("chirp", "multisine")
+                          for label, k in (("PSMC, noise", "psmc + noise"),
+                                           ("PSMC, trim on, noise", "psmc + trim + noise"))}}), "",
+        trim_summary(runs), "",
+        f"![trim]({TRIM_FIGURE})", "", f"![noise]({NOISE_FIGURE})", "",
     ]
-    lines.append(planner_section(settings, trim=trim))
+    if variants:
+        lines += [robustness_section(runs, plants), ""]
+    lines.append(lag_section(runs))
     if identification:
         from .identification_report import identification_section
         lines.append(identification_section(out_dir, progress=progress))
     return write_text(out_dir / "report.md", "\n".join(lines))
 
 
-def planner_section(settings: SimulationSettings, *, trim: dict) -> str:
-    """PSMC on cases 3-4 with the static and the dRNN-PI planner, the force trim off and on, and the lag budget."""
-    from .lag_budget import lag_budget
-    rows, budgets, trimmed_max = [], {}, {}
+def trim_summary(runs: dict) -> str:
+    """The trim's effect on the error and on the chatter of cases 3-4, with and without noise."""
+    parts = []
     for case in ("chirp", "multisine"):
-        for planner in ("static", "drnn-pi"):
-            for label, extra in (("off", {}), ("on", trim)):
-                values = {"planner_model": PLANNERS[planner], **extra}
-                r = run_case(case, "psmc", settings, controller_values=values)
-                m = r.metrics
-                rows.append(f"| {case} | {planner} | {label} | {m['max_abs_force_error_N']:.2f} | "
-                            f"{m['rms_force_error_N']:.2f} | "
-                            f"{'yes' if m['max_abs_force_error_N'] <= 5.0 else 'no'} |")
-                if label == "off":
-                    budgets[(case, planner)] = lag_budget(r.series)
-                elif planner == "drnn-pi":
-                    trimmed_max[case] = m["max_abs_force_error_N"]
-    trim_text = ", ".join(f"`{k} = {v:g}`" for k, v in trim.items())
-    lines = ["## Cases 3–4 with the dRNN-PI planner: the paper's ±5 N", "",
-             f"PSMC, max and RMS |force error| after 0.5 s. Force trim on means {trim_text}.", "",
-             "| case | planner | force trim | max abs F error [N] | RMS F error [N] | within ±5 N |",
-             "|---|---|---|---|---|---|", *rows, "",
-             "Lag budget, with the trim off (`build_tools/lag_budget.py`). A delay τ on a reference that "
-             "changes at up to r N/s costs about τ·r:", "",
+        for noise, off_key, on_key in ((False, "psmc", "psmc + trim"), (True, "psmc + noise", "psmc + trim + noise")):
+            off, on = runs[(case, off_key)].metrics, runs[(case, on_key)].metrics
+            parts.append(f"{case}{' with noise' if noise else ''}: max |F error| {off['max_abs_force_error_N']:.2f} → "
+                         f"{on['max_abs_force_error_N']:.2f} N, voltage total variation ×"
+                         f"{on['voltage_total_variation_V'] / off['voltage_total_variation_V']:.2f}")
+    return "With the trim on (trim off → on): " + "; ".join(parts) + "."
+
+
+def robustness_section(runs: dict, plants: list[dict]) -> str:
+    """The default gains on seeded plant variants: overshoot, RMS pressure error against the design plant's."""
+    nominal = {c: runs[(c, "psmc")].metrics["rms_pressure_error_bar"] for c in ("chirp", "multisine")}
+    lines = [f"## Robustness: {len(plants)} plant variants, the same default gains", "",
+             "Seeded variants (`plant_variant(seed, spread=0.2, properties=...)`): the valve's natural frequency, "
+             "both line time constants, the seal friction and the tool mass, each drawn within ±20 %. The planner "
+             "and the PSMC keep the design plant's model and gains. Ratios are to the design plant's RMS "
+             "pressure error.", "",
+             "| variant | valve ω | τ_fill | τ_exh | seal friction | tool mass | p overshoot [%] | "
+             "RMS p ratio, chirp | RMS p ratio, multisine | chirp max abs F error, trim off / on [N] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    from fmu_src.plant import PlantParams
+    base = PlantParams()
+    for k, plant in enumerate(plants):
+        f = lambda name, default: plant.get(name, default) / default  # noqa: E731
+        omega = math.sqrt(f("c", base.c))
+        step = runs[("step", f"variant {k}")].metrics
+        ratio = {c: runs[(c, f"variant {k}")].metrics["rms_pressure_error_bar"] / nominal[c] for c in nominal}
+        lines.append(f"| {k} | {omega:.2f} | {f('tau_fill', base.tau_fill):.2f} | {f('tau_exh', base.tau_exh):.2f} | "
+                     f"{f('f_c0', base.f_c0):.2f} | {f('m_l', base.m_l):.2f} | {step['pressure_overshoot_pct']:.2f} | "
+                     f"{ratio['chirp']:.2f} | {ratio['multisine']:.2f} | "
+                     f"{runs[('chirp', f'variant {k}')].metrics['max_abs_force_error_N']:.2f} / "
+                     f"{runs[('chirp', f'variant {k} + trim')].metrics['max_abs_force_error_N']:.2f} |")
+    return "\n".join(lines)
+
+
+def lag_section(runs: dict) -> str:
+    """Where the open-loop delay of cases 3-4 comes from (trim off), for the PSMC with either planner."""
+    from .lag_budget import lag_budget
+    lines = ["## Lag budget (trim off)", "",
+             "`build_tools/lag_budget.py`: the delay that maximizes the cross-correlation of two signals. A delay "
+             "τ on a reference that changes at up to r N/s costs about τ·r.", "",
              "| case | planner | pressure loop [ms] | cylinder and load [ms] | total [ms] | peak rate [N/s] | τ·r [N] |",
              "|---|---|---|---|---|---|---|"]
-    for (case, planner), b in budgets.items():
-        lines.append(f"| {case} | {planner} | {b['pressure_loop_s'] * 1e3:.0f} | {b['cylinder_load_s'] * 1e3:.0f} | "
-                     f"{b['total_s'] * 1e3:.0f} | {b['peak_rate_N_per_s']:.0f} | {b['implied_error_N']:.1f} |")
-    chirp = budgets[("chirp", "drnn-pi")]
-    lines += ["", f"On the chirp, ±5 N needs a total delay below {5.0 / chirp['peak_rate_N_per_s'] * 1e3:.0f} ms. "
-              f"The pressure loop alone, the valve and the PSMC, takes {chirp['pressure_loop_s'] * 1e3:.0f} ms. "
-              "So no open-loop planner can reach the paper's bound on this plant; only feedback of the "
-              "measured contact force can. With the force trim on, the PSMC with the dRNN-PI planner reaches "
-              + " and ".join(f"{trimmed_max[c]:.2f} N on the {c}" for c in ("chirp", "multisine"))
-              + (" (within ±5 N)." if max(trimmed_max.values()) <= 5.0 else " (not within ±5 N)."), ""]
+    for case in ("chirp", "multisine"):
+        for planner, key in (("dRNN-PI", "psmc"), ("static", "psmc static")):
+            b = lag_budget(runs[(case, key)].series)
+            lines.append(f"| {case} | {planner} | {b['pressure_loop_s'] * 1e3:.0f} | {b['cylinder_load_s'] * 1e3:.0f} | "
+                         f"{b['total_s'] * 1e3:.0f} | {b['peak_rate_N_per_s']:.0f} | {b['implied_error_N']:.1f} |")
+    lines += ["", "The planner's lead (`lead_time`) offsets part of the cylinder's and the load's delay, so the total "
+              "can be shorter than the cylinder's share.", ""]
     return "\n".join(lines)

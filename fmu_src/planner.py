@@ -165,7 +165,8 @@ class ForcePlanner:
         lead = min(max(P.lead_time * (force_ref - self.force_ref_prev) / T, -P.lead_limit), P.lead_limit)
         self.force_ref_prev = force_ref
         self.direction_play = play(force_ref, self.direction_play, P.friction_band)
-        direction = (force_ref - self.direction_play) / P.friction_band
+        x = (force_ref - self.direction_play) / P.friction_band
+        direction = x * (1.5 - 0.5 * x * x)
         c = T / (P.force_filter_time + T)
         self.force_filtered += c * (force - self.force_filtered)
         self.force_filtered2 += c * (self.force_filtered - self.force_filtered2)

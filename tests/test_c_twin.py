@@ -195,6 +195,22 @@ def test_the_all_c_closed_loop_reproduces_the_python_closed_loop_under_the_same_
             assert relative_error(c_run[n], py_run[n]) <= RELATIVE_TOLERANCE, (name, n)
 
 
+@pytest.mark.parametrize("tracker", ["psmc", "pid", "pd", "classic_psmc"])
+def test_the_c_loop_equals_the_python_loop_with_trim_sensor_noise_and_a_plant_variant(tracker, c_loop, loop_fmus):
+    from build_tools.plant_variants import plant_variant
+    from fmu_src.trackers import tracker_index
+    controller = {"tracker": tracker_index(tracker), "force_trim_kp": 0.5, "force_trim_gain": 20.0,
+                  "planner_model": SHIPPED_NAME or ""}
+    plant = {"sensor_noise": 1, "noise_seed": 7, **plant_variant(3, spread=0.2)}
+    case = get_case("disturbance" if tracker in ("pid", "classic_psmc") else "chirp")
+    start = {"controller": controller, "plant": plant}
+    c_run = cosimulate(c_loop, case.signals, 1.6, start_values=start)
+    py_run = cosimulate(loop_fmus, case.signals, 1.6, start_values=start)
+    assert c_run == py_run  # every column, bit for bit
+    quiet = cosimulate(c_loop, case.signals, 0.2, start_values={"controller": controller})
+    assert quiet["pressure"] != c_run["pressure"][:len(quiet["pressure"])]  # the noise was on
+
+
 @pytest.mark.parametrize("model", [
     PIModel(w0=1.0 / 35.0, weights=[0.002, -0.001, 0.0005], thresholds=[0.0, 4.0, 12.0], bias=60.0 / 35.0),
     RBFPIModel(w0=1.0 / 35.0, thresholds=[3.0, 9.0], centers=[-100.0, 0.0, 100.0], width=80.0,
@@ -499,7 +515,7 @@ def test_a_tunable_parameter_takes_effect_at_the_next_step_and_a_bad_one_is_refu
     ({"lambda": -0.01}, "parameter lambda = -0.01 is below its minimum 1e-06"),
     ({"u_min": 6.0, "u_max": 5.0}, "u_min = 6.0 must be below u_max = 5.0"),
     ({"m0": 0.0}, "parameter m0 = 0.0 is below its minimum 1e-09"),
-    ({"tracker": 7}, "parameter tracker = 7 is not one of 0 (psmc), 1 (pid), 2 (pd)"),
+    ({"tracker": 7}, "parameter tracker = 7 is not one of 0 (psmc), 1 (pid), 2 (pd), 3 (classic_psmc)"),
     ({"F": math.nan}, "parameter F = nan is not finite"),
     ({"planner_model": "missing.json"}, "parameter planner_model = 'missing.json': no planner model"),
 ])

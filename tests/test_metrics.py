@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from build_tools.metrics import (control_energy, disturbance_response, overshoot_pct, rise_time,
-                                 settling_time, tracking_metrics)
+from build_tools.metrics import (control_energy, disturbance_metrics, overshoot_pct, recovery_time, reversals,
+                                 rise_time, settling_time, total_variation, tracking_metrics, voltage_kick)
 
 T = np.arange(0.0, 10.0, 1e-4)
 
@@ -26,7 +26,14 @@ def test_first_order_step_has_no_overshoot_and_textbook_rise_and_settling_times(
     y = 1.0 - np.exp(-T / tau)
     assert overshoot_pct(T, y) == pytest.approx(0.0, abs=1e-6)  # the tail mean sits a hair below the peak
     assert rise_time(T, y) == pytest.approx(tau * math.log(9), abs=2e-4)
-    assert settling_time(T, y) == pytest.approx(tau * math.log(50), abs=2e-4)
+    assert settling_time(T, y, (T > 0).astype(float)) == pytest.approx(tau * math.log(50), abs=2e-4)
+
+
+def test_settling_is_judged_against_the_reference_not_the_final_value():
+    y = 0.95 * (1.0 - np.exp(-T / 0.3))  # settles 5 % short: inside its own 2 % band, never in the reference's
+    ref = (T > 0).astype(float)  # the 0 -> 1 step: the band is 2 % of it
+    assert math.isnan(settling_time(T, y, ref))
+    assert settling_time(T, y, 0.95 * ref) == pytest.approx(0.3 * math.log(50), abs=2e-4)
 
 
 def test_downward_steps_are_measured_the_same_way():
@@ -39,13 +46,47 @@ def test_control_energy_of_a_constant_voltage():
     assert control_energy(t, np.full_like(t, 2.0)) == pytest.approx(12.0)
 
 
-def test_disturbance_peak_and_recovery_on_a_known_bump():
+def test_total_variation_and_reversals_of_a_sine_and_of_tiny_wiggles():
+    t = np.arange(0.0, 2.0, 1e-3)
+    u = 3.0 + np.sin(2 * np.pi * 5 * t)
+    assert total_variation(u) == pytest.approx(4.0 * 10, rel=1e-3)  # 4 V per period, 10 periods
+    assert reversals(u) == 20  # each of the 10 peaks and 10 troughs
+    assert reversals(3.0 + 0.04 * np.sin(2 * np.pi * 50 * t)) == 0  # below the 0.1 V threshold
+
+
+def test_the_voltage_kick_is_a_one_sample_spike_at_the_step_and_not_a_step_or_a_ramp():
+    t = np.arange(0.0, 0.1, 1e-3)
+    ref = np.where(t > 0.01, 40.0, 0.0)
+    smooth = np.where(t > 0.01, 3.0, 1.0)
+    spiky = smooth.copy()
+    spiky[np.argmax(t > 0.01)] = 10.0
+    assert voltage_kick(t, smooth, ref) == pytest.approx(0.0)
+    assert voltage_kick(t, spiky, ref) == pytest.approx(7.0)
+    assert voltage_kick(t, 1.0 + np.maximum(0.0, t - 0.01) * 100.0, ref) < 0.0  # a rising ramp
+    assert math.isnan(voltage_kick(t, smooth, np.zeros_like(t)))
+
+
+def test_recovery_is_measured_to_the_next_disturbance_and_never_recovered_is_none():
     t = np.arange(0.0, 3.0, 1e-3)
-    force = 40.0 - 10.0 * np.exp(-((t - 1.2) / 0.05) ** 2) * (t > 1.0)
-    peak, recovery = disturbance_response(t, force, 1.0, 1.1)
-    assert peak == pytest.approx(10.0, rel=1e-3)
-    # |dev| = 1 N where exp(-((t-1.2)/0.05)^2) = 0.1, i.e. t = 1.2 + 0.05 sqrt(ln 10)
-    assert recovery == pytest.approx(0.1 + 0.05 * math.sqrt(math.log(10)), abs=2e-3)
+    err = np.where(t < 1.2, 0.0, 5.0 * np.exp(-(t - 1.2) / 0.1))  # recovers: |err| <= 1 after 0.1 ln 5
+    assert recovery_time(t, err, 1.0, 1.2, 3.0, 1.0) == pytest.approx(0.1 * math.log(5), abs=2e-3)
+    assert recovery_time(t, err, 1.0, 1.2, 1.25, 1.0) is None  # the next one starts before it recovers
+    assert recovery_time(t, np.full_like(t, 3.0), 1.0, 1.2, 3.0, 1.0) is None
+    assert recovery_time(t, np.zeros_like(t), 1.0, 1.2, 3.0, 1.0) == 0.0
+
+
+def test_disturbance_metrics_judge_force_and_pressure_against_their_references():
+    t = np.arange(0.0, 3.0, 1e-3)
+    sag = np.where((t >= 1.0) & (t < 1.7), 4.0, 0.0)  # the force stays 4 N low until 1.7 s
+    series = {"time": t, "force_ref": np.full_like(t, 40.0), "force": 40.0 - sag,
+              "pressure_ref": np.full_like(t, 2.0), "pressure": 2.0 - 0.01 * sag}
+    one = disturbance_metrics(series, [(1.0, 1.2)])
+    assert one["force_recovery_time_s"] == pytest.approx(0.5, abs=2e-3)
+    assert one["pressure_recovery_time_s"] == pytest.approx(0.5, abs=2e-3)  # 0.04 bar > 0.02 bar until 1.7 s
+    assert one["disturbance_peak_deviation_N"] == pytest.approx(4.0)
+    two = disturbance_metrics(series, [(1.0, 1.2), (1.5, 1.54)])
+    assert two["force_recovery_time_s"] is None  # still 4 N off when the burr comes
+    assert two["disturbance_recovery_time_s"] is None
 
 
 def test_tracking_errors_of_a_sine_and_the_skipped_start_up():
@@ -59,7 +100,8 @@ def test_tracking_errors_of_a_sine_and_the_skipped_start_up():
     assert m["rms_force_error_N"] == pytest.approx(2.0 / math.sqrt(2), rel=1e-3)
     assert m["max_abs_force_error_N"] == pytest.approx(2.0, rel=1e-4)
     assert m["rms_pressure_error_bar"] == pytest.approx(0.1)
-    assert math.isnan(m["pressure_overshoot_pct"])
+    assert m["voltage_total_variation_V"] == 0.0 and m["voltage_reversals_per_s"] == 0.0
+    assert math.isnan(m["pressure_overshoot_pct"]) and math.isnan(m["voltage_kick_V"])
 
 
 def test_step_metrics_of_a_disturbed_case_use_the_samples_before_the_disturbance():

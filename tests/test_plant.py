@@ -112,3 +112,60 @@ def test_default_internal_step_is_as_accurate_as_a_25us_reference_within_1mN():
     fine = run_closed_loop(case.signals, case.stop_time, plant=PneumaticPlantModel(PlantParams(internal_step=2.5e-5)))
     assert max(abs(a - b) for a, b in zip(default["force"], fine["force"])) < 1e-3
     assert max(abs(a - b) for a, b in zip(default["pressure"], fine["pressure"])) < 1e-6
+
+
+def test_sensor_noise_generator_is_splitmix64_with_box_muller():
+    from fmu_src.plant import SensorNoise
+    noise = SensorNoise(0)
+    noise.uniform()
+    # the published first outputs of splitmix64 from state 0: 0xE220A8397B1DCDAF, 0x6E789E6AA1B965F4
+    assert noise.state == 0x9E3779B97F4A7C15
+    assert SensorNoise(0).uniform() == (0xE220A8397B1DCDAF >> 11) * 2.0 ** -53
+    noise = SensorNoise(0)
+    u1, u2 = noise.uniform(), noise.uniform()
+    assert u2 == (0x6E789E6AA1B965F4 >> 11) * 2.0 ** -53
+    r = math.sqrt(-2.0 * math.log(1.0 - u1))
+    assert SensorNoise(0).normal_pair() == (r * math.cos(2.0 * math.pi * u2), r * math.sin(2.0 * math.pi * u2))
+
+
+def test_sensor_noise_is_off_by_default_and_seeded_gaussian_when_on():
+    quiet, noisy = PneumaticPlantModel(), PneumaticPlantModel(PlantParams(sensor_noise=1))
+    assert quiet.pressure == quiet.p and quiet.force == quiet.output_forces()[0]
+    errors_p, errors_f = [], []
+    for _ in range(4000):
+        for plant in (quiet, noisy):
+            plant.step(1e-3, 1.2)
+        assert noisy.p == quiet.p  # the noise is on the sensors, not in the state
+        errors_p.append(noisy.pressure - noisy.p)
+        errors_f.append(noisy.force - quiet.force)
+        assert noisy.cylinder_force == quiet.cylinder_force
+    for errors, sigma in ((errors_p, 0.005), (errors_f, 0.3)):
+        mean = sum(errors) / len(errors)
+        std = math.sqrt(sum((e - mean) ** 2 for e in errors) / len(errors))
+        assert abs(mean) < 4 * sigma / math.sqrt(len(errors))
+        assert std == pytest.approx(sigma, rel=0.05)
+        lag1 = sum(a * b for a, b in zip(errors, errors[1:])) / (len(errors) * std * std)
+        assert abs(lag1) < 0.05  # white at the communication step
+    assert abs(sum(a * b for a, b in zip(errors_p, errors_f))) / (len(errors_p) * 0.005 * 0.3) < 0.05
+    again = PneumaticPlantModel(PlantParams(sensor_noise=1))
+    again.step(1e-3, 1.2)
+    other = PneumaticPlantModel(PlantParams(sensor_noise=1, noise_seed=2))
+    other.step(1e-3, 1.2)
+    assert again.pressure - again.p == errors_p[0] != other.pressure - other.p
+
+
+def test_sensor_noise_state_round_trip_is_bit_identical():
+    plant = PneumaticPlantModel(PlantParams(sensor_noise=1))
+    for _ in range(50):
+        plant.step(1e-3, 2.0)
+    saved = plant.get_state()
+    first = []
+    for _ in range(50):
+        plant.step(1e-3, 2.0)
+        first.append((plant.pressure, plant.force))
+    plant.set_state(saved)
+    second = []
+    for _ in range(50):
+        plant.step(1e-3, 2.0)
+        second.append((plant.pressure, plant.force))
+    assert first == second

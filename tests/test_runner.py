@@ -6,13 +6,17 @@ import pytest
 from build_tools.cli import main
 from build_tools.errors import DataError
 from build_tools.experiments import SimulationSettings, run_case
-from build_tools.report import FIGURES, run_experiments
+from build_tools.plant_variants import plant_variant, read_plant_params
+from build_tools.report import FIGURES, NOISE_FIGURE, TRIM_FIGURE, run_experiments
 from build_tools.signals import case_from_csv
 from build_tools.tables import read_table
 
-JSON_KEYS = {"case", "tracker", "pressure_overshoot_pct", "force_overshoot_pct", "rise_time_s",
-             "settling_time_s", "steady_state_force_error_N", "max_abs_force_error_N", "rms_force_error_N",
-             "rms_pressure_error_bar", "control_energy_V2s", "sim_time_s", "wall_time_s"}
+JSON_KEYS = {"case", "tracker", "planner", "force_trim", "pressure_overshoot_pct", "force_overshoot_pct",
+             "rise_time_s", "settling_time_s", "voltage_kick_V", "steady_state_force_error_N",
+             "max_abs_force_error_N", "rms_force_error_N", "rms_pressure_error_bar", "control_energy_V2s",
+             "voltage_total_variation_V", "voltage_reversals_per_s", "sim_time_s", "wall_time_s"}
+DISTURBANCE_KEYS = {"disturbance_peak_deviation_N", "disturbance_recovery_time_s", "pressure_recovery_time_s",
+                    "force_recovery_time_s"}
 
 
 @pytest.mark.integration
@@ -20,19 +24,42 @@ def test_run_json_is_one_object_on_the_last_line_with_the_documented_keys(tmp_pa
     assert main(["run", "--case", "disturbance", "--tracker", "pid", "--out", str(tmp_path), "--json"]) == 0
     last = capsys.readouterr().out.strip().splitlines()[-1]
     result = json.loads(last)
-    assert set(result) == JSON_KEYS | {"disturbance_peak_deviation_N", "disturbance_recovery_time_s"}
+    assert set(result) == JSON_KEYS | DISTURBANCE_KEYS
     assert result["case"] == "disturbance" and result["tracker"] == "pid"
+    assert result["planner"] == "drnn-pi" and result["force_trim"] is False  # the paper's system by default
     assert result["pressure_overshoot_pct"] > 5.0
+    assert result["force_recovery_time_s"] is None  # open loop in force: the sag leaves it off for good
     assert (tmp_path / "disturbance_pid.csv").read_text().startswith("time,")
     assert (tmp_path / "disturbance_pid.png").read_bytes()[:4] == b"\x89PNG"
 
 
 @pytest.mark.integration
-def test_fmu_and_python_engines_give_identical_series(tmp_path):
-    fmu = run_case("chirp", "psmc", SimulationSettings(stop_time=1.0, engine="fmu", fmu_dir=tmp_path))
-    py = run_case("chirp", "psmc", SimulationSettings(stop_time=1.0, engine="python"))
-    for name in ("force", "pressure", "voltage", "pressure_ref"):
-        assert fmu.series[name] == py.series[name]
+def test_fmu_and_python_engines_give_identical_series_with_trim_noise_and_a_plant_variant(tmp_path):
+    path = tmp_path / "variant.json"
+    path.write_text(json.dumps({**plant_variant(2, spread=0.2), "sensor_noise": 1}))
+    runs = {}
+    for engine in ("fmu", "python"):
+        settings = SimulationSettings(stop_time=1.0, engine=engine, fmu_dir=tmp_path / "fmus")
+        runs[engine] = run_case("chirp", "psmc", settings, force_trim=True, plant_values=read_plant_params(path))
+    for name in ("force", "pressure", "voltage", "pressure_ref", "position"):
+        assert runs["fmu"].series[name] == runs["python"].series[name]
+    nominal = run_case("chirp", "psmc", SimulationSettings(stop_time=1.0, engine="python"), force_trim=True)
+    assert nominal.series["position"] != runs["python"].series["position"]  # the variant was used
+
+
+def test_run_takes_plant_parameters_and_sensor_noise_and_refuses_a_bad_file_in_one_line(tmp_path, capsys):
+    path = tmp_path / "plant.json"
+    path.write_text(json.dumps({"m_l": 2.4}))
+    args = ["run", "--case", "step", "--stop", "0.3", "--engine", "python", "--out", str(tmp_path), "--json"]
+    assert main(args) == 0
+    plain = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert main(args + ["--plant-params", str(path), "--sensor-noise"]) == 0
+    heavy = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert heavy["steady_state_force_error_N"] != plain["steady_state_force_error_N"]
+    path.write_text(json.dumps({"m_l": -1.0}))
+    assert main(args + ["--plant-params", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "m_l = -1.0 is below its minimum" in err[0]
 
 
 def test_inputs_from_a_csv_file_are_interpolated_onto_the_step(tmp_path):
@@ -71,18 +98,21 @@ def test_the_command_line_reports_bad_input_in_one_line_with_exit_code_2(tmp_pat
         read_table(tmp_path / "missing.csv")
 
 
-def test_experiments_report_has_the_table_the_figures_and_the_findings(tmp_path):
+def test_experiments_report_has_the_claims_table_the_ablation_the_trim_the_robustness_and_the_figures(tmp_path):
     report = run_experiments(tmp_path, settings=SimulationSettings(engine="python"), progress=False,
-                             identification=False)
+                             identification=False, variants=1)
     text = report.read_text()
-    assert text.count("| step | ") == 4  # 3 trackers + the PSMC with the trim
-    assert text.count("| multisine | ") == 4 + 4 + 2  # the same, + 2 planners x trim off/on, + 2 lag budgets
-    assert "## Cases 3–4 with the dRNN-PI planner" in text and "Lag budget" in text
-    for figure in FIGURES.values():
+    claims = text.split("## The paper's claims (Fig. 8)")[1].split("## Metrics")[0]
+    rows = [line for line in claims.splitlines() if line.startswith("| 8")]
+    assert len(rows) == 14 and all(line.count("|") == 6 for line in rows)  # claim, 3 trackers, verdict
+    assert all(" | reproduced |" in line or "| not reproduced, because " in line for line in rows)
+    assert text.count("| step | ") == 4 + 2 + 1  # 4 trackers, the planner ablation, the trim
+    assert "| step | PSMC, static |" in text and "| chirp | PSMC, trim on, noise |" in text
+    assert "## Robustness: 1 plant variants" in text and "Lag budget" in text
+    for figure in list(FIGURES.values()) + [TRIM_FIGURE, NOISE_FIGURE]:
         assert f"]({figure})" in text
         assert (tmp_path / figure).read_bytes()[:4] == b"\x89PNG"
-    assert "## Findings" in text and "PSMC with the force trim on" in text
-    assert (tmp_path / "chirp_pd.csv").exists()
+    assert (tmp_path / "chirp_pd.csv").exists() and (tmp_path / "chirp_psmc_trim_noise.csv").exists()
 
 
 @pytest.mark.slow

@@ -1,0 +1,69 @@
+"""Control fidelity: the paper's Fig. 8 claims, measured with the default gains and the shipped dRNN-PI planner.
+
+The plain-Python loop gives the FMUs' series bit for bit (tests/test_runner.py), so the runs here
+use it. The bounds are the acceptance of issue 11 and hold for any planner file the tuning rules
+(``grindfmu tune``) are rerun on; none is a number copied from a run.
+"""
+import functools
+
+import pytest
+
+from build_tools.experiments import SENSOR_NOISE, SimulationSettings, run_case
+from build_tools.plant_variants import plant_variant
+
+PYTHON = SimulationSettings(engine="python")
+ROBUST = ("valve_omega", "tau_fill", "tau_exh", "seal_friction", "tool_mass")
+VARIANTS = [plant_variant(seed, spread=0.2, properties=ROBUST) for seed in range(8)]
+
+
+@functools.lru_cache(maxsize=None)
+def metrics(case, tracker="psmc", trim=False, noise=False, variant=None):
+    plant = {**(SENSOR_NOISE if noise else {}), **(VARIANTS[variant] if variant is not None else {})}
+    return run_case(case, tracker, PYTHON, force_trim=trim, plant_values=plant).metrics
+
+
+def test_step_psmc_does_not_overshoot_and_rises_faster_than_the_pd_while_the_pid_overshoots():
+    psmc, pid, pd = (metrics("step", t) for t in ("psmc", "pid", "pd"))
+    assert psmc["pressure_overshoot_pct"] <= 0.5 and psmc["force_overshoot_pct"] <= 0.5
+    assert pd["pressure_overshoot_pct"] <= 0.5
+    assert pid["pressure_overshoot_pct"] >= 5.0
+    assert psmc["rise_time_s"] < pd["rise_time_s"]
+    assert pid["rise_time_s"] < psmc["rise_time_s"]  # the PID is the fastest, as in the paper
+
+
+@pytest.mark.parametrize("case", ["step", "disturbance"])
+def test_the_psmc_gives_no_voltage_kick_at_the_reference_step(case):
+    assert metrics(case)["voltage_kick_V"] <= 1.0
+
+
+@pytest.mark.parametrize("case", ["chirp", "multisine"])
+def test_the_psmc_tracks_cases_3_and_4_best_in_force_and_in_pressure(case):
+    m = {t: metrics(case, t) for t in ("psmc", "pid", "pd")}
+    for key in ("rms_force_error_N", "rms_pressure_error_bar"):
+        assert m["psmc"][key] < min(m["pid"][key], m["pd"][key]), key
+
+
+@pytest.mark.parametrize("case", ["chirp", "multisine"])
+@pytest.mark.parametrize("noise, max_error, tv_ratio", [(False, 2.5, 1.5), (True, 3.5, 2.0)])
+def test_the_force_trim_cuts_the_force_error_without_making_the_voltage_chatter(case, noise, max_error, tv_ratio):
+    off, on = metrics(case, noise=noise), metrics(case, trim=True, noise=noise)
+    assert on["max_abs_force_error_N"] <= max_error
+    assert on["max_abs_force_error_N"] < 0.8 * off["max_abs_force_error_N"]
+    assert on["voltage_total_variation_V"] <= tv_ratio * off["voltage_total_variation_V"]
+
+
+def test_after_the_disturbances_the_pressure_recovers_and_with_the_trim_the_force_too():
+    assert metrics("disturbance")["pressure_recovery_time_s"] <= 0.3
+    assert metrics("disturbance")["force_recovery_time_s"] is None  # open loop in force: the sag shifts it
+    assert metrics("disturbance", trim=True)["force_recovery_time_s"] <= 0.3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", range(len(VARIANTS)))
+def test_the_default_gains_hold_on_plants_20_percent_off(variant):
+    step = metrics("step", variant=variant)
+    assert step["pressure_overshoot_pct"] <= 1.0
+    for case in ("chirp", "multisine"):
+        ratio = metrics(case, variant=variant)["rms_pressure_error_bar"] / metrics(case)["rms_pressure_error_bar"]
+        assert ratio <= 2.0, case
+    assert metrics("chirp", trim=True, variant=variant)["max_abs_force_error_N"] <= 3.5
