@@ -17,7 +17,7 @@ from fmu_src.trackers import TRACKERS
 from .cases import CASES
 from .experiments import FORCE_TRIM, SENSOR_NOISE, RunResult, SimulationSettings, run_case
 from .files import write_csv, write_text
-from .metrics import RECOVERY_KEYS
+from .metrics import DEFAULT_SKIP_S, RECOVERY_KEYS
 from .plant_variants import plant_variant
 from .plots import plot_tracking
 
@@ -53,7 +53,12 @@ COLUMNS = [
 ]
 
 
+_MISSING = object()
+
+
 def _fmt(value, fmt: str, key: str = "") -> str:
+    if value is _MISSING:
+        return "–"
     if value is None:
         return "not recovered" if key in RECOVERY_KEYS else "–"
     if isinstance(value, float) and math.isnan(value):
@@ -67,7 +72,8 @@ def metrics_table(rows: dict[tuple[str, str], RunResult]) -> str:
     rule = "|" + "---|" * (len(COLUMNS) + 2)
     lines = [head, rule]
     for (case, label), r in rows.items():
-        lines.append(f"| {case} | {label} | " + " | ".join(_fmt(r.metrics.get(k), f, k) for k, _, f in COLUMNS) + " |")
+        lines.append(f"| {case} | {label} | "
+                     + " | ".join(_fmt(r.metrics.get(k, _MISSING), f, k) for k, _, f in COLUMNS) + " |")
     return "\n".join(lines)
 
 
@@ -82,9 +88,15 @@ def _lowest(m: dict, case: str, key: str) -> str:
 
 
 def claims(results: dict[tuple[str, str], RunResult]) -> list[dict]:
-    """Each claim of the paper's Fig. 8 with the three trackers' figures and a verdict from them."""
+    """Each claim of the paper's Fig. 8 with the three trackers' figures and a verdict from them.
+
+    ``results`` has every case with each of :data:`PAPER_TRACKERS`, and the step with
+    sensor noise as ``("step", "<tracker> + noise")`` (the voltage's oscillation is
+    judged with noisy sensors, as on the paper's bench).
+    """
     m = {k: r.metrics for k, r in results.items()}
     s = {t: m[("step", t)] for t in PAPER_TRACKERS}
+    noisy = {t: m[("step", f"{t} + noise")] for t in PAPER_TRACKERS}
     out = []
 
     def row(claim, cells, ok, why):
@@ -109,16 +121,17 @@ def claims(results: dict[tuple[str, str], RunResult]) -> list[dict]:
     row("8a: the PSMC responds slightly faster than the PD", [f"rise {rises[t] * 1e3:.0f} ms" for t in PAPER_TRACKERS],
         rises["psmc"] < rises["pd"], f"its rise time is {rises['psmc'] * 1e3:.0f} ms against the PD's "
         f"{rises['pd'] * 1e3:.0f} ms")
-    rev = {t: s[t]["voltage_reversals_per_s"] for t in PAPER_TRACKERS}
-    energy = {t: s[t]["control_energy_V2s"] for t in PAPER_TRACKERS}
+    tv = {t: noisy[t]["voltage_total_variation_V"] / (noisy[t]["sim_time_s"] - DEFAULT_SKIP_S) for t in PAPER_TRACKERS}
+    energy = {t: noisy[t]["control_energy_V2s"] for t in PAPER_TRACKERS}
     much_more = energy["pd"] >= 1.5 * max(energy["psmc"], energy["pid"])
-    oscillates = rev["pd"] >= 2.0 * max(rev["psmc"], 1.0)
-    row("8a: the PD's voltage oscillates rapidly, so it uses much more control energy than the PSMC and the PID",
-        [f"{rev[t]:.1f} reversals/s, {energy[t]:.1f} V²s" for t in PAPER_TRACKERS], oscillates and much_more,
-        ("the energy is mostly the holding voltage's: " if not much_more else "")
-        + f"the PD uses {energy['pd'] / energy['psmc']:.2f}x the PSMC's energy and reverses its voltage "
-        f"{rev['pd']:.1f} times per second against the PSMC's {rev['psmc']:.1f} (noise-free sensors; with the "
-        "sensor noise its derivative gain makes the voltage jitter, see the noise table)")
+    oscillates = tv["pd"] >= 2.0 * max(tv["psmc"], tv["pid"])
+    row("8a: the PD's voltage oscillates rapidly, so it uses much more control energy than the PSMC and the PID "
+        "(step, with sensor noise)", [f"voltage TV {tv[t]:.0f} V/s, {energy[t]:.1f} V²s" for t in PAPER_TRACKERS],
+        oscillates and much_more,
+        ("its voltage does not oscillate more than the others'" if not oscillates else
+         f"its voltage does oscillate ({tv['pd'] / tv['psmc']:.1f}x the PSMC's total variation), but")
+        + f" it uses {energy['pd'] / energy['psmc']:.2f}x the PSMC's energy: ∫u²dt is mostly the holding "
+        "voltage's, which every tracker needs")
     rec = {t: m[("disturbance", t)]["pressure_recovery_time_s"] for t in PAPER_TRACKERS}
     rec_cells = [_fmt(rec[t], ".3f", "pressure_recovery_time_s") + (" s" if rec[t] is not None else "")
                  for t in PAPER_TRACKERS]
@@ -176,6 +189,8 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
     out_dir = Path(out_dir)
     plants = [plant_variant(k, spread=ROBUST_SPREAD, properties=ROBUST_PROPERTIES) for k in range(variants)]
     jobs = [((c, t), dict(case=c, tracker=t)) for c in CASES for t in TRACKERS]
+    jobs += [(("step", f"{t} + noise"), dict(case="step", tracker=t, plant_values=SENSOR_NOISE))
+             for t in PAPER_TRACKERS]
     jobs += [((c, "psmc static"), dict(case=c, tracker="psmc", planner="static")) for c in CASES]
     jobs += [((c, "psmc + trim"), dict(case=c, tracker="psmc", force_trim=True)) for c in CASES]
     jobs += [((c, f"psmc{' + trim' if trim else ''} + noise"),
@@ -191,6 +206,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
         runs[key] = r = run_case(kwargs.pop("case"), kwargs.pop("tracker"), settings, **kwargs)
         write_csv(out_dir / f"{key[0]}_{key[1].replace(' + ', '_').replace(' ', '_')}.csv", r.series)
     main = {k: runs[k] for k in ((c, t) for c in CASES for t in TRACKERS)}
+    paper = {**main, **{("step", f"{t} + noise"): runs[("step", f"{t} + noise")] for t in PAPER_TRACKERS}}
     for case, figure in FIGURES.items():
         plot_tracking({LABELS[t]: runs[(case, t)].series for t in PAPER_TRACKERS}, out_dir / figure,
                       f"{CASES[case].title}, dRNN-PI planner (cf. the paper's Fig. 8)", window=WINDOWS[case])
@@ -208,7 +224,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
         "shipped dRNN-PI planner, the force trim off, noise-free sensors and the design plant. The metric "
         "definitions are in `build_tools/metrics.py`, the tuning rules of the trackers in "
         "`build_tools/tuning.py` (`grindfmu tune`). Every run's series is a CSV next to this file.", "",
-        "## The paper's claims (Fig. 8)", "", claims_table(claims(main)), "",
+        "## The paper's claims (Fig. 8)", "", claims_table(claims(paper)), "",
         "## Metrics", "",
         "Each tracker with the dRNN-PI planner; `classic PSMC` is the PSMC without feedforward, with "
         "SYSTEM.md's first gains (not in the paper's figures).", "",
@@ -228,6 +244,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
         "noise (`grindfmu run --sensor-noise`): Gaussian, seeded, σ = 0.3 N on the force and 0.005 bar on the "
         "pressure; the errors are those of the noisy measurements.", "",
         metrics_table({**{(c, "PSMC, trim on"): runs[(c, "psmc + trim")] for c in CASES},
+                       **{("step", f"{LABELS[t]}, noise"): runs[("step", f"{t} + noise")] for t in PAPER_TRACKERS},
                        **{(c, label): runs[(c, k)] for c in ("chirp", "multisine")
                           for label, k in (("PSMC, noise", "psmc + noise"),
                                            ("PSMC, trim on, noise", "psmc + trim + noise"))}}), "",

@@ -12,9 +12,11 @@ The rules, in the order they run (each later stage uses the earlier results):
 1. **PD** (``pd_kp``, ``pd_kd``), on the design plant: the shortest force rise
    time (10-90 %) of the 40 N step among the gains on a grid whose pressure and
    force overshoots are both at most 0.5 % (the paper's PD does not overshoot).
-2. **PID** (``pid_kp``, ``pid_ki``, ``pid_kd``), on the design plant: the gains on a
-   grid with the least integral of the absolute pressure error over the 40 N
-   step (IAE), the classical criterion of a fast, well-damped loop. It
+2. **PID** (``pid_kp``, ``pid_ki``, ``pid_kd``): the gains on a grid with the least
+   integral of the absolute pressure error over the 40 N step (IAE, the classical
+   criterion of a fast loop), taking for each candidate its worst IAE over
+   :data:`TUNING_PLANTS` (on the design plant alone the IAE keeps falling as the
+   gains grow, up to a loop that only a perfectly known valve tolerates). It
    overshoots, as the paper's PID does.
 3. **2-DOF PSMC** (``lambda``, ``F``, ``kp``, ``ki``, ``kd``, ``tau_lead``; ``rate_limit``
    is fixed at 100 bar/s by the valve, see :class:`fmu_src.trackers.PSMC`):
@@ -31,7 +33,7 @@ The rules, in the order they run (each later stage uses the earlier results):
 5. **Force trim** (``force_trim_kp``, ``force_trim_gain``, ``force_filter_time``;
    ``force_trim_band`` 5 N): on a grid, the smallest max |force error| of cases
    3 and 4 on the design plant, with the voltage's total variation on those cases
-   at most 1.35 x the trim-off value without sensor noise and 1.8 x with it, the
+   at most 1.4 x the trim-off value without sensor noise and 1.9 x with it, the
    step's force overshoot <= 2 % and the force recovery after the valve sag
    <= 0.25 s; ties (within 0.05 N) go to the smaller worst chirp error over the
    tuning plants. If no candidate meets the constraints, the least violating one
@@ -154,17 +156,19 @@ def tune_pd(runner: Runner) -> tuple[dict, dict]:
                       and m["force_overshoot_pct"] <= 0.5, "PD grid")
 
 
-PID_GRID = {"pid_kp": (2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0),
-            "pid_ki": (20.0, 40.0, 60.0, 80.0, 120.0, 160.0, 240.0, 320.0, 480.0),
+PID_GRID = {"pid_kp": (4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 30.0),
+            "pid_ki": (60.0, 120.0, 160.0, 240.0, 320.0, 480.0),
             "pid_kd": (0.0, 0.01, 0.02, 0.04)}
 
 
 def tune_pid(runner: Runner) -> tuple[dict, dict]:
-    """Rule 2: the PID with the least integral of |p_ref - p| over the step (IAE)."""
+    """Rule 2: the PID with the least worst IAE of the pressure over the step on the tuning plants."""
     grid = [dict(zip(PID_GRID, values)) for values in itertools.product(*PID_GRID.values())]
-    metrics = runner([job("step", "pid", c) for c in grid], "PID grid")
-    best = min(range(len(grid)), key=lambda k: (metrics[k]["pressure_iae"], sorted(grid[k].values())))
-    return grid[best], metrics[best]
+    metrics = runner([job("step", "pid", c, plant) for c in grid for plant in TUNING_PLANTS], "PID grid")
+    n = len(TUNING_PLANTS)
+    worst = [max(m["pressure_iae"] for m in metrics[k * n:(k + 1) * n]) for k in range(len(grid))]
+    best = min(range(len(grid)), key=lambda k: (worst[k], sorted(grid[k].values())))
+    return grid[best], {**metrics[best * n], "worst_pressure_iae": worst[best]}
 
 
 #: the grid of each 2-DOF PSMC gain for the coordinate descent, and the start
@@ -282,8 +286,10 @@ def tune_lead(runner: Runner, psmc: dict) -> tuple[float, dict]:
     return best, rows
 
 
-TRIM_GRID = {"force_trim_kp": (0.0, 0.15, 0.25, 0.35, 0.5), "force_trim_gain": (10.0, 15.0, 20.0, 30.0, 40.0),
-             "force_filter_time": (0.001, 0.002, 0.004)}
+TRIM_GRID = {"force_trim_kp": (0.0, 0.1, 0.2, 0.25, 0.3, 0.35), "force_trim_gain": (15.0, 20.0, 25.0, 30.0),
+             "force_filter_time": (0.001, 0.0015, 0.002, 0.003)}
+#: the trim's bounds on the growth of the voltage's total variation (cases 3-4), without and with sensor noise
+TRIM_TV_RATIO, TRIM_TV_RATIO_NOISE = 1.4, 1.9
 TRIM_BAND = 5.0
 
 
@@ -299,7 +305,7 @@ def tune_trim(runner: Runner, base: dict) -> tuple[dict, dict]:
         step, dist = runner([job("step", "psmc", v), job("disturbance", "psmc", v)], "trim")
         ratio = {noise: max(a["voltage_total_variation_V"] / b["voltage_total_variation_V"]
                             for a, b in zip(on[noise], off[noise])) for noise in (False, True)}
-        violations = _constraints(tv=(ratio[False], 1.35), tv_noise=(ratio[True], 1.8),
+        violations = _constraints(tv=(ratio[False], TRIM_TV_RATIO), tv_noise=(ratio[True], TRIM_TV_RATIO_NOISE),
                                   force_overshoot=(step["force_overshoot_pct"], 2.0),
                                   force_recovery=(dist["force_recovery_time_s"], 0.25))
         table.append({"trim": trim, "violations": violations, "tv_ratio": ratio[False], "tv_ratio_noise": ratio[True],

@@ -14,9 +14,11 @@ the rod force must add on the workpiece (paper eq. 1):
 * **guide friction** :math:`\\hat f_g\\,d` (``guide_friction``, the plant's 1 N by
   default): the guide acts on the load end, so no model of the rod force knows it.
   Its direction :math:`d \\in [-1, 1]` is that of the planned motion, from a play
-  operator of threshold ``friction_band`` on the force reference,
-  :math:`d_k = (F_{ref,k} - y_k)/r`, :math:`y_k = \\mathrm{play}_r(F_{ref})_k`; it
-  turns over continuously while the reference reverses by :math:`2r`.
+  operator of threshold ``friction_band`` on the force reference:
+  :math:`x_k = (F_{ref,k} - y_k)/r`, :math:`y_k = \\mathrm{play}_r(F_{ref})_k`,
+  :math:`d_k = x_k(3 - x_k^2)/2`. It turns over while the reference reverses by
+  :math:`2r`, continuously and with a continuous rate (the smoothstep), so that the
+  rate-dependent inverse is not fed a step in its input's rate.
 * **lead** :math:`F_{lead,k} = \\mathrm{clamp}(\\tau_{ff}(F_{ref,k} - F_{ref,k-1})/T,
   -L, L)` (``lead_time``, ``lead_limit``): the line and the load end lag the
   planned rod force by about 20 ms on the workpiece (``build_tools/lag_budget.py``),
@@ -166,7 +168,7 @@ class ForcePlanner:
         self.force_ref_prev = force_ref
         self.direction_play = play(force_ref, self.direction_play, P.friction_band)
         x = (force_ref - self.direction_play) / P.friction_band
-        direction = x * (1.5 - 0.5 * x * x)
+        direction = x * (1.5 - 0.5 * x * x)  # smoothstep: the turn-over starts and ends at zero rate
         c = T / (P.force_filter_time + T)
         self.force_filtered += c * (force - self.force_filtered)
         self.force_filtered2 += c * (self.force_filtered - self.force_filtered2)

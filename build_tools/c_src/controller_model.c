@@ -154,7 +154,8 @@ static int planner_step(ModelInstance *comp, double force_ref, double angle, dou
                   PARAM_R(comp, lead_limit));
     m->force_ref_prev = force_ref;
     m->direction_play = play(force_ref, m->direction_play, PARAM_R(comp, friction_band));
-    direction = (force_ref - m->direction_play) / PARAM_R(comp, friction_band);
+    x = (force_ref - m->direction_play) / PARAM_R(comp, friction_band);
+    direction = x * (1.5 - 0.5 * x * x);  /* smoothstep: the turn-over starts and ends at zero rate */
     c = T / (PARAM_R(comp, force_filter_time) + T);
     m->force_filtered += c * (force - m->force_filtered);
     m->force_filtered2 += c * (m->force_filtered - m->force_filtered2);
