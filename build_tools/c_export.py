@@ -6,8 +6,8 @@ bit. Its ``modelDescription.xml`` comes from the same interface spec
 (:mod:`fmu_src.interface`) as the Python FMU's, with ``needsExecutionTool="false"``
 and a ``SourceFiles`` list. ``sources/`` holds plain C99:
 
-* ``fmi2_framework.c`` / ``.h`` (hand-written, ``build_tools/c_src``): the FMI functions, the
-  state machine, the argument checks, the FMU states and the logging;
+* ``framework.c`` / ``.h`` and ``fmi2_functions.c`` (hand-written, ``fmu_src/c``): the FMI
+  functions, the state machine, the argument checks, the FMU states and the logging;
 * ``controller_model.c`` or ``plant_model.c`` (hand-written): the equations, in the
   operation order of ``fmu_src``;
 * ``config.h`` and ``variables.h`` (generated here from the spec): value references,
@@ -25,224 +25,36 @@ import dataclasses
 import hashlib
 import json
 import re
-import shlex
-import shutil
-import subprocess
-import tempfile
-import zipfile
 from pathlib import Path
 from typing import Mapping
 
-import fmpy
-
-from fmu_src import plant as plant_module
 from fmu_src.hysteresis import DRNNPIModel, PIModel, RBFPIModel, load_model
-from fmu_src.interface import SPECS, ModelSpec, Variable
-from fmu_src.parameters import fmi_name
-from fmu_src.planner import PlannerParams
-from fmu_src.plant import PlantParams
-from fmu_src.slaves.controller import STEP_TOLERANCE
-from fmu_src.trackers import TrackerParams
-from modeldescription import model_description_xml
+from fmu_src.interface import SPECS, ModelSpec
 
 from . import export as _export
+from . import fmu_build
 from .errors import BuildError
-from .export import ZIP_DATE, ensure_built, read_planner, with_start_values
-from .files import atomic_path
+from .export import read_planner
+from .fmu_build import (C_SOURCE_DIR, _c_array, _c_double, _c_matrix, _c_string, check_fmi_version,
+                        compile_and_pack, ensure_built, source_build, with_start_values)
 
-#: hand-written C: the framework and one model file per FMU
-C_SOURCE_DIR = Path(__file__).parent / "c_src"
-FMI_HEADER_DIR = Path(fmpy.__file__).parent / "c-code"
-FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-FRAMEWORK = ("fmi2_framework.c", "fmi2_framework.h")
+#: hand-written C of the native back end: one model file per FMU, beside the framework
 MODEL_FILES = {"GrindingController": ("controller_model.c", "controller_model.h"),
                "PneumaticPlant": ("plant_model.c", "plant_model.h")}
-#: the parameter dataclasses of each FMU, in the order the Python slave checks them (params_of)
-PARAMETER_GROUPS = {"GrindingController": (TrackerParams, PlannerParams), "PneumaticPlant": (PlantParams,)}
-#: C flags: C99, no contraction into FMA and no fast-math, so the arithmetic is Python's
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra")
 DEFAULT_PLANNER_NAME = "planner.json"
-MAX_STRING_LENGTH = 256  # fmi2_framework.h
-
-_C_KEYWORDS = frozenset(
-    "auto break case char const continue default do double else enum extern float for goto if inline int "
-    "long register restrict return short signed sizeof static struct switch typedef union unsigned void "
-    "volatile while _Bool _Complex _Imaginary".split())
-_TYPES = {"Real": "TYPE_REAL", "Integer": "TYPE_INTEGER", "Enumeration": "TYPE_ENUMERATION",
-          "Boolean": "TYPE_BOOLEAN", "String": "TYPE_STRING"}
-_STORE = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S"}
 
 
-def gcc_command(model_name: str) -> str:
-    """The one-line gcc command that builds the binary, run in the folder the FMU was unzipped into."""
-    model_c = MODEL_FILES[model_name][0]
-    return " ".join(("gcc", *CFLAGS, "-shared", "-Isources", f"-o binaries/linux64/{model_name}.so",
-                     "sources/fmi2_framework.c", f"sources/{model_c}", "-lm"))
+LIBRARIES = ("-lm",)
 
 
-# --------------------------------------------------------------------------- C literals
-
-def _c_double(value: float) -> str:
-    """A C double literal that reads back exactly (Python's repr is the shortest round-trip form)."""
-    value = float(value)
-    if value != value or value in (float("inf"), float("-inf")):
-        raise BuildError(f"{value!r} has no C literal here (values must be finite)")
-    text = repr(value)
-    return text if any(c in text for c in ".en") else text + ".0"
+def gcc_command(model_name: str, fmi_version: int = 2) -> str:
+    """The one-line gcc command that builds a C twin's binary, run in the folder it was unzipped into."""
+    return fmu_build.gcc_command(model_name, fmi_version, native_sources(model_name, fmi_version), LIBRARIES)
 
 
-def _c_string(text: str) -> str:
-    if not text.isascii() or any(ord(c) < 32 for c in text):
-        raise BuildError(f"string {text!r} must be printable ASCII to be a C literal")
-    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
-
-
-def _c_array(values) -> str:
-    values = list(values) or [0.0]
-    return "{" + ", ".join(_c_double(v) for v in values) + "}"
-
-
-def _c_matrix(rows, cols: int) -> str:
-    rows = [list(r) for r in rows] or [[0.0] * max(cols, 1)]
-    return "{" + ", ".join(_c_array(r if r else [0.0]) for r in rows) + "}"
-
-
-def _identifier(spec: ModelSpec, v: Variable) -> str:
-    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", v.name) or v.name in _C_KEYWORDS:
-        raise BuildError(f"{spec.model_name}: variable name {v.name!r} is not usable as a C identifier")
-    return v.name
-
-
-# --------------------------------------------------------------------------- generated headers
-
-def _slots(spec: ModelSpec) -> dict[str, int]:
-    """Each variable's slot in the store of its type (R, I, B or S)."""
-    counters = {"R": 0, "I": 0, "B": 0, "S": 0}
-    slots = {}
-    for v in spec.variables:
-        store = _STORE[v.type]
-        slots[v.name] = counters[store]
-        counters[store] += 1
-    return slots
-
-
-def _counts(spec: ModelSpec) -> dict[str, int]:
-    counts = {"R": 0, "I": 0, "B": 0, "S": 0}
-    for v in spec.variables:
-        counts[_STORE[v.type]] += 1
-    return counts
-
-
-def config_header(spec: ModelSpec, guid: str, digest: str) -> str:
-    """``config.h``: identity, value references, store slots and sizes, enumerations, constants."""
-    slots, counts = _slots(spec), _counts(spec)
-    model_h = MODEL_FILES[spec.model_name][1]
-    inputs = [v for v in spec.variables if v.causality == "input"]
-    for v in inputs:
-        if v.type != "Real":
-            raise BuildError(f"{spec.model_name}: input {v.name!r} is {v.type}; the C framework checks Real inputs")
-    lines = [
-        f"/* config.h: {spec.model_name}, generated by grindfmu (build_tools/c_export.py) from the",
-        " * interface spec fmu_src/interface.py. Do not edit: rebuild the FMU instead. */",
-        "#ifndef CONFIG_H",
-        "#define CONFIG_H",
-        "",
-        f"#define MODEL_NAME {_c_string(spec.model_name)}",
-        f"#define MODEL_GUID {_c_string(guid)}",
-        f"#define MODEL_BUILD_DIGEST {_c_string(digest)}",
-        f"#define MODEL_HEADER {_c_string(model_h)}",
-        "",
-        "/* value references: the positions in the interface spec */",
-    ]
-    for vr, v in enumerate(spec.variables):
-        lines.append(f"#define VR_{_identifier(spec, v)} {vr}u")
-    lines += [f"#define NUMBER_OF_VARIABLES {len(spec.variables)}", "",
-              "/* each variable's slot in the store of its type (r Real, i Integer and Enumeration, b Boolean, s String) */"]
-    for v in spec.variables:
-        lines.append(f"#define {_STORE[v.type]}_{v.name} {slots[v.name]}")
-    for store, name in (("R", "REALS"), ("I", "INTEGERS"), ("B", "BOOLEANS"), ("S", "STRINGS")):
-        lines.append(f"#define N_{name} {counts[store]}")
-        lines.append(f"#define N_{name}_ALLOC {max(counts[store], 1)}")
-    lines += [f"#define N_INPUTS {len(inputs)}", f"#define N_INPUTS_ALLOC {max(len(inputs), 1)}", "",
-              "/* declared bounds */"]
-    for v in spec.variables:
-        if v.min is not None:
-            lines.append(f"#define MIN_{v.name} {_c_double(v.min)}")
-        if v.max is not None:
-            lines.append(f"#define MAX_{v.name} {_c_double(v.max)}")
-    lines += ["", "/* enumeration items */"]
-    for v in spec.variables:
-        if v.type == "Enumeration":
-            for k, item in enumerate(v.enum):
-                lines.append(f"#define {v.name.upper()}_{item.upper()} {k}")
-            lines.append(f"#define ENUM_COUNT_{v.name} {len(v.enum)}")
-            choices = ", ".join(f"{k} ({item})" for k, item in enumerate(v.enum))
-            lines.append(f"#define ENUM_CHOICES_{v.name} {_c_string(choices)}")
-    groups = PARAMETER_GROUPS[spec.model_name]
-    lines += ["", "/* parameter groups: the parameter dataclasses, checked in this order */", "enum {"]
-    lines += [f"    GROUP_{cls.__name__} = {k}," for k, cls in enumerate(groups)]
-    lines += ["};", f"#define N_PARAMETER_GROUPS {len(groups)}", "",
-              "/* constants of the Python model */",
-              f"#define BAR {_c_double(plant_module.BAR)}  /* Pa per bar */",
-              f"#define STEP_TOLERANCE {_c_double(STEP_TOLERANCE)}  /* step = n T, relative to the step */",
-              "", "#endif", ""]
-    return "\n".join(lines)
-
-
-def variables_header(spec: ModelSpec) -> str:
-    """``variables.h``: the variable table, start values, inputs and parameter bounds (framework only)."""
-    causality = {"parameter": "CAUSALITY_PARAMETER", "input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT",
-                 "local": "CAUSALITY_LOCAL"}
-    variability = {"fixed": "VARIABILITY_FIXED", "tunable": "VARIABILITY_TUNABLE",
-                   "discrete": "VARIABILITY_DISCRETE", "continuous": "VARIABILITY_CONTINUOUS"}
-    for v in spec.variables:
-        if v.causality not in causality or v.variability not in variability:
-            raise BuildError(f"{spec.model_name}: variable {v.name!r} is {v.causality}/{v.variability}, "
-                             "which the C framework does not handle")
-    lines = [f"/* variables.h: {spec.model_name}, generated by grindfmu from fmu_src/interface.py. Do not edit. */",
-             "#ifndef VARIABLES_H", "#define VARIABLES_H", "",
-             "static const VariableInfo VARIABLES[NUMBER_OF_VARIABLES] = {"]
-    for v in spec.variables:
-        lines.append(f"    {{{_c_string(v.name)}, {_TYPES[v.type]}, {causality[v.causality]}, "
-                     f"{variability[v.variability]}, {_STORE[v.type]}_{v.name}}},")
-    lines.append("};")
-
-    def starts(types):
-        return [v for v in spec.variables if v.type in types]
-    reals = starts(("Real",))
-    integers = starts(("Integer", "Enumeration"))
-    booleans = starts(("Boolean",))
-    strings = starts(("String",))
-    for v in strings:
-        if len(str(v.start)) >= MAX_STRING_LENGTH:
-            raise BuildError(f"start value of {v.name} is longer than {MAX_STRING_LENGTH - 1} characters")
-    lines.append("static const fmi2Real REAL_START[N_REALS_ALLOC] = {"
-                 + (", ".join(_c_double(v.start) for v in reals) or "0.0") + "};")
-    lines.append("static const fmi2Integer INTEGER_START[N_INTEGERS_ALLOC] = {"
-                 + (", ".join(str(int(v.start)) for v in integers) or "0") + "};")
-    lines.append("static const fmi2Boolean BOOLEAN_START[N_BOOLEANS_ALLOC] = {"
-                 + (", ".join("fmi2True" if v.start else "fmi2False" for v in booleans) or "fmi2False") + "};")
-    lines.append("static const char *const STRING_START[N_STRINGS_ALLOC] = {"
-                 + (", ".join(_c_string(str(v.start)) for v in strings) or '""') + "};")
-    inputs = [v for v in spec.variables if v.causality == "input"]
-    lines.append("static const unsigned INPUT_VRS[N_INPUTS_ALLOC] = {"
-                 + (", ".join(f"VR_{v.name}" for v in inputs) or "0") + "};")
-    lines.append("")
-    groups = PARAMETER_GROUPS[spec.model_name]
-    for cls in groups:
-        lines.append(f"static const ParameterBound {cls.__name__}_BOUNDS[] = {{")
-        for f in dataclasses.fields(cls):
-            v = spec.variable(fmi_name(f.name))
-            lo, hi = f.metadata.get("min"), f.metadata.get("max")
-            lines.append(f"    {{VR_{v.name}, {int(lo is not None)}, {_c_double(lo or 0.0)}, "
-                         f"{int(hi is not None)}, {_c_double(hi or 0.0)}}},")
-        lines.append("};")
-    lines.append("static const ParameterGroup PARAMETER_GROUPS[N_PARAMETER_GROUPS] = {")
-    for cls in groups:
-        lines.append(f"    {{{_c_string(cls.__name__)}, {cls.__name__}_BOUNDS, "
-                     f"{len(dataclasses.fields(cls))}}},")
-    lines += ["};", "", "#endif", ""]
-    return "\n".join(lines)
+def native_sources(model_name: str, fmi_version: int = 2) -> tuple[str, ...]:
+    """The C files of a C twin: the framework, its front end, the native back end and the model."""
+    return fmu_build.framework_sources(fmi_version, ("backend_native.c", MODEL_FILES[model_name][0]))
 
 
 _PLANNER_KINDS = {PIModel: "PLANNER_PI", RBFPIModel: "PLANNER_RBF_PI", DRNNPIModel: "PLANNER_DRNN_PI"}
@@ -303,7 +115,7 @@ def planner_header(model, name: str) -> str:
     return "\n".join(lines)
 
 
-def _readme(spec: ModelSpec, planner_name: str | None) -> str:
+def _readme(spec: ModelSpec, planner_name: str | None, command: str, fmi_version: int) -> str:
     model_c, model_h = MODEL_FILES[spec.model_name]
     planner = ""
     if spec.model_name == "GrindingController":
@@ -311,34 +123,42 @@ def _readme(spec: ModelSpec, planner_name: str | None) -> str:
                    + (f"planner_model = \"{planner_name}\" runs the model baked into planner_data.h "
                       f"(generated from {planner_name}, kept beside it for reference; the binary reads no file)."
                       if planner_name else "no other model is baked into this FMU.")
-                   + "\nAny other value is an error at fmi2ExitInitializationMode naming planner_model.\n")
+                   + f"\nAny other value is an error at fmi{fmi_version}ExitInitializationMode naming planner_model.\n")
     return f"""{spec.model_name}: the C-source twin of the Python-backed {spec.model_name} FMU (grindfmu).
 
 Build the binary from these sources alone. In the folder the FMU was unzipped into
-(binaries/linux64/ is part of the FMU), run this one line:
+({fmu_build.BINARY_DIRS[fmi_version]}/ under binaries/ is part of the FMU), run this one line:
 
-    {gcc_command(spec.model_name)}
+    {command}
 
 then zip that folder again (modelDescription.xml at the top of the zip) to get the FMU.
 -ffp-contract=off and no -ffast-math keep the arithmetic the Python twin's, bit for bit;
--fvisibility=hidden exports the fmi2 functions only.
+-fvisibility=hidden exports the fmi{fmi_version} functions only.{BUILD_DESCRIPTION if fmi_version == 3 else ""}
 
 Files:
-  fmi2_framework.c/.h  the FMI 2.0 functions, state machine, argument checks, FMU states, logging
+  framework.c/.h       the framework: state machine, argument checks, FMU states, logging
+  {fmu_build.FRONT_ENDS[fmi_version]:<20} the FMI {fmi_version}.0 functions
   {model_c:<20} the equations (fmu_src/ in C, in the same operation order)
   {model_h:<20} the model's state
   config.h             generated from the interface spec: identity, value references, sizes
   variables.h          generated: variable table, start values, parameter bounds
-{"  planner_data.h       generated: the baked planner model" + chr(10) if spec.model_name == "GrindingController" else ""}  fmi2*.h              the FMI 2.0 headers
+{"  planner_data.h       generated: the baked planner model" + chr(10) if spec.model_name == "GrindingController" else ""}  fmi*.h               the FMI headers
 {planner}
-Statuses: a refused call (misuse, a non-finite input, a bad step) returns fmi2Error with a
+Statuses: a refused call (misuse, a non-finite input, a bad step) returns fmi{fmi_version}Error with a
 message naming the variable; the instance stays usable and the next good call continues.
 """
 
 
+#: the README's note on sources/buildDescription.xml (FMI 3.0)
+BUILD_DESCRIPTION = """
+sources/buildDescription.xml lists the same files for tools that compile from source
+(fmpy's build, HIL cross-compilers); on x86-64 no FMA is used by default, so those
+builds give the same numbers without -ffp-contract=off."""
+
+
 # --------------------------------------------------------------------------- the build
 
-def _digest(spec: ModelSpec, planner_json: bytes, planner_name: str | None) -> str:
+def _digest(spec: ModelSpec, planner_json: bytes, planner_name: str | None, fmi_version: int) -> str:
     h = hashlib.sha256()
     for path in sorted(C_SOURCE_DIR.iterdir()):
         if path.suffix in (".c", ".h"):
@@ -346,8 +166,10 @@ def _digest(spec: ModelSpec, planner_json: bytes, planner_name: str | None) -> s
             h.update(path.read_bytes())
     h.update(Path(__file__).read_bytes())
     h.update(repr(spec).encode())
+    h.update(Path(fmu_build.__file__).read_bytes())
     h.update(planner_json)
     h.update(repr(planner_name).encode())
+    h.update(f"fmi{fmi_version}".encode())
     return h.hexdigest()[:16]
 
 
@@ -359,6 +181,8 @@ class CBuildPlan:
     files: dict[str, bytes]
     digest: str
     guid: str
+    command: str
+    fmi_version: int
 
 
 def shipped_planner(model_name: str) -> tuple[dict | None, str | None]:
@@ -376,7 +200,8 @@ def shipped_planner(model_name: str) -> tuple[dict | None, str | None]:
 
 
 def plan_c_build(model_name: str, *, start_values: Mapping[str, object] | None = None,
-                 planner: Mapping | None = None, planner_name: str = DEFAULT_PLANNER_NAME) -> CBuildPlan:
+                 planner: Mapping | None = None, planner_name: str = DEFAULT_PLANNER_NAME,
+                 fmi_version: int = 2) -> CBuildPlan:
     """Resolve the spec, generate the model description and headers, and collect the sources.
 
     Without ``planner``, the controller bakes the planner the Python FMU ships
@@ -400,59 +225,24 @@ def plan_c_build(model_name: str, *, start_values: Mapping[str, object] | None =
         except ValueError as exc:
             raise BuildError(f"planner: {exc}") from None
         planner_json = (json.dumps(model.to_dict(), indent=2, allow_nan=False) + "\n").encode()
-    source_files = ("fmi2_framework.c", MODEL_FILES[model_name][0])
-    xml = model_description_xml(spec, needs_execution_tool=False, source_files=source_files)
-    guid = re.search(rb'guid="([^"]+)"', xml).group(1).decode()
-    digest = _digest(spec, planner_json, planner_name if model is not None else None)
-    files = {"modelDescription.xml": xml}
-    for name in FRAMEWORK + MODEL_FILES[model_name]:
-        files[f"sources/{name}"] = (C_SOURCE_DIR / name).read_bytes()
-    for name in FMI_HEADERS:
-        path = FMI_HEADER_DIR / name
-        if not path.exists():
-            raise BuildError(f"the FMI 2.0 header {path} is missing (it ships with fmpy)")
-        files[f"sources/{name}"] = path.read_bytes()
-    files["sources/config.h"] = config_header(spec, guid, digest).encode()
-    files["sources/variables.h"] = variables_header(spec).encode()
+    check_fmi_version(fmi_version)
+    digest = _digest(spec, planner_json, planner_name if model is not None else None, fmi_version)
+    model_c, model_h = MODEL_FILES[model_name]
+    build = source_build(spec, fmi_version=fmi_version, digest=digest, back_end=("backend_native.c", model_c),
+                         headers=(model_h,), libraries=LIBRARIES, model_header=model_h)
+    files = dict(build.files)
     if model_name == "GrindingController":
         files["sources/planner_data.h"] = planner_header(model, planner_name).encode()
         if model is not None:
             files[f"sources/{planner_name}"] = planner_json
-    files["sources/README.txt"] = _readme(spec, planner_name if model is not None else None).encode()
-    return CBuildPlan(spec, files, digest, guid)
-
-
-def compile_binary(folder: str | Path, model_name: str) -> str:
-    """Run :func:`gcc_command` in an unzipped C FMU ``folder``; returns gcc's messages (warnings).
-
-    Raises
-    ------
-    BuildError
-        If gcc is missing or the compilation fails.
-    """
-    folder = Path(folder)
-    (folder / "binaries" / "linux64").mkdir(parents=True, exist_ok=True)
-    if shutil.which("gcc") is None:
-        raise BuildError("gcc is needed to build the C twin of the FMUs, and it is not on PATH")
-    result = subprocess.run(shlex.split(gcc_command(model_name)), cwd=folder, capture_output=True, text=True)
-    if result.returncode != 0:
-        raise BuildError(f"gcc could not build {model_name}:\n{result.stderr.strip()}")
-    return result.stderr
-
-
-def pack_fmu(entries: Mapping[str, bytes], target: str | Path) -> Path:
-    """Write ``entries`` as a zip with sorted names and fixed timestamps, atomically."""
-    with atomic_path(target) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
-            dst.writestr(info, entries[name])
-    return Path(target)
+    files["sources/README.txt"] = _readme(spec, planner_name if model is not None else None, build.command,
+                                          fmi_version).encode()
+    return CBuildPlan(spec, files, digest, build.guid, build.command, fmi_version)
 
 
 def build_c_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str, object] | None = None,
-                planner: Mapping | None = None, planner_name: str = DEFAULT_PLANNER_NAME) -> Path:
+                planner: Mapping | None = None, planner_name: str = DEFAULT_PLANNER_NAME,
+                fmi_version: int = 2) -> Path:
     """Build the C-source twin of one FMU.
 
     Parameters
@@ -472,6 +262,8 @@ def build_c_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[s
         controller bakes the planner the Python FMU ships (``drnn_pi.json``), under its name.
     planner_name : str
         The ``planner_model`` value that selects the baked model (when ``planner`` is given).
+    fmi_version : int
+        2 or 3.
 
     Returns
     -------
@@ -483,37 +275,18 @@ def build_c_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[s
     BuildError
         On an unknown FMU or variable, a bad planner, or a failed compilation.
     """
-    plan = plan_c_build(model_name, start_values=start_values, planner=planner, planner_name=planner_name)
-    with tempfile.TemporaryDirectory(prefix="grindfmu_c_build_") as tmp:
-        stage = Path(tmp)
-        for name, data in plan.files.items():
-            (stage / name).parent.mkdir(parents=True, exist_ok=True)
-            (stage / name).write_bytes(data)
-        compile_binary(stage, model_name)
-        binary = f"binaries/linux64/{model_name}.so"
-        entries = dict(plan.files)
-        entries[binary] = (stage / binary).read_bytes()
-    return pack_fmu(entries, Path(out_dir) / f"{model_name}.fmu")
+    plan = plan_c_build(model_name, start_values=start_values, planner=planner, planner_name=planner_name,
+                        fmi_version=fmi_version)
+    return compile_and_pack(plan.files, model_name, plan.command, Path(out_dir) / f"{model_name}.fmu", fmi_version)
 
 
-def built_c_digest(fmu_path: str | Path) -> str | None:
-    """The build digest a C FMU carries in its ``sources/config.h``, or None if unreadable."""
-    try:
-        with zipfile.ZipFile(fmu_path) as z:
-            text = z.read("sources/config.h").decode()
-    except (OSError, KeyError, zipfile.BadZipFile):
-        return None
-    match = re.search(r'#define MODEL_BUILD_DIGEST "([0-9a-f]+)"', text)
-    return match.group(1) if match else None
-
-
-def ensure_c_fmus(cache_dir: str | Path) -> dict[str, Path]:
+def ensure_c_fmus(cache_dir: str | Path, *, fmi_version: int = 2) -> dict[str, Path]:
     """Both default C FMUs in ``cache_dir``, rebuilt only when missing or stale (their digest differs)."""
-    return ensure_built(cache_dir, lambda name, path: built_c_digest(path) == plan_c_build(name).digest,
-                        build_c_fmu)
+    return ensure_built(cache_dir, lambda name: plan_c_build(name, fmi_version=fmi_version).digest,
+                        lambda name, folder: build_c_fmu(name, folder, fmi_version=fmi_version))
 
 
-def build_all_c(out_dir: str | Path, *, planner: str | Path | None = None) -> dict[str, Path]:
+def build_all_c(out_dir: str | Path, *, planner: str | Path | None = None, fmi_version: int = 2) -> dict[str, Path]:
     """Build both C FMUs into ``out_dir``; returns model name -> path (``grindfmu build --runtime c``).
 
     Parameters
@@ -527,5 +300,5 @@ def build_all_c(out_dir: str | Path, *, planner: str | Path | None = None) -> di
     if planner is not None:
         _, model = read_planner(planner)
         controller = {"start_values": {"planner_model": DEFAULT_PLANNER_NAME}, "planner": model.to_dict()}
-    return {"GrindingController": build_c_fmu("GrindingController", out_dir, **controller),
-            "PneumaticPlant": build_c_fmu("PneumaticPlant", out_dir)}
+    return {"GrindingController": build_c_fmu("GrindingController", out_dir, fmi_version=fmi_version, **controller),
+            "PneumaticPlant": build_c_fmu("PneumaticPlant", out_dir, fmi_version=fmi_version)}

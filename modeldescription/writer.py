@@ -9,12 +9,12 @@ from lxml.etree import Element, SubElement, tostring
 
 from fmu_src.interface import UNITS, ModelSpec, Variable
 
-#: Log categories of pythonfmu slaves (``Fmi2Slave.log_categories``), in its order.
+#: Log categories of every grindfmu FMU, in the order of the C framework (fmu_src/c/framework.c).
 LOG_CATEGORIES = (
-    ("logStatusWarning", "Log messages with fmi2Warning status."),
-    ("logStatusDiscard", "Log messages with fmi2Discard status."),
-    ("logStatusError", "Log messages with fmi2Error status."),
-    ("logStatusFatal", "Log messages with fmi2Fatal status."),
+    ("logStatusWarning", "Log messages with Warning status."),
+    ("logStatusDiscard", "Log messages with Discard status."),
+    ("logStatusError", "Log messages with Error status."),
+    ("logStatusFatal", "Log messages with Fatal status."),
     ("logAll", "Log all messages."),
 )
 
@@ -202,7 +202,7 @@ def _model_structure(root, spec: ModelSpec) -> None:
 
 
 def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
-                          needs_execution_tool: bool = True,
+                          needs_execution_tool: bool = False,
                           can_get_and_set_fmu_state: bool = True,
                           can_serialize_fmu_state: bool = True,
                           model_identifier: str | None = None,
@@ -220,7 +220,7 @@ def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
     generation_tool : str
         ``generationTool`` attribute.
     needs_execution_tool : bool
-        ``needsExecutionTool``: pythonfmu FMUs need a Python interpreter in the host.
+        ``needsExecutionTool``: whether the FMU needs a tool in the host (none of ours does).
     can_get_and_set_fmu_state, can_serialize_fmu_state : bool
         FMU-state capability flags; they must match how the FMU was built.
     model_identifier : str, optional
