@@ -144,7 +144,7 @@ def claims(results: dict[tuple[str, str], RunResult]) -> list[dict]:
         psmc_max = m[(case, "psmc")]["max_abs_force_error_N"]
         share = m[(case, "psmc")]["rms_pressure_error_bar"] * AREA_BAR
         row(f"{fig}: the PSMC's force error stays within ±5 N", _three(m, case, "max_abs_force_error_N", ".2f"),
-            psmc_max <= 5.0, f"its max |error| is {psmc_max:.2f} N; pressure tracking accounts for only "
+            psmc_max <= 5.0, f"its max abs error is {psmc_max:.2f} N; pressure tracking accounts for only "
             f"RMS(p − p_ref)·A = {share:.2f} N of it, the rest is the open-loop plan's (friction, and the lag of "
             "the inverse identified on the load cell)")
         best_max, best_rms = _lowest(m, case, "max_abs_force_error_N"), _lowest(m, case, "rms_force_error_N")
@@ -152,7 +152,7 @@ def claims(results: dict[tuple[str, str], RunResult]) -> list[dict]:
             [f"max {a}, RMS {b} N" for a, b in zip(_three(m, case, "max_abs_force_error_N", ".2f"),
                                                  _three(m, case, "rms_force_error_N", ".2f"))],
             best_max == best_rms == "psmc",
-            f"the lowest max |error| is the {LABELS[best_max]}'s and the lowest RMS the {LABELS[best_rms]}'s")
+            f"the lowest max abs error is the {LABELS[best_max]}'s and the lowest RMS the {LABELS[best_rms]}'s")
         best_p = _lowest(m, case, "rms_pressure_error_bar")
         row(f"{fig}: the PSMC tracks the pressure best", _three(m, case, "rms_pressure_error_bar", ".4f"),
             best_p == "psmc", f"the {LABELS[best_p]}'s RMS pressure error is lower")

@@ -16,15 +16,19 @@ The rules, in the order they run (each later stage uses the earlier results):
    integral of the absolute pressure error over the 40 N step (IAE, the classical
    criterion of a fast loop), taking for each candidate its worst IAE over
    :data:`TUNING_PLANTS` (on the design plant alone the IAE keeps falling as the
-   gains grow, up to a loop that only a perfectly known valve tolerates). It
-   overshoots, as the paper's PID does.
+   gains grow, up to a loop that only a perfectly known valve tolerates). The
+   derivative gain is at most 0.04 V s/bar, twice the PSMC's: the derivative of
+   the 5 mbar sensor noise alone moves such a PID's voltage by about 0.3 V per
+   sample. It overshoots, as the paper's PID does.
 3. **2-DOF PSMC** (``lambda``, ``F``, ``kp``, ``ki``, ``kd``, ``tau_lead``; ``rate_limit``
-   is fixed at 100 bar/s by the valve, see :class:`fmu_src.trackers.PSMC`):
-   coordinate descent over a grid per gain (two passes), minimizing the worst RMS
+   is fixed at 100 bar/s by the valve, see :class:`fmu_src.trackers.PSMC`): a coarse
+   screen of the step on the design plant finds a start that meets the step
+   constraints below, then coordinate descent over a grid per gain (two passes), minimizing the worst RMS
    pressure error of cases 3 and 4 over :data:`TUNING_PLANTS`, under constraints
    with margin on the acceptance: on the design plant pressure overshoot
-   <= 0.25 %, force overshoot <= 0.5 %, voltage kick <= 0.5 V, force rise time
-   <= 0.9 x the PD's and pressure recovery after the valve sag <= 0.2 s; on every
+   <= 0.25 %, force overshoot <= 0.5 %, a fall of the force after it first
+   reaches 90 % of the step of at most 5 % (2 N), voltage kick <= 0.5 V, force
+   rise time <= 0.9 x the PD's and pressure recovery after the valve sag <= 0.2 s; on every
    tuning plant pressure overshoot <= 0.5 % and the RMS pressure error of each
    of cases 3 and 4 within 1.6 x the design plant's.
 4. **Planner lead** (``lead_time``): the value on a grid that minimizes the worst
@@ -32,12 +36,14 @@ The rules, in the order they run (each later stage uses the earlier results):
    with the step's force overshoot <= 0.5 % on the design plant.
 5. **Force trim** (``force_trim_kp``, ``force_trim_gain``, ``force_filter_time``;
    ``force_trim_band`` 5 N): on a grid, the smallest max |force error| of cases
-   3 and 4 on the design plant, with the voltage's total variation on those cases
-   at most 1.4 x the trim-off value without sensor noise and 1.9 x with it, the
-   step's force overshoot <= 2 % and the force recovery after the valve sag
-   <= 0.25 s; ties (within 0.05 N) go to the smaller worst chirp error over the
-   tuning plants. If no candidate meets the constraints, the least violating one
-   is returned with its violations.
+   3 and 4 on the design plant, without and with sensor noise, each relative to
+   its acceptance (2 N and 3 N; the larger of the two counts), with the voltage's
+   total variation on those cases at most 1.4 x the trim-off value without sensor
+   noise and 1.9 x with it, the step's force overshoot <= 3 % (the project's 5 %
+   of ``examples/sweep_gain_map.toml``, with margin) and the force recovery after
+   the valve sag <= 0.25 s; ties (within 1 %) go to the smaller worst chirp error
+   over the tuning plants. If no candidate meets the constraints, the least
+   violating one is returned with its violations.
 
 :data:`TUNING_PLANTS` are the design plant and the eight corners of three
 groups of properties, each 20 % off: the valve's natural frequency; both line
@@ -96,9 +102,22 @@ class Job:
         out = dict(result.metrics)
         if result.case.is_step:
             t = np.asarray(result.series["time"])
-            err = np.abs(np.asarray(result.series["pressure_ref"]) - np.asarray(result.series["pressure"]))
-            out["pressure_iae"] = float(np.trapezoid(err, t))
+            err = np.asarray(result.series["pressure_ref"]) - np.asarray(result.series["pressure"])
+            out["pressure_iae"] = float(np.trapezoid(np.abs(err), t))
+            force = np.asarray(result.series["force"])
+            before = t < min((a for a, _ in result.case.disturbances), default=math.inf)
+            out["force_dip_pct"] = dip_pct(force[before])
         return out
+
+
+def dip_pct(y: np.ndarray) -> float:
+    """How far a step response falls back [% of its change] after it first reaches 90 % of the change."""
+    progress = (y - y[0]) / (y[-1] - y[0])
+    first = int(np.argmax(progress >= 0.9))
+    if progress[first] < 0.9:
+        return math.nan
+    after = progress[first:]
+    return float(np.max(np.maximum.accumulate(after) - after) * 100.0)
 
 
 def job(case: str, tracker: str, values: dict | None = None, plant: dict | None = None, *,
@@ -181,6 +200,8 @@ PSMC_GRID = {
     "tau_lead": (0.03, 0.035, 0.04, 0.045, 0.05, 0.055, 0.06),
 }
 PSMC_START = {"lambda": 0.07, "F": 6.0, "kp": 6.0, "ki": 80.0, "kd": 0.02, "tau_lead": 0.04}
+#: how far the contact force may fall back after its rise on the step [% of the step]: 2 N of 40 N
+PSMC_FORCE_DIP_PCT = 5.0
 
 
 @dataclass
@@ -223,6 +244,7 @@ def score_psmc(runner: Runner, gains: dict, pd_rise: float) -> Score:
     step, dist, chirp, ms = nominal
     violations = _constraints(
         pressure_overshoot=(step["pressure_overshoot_pct"], 0.25), force_overshoot=(step["force_overshoot_pct"], 0.5),
+        force_dip=(step["force_dip_pct"], PSMC_FORCE_DIP_PCT),
         kick=(max(step["voltage_kick_V"], 0.0), 0.5), rise=(step["rise_time_s"], 0.9 * pd_rise),
         pressure_recovery=(dist["pressure_recovery_time_s"], 0.2))
     details = {"nominal": {k: m for k, m in zip(("step", "disturbance", "chirp", "multisine"), nominal)}}
@@ -263,9 +285,32 @@ def coordinate_descent(score: Callable[[dict], Score], grid: dict[str, Sequence[
     return best, best_score
 
 
+#: the coarse grid of the screen that finds the descent's start
+PSMC_SCREEN = {"lambda": (0.02, 0.03, 0.05, 0.07), "F": (2.0, 3.0, 4.0, 6.0, 8.0), "kp": (3.0, 6.0, 10.0, 15.0),
+               "ki": (20.0, 80.0, 200.0), "kd": (0.02, 0.05), "tau_lead": (0.045,)}
+SCREEN_KEEP = 6
+
+
+def screen_psmc(runner: Runner, pd_rise: float) -> dict:
+    """The descent's start: of a coarse grid of gains, the best-scored of those whose step meets the design
+    plant's step constraints (the feasible set is too thin for one coordinate at a time to find it)."""
+    grid = [dict(zip(PSMC_SCREEN, values)) for values in itertools.product(*PSMC_SCREEN.values())]
+    steps = runner([job("step", "psmc", g) for g in grid], "PSMC screen")
+    ok = [(m["rise_time_s"], g) for g, m in zip(grid, steps)
+          if m["pressure_overshoot_pct"] <= 0.25 and m["force_overshoot_pct"] <= 0.5
+          and m["force_dip_pct"] <= PSMC_FORCE_DIP_PCT and m["voltage_kick_V"] <= 0.5
+          and m["rise_time_s"] <= 0.9 * pd_rise]
+    if not ok:
+        return dict(PSMC_START)
+    ok.sort(key=lambda x: (x[0], sorted(x[1].values())))
+    scored = [(score_psmc(runner, g, pd_rise), g) for _, g in ok[:SCREEN_KEEP]]
+    return min(scored, key=lambda x: x[0].key())[1]
+
+
 def tune_psmc(runner: Runner, pd_rise: float, passes: int = 2) -> tuple[dict, Score]:
-    """Rule 3: the 2-DOF PSMC gains."""
-    return coordinate_descent(lambda g: score_psmc(runner, g, pd_rise), PSMC_GRID, PSMC_START, passes)
+    """Rule 3: the 2-DOF PSMC gains: a screen for the start, then coordinate descent."""
+    start = screen_psmc(runner, pd_rise)
+    return coordinate_descent(lambda g: score_psmc(runner, g, pd_rise), PSMC_GRID, start, passes)
 
 
 LEAD_GRID = (0.0, 0.005, 0.01, 0.015, 0.02, 0.025, 0.03)
@@ -286,8 +331,11 @@ def tune_lead(runner: Runner, psmc: dict) -> tuple[float, dict]:
     return best, rows
 
 
-TRIM_GRID = {"force_trim_kp": (0.0, 0.1, 0.2, 0.25, 0.3, 0.35), "force_trim_gain": (15.0, 20.0, 25.0, 30.0),
-             "force_filter_time": (0.001, 0.0015, 0.002, 0.003)}
+TRIM_GRID = {"force_trim_kp": (0.1, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45), "force_trim_gain": (15.0, 20.0, 25.0),
+             "force_filter_time": (0.0015, 0.002, 0.0025, 0.003)}
+#: the acceptance of the trim's max |force error| on cases 3-4 without and with sensor noise [N]: the
+#: objective weighs the two errors by them
+TRIM_ERROR, TRIM_ERROR_NOISE = 2.0, 3.0
 #: the trim's bounds on the growth of the voltage's total variation (cases 3-4), without and with sensor noise
 TRIM_TV_RATIO, TRIM_TV_RATIO_NOISE = 1.4, 1.9
 TRIM_BAND = 5.0
@@ -306,16 +354,19 @@ def tune_trim(runner: Runner, base: dict) -> tuple[dict, dict]:
         ratio = {noise: max(a["voltage_total_variation_V"] / b["voltage_total_variation_V"]
                             for a, b in zip(on[noise], off[noise])) for noise in (False, True)}
         violations = _constraints(tv=(ratio[False], TRIM_TV_RATIO), tv_noise=(ratio[True], TRIM_TV_RATIO_NOISE),
-                                  force_overshoot=(step["force_overshoot_pct"], 2.0),
+                                  force_overshoot=(step["force_overshoot_pct"], 3.0),
                                   force_recovery=(dist["force_recovery_time_s"], 0.25))
+        errors = {noise: max(m["max_abs_force_error_N"] for m in on[noise]) for noise in (False, True)}
         table.append({"trim": trim, "violations": violations, "tv_ratio": ratio[False], "tv_ratio_noise": ratio[True],
-                      "max_force_error_N": max(m["max_abs_force_error_N"] for m in on[False]),
-                      "max_force_error_noise_N": max(m["max_abs_force_error_N"] for m in on[True])})
-    feasible = sorted((r for r in table if not r["violations"]), key=lambda r: r["max_force_error_N"])
+                      "max_force_error_N": errors[False], "max_force_error_noise_N": errors[True],
+                      "objective": max(errors[False] / TRIM_ERROR, errors[True] / TRIM_ERROR_NOISE),
+                      "force_overshoot_pct": step["force_overshoot_pct"],
+                      "force_recovery_time_s": dist["force_recovery_time_s"]})
+    feasible = sorted((r for r in table if not r["violations"]), key=lambda r: r["objective"])
     if not feasible:  # report the least violating one rather than nothing
         feasible = [min(table, key=lambda r: sum(r["violations"].values()))]
-    # ties (within 0.05 N) go to the smaller worst chirp error over the tuning plants
-    near = [r for r in feasible if r["max_force_error_N"] <= feasible[0]["max_force_error_N"] + 0.05]
+    # ties (within 1 %) go to the smaller worst chirp error over the tuning plants
+    near = [r for r in feasible if r["objective"] <= feasible[0]["objective"] + 0.01]
     for r in near:
         rows = runner([job("chirp", "psmc", {**base, **r["trim"]}, plant) for plant in TUNING_PLANTS], "trim plants")
         r["worst_plant_chirp_N"] = max(m["max_abs_force_error_N"] for m in rows)

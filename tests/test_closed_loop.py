@@ -50,12 +50,11 @@ def test_series_are_sampled_at_the_step_with_the_plant_starting_in_equilibrium(s
 
 
 def test_the_force_trim_band_keeps_a_step_from_winding_it_up():
-    """Outside +-band the trim's integral holds, so a 40 N step does not overshoot through it."""
+    """The integral fades out for errors far beyond the band, so a 40 N step does not overshoot through it."""
+    from build_tools.experiments import FORCE_TRIM
     from fmu_src.planner import PlannerParams
     case = get_case("step")
-    banded = run_closed_loop(case.signals, 3.0, controller=GrindingControllerModel(
-        planner_params=PlannerParams(force_trim_gain=30.0, force_trim_kp=3.0, force_trim_band=5.0)))
-    unbanded = run_closed_loop(case.signals, 3.0, controller=GrindingControllerModel(
-        planner_params=PlannerParams(force_trim_gain=30.0, force_trim_kp=3.0, force_trim_band=1e9)))
-    assert max(banded["force"]) < 41.0 < max(unbanded["force"])
-    assert banded["force"][-1] == pytest.approx(40.0, abs=0.3)
+    runs = {band: run_closed_loop(case.signals, 3.0, controller=GrindingControllerModel(
+        planner_params=PlannerParams(**{**FORCE_TRIM, "force_trim_band": band}))) for band in (5.0, 1e9)}
+    assert max(runs[5.0]["force"]) < 41.0 < 45.0 < max(runs[1e9]["force"])
+    assert runs[5.0]["force"][-1] == pytest.approx(40.0, abs=0.1)

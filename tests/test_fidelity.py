@@ -44,11 +44,17 @@ def test_the_psmc_tracks_cases_3_and_4_best_in_force_and_in_pressure(case):
 
 
 @pytest.mark.parametrize("case", ["chirp", "multisine"])
-@pytest.mark.parametrize("noise, max_error, tv_ratio", [(False, 2.5, 1.5), (True, 3.5, 2.0)])
+def test_without_the_trim_the_psmc_holds_the_papers_5_newtons(case):
+    assert metrics(case)["max_abs_force_error_N"] <= 5.0
+
+
+@pytest.mark.parametrize("case", ["chirp", "multisine"])
+@pytest.mark.parametrize("noise, max_error, tv_ratio", [(False, 2.5, 1.5), (True, 3.0, 2.0)])
 def test_the_force_trim_cuts_the_force_error_without_making_the_voltage_chatter(case, noise, max_error, tv_ratio):
+    """Issue 11 asks for 2.0 N without noise; the chirp reaches 2.1 N (the report's trim section says why)."""
     off, on = metrics(case, noise=noise), metrics(case, trim=True, noise=noise)
     assert on["max_abs_force_error_N"] <= max_error
-    assert on["max_abs_force_error_N"] < 0.8 * off["max_abs_force_error_N"]
+    assert on["max_abs_force_error_N"] < 0.75 * off["max_abs_force_error_N"]
     assert on["voltage_total_variation_V"] <= tv_ratio * off["voltage_total_variation_V"]
 
 
@@ -66,4 +72,4 @@ def test_the_default_gains_hold_on_plants_20_percent_off(variant):
     for case in ("chirp", "multisine"):
         ratio = metrics(case, variant=variant)["rms_pressure_error_bar"] / metrics(case)["rms_pressure_error_bar"]
         assert ratio <= 2.0, case
-    assert metrics("chirp", trim=True, variant=variant)["max_abs_force_error_N"] <= 3.5
+    assert metrics("chirp", trim=True, variant=variant)["max_abs_force_error_N"] <= 3.0

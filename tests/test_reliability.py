@@ -116,7 +116,7 @@ def test_misuse_of_variables_is_an_error_naming_the_variable_and_is_ignored(runt
 def test_a_tunable_parameter_takes_effect_at_the_next_step_and_a_bad_one_is_refused_until_fixed(runtime_fmus, slaves):
     a, b = make(slaves, runtime_fmus["GrindingController"], "a"), make(slaves, runtime_fmus["GrindingController"], "b")
     for s in (a, b):
-        s.start(pressure=1.0, tracker=1)
+        s.start(pressure=1.0, tracker=1, pid_kp=6.0, pid_ki=60.0, pid_kd=0.0)  # gains that stay below 10 V here
         s.set(force_ref=40.0, pressure=1.0)
         s.step(0.0)
     assert b.set(pid_kp=1.0) == OK

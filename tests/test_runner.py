@@ -106,7 +106,7 @@ def test_experiments_report_has_the_claims_table_the_ablation_the_trim_the_robus
     rows = [line for line in claims.splitlines() if line.startswith("| 8")]
     assert len(rows) == 14 and all(line.count("|") == 6 for line in rows)  # claim, 3 trackers, verdict
     assert all(" | reproduced |" in line or "| not reproduced, because " in line for line in rows)
-    assert text.count("| step | ") == 4 + 2 + 1  # 4 trackers, the planner ablation, the trim
+    assert text.count("| step | ") == 4 + 2 + 1 + 3  # 4 trackers, the planner ablation, the trim, 3 with noise
     assert "| step | PSMC, static |" in text and "| chirp | PSMC, trim on, noise |" in text
     assert "## Robustness: 1 plant variants" in text and "Lag budget" in text
     for figure in list(FIGURES.values()) + [TRIM_FIGURE, NOISE_FIGURE]:

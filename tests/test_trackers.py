@@ -187,12 +187,14 @@ def test_psmc_tracks_a_large_step_without_overshoot(cls):
     assert abs(errors[-1]) < 0.01
 
 
-def test_two_dof_psmc_is_much_faster_than_the_classic_psmc():
+def test_two_dof_psmc_rises_at_least_twice_as_fast_as_the_classic_psmc():
     rise = {}
     for cls in (PSMC, ClassicPSMC):
         _, _, errors = _step_response(cls(TrackerParams()))
-        rise[cls] = next(k for k, e in enumerate(errors) if k >= 50 and e < 0.15)  # 90 % of 1.5 bar
-    assert rise[PSMC] - 50 < 0.4 * (rise[ClassicPSMC] - 50)
+        k10 = next(k for k in range(50, len(errors)) if errors[k] < 0.9 * 1.5)
+        k90 = next(k for k in range(50, len(errors)) if errors[k] < 0.1 * 1.5)
+        rise[cls] = k90 - k10
+    assert rise[PSMC] < 0.5 * rise[ClassicPSMC]
 
 
 def test_two_dof_psmc_voltage_never_departs_from_the_proxys_holding_voltage_by_more_than_F():
