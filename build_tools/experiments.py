@@ -72,7 +72,7 @@ PLANNERS = {"static": "", "drnn-pi": DEFAULT_PLANNER.name}  #: --planner choice 
 DEFAULT_PLANNER_CHOICE = "drnn-pi"  #: the paper's planner, the default of run and experiments
 #: the force trim that ``--force-trim`` and the reports switch on (an option of the planner, off by
 #: default): the output of ``grindfmu tune`` (build_tools/tuning.py)
-FORCE_TRIM = {"force_trim_kp": 0.35, "force_trim_gain": 20.0, "force_trim_band": 5.0}
+FORCE_TRIM = {"force_trim_kp": 0.4, "force_trim_gain": 20.0, "force_trim_band": 5.0}
 #: the plant's sensor noise that ``--sensor-noise`` switches on (SYSTEM.md section 8: 0.3 N, 0.005 bar)
 SENSOR_NOISE = {"sensor_noise": NOISE_GAUSSIAN}
 

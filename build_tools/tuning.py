@@ -16,10 +16,9 @@ The rules, in the order they run (each later stage uses the earlier results):
    integral of the absolute pressure error over the 40 N step (IAE, the classical
    criterion of a fast loop), taking for each candidate its worst IAE over
    :data:`TUNING_PLANTS` (on the design plant alone the IAE keeps falling as the
-   gains grow, up to a loop that only a perfectly known valve tolerates). The
-   derivative gain is at most 0.04 V s/bar, twice the PSMC's: the derivative of
-   the 5 mbar sensor noise alone moves such a PID's voltage by about 0.3 V per
-   sample. It overshoots, as the paper's PID does.
+   gains grow, up to a loop that only a perfectly known valve tolerates). Its
+   derivative gain has the PSMC's grid (at most 0.1 V s/bar). It overshoots, as
+   the paper's PID does.
 3. **2-DOF PSMC** (``lambda``, ``F``, ``kp``, ``ki``, ``kd``, ``tau_lead``; ``rate_limit``
    is fixed at 100 bar/s by the valve, see :class:`fmu_src.trackers.PSMC`): a coarse
    screen of the step on the design plant finds a start that meets the step
@@ -177,7 +176,7 @@ def tune_pd(runner: Runner) -> tuple[dict, dict]:
 
 PID_GRID = {"pid_kp": (4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 30.0),
             "pid_ki": (60.0, 120.0, 160.0, 240.0, 320.0, 480.0),
-            "pid_kd": (0.0, 0.01, 0.02, 0.04)}
+            "pid_kd": (0.0, 0.01, 0.02, 0.05, 0.1)}
 
 
 def tune_pid(runner: Runner) -> tuple[dict, dict]:

@@ -90,7 +90,7 @@ class PlannerParams:
     force_trim_kp: float = param(0.0, None, "force trim proportional gain (0 = off)", min=0.0, tunable=True)
     force_trim_band: float = param(5.0, "N", "force trim band: the integral fades out for errors beyond it, "
                                    "the proportional part saturates smoothly at kp times it", min=1e-6, tunable=True)
-    force_filter_time: float = param(0.002, "s", "time constant of each of the two low-pass stages on the "
+    force_filter_time: float = param(0.0015, "s", "time constant of each of the two low-pass stages on the "
                                      "measured force (force trim)", min=0.0, tunable=True)
     trim_limit: float = param(20.0, "N", "bound on the force trim's integral", min=0.0, tunable=True)
 

@@ -49,17 +49,17 @@ class TrackerParams:
     # the two-degree-of-freedom PSMC
     F: float = param(6.0, "V", "PSMC bound on the voltage beyond the proxy's holding voltage", min=1e-9,
                      tunable=True)
-    lambda_: float = param(0.05, "s", "PSMC sliding time constant", min=1e-6, tunable=True)
-    kp: float = param(10.0, "V/bar", "PSMC proportional gain (proxy to pressure)", min=0.0, tunable=True)
+    lambda_: float = param(0.03, "s", "PSMC sliding time constant", min=1e-6, tunable=True)
+    kp: float = param(15.0, "V/bar", "PSMC proportional gain (proxy to pressure)", min=0.0, tunable=True)
     ki: float = param(20.0, "V/(bar.s)", "PSMC integral gain (proxy to pressure)", min=0.0, tunable=True)
-    kd: float = param(0.02, "V.s/bar", "PSMC derivative gain (proxy to pressure)", min=0.0, tunable=True)
-    tau_lead: float = param(0.045, "s", "PSMC lead on the proxy's rate (valve lag)", min=0.0, tunable=True)
+    kd: float = param(0.05, "V.s/bar", "PSMC derivative gain (proxy to pressure)", min=0.0, tunable=True)
+    tau_lead: float = param(0.05, "s", "PSMC lead on the proxy's rate (valve lag)", min=0.0, tunable=True)
     rate_limit: float = param(100.0, "bar/s", "PSMC bound on the rate of the reference its proxy follows",
                               min=1e-6, tunable=True)
     # the baselines
-    pid_kp: float = param(20.0, "V/bar", "PID baseline proportional gain", min=0.0, tunable=True)
-    pid_ki: float = param(320.0, "V/(bar.s)", "PID baseline integral gain", min=0.0, tunable=True)
-    pid_kd: float = param(0.04, "V.s/bar", "PID baseline derivative gain", min=0.0, tunable=True)
+    pid_kp: float = param(15.0, "V/bar", "PID baseline proportional gain", min=0.0, tunable=True)
+    pid_ki: float = param(240.0, "V/(bar.s)", "PID baseline integral gain", min=0.0, tunable=True)
+    pid_kd: float = param(0.1, "V.s/bar", "PID baseline derivative gain", min=0.0, tunable=True)
     pd_kp: float = param(13.0, "V/bar", "PD baseline proportional gain", min=0.0, tunable=True)
     pd_kd: float = param(0.3, "V.s/bar", "PD baseline derivative gain", min=0.0, tunable=True)
     classic_F: float = param(10.0, "V", "classic PSMC sliding gain (bound on the proxy force)", min=1e-9,
