@@ -30,8 +30,8 @@ ROBUST_SPREAD = 0.2
 
 FIGURES = {"step": "fig8a_step.png", "disturbance": "fig8b_disturbance.png",
            "chirp": "fig8c_chirp.png", "multisine": "fig8d_multisine.png"}
-#: time spans of the figures [s]: the step's first 0.4 s, the chirp's last 3 s (its fastest part)
-WINDOWS = {"step": (0.0, 0.4), "disturbance": (0.8, 2.0), "chirp": (7.0, 10.0), "multisine": None}
+#: time spans of the figures [s]: the step's first 0.4 s, the chirp's last 3 s (its fastest part), the multisine after its start-up
+WINDOWS = {"step": (0.0, 0.4), "disturbance": (0.8, 2.0), "chirp": (7.0, 10.0), "multisine": (0.5, 10.0)}
 TRIM_FIGURE, NOISE_FIGURE = "fig_trim_chirp.png", "fig_noise_chirp.png"
 
 COLUMNS = [
@@ -230,8 +230,8 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
         "SYSTEM.md's first gains (not in the paper's figures).", "",
         metrics_table({(c, LABELS[t]): r for (c, t), r in main.items()}), "",
         "## Figures (the paper's Fig. 8 a–d)", "",
-        "The step's first 0.4 s, the disturbances, the chirp's last 3 s (its fastest part) and the whole "
-        "multisine; the second panel is the force error.", "",
+        "The step's first 0.4 s, the disturbances, the chirp's last 3 s (its fastest part) and the "
+        "multisine after its start-up (0.5 s); the second panel is the force error.", "",
         *[f"![{c}]({f})" for c, f in FIGURES.items()], "",
         "## Ablation: the static planner", "",
         "The PSMC with the static line p = (F + F_0)/A instead of the dRNN-PI inverse (the same guide "

@@ -20,10 +20,11 @@ The rules, in the order they run (each later stage uses the earlier results):
    derivative gain has the PSMC's grid (at most 0.1 V s/bar). It overshoots, as
    the paper's PID does.
 3. **2-DOF PSMC** (``lambda``, ``F``, ``kp``, ``ki``, ``kd``, ``tau_lead``; ``rate_limit``
-   is fixed at 100 bar/s by the valve, see :class:`fmu_src.trackers.PSMC`): a coarse
-   screen of the step on the design plant finds a start that meets the step
-   constraints below, then coordinate descent over a grid per gain (two passes), minimizing the worst RMS
-   pressure error of cases 3 and 4 over :data:`TUNING_PLANTS`, under constraints
+   is fixed at 100 bar/s by the valve, see :class:`fmu_src.trackers.PSMC`): a
+   coarse screen of the step on the design plant finds a start that meets the
+   step constraints below, then coordinate descent over a grid per gain (two
+   passes) minimizes the worst RMS pressure error of cases 3 and 4 over
+   :data:`TUNING_PLANTS`, under constraints
    with margin on the acceptance: on the design plant pressure overshoot
    <= 0.25 %, force overshoot <= 0.5 %, a fall of the force after it first
    reaches 90 % of the step of at most 5 % (2 N), voltage kick <= 0.5 V, force
@@ -47,7 +48,11 @@ The rules, in the order they run (each later stage uses the earlier results):
 :data:`TUNING_PLANTS` are the design plant and the eight corners of three
 groups of properties, each 20 % off: the valve's natural frequency; both line
 time constants; seal friction and tool mass. The robustness tests use other
-plants: seeded variants with each property drawn within +-20 %.
+plants: seeded variants with each property drawn within +-20 %. The valve's
+static gain is not among them: the feedforward of the holding voltage assumes
+``valve_gain``, and a valve 10 % more sensitive than that makes the pressure
+(not the force) overshoot by about 0.8 %; with the gain's 20 % corners among the
+tuning plants no gains on the grid meet rule 3 (the README says more).
 """
 from __future__ import annotations
 

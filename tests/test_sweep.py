@@ -340,7 +340,7 @@ def test_the_c_twins_and_the_python_engine_give_the_metrics_of_the_python_fmus(f
     tables = [run_sweep(sweep, tmp_path / f"{engine}-{runtime}", engine=engine, runtime=runtime,
                         scheduler="synchronous", fmu_dir=fmu_dir, progress=False, report=False).rows
               for engine, runtime in (("fmu", "python"), ("fmu", "c"), ("python", "python"))]
-    assert tables[0][0]["settling_time_s"] > 0
+    assert tables[0][0]["rise_time_s"] > 0
     for other in tables[1:]:
         assert_same_columns(tables[0], other)
 
@@ -356,7 +356,9 @@ def test_reset_between_samples_of_a_batch_gives_the_results_of_fresh_instances(f
     for _, v in batch:
         with BatchRunner(spec, data) as runner:
             alone.append(runner.run(v))
-    assert together == alone and together[0] != together[1]
+    def same(rows):  # NaN (a settling time the short run does not reach) compares unequal to itself
+        return [{k: None if v != v else v for k, v in r.items()} for r in rows]
+    assert same(together) == same(alone) and together[0] != together[1]
 
 
 def test_resume_runs_only_the_missing_samples_and_refuses_another_sweep_in_the_folder(tmp_path):

@@ -3,8 +3,7 @@ import math
 
 import pytest
 
-from build_tools.tuning import (TUNING_PLANTS, Job, Score, _constraints, _grid_best, coordinate_descent,
-                                corner_plants, job)
+from build_tools.tuning import TUNING_PLANTS, Job, Score, _constraints, _grid_best, coordinate_descent, job
 from fmu_src.plant import PlantParams
 
 
@@ -12,7 +11,7 @@ def test_the_tuning_plants_are_the_design_plant_and_the_eight_corners_20_percent
     assert TUNING_PLANTS[0] == {} and len(TUNING_PLANTS) == 9
     base = PlantParams()
     seen = set()
-    for plant in corner_plants():
+    for plant in TUNING_PLANTS[1:9]:
         omega = math.sqrt(plant["c"] / base.c)
         factors = (omega, plant["tau_fill"] / base.tau_fill, plant["tau_exh"] / base.tau_exh,
                    plant["f_c0"] / base.f_c0, plant["mu_c"] / base.mu_c, plant["m_l"] / base.m_l)
