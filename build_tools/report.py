@@ -56,9 +56,11 @@ COLUMNS = [
 _MISSING = object()
 
 
-def _fmt(value, fmt: str, key: str = "") -> str:
+def _fmt(value, fmt: str, key: str = "", step: bool = False) -> str:
     if value is _MISSING:
         return "–"
+    if key == "settling_time_s" and step and isinstance(value, float) and math.isnan(value):
+        return "not settled"
     if value is None:
         return "not recovered" if key in RECOVERY_KEYS else "–"
     if isinstance(value, float) and math.isnan(value):
@@ -73,7 +75,8 @@ def metrics_table(rows: dict[tuple[str, str], RunResult]) -> str:
     lines = [head, rule]
     for (case, label), r in rows.items():
         lines.append(f"| {case} | {label} | "
-                     + " | ".join(_fmt(r.metrics.get(k, _MISSING), f, k) for k, _, f in COLUMNS) + " |")
+                     + " | ".join(_fmt(r.metrics.get(k, _MISSING), f, k, r.case.is_step) for k, _, f in COLUMNS)
+                     + " |")
     return "\n".join(lines)
 
 
@@ -240,9 +243,15 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings = Simul
                        for p, k in (("dRNN-PI", "psmc"), ("static", "psmc static"))}), "",
         f"## The force trim ({trim_text}) and sensor noise", "",
         "The trim is an option of the planner (`grindfmu run --force-trim`), off by default: a PI on the "
-        "measured contact force, low-passed, with smooth windup protection (`fmu_src/planner.py`). Sensor "
-        "noise (`grindfmu run --sensor-noise`): Gaussian, seeded, σ = 0.3 N on the force and 0.005 bar on the "
-        "pressure; the errors are those of the noisy measurements.", "",
+        "measured contact force, low-passed, with smooth windup protection (`fmu_src/planner.py`); its gains "
+        "are the tuning rule's (`build_tools/tuning.py`): a stronger proportional part lowers the chirp's error "
+        "further, at the price of a voltage that varies more (`grindfmu tune --out` lists every candidate). "
+        "With the trim on, the pressure reference itself moves: to push the force through the seal's friction "
+        "the trim raises it, so the pressure's overshoot of its final value is large, and the overshoot that "
+        "counts is the force's. Sensor noise (`grindfmu run --sensor-noise`): Gaussian, seeded, σ = 0.3 N on "
+        "the force and 0.005 bar on the pressure; the errors are those of the noisy measurements, and the "
+        "voltage's total variation is then mostly the trackers' response to the pressure noise (their "
+        "derivative gains).", "",
         metrics_table({**{(c, "PSMC, trim on"): runs[(c, "psmc + trim")] for c in CASES},
                        **{("step", f"{LABELS[t]}, noise"): runs[("step", f"{t} + noise")] for t in PAPER_TRACKERS},
                        **{(c, label): runs[(c, k)] for c in ("chirp", "multisine")

@@ -21,9 +21,9 @@ the rod force must add on the workpiece (paper eq. 1):
   rate-dependent inverse is not fed a step in its input's rate.
 * **lead** :math:`F_{lead,k} = \\mathrm{clamp}(\\tau_{ff}(F_{ref,k} - F_{ref,k-1})/T,
   -L, L)` (``lead_time``, ``lead_limit``): the line and the load end lag the
-  planned rod force by about 20 ms on the workpiece (``build_tools/lag_budget.py``),
-  a lag the load-cell bench on which ``H^{-1}`` is identified hardly has. The bound
-  keeps a reference step from planning a spike.
+  planned rod force on the workpiece (``build_tools/lag_budget.py``), a lag the
+  load-cell bench on which ``H^{-1}`` is identified hardly has. The bound keeps a
+  reference step from planning a spike.
 
 The optional **force trim** closes a loop on the measured contact force, for what
 an open-loop plan cannot reach. It is a PI on the error between the force
@@ -48,9 +48,11 @@ and the proportional part saturates smoothly at :math:`K_{p,trim} b`: no term
 switches, so the trim injects no steps. Both gains are 0 by default, so the
 planner is open loop in force, as in the paper.
 
-Start: on the first sample the filter starts at the measured force, the play
-operator at the force reference and the lead's previous reference at the
-reference (no lead), as if they had been held.
+Start: on the first sample the filter starts at the measured force and the lead's
+previous reference at the reference (no lead), as if they had been held; the play
+operator starts so that the direction is the one the reference asks of the measured
+force, :math:`x_0 = \\mathrm{clamp}((F_{ref,0} - F_0)/r, -1, 1)` (a run that starts at
+40 N on an unloaded tool plans an upward motion, as a step from 0 to 40 N does).
 """
 from __future__ import annotations
 
@@ -162,7 +164,10 @@ class ForcePlanner:
         P = self.params
         if not self.started:
             self.force_filtered = self.force_filtered2 = force
-            self.direction_play = self.force_ref_prev = force_ref
+            self.force_ref_prev = force_ref
+            # the motion the reference asks of the measured force: play output so that x = clamp((F_ref - F)/r)
+            x0 = min(max((force_ref - force) / P.friction_band, -1.0), 1.0)
+            self.direction_play = force_ref - P.friction_band * x0
             self.started = True
         lead = min(max(P.lead_time * (force_ref - self.force_ref_prev) / T, -P.lead_limit), P.lead_limit)
         self.force_ref_prev = force_ref

@@ -23,10 +23,22 @@ def ssp(loop_fmus, tmp_path_factory):
     return write_ssp(tmp_path_factory.mktemp("ssp") / "loop.ssp", loop_fmus, step=STEP, stop_time=STOP)
 
 
+#: how close another master's final contact force must come to ours [N]: the force settles where the seal
+#: friction sticks, and that depends on the transient; a Jacobi master (one more step of delay) or an SSV
+#: that sets force_ref = 40 N before t = 0 (no step, so no lead) ends some 10 mN away
+STICK_TOLERANCE_N = 0.1
+
+
 @pytest.fixture(scope="module")
 def master_force(loop_fmus):
     """Final contact force of the step case under our Gauss-Seidel fmpy master [N]."""
     return cosimulate(loop_fmus, get_case("step").signals, STOP, step=STEP)["force"][-1]
+
+
+@pytest.fixture(scope="module")
+def master_pressure(loop_fmus):
+    """Final pressure of the step case under our Gauss-Seidel fmpy master [bar]: the plan, whatever the path."""
+    return cosimulate(loop_fmus, get_case("step").signals, STOP, step=STEP)["pressure"][-1]
 
 
 def test_the_package_is_a_zip_with_the_ssd_and_both_fmus_unchanged(ssp, loop_fmus):
@@ -88,19 +100,21 @@ def test_fmpy_simulate_ssp_runs_the_package_with_its_bindings(ssp):
     assert result["controller.pressure_ref"][0] > 1.5
 
 
-def test_fmpy_ssp_reproduces_the_step_of_the_fmpy_master(ssp, master_force):
+def test_fmpy_ssp_reproduces_the_step_of_the_fmpy_master(ssp, master_force, master_pressure):
     result = simulate_ssp_fmpy(ssp, STOP, STEP)
     assert len(result["time"]) == 2000 and result["time"][-1] == pytest.approx(STOP)
-    assert result["plant.force"][-1] == pytest.approx(master_force, abs=1e-3)
+    assert result["plant.pressure"][-1] == pytest.approx(master_pressure, abs=1e-3)
+    assert result["plant.force"][-1] == pytest.approx(master_force, abs=STICK_TOLERANCE_N)
     assert 34.0 < master_force < 37.0
 
 
-def test_libcosim_reproduces_the_step_of_the_fmpy_master(ssp, master_force):
+def test_libcosim_reproduces_the_step_of_the_fmpy_master(ssp, master_force, master_pressure):
     result = simulate_ssp_libcosim(ssp, STOP, STEP)
     assert len(result["time"]) == 2000 and result["time"][-1] == pytest.approx(STOP)
     # libcosim applied the SSV binding itself: nothing else sets force_ref
     assert result["controller.pressure_ref"][0] > 1.5
-    assert result["plant.force"][-1] == pytest.approx(master_force, abs=1e-3)
+    assert result["plant.pressure"][-1] == pytest.approx(master_pressure, abs=1e-3)
+    assert result["plant.force"][-1] == pytest.approx(master_force, abs=STICK_TOLERANCE_N)
 
 
 @pytest.mark.parametrize("kwargs, message", [

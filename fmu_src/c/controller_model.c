@@ -146,8 +146,10 @@ static int planner_step(ModelInstance *comp, double force_ref, double angle, dou
     ModelData *m = &comp->d.model;
     double p, lead, direction, c, band, error, x;
     if (!m->planner_started) {
+        double x0 = py_min(py_max((force_ref - force) / PARAM_R(comp, friction_band), -1.0), 1.0);
         m->force_filtered = m->force_filtered2 = force;
-        m->direction_play = m->force_ref_prev = force_ref;
+        m->force_ref_prev = force_ref;
+        m->direction_play = force_ref - PARAM_R(comp, friction_band) * x0;
         m->planner_started = 1;
     }
     lead = py_min(py_max(PARAM_R(comp, lead_time) * (force_ref - m->force_ref_prev) / T, -PARAM_R(comp, lead_limit)),
