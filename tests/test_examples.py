@@ -55,7 +55,7 @@ def test_simulate_controller_with_csv_keeps_the_voltage_in_range(fmu_dir, tmp_pa
     assert result["samples"] == 1001  # 1 s at the 1 ms output interval, both ends included
     assert 0.0 <= result["voltage_min_V"] <= result["voltage_max_V"] <= 10.0
     assert 0.0 < result["voltage_final_V"] < 10.0
-    assert result["pressure_ref_final_bar"] == pytest.approx(1.876, abs=0.01)  # planned for 40 N
+    assert result["pressure_ref_final_bar"] == pytest.approx(1.905, abs=0.01)  # 40 N, and 1 N of guide friction
     # a user's own file, with a column the FMU does not have, is refused by name
     bad = tmp_path / "bad.csv"
     bad.write_text("time,pressure,presure_typo\n0,0.7,1\n0.1,0.8,1\n")

@@ -110,7 +110,8 @@ def test_classic_psmc_matches_an_independent_step_by_step_derivation():
 
 
 def test_two_dof_psmc_matches_its_continuous_laws_solved_by_bisection():
-    params = TrackerParams(F=1.0, rate_limit=30.0)
+    # gains under which this stand-in plant visits both phases (the defaults keep it at the bound)
+    params = TrackerParams(F=1.0, rate_limit=30.0, kp=3.0, ki=30.0, kd=0.02, tau_lead=0.04)
     tracker = PSMC(params)
     pairs, bounded = [], 0
     ref = reference_psmc(params)
