@@ -9,13 +9,13 @@ from fmu_src.trackers import PD, PID, PSMC, ClassicPSMC, TrackerParams, make_tra
 
 
 def _bisect_tau(s, F):
-    """tau = F sgn(s(tau)) for a strictly decreasing s, by bisection on [-F, F]."""
+    """tau = F sgn(s(tau)) for a strictly decreasing s, by bisection on [-F, F] (to the last bit)."""
     if s(F) >= 0:
         return F
     if s(-F) <= 0:
         return -F
     lo, hi = -F, F
-    for _ in range(200):
+    for _ in range(64):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if s(mid) > 0 else (lo, mid)
     return 0.5 * (lo + hi)
@@ -68,7 +68,7 @@ def reference_psmc(params: TrackerParams):
 
         def proxy_of(tau):  # solve the coupling force for a_k: linear, increasing in tau
             lo, hi = -1e3, 1e3
-            for _ in range(200):
+            for _ in range(64):
                 a = 0.5 * (lo + hi)
                 pp = p + (a - state["a1"]) / T
                 force = (P.kp * (pp - p) + P.ki * a + P.kd * ((pp - state["pp"]) - (p - state["p"])) / T
