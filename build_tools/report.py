@@ -30,7 +30,8 @@ ROBUST_SPREAD = 0.2
 
 FIGURES = {"step": "fig8a_step.png", "disturbance": "fig8b_disturbance.png",
            "chirp": "fig8c_chirp.png", "multisine": "fig8d_multisine.png"}
-#: time spans of the figures [s]: the step's first 0.4 s, the chirp's last 3 s (its fastest part), the multisine after its start-up
+#: time spans of the figures [s]: the step's first 0.4 s, the chirp's last 3 s (its fastest part), the
+#: multisine after its start-up
 WINDOWS = {"step": (0.0, 0.4), "disturbance": (0.8, 2.0), "chirp": (7.0, 10.0), "multisine": (0.5, 10.0)}
 TRIM_FIGURE, NOISE_FIGURE = "fig_trim_chirp.png", "fig_noise_chirp.png"
 
@@ -277,7 +278,8 @@ def trim_summary(runs: dict) -> str:
     for case in ("chirp", "multisine"):
         for noise, off_key, on_key in ((False, "psmc", "psmc + trim"), (True, "psmc + noise", "psmc + trim + noise")):
             off, on = runs[(case, off_key)].metrics, runs[(case, on_key)].metrics
-            parts.append(f"{case}{' with noise' if noise else ''}: max |F error| {off['max_abs_force_error_N']:.2f} → "
+            parts.append(f"{case}{' with noise' if noise else ''}: max |F error| "
+                         f"{off['max_abs_force_error_N']:.2f} → "
                          f"{on['max_abs_force_error_N']:.2f} N, voltage total variation ×"
                          f"{on['voltage_total_variation_V'] / off['voltage_total_variation_V']:.2f}")
     return "With the trim on (trim off → on): " + "; ".join(parts) + "."
