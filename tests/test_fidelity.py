@@ -49,9 +49,8 @@ def test_without_the_trim_the_psmc_holds_the_papers_5_newtons(case):
 
 
 @pytest.mark.parametrize("case", ["chirp", "multisine"])
-@pytest.mark.parametrize("noise, max_error, tv_ratio", [(False, 2.5, 1.5), (True, 3.0, 2.0)])
+@pytest.mark.parametrize("noise, max_error, tv_ratio", [(False, 2.0, 1.5), (True, 3.0, 2.0)])
 def test_the_force_trim_cuts_the_force_error_without_making_the_voltage_chatter(case, noise, max_error, tv_ratio):
-    """Issue 11 asks for 2.0 N without noise; the chirp reaches 2.1 N (the report's trim section says why)."""
     off, on = metrics(case, noise=noise), metrics(case, trim=True, noise=noise)
     assert on["max_abs_force_error_N"] <= max_error
     assert on["max_abs_force_error_N"] < 0.75 * off["max_abs_force_error_N"]
