@@ -1,6 +1,6 @@
 """Every default of the plant is SYSTEM.md's, so that a changed constant is a visible decision.
 
-The table below is SYSTEM.md section 3 (the design's spec, outside this repository),
+The table below is SYSTEM.md section 3 (and section 8's sensor noise) (the design's spec, outside this repository),
 transcribed once with its units. A default that differs from it fails here; the
 decisions that depart from SYSTEM.md on purpose are listed in DECIDED, each with the
 reason, which the README's model section also gives.
@@ -32,6 +32,8 @@ PLANT_TABLE = {
     "x_min": -0.01, "x_max": 0.02, "k_stop": 1e6, "c_stop": 2000.0,
     # initialization: at rest in equilibrium, touching the work; a parameter may override the pressure
     "equilibrium_start": True, "contact_mode": 0,
+    # SYSTEM.md section 8, sensor noise (option, off by default): Gaussian, seeded, 0.3 N and 0.005 bar
+    "sensor_noise": 0, "force_noise": 0.3, "pressure_noise": 0.005,
 }
 
 #: defaults that depart from SYSTEM.md on purpose: field -> (SYSTEM.md's value, ours, why)
@@ -47,10 +49,11 @@ def test_the_plant_default_is_system_md_s(name):
 
 
 def test_every_plant_parameter_is_either_from_the_table_or_a_recorded_decision_or_a_setting():
-    settings = {"initial_pressure"}  # SYSTEM.md: "a parameter may override the initial pressure"
+    # SYSTEM.md: "a parameter may override the initial pressure"; the noise is "seeded"
+    settings = {"initial_pressure", "noise_seed"}
     fields = {f.name for f in dataclasses.fields(PlantParams)}
     unexplained = fields - set(PLANT_TABLE) - set(DECIDED) - settings
-    assert not {n for n in unexplained if not n.startswith("noise")}, unexplained  # sensor noise: issue 11
+    assert not unexplained, unexplained
     for name, (system, ours, why) in DECIDED.items():
         assert getattr(PlantParams(), name) == ours and system != ours and why
 

@@ -37,7 +37,7 @@ class PneumaticPlant(SpecSlave):
     def _outputs(self) -> None:
         m, r = self.model, self.r
         r[_FORCE], r[_CYLINDER_FORCE] = m.output_forces()
-        r[_PRESSURE], r[_POSITION] = m.p, m.x
+        r[_PRESSURE], r[_POSITION] = m.pressure, m.x
 
     def do_step(self) -> int:
         t, h = self.call
