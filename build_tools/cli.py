@@ -7,13 +7,19 @@ import math
 import sys
 from pathlib import Path
 
-from fmu_src.trackers import TRACKERS
-
-from .cases import CASES
-from .errors import GrindfmuError
-from .experiments import DEFAULT_PLANNER_CHOICE, FORCE_TRIM, PLANNERS, SENSOR_NOISE, SimulationSettings, run_case
-from .plant_variants import read_plant_params
-from .signals import case_from_csv
+from grindfmu.build_tools.errors import GrindfmuError
+from grindfmu.build_tools.experiments.cases import CASES
+from grindfmu.build_tools.experiments.plant_variants import read_plant_params
+from grindfmu.build_tools.experiments.run import (
+    DEFAULT_PLANNER_CHOICE,
+    FORCE_TRIM,
+    PLANNERS,
+    SENSOR_NOISE,
+    SimulationSettings,
+    run_case,
+)
+from grindfmu.build_tools.experiments.signals import case_from_csv
+from grindfmu.fmu_src.controller.trackers import TRACKERS
 
 #: metric key -> (label, format) for the printed table
 METRIC_LABELS = {
@@ -57,12 +63,12 @@ def _json_safe(obj: dict) -> dict:
 
 def cmd_build(args: argparse.Namespace) -> int:
     if args.runtime == "c":
-        from .c_export import build_all_c as build_all
+        from grindfmu.build_tools.export.c_fmu import build_all_c as build_all
     else:
-        from .export import build_all
-    from modeldescription import fmu_problems
+        from grindfmu.build_tools.export.python_fmu import build_all
+    from grindfmu.modeldescription import fmu_problems
     bad = 0
-    for name, path in build_all(args.out, planner=args.planner, fmi_version=args.fmi_version).items():
+    for _name, path in build_all(args.out, planner=args.planner, fmi_version=args.fmi_version).items():
         problems = fmu_problems(path)
         bad += len(problems)
         print(f"wrote {path}" + (f" ({len(problems)} validation problems)" if problems else ""))
@@ -72,7 +78,7 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from modeldescription import fmu_problems
+    from grindfmu.modeldescription import fmu_problems
     total = 0
     for path in args.fmu:
         problems = fmu_problems(path)
@@ -121,7 +127,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_experiments(args: argparse.Namespace) -> int:
-    from .report import run_experiments
+    from grindfmu.build_tools.report.experiments_report import run_experiments
     settings = SimulationSettings(step=args.step, engine=args.engine, fmu_dir=Path(args.out) / "fmus")
     report = run_experiments(args.out, settings=settings, progress=not args.quiet,
                              identification=not args.no_identification, variants=args.variants)
@@ -130,8 +136,8 @@ def cmd_experiments(args: argparse.Namespace) -> int:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from .files import write_text
-    from .tuning import defaults, tune_all
+    from grindfmu.build_tools.experiments.tuning import defaults, tune_all
+    from grindfmu.build_tools.files import write_text
     result = tune_all(workers=args.workers, progress=not args.quiet, passes=args.passes,
                       log=lambda line: print(line, flush=True))
     shipped = defaults()
@@ -144,9 +150,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def cmd_ssp(args: argparse.Namespace) -> int:
-    from .export import ensure_fmus
-    from .ssp import write_ssp
-    from .system import CONTROLLER, PLANT
+    from grindfmu.build_tools.cosim.ssp import write_ssp
+    from grindfmu.build_tools.cosim.system import CONTROLLER, PLANT
+    from grindfmu.build_tools.export.python_fmu import ensure_fmus
     fmus = ensure_fmus(args.fmu_dir, fmi_version=args.fmi_version)
     path = write_ssp(args.out, {CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},
                      step=args.step, stop_time=args.stop)
@@ -155,8 +161,8 @@ def cmd_ssp(args: argparse.Namespace) -> int:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from .plant_variants import read_plant_params
-    from .recording import record, write_bench_csv
+    from grindfmu.build_tools.experiments.plant_variants import read_plant_params
+    from grindfmu.build_tools.identification.recording import record, write_bench_csv
     plant = read_plant_params(args.plant_params) if args.plant_params else None
     data = record(args.signal, seed=args.seed, duration=args.duration, plant=plant,
                   scale=args.scale == "range")
@@ -168,8 +174,8 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from .identify import SKIP, VALIDATION, fit_model, rmse, search_model
-    from .recording import read_bench_csv
+    from grindfmu.build_tools.identification.identify import SKIP, VALIDATION, fit_model, rmse, search_model
+    from grindfmu.build_tools.identification.recording import read_bench_csv
     columns = (args.input_column, args.output_column)
     train = read_bench_csv(args.data, columns)
     checks = {Path(v).name: read_bench_csv(v, columns) for v in args.validate}
@@ -200,8 +206,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
         print(f"  {name:<40} {value:.4f} bar")
     print(f"wrote {args.out}")
     if args.plot:
-        from .identification_report import plot_fit
-        from .identify import evaluate
+        from grindfmu.build_tools.identification.identify import evaluate
+        from grindfmu.build_tools.report.identification_report import plot_fit
         for name, d in {Path(args.data).name: train, **checks}.items():
             v = d[args.input_column]
             path = plot_fit(Path(args.plot) / f"{Path(name).stem}_{args.model}.png", d["time"], v,
@@ -218,8 +224,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from .sweep import run_sweep
-    from .sweep_file import read_sweep
+    from grindfmu.build_tools.sweep.file import read_sweep
+    from grindfmu.build_tools.sweep.run import run_sweep
     sweep = read_sweep(args.file).replace(samples=args.samples, seed=args.seed, stop=args.stop)
     out = Path(args.out) if args.out else Path("out") / f"sweep_{sweep.name}"
     outcome = run_sweep(sweep, out, engine=args.engine, runtime=args.runtime, scheduler=args.scheduler,
@@ -237,14 +243,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.sweep:
-        from .bench_sweep import format_sweep_benchmark, sweep_benchmark
+        from grindfmu.build_tools.bench.sweep import format_sweep_benchmark, sweep_benchmark
         result = sweep_benchmark(args.fmu_dir, samples=args.samples, stop_time=args.stop, repeats=args.repeats or 3)
         print(format_sweep_benchmark(result))
         if args.json:
             print(json.dumps(result))
         return 0
     if args.fits:
-        from .bench_fits import fit_benchmark, format_fit_benchmark
+        from grindfmu.build_tools.bench.fits import fit_benchmark, format_fit_benchmark
         print("hysteresis fits with their hyperparameter search on the seeded training record, "
               "one after another in one process", flush=True)
         times = fit_benchmark(report=lambda line: print(line, flush=True))
@@ -252,7 +258,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps(times))
         return 0
-    from .bench import benchmark, format_benchmark
+    from grindfmu.build_tools.bench.loop import benchmark, format_benchmark
     repeats = args.repeats or 5
     result = benchmark(args.fmu_dir, stop_time=args.stop, repeats=repeats)
     print(f"40 N step, {args.stop:g} s at 1 ms, median of {repeats} interleaved runs")
@@ -307,7 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
     exp.set_defaults(func=cmd_experiments)
 
     tune = sub.add_parser("tune", help="rerun the written tuning rules of the trackers, the planner's lead and "
-                          "the force trim (build_tools/tuning.py); prints the tuned and the shipped values")
+                          "the force trim (build_tools/experiments/tuning.py); prints the tuned and the shipped values")
     tune.add_argument("--out", help="JSON file with everything each rule measured")
     tune.add_argument("--workers", type=int, default=2, help="worker processes")
     tune.add_argument("--passes", type=int, default=2, help="passes of the PSMC's coordinate descent")
@@ -320,7 +326,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "to ship in the controller and select; default: the static line, with the default "
                        "dRNN-PI shipped as drnn_pi.json")
     build.add_argument("--runtime", choices=["python", "c"], default="python",
-                       help="python: Python-backed FMUs on the embedded-Python runtime; c: their C-source twins (both compiled with gcc)")
+                       help="python: Python-backed FMUs on the embedded-Python runtime; "
+                            "c: their C-source twins (both compiled with gcc)")
     build.add_argument("--fmi-version", type=int, choices=[2, 3], default=2, help="FMI version of the FMUs")
     build.set_defaults(func=cmd_build)
 
@@ -334,7 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--seed", type=int, default=0)
     rec.add_argument("--duration", type=float, default=None, help="recorded time [s] (default: the signal's)")
     rec.add_argument("--plant-params", metavar="JSON", help="plant parameters by FMI name that differ from "
-                     "the design cylinder (a JSON object, e.g. one of build_tools.plant_variants)")
+                     "the design cylinder (a JSON object, e.g. one of build_tools.experiments.plant_variants)")
     rec.add_argument("--scale", choices=["range", "none"], default="range",
                      help="range (default): scale the signal from the design cylinder's force range to this "
                           "cylinder's; none: drive the design cylinder's newtons as they are")
@@ -381,13 +388,16 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     bench.set_defaults(func=cmd_bench)
 
-    from .sweep_file import TABLE_FORMATS
-    sweep = sub.add_parser("sweep", help="a Monte-Carlo or grid study of the closed loop on Dask (see examples/sweep_*.toml)")
+    from grindfmu.build_tools.sweep.file import TABLE_FORMATS
+    sweep = sub.add_parser("sweep", help="a Monte-Carlo or grid study of the closed loop on Dask "
+                           "(see examples/sweep_*.toml)")
     sweep.add_argument("file", help="sweep file, TOML or JSON")
     sweep.add_argument("--samples", type=int, help="random draws per grid point (default: the file's)")
     sweep.add_argument("--seed", type=int, help="seed of the draws (default: the file's)")
-    sweep.add_argument("--stop", type=float, help="simulated time of each case [s] (default: the file's, or the case's)")
-    sweep.add_argument("--out", help="sweep folder: table, summary.md, plots, finished parts (default: out/sweep_NAME); "
+    sweep.add_argument("--stop", type=float,
+                       help="simulated time of each case [s] (default: the file's, or the case's)")
+    sweep.add_argument("--out", help="sweep folder: table, summary.md, plots, finished parts "
+                       "(default: out/sweep_NAME); "
                        "rerunning into it runs only the samples it lacks")
     sweep.add_argument("--engine", choices=["fmu", "python"], default="fmu",
                        help="fmu: co-simulate the two FMUs with fmpy; python: the plain-Python closed loop")
@@ -397,7 +407,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="local: a LocalCluster of worker processes; synchronous: in this process; "
                             "an address: a running Dask scheduler")
     sweep.add_argument("--workers", type=int, help="worker processes of the LocalCluster (default: the cores)")
-    sweep.add_argument("--batch-size", type=int, help="samples per task (default: about 4 tasks per worker, at most 16)")
+    sweep.add_argument("--batch-size", type=int,
+                       help="samples per task (default: about 4 tasks per worker, at most 16)")
     sweep.add_argument("--retries", type=int, default=2,
                        help="times a batch is given to another worker after its worker died (default 2)")
     sweep.add_argument("--format", choices=TABLE_FORMATS, default="auto",

@@ -7,8 +7,8 @@ import io
 import os
 import tempfile
 import zipfile
+from collections.abc import Container, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Container, Iterator, Mapping, Sequence
 
 
 @contextlib.contextmanager

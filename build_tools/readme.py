@@ -1,20 +1,20 @@
 """The README's generated sections: tables and figures that come from the code, kept in sync by a test.
 
 A generated section sits between ``<!-- generated:NAME -->`` and ``<!-- end:NAME -->``.
-``python -m build_tools.readme`` rewrites every section of README.md from :data:`SECTIONS`;
+``python -m grindfmu.build_tools.readme`` rewrites every section of README.md from :data:`SECTIONS`;
 ``tests/test_readme.py`` fails when one is stale, so the README cannot drift from the spec.
 """
 from __future__ import annotations
 
 import re
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
-from fmu_src.interface import CONTROLLER, PLANT
-from modeldescription import ports_markdown
-
-from .files import write_text
+from grindfmu.build_tools.files import write_text
+from grindfmu.fmu_src.controller.interface import CONTROLLER
+from grindfmu.fmu_src.plant.interface import PLANT
+from grindfmu.modeldescription import ports_markdown
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

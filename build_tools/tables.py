@@ -4,12 +4,12 @@ from __future__ import annotations
 import csv
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
-from .errors import DataError
+from grindfmu.build_tools.errors import DataError
 
 
 def read_table(path: str | os.PathLike, columns: Sequence[str] | None = None, *,

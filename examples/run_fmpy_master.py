@@ -1,7 +1,7 @@
 """Run the 40 N step with a minimal hand-written fmpy master: two FMU2Slave instances, controller then plant.
 
 This is the smallest loop that couples the two FMUs. It shows what
-``build_tools.cosim.cosimulate`` does in full (that one also records every output and
+``build_tools.cosim.master.cosimulate`` does in full (that one also records every output and
 checks every status). Value references are looked up by name in each FMU's model
 description, never hard-coded. At each step t_k the controller reads the plant's
 pressure and force at t_k and steps, then the plant reads the new voltage and steps to
@@ -18,7 +18,7 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from build_tools.export import ensure_fmus
+from grindfmu.build_tools.export.python_fmu import ensure_fmus
 
 #: where the FMUs are built when no ``fmu_dir`` is given (rebuilt only when stale)
 DEFAULT_FMU_DIR = Path(tempfile.gettempdir()) / "grindfmu-examples" / "fmus"

@@ -1,7 +1,7 @@
 """Package the closed loop as an SSP 1.0 file and run it with OSP libcosim.
 
-``build_tools.ssp.write_ssp`` writes ``SystemStructure.ssd`` (the components,
-connectors and connections of ``build_tools/system.py``), both FMUs, and one SSV
+``build_tools.cosim.ssp.write_ssp`` writes ``SystemStructure.ssd`` (the components,
+connectors and connections of ``build_tools/cosim/system.py``), both FMUs, and one SSV
 parameter set per component. For the step case the parameter set holds
 ``force_ref = 40 N``. libcosim loads the package with ``CosimExecution.from_ssp_file``,
 applies the parameter sets, and steps both FMUs in parallel (Jacobi) at integer
@@ -15,9 +15,9 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-from build_tools.export import ensure_fmus
-from build_tools.ssp import simulate_ssp_libcosim, write_ssp
-from build_tools.system import COMPONENTS
+from grindfmu.build_tools.cosim.ssp import simulate_ssp_libcosim, write_ssp
+from grindfmu.build_tools.cosim.system import COMPONENTS
+from grindfmu.build_tools.export.python_fmu import ensure_fmus
 
 #: where the FMUs are built when no ``fmu_dir`` is given (rebuilt only when stale)
 DEFAULT_FMU_DIR = Path(tempfile.gettempdir()) / "grindfmu-examples" / "fmus"

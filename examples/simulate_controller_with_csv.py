@@ -23,8 +23,8 @@ import numpy as np
 from fmpy import read_model_description, simulate_fmu
 from fmpy.util import read_csv
 
-from build_tools.export import ensure_fmus
-from build_tools.files import write_text
+from grindfmu.build_tools.export.python_fmu import ensure_fmus
+from grindfmu.build_tools.files import write_text
 
 #: where the FMUs are built when no ``fmu_dir`` is given (rebuilt only when stale)
 DEFAULT_FMU_DIR = Path(tempfile.gettempdir()) / "grindfmu-examples" / "fmus"

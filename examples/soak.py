@@ -16,9 +16,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from build_tools.cases import get_case
-from build_tools.cosim import ClosedLoop
-from build_tools.export import ensure_fmus
+from grindfmu.build_tools.cosim.master import ClosedLoop
+from grindfmu.build_tools.experiments.cases import get_case
+from grindfmu.build_tools.export.python_fmu import ensure_fmus
 
 DEFAULT_FMU_DIR = Path(tempfile.gettempdir()) / "grindfmu-examples" / "fmus"
 WARM_UP_S = 10.0

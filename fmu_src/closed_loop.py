@@ -6,10 +6,10 @@ baseline of the FMI-overhead benchmark.
 """
 from __future__ import annotations
 
-from typing import Callable, Mapping
+from collections.abc import Callable, Mapping
 
-from .controller import GrindingControllerModel
-from .plant import PneumaticPlantModel
+from .controller.model import GrindingControllerModel
+from .plant.model import PneumaticPlantModel
 
 #: experiment inputs a signal function may return (missing ones are 0)
 INPUTS = ("force_ref", "angle", "surface_offset", "disturbance_force", "valve_disturbance")

@@ -1,13 +1,15 @@
-"""Interface specs of the two FMUs: the one list of ports that drives everything.
+"""What an interface spec is made of: variables, units, and the spec of one FMU.
 
-The slaves register their variables from these specs, :mod:`modeldescription`
+Each model declares its spec beside it (``controller/interface.py``,
+``plant/interface.py``) with the helpers here; :mod:`fmu_src.registry` collects
+them. The slaves register their variables from the specs, :mod:`modeldescription`
 writes modelDescription.xml from them, and the docs and tests read them.
-Value references are the positions in :attr:`ModelSpec.variables`, in order
-and the slots of the runtime's value arrays follow from the same order; they are never written by hand.
+Value references are the positions in :attr:`ModelSpec.variables`, in order,
+and the slots of the runtime's value arrays follow from the same order; they are
+never written by hand.
 
-Parameters are not listed here: they come from the parameter dataclasses
-(:class:`~fmu_src.plant.PlantParams`, :class:`~fmu_src.trackers.TrackerParams`,
-:class:`~fmu_src.planner.PlannerParams`), so each is declared exactly once.
+Parameters are not listed by hand: :func:`parameters_of` makes them from the
+parameter dataclasses, so each is declared exactly once.
 """
 from __future__ import annotations
 
@@ -16,9 +18,6 @@ from dataclasses import dataclass
 from typing import Any
 
 from .parameters import fmi_name
-from .planner import PlannerParams
-from .plant import PlantParams
-from .trackers import TrackerParams
 
 #: Units used by the FMUs: name -> SI base-unit exponents, plus ``factor`` (value in SI =
 #: factor * value) and optional display units {name: (factor, offset)} where
@@ -171,24 +170,19 @@ def parameters_of(params_class, exclude: tuple[str, ...] = ()) -> tuple[Variable
     return tuple(out)
 
 
-def _input(name, unit, start, description, **kw) -> Variable:
+def input_variable(name, unit, start, description, **kw) -> Variable:
+    """A continuous Real input."""
     return Variable(name, "Real", "input", "continuous", start, unit, description, **kw)
 
 
-def _output(name, unit, start, description, initial_depends_on, **kw) -> Variable:
+def output_variable(name, unit, start, description, initial_depends_on, **kw) -> Variable:
+    """A Real output, calculated at initialization from ``initial_depends_on`` (``discrete=True``: discrete)."""
     return Variable(name, "Real", "output", "discrete" if kw.pop("discrete", False) else "continuous",
                     start, unit, description, initial="calculated",
                     initial_depends_on=initial_depends_on, **kw)
 
 
-CONTROLLER_INPUTS = (
-    _input("force_ref", "N", 0.0, "desired contact force"),
-    _input("pressure", "bar", 0.0, "measured valve pressure"),
-    _input("angle", "rad", 0.0, "angle between the tool axis and gravity (0 = tool points down)"),
-    _input("force", "N", 0.0, "measured contact force (used by the optional force trim)"),
-)
-
-def _spec(model_name: str, description: str, variables: tuple[Variable, ...]) -> ModelSpec:
+def model_spec(model_name: str, description: str, variables: tuple[Variable, ...]) -> ModelSpec:
     """A spec whose calculated outputs also depend, at initialization, on every parameter.
 
     The initial outputs are computed from the listed inputs and the model's
@@ -198,41 +192,3 @@ def _spec(model_name: str, description: str, variables: tuple[Variable, ...]) ->
     variables = tuple(dataclasses.replace(v, initial_depends_on=v.initial_depends_on + params)
                       if v.initial_depends_on is not None else v for v in variables)
     return ModelSpec(model_name, description, variables)
-
-
-CONTROLLER = _spec(
-    "GrindingController",
-    "Open-loop grinding force planner (force balance + inverse hysteresis) "
-                "with a proxy-based sliding mode pressure tracker",
-    CONTROLLER_INPUTS + (
-        _output("voltage", "V", 0.0, "valve command voltage", ("pressure",), discrete=True,
-                min=TrackerParams.u_min, max=TrackerParams.u_max),
-        _output("pressure_ref", "bar", 0.0, "planned (desired) pressure", ("force_ref", "angle"),
-                discrete=True),
-        _output("cylinder_force_ref", "N", 0.0, "planned cylinder force", ("force_ref", "angle"),
-                discrete=True),
-        Variable("planner_model", "String", "parameter", "fixed", "", None,
-                 "inverse hysteresis model: a JSON file in the FMU resources, empty = static line",
-                 initial="exact"),
-    ) + parameters_of(TrackerParams) + parameters_of(PlannerParams),
-)
-
-PLANT = _spec(
-    "PneumaticPlant",
-    "Proportional pressure valve, line, cylinder with LuGre seal friction "
-                "and load end on a workpiece or a load cell",
-    (
-        _input("voltage", "V", 0.0, "valve command voltage (saturated to u_min..u_max)"),
-        _input("angle", "rad", 0.0, "angle between the tool axis and gravity (0 = tool points down)"),
-        _input("surface_offset", "m", 0.0, "workpiece surface position (burrs are bumps toward the tool)"),
-        _input("disturbance_force", "N", 0.0, "external force on the load end, positive toward the work"),
-        _input("valve_disturbance", "bar/s2", 0.0, "valve disturbance d_m of the valve equation"),
-        _output("pressure", "bar", 0.0, "valve pressure, as the valve measures it", ("angle",)),
-        _output("force", "N", 0.0, "contact force (>= 0 on a workpiece, signed on a load cell)",
-                ("angle", "surface_offset")),
-        _output("position", "m", 0.0, "position of the moving end", ("surface_offset",)),
-        _output("cylinder_force", "N", 0.0, "cylinder rod force A p_c - F_0 - f_seal", ("angle",)),
-    ) + parameters_of(PlantParams),
-)
-
-SPECS = {spec.model_name: spec for spec in (CONTROLLER, PLANT)}

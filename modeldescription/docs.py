@@ -1,9 +1,8 @@
 """Markdown tables of an interface spec's variables, for the README and the docs."""
 from __future__ import annotations
 
-from fmu_src.interface import ModelSpec, Variable
-
-from .writer import has_start, literal
+from grindfmu.fmu_src.interface import ModelSpec, Variable
+from grindfmu.modeldescription.fmi2 import has_start, literal
 
 _HEADER = ("name", "causality", "unit", "start", "min", "max", "description")
 

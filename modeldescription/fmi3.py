@@ -1,6 +1,6 @@
 """FMI 3.0 modelDescription.xml and sources/buildDescription.xml from the interface specs, and their checks.
 
-The same spec that gives the FMI 2.0 document (:mod:`modeldescription.writer`) gives
+The same spec that gives the FMI 2.0 document (:mod:`modeldescription.fmi2`) gives
 this one, so the two versions of an FMU have the same variables, value references,
 units and dependencies. The FMI 3.0 spelling of each:
 
@@ -30,10 +30,17 @@ import fmpy
 from lxml import etree
 from lxml.etree import Element, SubElement, tostring
 
-from fmu_src.interface import UNITS, ModelSpec, Variable
-
-from .writer import (BASE_UNIT_ATTRIBUTES, GUID_NAMESPACE, LOG_CATEGORIES, _check, has_start, is_initial_unknown,
-                     literal, type_name)
+from grindfmu.fmu_src.interface import UNITS, ModelSpec, Variable
+from grindfmu.modeldescription.fmi2 import (
+    BASE_UNIT_ATTRIBUTES,
+    GUID_NAMESPACE,
+    LOG_CATEGORIES,
+    _check,
+    has_start,
+    is_initial_unknown,
+    literal,
+    type_name,
+)
 
 #: the element of each spec type in FMI 3.0
 ELEMENTS = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String",
@@ -185,7 +192,7 @@ def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
     _variable(variables, independent_value_reference(spec), INDEPENDENT)
     _structure(root, spec)
     unsigned = tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
-    root.set("instantiationToken", "{%s}" % uuid.uuid5(GUID_NAMESPACE, unsigned.decode("utf-8")))
+    root.set("instantiationToken", "{{{}}}".format(uuid.uuid5(GUID_NAMESPACE, unsigned.decode("utf-8"))))
     return tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 

@@ -1,4 +1,4 @@
-"""Validation of modelDescription.xml: the XSD first, then semantic checks, as one list of messages (FMI 2.0 and 3.0)."""
+"""Validation of modelDescription.xml (FMI 2.0 and 3.0): the XSD, then semantic checks, as one list of messages."""
 from __future__ import annotations
 
 import functools
@@ -10,10 +10,9 @@ import fmpy
 from fmpy.validation import validate_fmu
 from lxml import etree
 
-from fmu_src.interface import ModelSpec
-
-from . import fmi3 as fmi3_checks
-from .writer import INITIAL_DEFAULTS, is_initial_unknown
+from grindfmu.fmu_src.interface import ModelSpec
+from grindfmu.modeldescription import fmi3 as fmi3_checks
+from grindfmu.modeldescription.fmi2 import INITIAL_DEFAULTS, is_initial_unknown
 
 #: The FMI 2.0 model description schema shipped with fmpy (it includes the other fmi2*.xsd files).
 SCHEMA_PATH = Path(fmpy.__file__).parent / "schema" / "fmi2" / "fmi2ModelDescription.xsd"

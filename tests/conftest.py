@@ -5,7 +5,7 @@ import pytest
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
     """The two default Python-backed FMUs, freshly built: model name -> path."""
-    from build_tools.export import build_all
+    from grindfmu.build_tools.export.python_fmu import build_all
     return build_all(tmp_path_factory.mktemp("fmus"))
 
 
@@ -18,7 +18,7 @@ def loop_fmus(fmus):
 @pytest.fixture(scope="session")
 def c_fmus(tmp_path_factory):
     """Both default C twins: model name -> path."""
-    from build_tools.c_export import build_all_c
+    from grindfmu.build_tools.export.c_fmu import build_all_c
     return build_all_c(tmp_path_factory.mktemp("c_fmus"))
 
 

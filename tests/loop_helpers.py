@@ -1,6 +1,6 @@
 """Helpers the FMU tests share: a small dRNN-PI planner and the state round trip of a closed loop."""
-from build_tools.cosim import ClosedLoop
-from fmu_src.hysteresis import DRNNPIModel
+from grindfmu.build_tools.cosim.master import ClosedLoop
+from grindfmu.fmu_src.controller.hysteresis import DRNNPIModel
 
 
 def drnn_planner() -> DRNNPIModel:

@@ -3,8 +3,8 @@ import json
 
 import pytest
 
-from build_tools.bench import C_LABELS, FMI3_LABELS, LABELS, benchmark, format_benchmark
-from build_tools.cli import main
+from grindfmu.build_tools.bench.loop import C_LABELS, FMI3_LABELS, LABELS, benchmark, format_benchmark
+from grindfmu.build_tools.cli import main
 
 pytestmark = pytest.mark.integration
 

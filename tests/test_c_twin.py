@@ -8,24 +8,24 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from fmi_harness import OK, H, Slave, unzip
 from fmpy import extract, read_model_description
+from loop_helpers import drnn_planner, state_round_trip
 from lxml import etree
 
-from build_tools.c_export import build_c_fmu, gcc_command, shipped_planner
-from build_tools.cases import CASES, get_case
-from build_tools.cli import main
-from build_tools.cosim import Component, cosimulate
-from build_tools.export import build_fmu
-from build_tools.fmu_build import pack_fmu
-from build_tools.native import compile_master, run_master
-from fmi_harness import H, OK, Slave, unzip
-from fmu_src.controller import GrindingControllerModel
-from fmu_src.hysteresis import DRNNPIModel, PIModel, RBFPIModel
-from fmu_src.interface import SPECS
-from fmu_src.planner import PlannerParams
-from fmu_src.trackers import TrackerParams
-from loop_helpers import drnn_planner, state_round_trip
-from modeldescription import fmu_problems
+from grindfmu.build_tools.cli import main
+from grindfmu.build_tools.cosim.master import Component, cosimulate
+from grindfmu.build_tools.cosim.native import compile_master, run_master
+from grindfmu.build_tools.experiments.cases import CASES, get_case
+from grindfmu.build_tools.export.c_fmu import build_c_fmu, gcc_command, shipped_planner
+from grindfmu.build_tools.export.python_fmu import build_fmu
+from grindfmu.build_tools.export.sources import pack_fmu
+from grindfmu.fmu_src.controller.hysteresis import DRNNPIModel, PIModel, RBFPIModel
+from grindfmu.fmu_src.controller.model import GrindingControllerModel
+from grindfmu.fmu_src.controller.planner import PlannerParams
+from grindfmu.fmu_src.controller.trackers import TrackerParams
+from grindfmu.fmu_src.registry import SPECS
+from grindfmu.modeldescription import fmu_problems
 
 pytestmark = pytest.mark.integration
 
@@ -62,8 +62,8 @@ def drnn_controllers(tmp_path_factory):
 #: would add its modules to this process (tests/test_fmus.py counts them)
 PYTHON_LOOP = r"""
 import json, sys
-from build_tools.cases import CASES
-from build_tools.cosim import cosimulate
+from grindfmu.build_tools.experiments.cases import CASES
+from grindfmu.build_tools.cosim.master import cosimulate
 fmus = {"controller": sys.argv[1], "plant": sys.argv[2]}
 json.dump({name: cosimulate(fmus, case.signals, case.stop_time) for name, case in CASES.items()}, sys.stdout)
 """
@@ -179,8 +179,8 @@ def test_the_all_c_closed_loop_reproduces_the_python_closed_loop_under_the_same_
 
 @pytest.mark.parametrize("tracker", ["psmc", "pid", "pd", "classic_psmc"])
 def test_the_c_loop_equals_the_python_loop_with_trim_sensor_noise_and_a_plant_variant(tracker, c_loop, loop_fmus):
-    from build_tools.plant_variants import plant_variant
-    from fmu_src.trackers import tracker_index
+    from grindfmu.build_tools.experiments.plant_variants import plant_variant
+    from grindfmu.fmu_src.controller.trackers import tracker_index
     controller = {"tracker": tracker_index(tracker), "force_trim_kp": 0.5, "force_trim_gain": 20.0,
                   "planner_model": SHIPPED_NAME or ""}
     plant = {"sensor_noise": 1, "noise_seed": 7, **plant_variant(3, spread=0.2)}
@@ -226,8 +226,10 @@ def test_fmpy_validate_and_grindfmu_validate_pass_for_the_c_fmus(model, c_fmus, 
 @pytest.mark.parametrize("model", ["GrindingController", "PneumaticPlant"])
 def test_the_model_description_comes_from_the_same_spec_as_the_python_fmu(model, c_fmus, fmus):
     c_md, py_md = read_model_description(str(c_fmus[model])), read_model_description(str(fmus[model]))
-    as_tuples = lambda md: [(v.name, v.valueReference, v.causality, v.variability, v.type, v.unit, v.start)
-                            for v in md.modelVariables]
+
+    def as_tuples(md):
+        return [(v.name, v.valueReference, v.causality, v.variability, v.type, v.unit, v.start)
+                for v in md.modelVariables]
     assert as_tuples(c_md) == as_tuples(py_md)
     assert [(v.name, i) for i, v in enumerate(SPECS[model].variables)] == [
         (v.name, v.valueReference) for v in c_md.modelVariables]
@@ -308,7 +310,7 @@ _CLOSED_LOOP_CACHE = {}
 
 def cosim_inputs(case):
     """The plain-Python closed loop's series of a case (bit-identical to the FMU loop), cached."""
-    from fmu_src.closed_loop import run_closed_loop
+    from grindfmu.fmu_src.closed_loop import run_closed_loop
     if case.name not in _CLOSED_LOOP_CACHE:
         _CLOSED_LOOP_CACHE[case.name] = run_closed_loop(case.signals, 0.5)
     return _CLOSED_LOOP_CACHE[case.name]

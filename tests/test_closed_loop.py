@@ -1,11 +1,11 @@
 """Plain-Python closed loop of planner + tracker + plant on the 40 N step (no FMU)."""
 import pytest
 
-from build_tools.cases import get_case
-from build_tools.metrics import overshoot_pct
-from fmu_src.closed_loop import run_closed_loop
-from fmu_src.controller import GrindingControllerModel
-from fmu_src.trackers import TrackerParams, tracker_index
+from grindfmu.build_tools.experiments.cases import get_case
+from grindfmu.build_tools.experiments.metrics import overshoot_pct
+from grindfmu.fmu_src.closed_loop import run_closed_loop
+from grindfmu.fmu_src.controller.model import GrindingControllerModel
+from grindfmu.fmu_src.controller.trackers import TrackerParams, tracker_index
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +34,7 @@ def test_open_loop_force_settles_a_few_newtons_short_because_of_friction(step_ru
 
 
 def test_force_trim_removes_the_friction_error():
-    from fmu_src.planner import PlannerParams
+    from grindfmu.fmu_src.controller.planner import PlannerParams
     case = get_case("step")
     s = run_closed_loop(case.signals, 3.0, controller=GrindingControllerModel(
         planner_params=PlannerParams(force_trim_gain=5.0)))
@@ -51,8 +51,8 @@ def test_series_are_sampled_at_the_step_with_the_plant_starting_in_equilibrium(s
 
 def test_the_force_trim_band_keeps_a_step_from_winding_it_up():
     """The integral fades out for errors far beyond the band, so a 40 N step does not overshoot through it."""
-    from build_tools.experiments import FORCE_TRIM
-    from fmu_src.planner import PlannerParams
+    from grindfmu.build_tools.experiments.run import FORCE_TRIM
+    from grindfmu.fmu_src.controller.planner import PlannerParams
     case = get_case("step")
     runs = {band: run_closed_loop(case.signals, 3.0, controller=GrindingControllerModel(
         planner_params=PlannerParams(**{**FORCE_TRIM, "force_trim_band": band}))) for band in (5.0, 1e9)}

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from build_tools.cases import get_case
-from build_tools.cosim import cosimulate
+from grindfmu.build_tools.cosim.master import cosimulate
+from grindfmu.build_tools.experiments.cases import get_case
 
 pytestmark = pytest.mark.integration
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"

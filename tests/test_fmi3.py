@@ -9,20 +9,20 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from fmi_harness import unzip
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
 
-from build_tools.c_export import build_all_c
-from build_tools.cases import CASES, get_case
-from build_tools.cli import main
-from build_tools.cosim import cosimulate
-from build_tools.export import build_all
-from build_tools.fmu_build import pack_fmu
-from build_tools.native import compile_master, run_master
-from fmi_harness import unzip
-from fmu_src.interface import SPECS
-from modeldescription import fmu_problems
+from grindfmu.build_tools.cli import main
+from grindfmu.build_tools.cosim.master import cosimulate
+from grindfmu.build_tools.cosim.native import compile_master, run_master
+from grindfmu.build_tools.experiments.cases import CASES, get_case
+from grindfmu.build_tools.export.c_fmu import build_all_c
+from grindfmu.build_tools.export.python_fmu import build_all
+from grindfmu.build_tools.export.sources import pack_fmu
+from grindfmu.fmu_src.registry import SPECS
+from grindfmu.modeldescription import fmu_problems
 
 pytestmark = pytest.mark.integration
 
@@ -57,7 +57,8 @@ def test_fmpy_and_grindfmu_validate_the_fmi3_fmus_and_their_build_description(fm
         units = {v.name: v.unit for v in md.modelVariables}
         assert units["pressure"] == "bar" and units["time"] == "s"
         with zipfile.ZipFile(path) as z:
-            assert f"binaries/x86_64-linux/{model}.so" in z.namelist() and "sources/buildDescription.xml" in z.namelist()
+            names = z.namelist()
+            assert f"binaries/x86_64-linux/{model}.so" in names and "sources/buildDescription.xml" in names
         sources = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
         assert sources[:2] == ["framework.c", "fmi3_functions.c"]
     assert main(["validate", *map(str, fmi3[runtime].values())]) == 0
@@ -70,8 +71,10 @@ def test_the_fmi3_description_declares_what_the_fmi2_one_does(fmi3, fmi2):
         two = read_model_description(str(fmi2["python"][model]))
         spelled = {"Float64": "Real", "Enumeration": "Enumeration", "Boolean": "Boolean", "String": "String",
                    "Int32": "Integer"}
-        as_tuples = lambda md, types: [(v.name, v.valueReference, v.causality, v.variability, types.get(v.type, v.type),
-                                        v.unit, v.start) for v in md.modelVariables if v.causality != "independent"]
+
+        def as_tuples(md, types):
+            return [(v.name, v.valueReference, v.causality, v.variability, types.get(v.type, v.type), v.unit,
+                     v.start) for v in md.modelVariables if v.causality != "independent"]
         assert as_tuples(three, spelled) == as_tuples(two, {})
         assert [v.name for v in three.modelVariables if v.causality == "independent"] == ["time"]
         assert [u.variable.name for u in three.outputs] == [u.variable.name for u in two.outputs]
@@ -151,7 +154,8 @@ def test_run_and_ssp_take_fmi3_fmus(tmp_path, capsys):
     three = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert main(["run", "--case", "step", "--stop", "0.3", "--out", str(tmp_path), "--json"]) == 0
     two = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert {k: v for k, v in three.items() if k != "wall_time_s"} == {k: v for k, v in two.items() if k != "wall_time_s"}
+    del three["wall_time_s"], two["wall_time_s"]
+    assert three == two
     assert main(["ssp", "--fmi-version", "3", "--fmu-dir", str(tmp_path / "fmus3"), "--out",
                  str(tmp_path / "loop.ssp")]) == 0
     ssd = read_ssd(str(tmp_path / "loop.ssp"))

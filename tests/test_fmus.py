@@ -8,16 +8,17 @@ from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
-
-from build_tools.cases import get_case
-from build_tools.cli import main
-from build_tools.cosim import Component, cosimulate
-from build_tools.export import build_fmu
-from fmu_src.closed_loop import run_closed_loop
-from fmu_src.controller import GrindingControllerModel
-from fmu_src.interface import SPECS
-from fmu_src.trackers import TrackerParams
 from loop_helpers import drnn_planner, state_round_trip
+
+from grindfmu.build_tools.cli import main
+from grindfmu.build_tools.cosim.master import Component, cosimulate
+from grindfmu.build_tools.errors import SimulationError
+from grindfmu.build_tools.experiments.cases import get_case
+from grindfmu.build_tools.export.python_fmu import build_fmu
+from grindfmu.fmu_src.closed_loop import run_closed_loop
+from grindfmu.fmu_src.controller.model import GrindingControllerModel
+from grindfmu.fmu_src.controller.trackers import TrackerParams
+from grindfmu.fmu_src.registry import SPECS
 
 pytestmark = pytest.mark.integration
 FMPY = [sys.executable, "-m", "fmpy.cli"]
@@ -163,7 +164,7 @@ from fmpy.fmi2 import FMU2Slave
 fmu = sys.argv[1]
 md = read_model_description(fmu)
 d = extract(fmu)
-slave = next(Path(d, "resources").glob("_grindfmu_*/slaves/controller.py"))
+slave = next(Path(d, "resources").glob("_grindfmu_*/controller/slave.py"))
 slave.write_text("def broken(:\n")
 s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="c")
 try:
@@ -183,8 +184,8 @@ def test_a_corrupt_bundled_module_is_reported_on_stderr_with_logging_off(fmus):
 
 BAD_PARAMETER = r'''
 import sys
-from build_tools.cases import get_case
-from build_tools.cosim import cosimulate
+from grindfmu.build_tools.experiments.cases import get_case
+from grindfmu.build_tools.cosim.master import cosimulate
 try:
     cosimulate({"controller": sys.argv[1], "plant": sys.argv[2]}, get_case("step").signals, 0.01,
                start_values={"controller": {"lambda": 0.0}})
@@ -216,7 +217,7 @@ def test_state_round_trip_covers_the_drnn_planner_inside_the_fmu(fmus, tmp_path)
 
 
 def test_a_missing_planner_resource_is_reported_naming_the_parameter(loop_fmus, capfd):
-    with pytest.raises(Exception):
+    with pytest.raises(SimulationError, match="refused"):
         cosimulate(loop_fmus, get_case("step").signals, 0.01,
                    start_values={"controller": {"planner_model": "missing.json"}})
     err = capfd.readouterr().err

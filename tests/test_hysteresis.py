@@ -10,9 +10,16 @@ import sys
 
 import pytest
 
-from fmu_src import hysteresis
-from fmu_src.hysteresis import (DRNNPIModel, PIModel, PlayOperator, RBFPIModel, load_model, play,
-                                static_inverse)
+from grindfmu.fmu_src.controller import hysteresis
+from grindfmu.fmu_src.controller.hysteresis import (
+    DRNNPIModel,
+    PIModel,
+    PlayOperator,
+    RBFPIModel,
+    load_model,
+    play,
+    static_inverse,
+)
 
 T = 0.001  # s
 

@@ -3,9 +3,9 @@ import shlex
 
 import pytest
 
-from build_tools.cli import main
-from build_tools.identification_report import experiment1_commands, identification_section
-from fmu_src.hysteresis import load_model
+from grindfmu.build_tools.cli import main
+from grindfmu.build_tools.report.identification_report import experiment1_commands, identification_section
+from grindfmu.fmu_src.controller.hysteresis import load_model
 
 #: The robustness run of the suite: 5 generated cylinders x 3 training seeds, held-out cases never fitted.
 #: Smaller than the report's (20 s of training instead of 30 s, one 10 s period of the multisine), so it

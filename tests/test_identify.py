@@ -6,15 +6,33 @@ import math
 import numpy as np
 import pytest
 
-from build_tools import identify
-from build_tools.errors import GrindfmuError
-from build_tools.identify import (DataError, IdentificationError, evaluate, fit_drnn_pi, fit_model,
-                                  fit_pi, fit_rbf_pi, play_outputs, rmse, search_model, search_models)
-from build_tools.plant_variants import plant_params, plant_variant
-from build_tools.recording import (COLUMNS, force_range, range_map, read_bench_csv, record,
-                                   target_force, write_bench_csv)
-from fmu_src.hysteresis import DRNNPIModel, PIModel, RBFPIModel
-from fmu_src.plant import LOAD_CELL
+from grindfmu.build_tools.errors import GrindfmuError
+from grindfmu.build_tools.experiments.plant_variants import plant_params, plant_variant
+from grindfmu.build_tools.identification import identify
+from grindfmu.build_tools.identification.identify import (
+    DataError,
+    IdentificationError,
+    evaluate,
+    fit_drnn_pi,
+    fit_model,
+    fit_pi,
+    fit_rbf_pi,
+    play_outputs,
+    rmse,
+    search_model,
+    search_models,
+)
+from grindfmu.build_tools.identification.recording import (
+    COLUMNS,
+    force_range,
+    range_map,
+    read_bench_csv,
+    record,
+    target_force,
+    write_bench_csv,
+)
+from grindfmu.fmu_src.controller.hysteresis import DRNNPIModel, PIModel, RBFPIModel
+from grindfmu.fmu_src.plant.model import LOAD_CELL
 
 T = 1e-3  # s
 

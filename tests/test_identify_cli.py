@@ -5,12 +5,12 @@ import zipfile
 import numpy as np
 import pytest
 
-from build_tools.cli import main
-from build_tools.export import DEFAULT_PLANNER, PLANNER_RESOURCE
-from build_tools.identify import rmse
-from build_tools.plant_variants import plant_variant
-from build_tools.recording import read_bench_csv
-from fmu_src.hysteresis import load_model
+from grindfmu.build_tools.cli import main
+from grindfmu.build_tools.experiments.plant_variants import plant_variant
+from grindfmu.build_tools.export.python_fmu import DEFAULT_PLANNER, PLANNER_RESOURCE
+from grindfmu.build_tools.identification.identify import rmse
+from grindfmu.build_tools.identification.recording import read_bench_csv
+from grindfmu.fmu_src.controller.hysteresis import load_model
 
 #: the keys identify --json had before the search; they stay
 OLD_KEYS = {"model", "train_rmse_bar", "validate_rmse_bar", "fit_time_s"}

@@ -4,8 +4,18 @@ import math
 import numpy as np
 import pytest
 
-from build_tools.metrics import (control_energy, disturbance_metrics, overshoot_pct, recovery_time, reversals,
-                                 rise_time, settling_time, total_variation, tracking_metrics, voltage_kick)
+from grindfmu.build_tools.experiments.metrics import (
+    control_energy,
+    disturbance_metrics,
+    overshoot_pct,
+    recovery_time,
+    reversals,
+    rise_time,
+    settling_time,
+    total_variation,
+    tracking_metrics,
+    voltage_kick,
+)
 
 T = np.arange(0.0, 10.0, 1e-4)
 

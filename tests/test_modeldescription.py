@@ -6,9 +6,14 @@ import pytest
 from fmpy import read_model_description
 from lxml import etree
 
-from fmu_src.interface import SPECS
-from modeldescription import (fmu_problems, model_description_xml, ports_markdown, schema_problems,
-                              spec_problems)
+from grindfmu.fmu_src.registry import SPECS
+from grindfmu.modeldescription import (
+    fmu_problems,
+    model_description_xml,
+    ports_markdown,
+    schema_problems,
+    spec_problems,
+)
 
 specs = pytest.mark.parametrize("spec", list(SPECS.values()), ids=list(SPECS))
 

@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from fmu_src.plant import LOAD_CELL, PlantParams, PneumaticPlantModel
+from grindfmu.fmu_src.plant.model import LOAD_CELL, PlantParams, PneumaticPlantModel
 
 
 @pytest.mark.parametrize("voltage", [2.0, 5.0, 8.0])
@@ -105,8 +105,8 @@ def test_any_positive_step_is_substepped_to_the_internal_step():
 
 
 def test_default_internal_step_is_as_accurate_as_a_25us_reference_within_1mN():
-    from build_tools.cases import get_case
-    from fmu_src.closed_loop import run_closed_loop
+    from grindfmu.build_tools.experiments.cases import get_case
+    from grindfmu.fmu_src.closed_loop import run_closed_loop
     case = get_case("disturbance")
     default = run_closed_loop(case.signals, case.stop_time)
     fine = run_closed_loop(case.signals, case.stop_time, plant=PneumaticPlantModel(PlantParams(internal_step=2.5e-5)))
@@ -115,7 +115,7 @@ def test_default_internal_step_is_as_accurate_as_a_25us_reference_within_1mN():
 
 
 def test_sensor_noise_generator_is_splitmix64_with_box_muller():
-    from fmu_src.plant import SensorNoise
+    from grindfmu.fmu_src.plant.model import SensorNoise
     noise = SensorNoise(0)
     noise.uniform()
     # the published first outputs of splitmix64 from state 0: 0xE220A8397B1DCDAF, 0x6E789E6AA1B965F4

@@ -3,9 +3,16 @@ import json
 
 import pytest
 
-from build_tools.errors import DataError
-from build_tools.plant_variants import PROPERTIES, plant_params, plant_variant, plant_variants, read_plant_params, scaled_plant
-from fmu_src.plant import PlantParams
+from grindfmu.build_tools.errors import DataError
+from grindfmu.build_tools.experiments.plant_variants import (
+    PROPERTIES,
+    plant_params,
+    plant_variant,
+    plant_variants,
+    read_plant_params,
+    scaled_plant,
+)
+from grindfmu.fmu_src.plant.model import PlantParams
 
 
 def test_the_same_seed_gives_the_same_plant_and_another_seed_another():

@@ -1,11 +1,11 @@
 """The README's generated sections are current: the port and parameter tables come from the spec."""
-from build_tools.readme import README, SECTIONS, render, section_names
+from grindfmu.build_tools.readme import README, SECTIONS, render, section_names
 
 
 def test_every_generated_section_of_the_readme_is_current():
     text = README.read_text(encoding="utf-8")
     assert sorted(section_names(text)) == sorted(SECTIONS)  # each section stands in the README once
-    assert render(text) == text, "README.md is stale: run python -m build_tools.readme"
+    assert render(text) == text, "README.md is stale: run python -m grindfmu.build_tools.readme"
 
 
 def test_a_stale_section_is_seen_and_rewritten():

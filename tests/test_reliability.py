@@ -8,12 +8,13 @@ import math
 from pathlib import Path
 
 import pytest
+from fmi_harness import ERROR, OK, WARNING, H, Slave
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from build_tools.files import atomic_path, write_text
-from fmi_harness import ERROR, H, OK, WARNING, Slave
-from fmu_src.interface import CONTROLLER, PLANT
+from grindfmu.build_tools.files import atomic_path, write_text
+from grindfmu.fmu_src.controller.interface import CONTROLLER
+from grindfmu.fmu_src.plant.interface import PLANT
 
 pytestmark = pytest.mark.integration
 
@@ -83,7 +84,7 @@ def test_controller_refusals_and_clamps(runtime_fmus, slaves):
         same.step(k * H)
     assert same.get("voltage") == clamped
     # a step of 2 T (with libcosim-style rounding) runs two samples
-    one, two = make(slaves, runtime_fmus["GrindingController"], "one"), make(slaves, runtime_fmus["GrindingController"], "two")
+    one, two = (make(slaves, runtime_fmus["GrindingController"], name) for name in ("one", "two"))
     for s in (one, two):
         s.start(pressure=1.0)
         s.set(force_ref=40.0, pressure=1.0)
@@ -219,7 +220,8 @@ def test_a_corrupt_serialized_state_is_refused_and_the_current_state_kept(runtim
         assert c.step(k * H) == OK
     blob = bytearray(c.fmu.serializeFMUstate(c.fmu.getFMUstate()))
     flipped = bytes(blob[:100]) + bytes([blob[100] ^ 1]) + bytes(blob[101:])
-    for corrupt in (bytes(blob[:-1]), bytes(blob[: len(blob) // 2]), flipped, b"x" * len(blob), b"", bytes(blob) + b"!"):
+    corrupted = (bytes(blob[:-1]), bytes(blob[: len(blob) // 2]), flipped, b"x" * len(blob), b"", bytes(blob) + b"!")
+    for corrupt in corrupted:
         before = len(c.errors())
         assert c.call("deSerializeFMUstate", corrupt) == ERROR
         assert len(c.errors()) > before

@@ -3,13 +3,13 @@ import json
 
 import pytest
 
-from build_tools.cli import main
-from build_tools.errors import DataError
-from build_tools.experiments import SimulationSettings, run_case
-from build_tools.plant_variants import plant_variant, read_plant_params
-from build_tools.report import FIGURES, NOISE_FIGURE, TRIM_FIGURE, run_experiments
-from build_tools.signals import case_from_csv
-from build_tools.tables import read_table
+from grindfmu.build_tools.cli import main
+from grindfmu.build_tools.errors import DataError
+from grindfmu.build_tools.experiments.plant_variants import plant_variant, read_plant_params
+from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
+from grindfmu.build_tools.experiments.signals import case_from_csv
+from grindfmu.build_tools.report.experiments_report import FIGURES, NOISE_FIGURE, TRIM_FIGURE, run_experiments
+from grindfmu.build_tools.tables import read_table
 
 JSON_KEYS = {"case", "tracker", "planner", "force_trim", "pressure_overshoot_pct", "force_overshoot_pct",
              "rise_time_s", "settling_time_s", "voltage_kick_V", "steady_state_force_error_N",

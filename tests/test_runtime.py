@@ -1,4 +1,4 @@
-"""The embedded-Python runtime (fmu_src/c/backend_python.c): errors, memory, threads and hosts without Python."""
+"""The embedded-Python runtime (fmu_src/runtime/backend_python.c): errors, memory, threads and hosts without Python."""
 import gc
 import os
 import re
@@ -10,14 +10,14 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from fmi_harness import ERROR, OK, H, Slave, unzip
 from fmpy import read_model_description
 
-from build_tools.cases import get_case
-from build_tools.cosim import cosimulate
-from build_tools.export import build_fmu, gcc_command
-from build_tools.fmu_build import pack_fmu
-from build_tools.native import compile_master, run_master
-from fmi_harness import ERROR, H, OK, Slave, unzip
+from grindfmu.build_tools.cosim.master import cosimulate
+from grindfmu.build_tools.cosim.native import compile_master, run_master
+from grindfmu.build_tools.experiments.cases import get_case
+from grindfmu.build_tools.export.python_fmu import build_fmu, gcc_command
+from grindfmu.build_tools.export.sources import pack_fmu
 
 pytestmark = pytest.mark.integration
 
@@ -28,7 +28,7 @@ FAULT = "GRINDFMU_TEST_FAULT"
 FAULTY = b'''"""The controller slave with faults injected by name (tests only)."""
 import os
 
-from .slaves.controller import GrindingController
+from .controller.slave import GrindingController
 
 
 def _fault(name):
@@ -154,7 +154,8 @@ def test_an_exception_taking_over_a_tunable_parameter_refuses_the_step(faulty, f
     s = running(faulty)
     fault("apply_params")
     s.set(kp=4.0)
-    assert s.step(H) == ERROR and any(m.startswith("doStep at t = 0.001: Traceback") for m in traceback_of(s, "apply_params"))
+    assert s.step(H) == ERROR
+    assert any(m.startswith("doStep at t = 0.001: Traceback") for m in traceback_of(s, "apply_params"))
     fault()
     assert s.step(H) == OK
     free_and_collect(s)
@@ -209,13 +210,13 @@ def test_a_missing_planner_file_is_an_error_at_initialization(fmus, capfd):
 def test_instantiation_imports_the_model_code_once_per_process(fmus):
     first = Slave(fmus["GrindingController"], name="first")
     package = next(m for m in sys.modules if m.startswith("_grindfmu_GrindingController_") and "." not in m)
-    module = sys.modules[f"{package}.slaves.controller"]
+    module = sys.modules[f"{package}.controller.slave"]
     second = Slave(fmus["GrindingController"], name="second")
-    assert sys.modules[f"{package}.slaves.controller"] is module  # not executed again
+    assert sys.modules[f"{package}.controller.slave"] is module  # not executed again
     first.free()
     second.free()
     third = Slave(fmus["GrindingController"], name="third")  # after the library was unloaded and loaded again
-    assert sys.modules[f"{package}.slaves.controller"] is module
+    assert sys.modules[f"{package}.controller.slave"] is module
     third.free()
 
 

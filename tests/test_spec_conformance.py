@@ -9,7 +9,7 @@ import dataclasses
 
 import pytest
 
-from fmu_src.plant import PlantParams
+from grindfmu.fmu_src.plant.model import PlantParams
 
 #: SYSTEM.md section 3, field by field
 PLANT_TABLE = {

@@ -6,12 +6,18 @@ from fmpy import read_model_description
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import read_ssd
 
-from build_tools.cases import get_case
-from build_tools.cosim import cosimulate
-from build_tools.errors import BuildError
-from build_tools.ssp import (SSD_NAME, read_experiment, read_parameter_set, simulate_ssp_fmpy,
-                             simulate_ssp_libcosim, write_ssp)
-from build_tools.system import COMPONENTS, CONNECTIONS, EXPERIMENT_INPUTS
+from grindfmu.build_tools.cosim.master import cosimulate
+from grindfmu.build_tools.cosim.ssp import (
+    SSD_NAME,
+    read_experiment,
+    read_parameter_set,
+    simulate_ssp_fmpy,
+    simulate_ssp_libcosim,
+    write_ssp,
+)
+from grindfmu.build_tools.cosim.system import COMPONENTS, CONNECTIONS, EXPERIMENT_INPUTS
+from grindfmu.build_tools.errors import BuildError
+from grindfmu.build_tools.experiments.cases import get_case
 
 pytestmark = pytest.mark.integration
 STOP, STEP = 2.0, 1e-3
@@ -77,7 +83,8 @@ def test_fmpy_reads_and_validates_the_ssd_and_its_parameter_sets(ssp, loop_fmus)
 
 def test_connector_units_are_those_of_the_fmus(ssp, loop_fmus):
     from lxml import etree
-    from build_tools.ssp import NS
+
+    from grindfmu.build_tools.cosim.ssp import NS
     with zipfile.ZipFile(ssp) as z:
         root = etree.fromstring(z.read(SSD_NAME))
     for name in COMPONENTS:

@@ -16,10 +16,10 @@ from distributed import Client
 from distributed.diagnostics.plugin import WorkerPlugin
 from scipy.stats import truncnorm
 
-from build_tools.cli import main
-from build_tools.sweep import BatchRunner, read_results, run_spec, run_sweep
-from build_tools.sweep_file import parse_sweep, read_sweep, tomllib
-from build_tools.sweep_report import pass_rates, studies_section
+from grindfmu.build_tools.cli import main
+from grindfmu.build_tools.sweep.file import parse_sweep, read_sweep, tomllib
+from grindfmu.build_tools.sweep.report import pass_rates, studies_section
+from grindfmu.build_tools.sweep.run import BatchRunner, read_results, run_spec, run_sweep
 
 pytestmark = pytest.mark.integration
 
@@ -32,7 +32,7 @@ META = {"status", "error", "worker", "wall_time_s"}  # columns that may differ b
 
 def grindfmu(*args, timeout=300, **popen):
     """Run the grindfmu command line in a new process."""
-    return subprocess.run([sys.executable, "-m", "build_tools.cli", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "grindfmu.build_tools.cli", *map(str, args)], capture_output=True,
                           text=True, timeout=timeout, cwd=ROOT, **popen)
 
 
@@ -175,7 +175,8 @@ def test_a_worker_killed_mid_sweep_costs_a_retry_of_its_batch_and_no_sample_is_m
     pids = worker_pids(address)
     out = tmp_path / "S"
     n, size = 24, 2
-    sweep = subprocess.Popen([sys.executable, "-m", "build_tools.cli", "sweep", str(ROBUSTNESS), "--samples", str(n),
+    sweep = subprocess.Popen([sys.executable, "-m", "grindfmu.build_tools.cli", "sweep", str(ROBUSTNESS),
+                              "--samples", str(n),
                               "--batch-size", str(size), "--scheduler", address, "--out", str(out), "--json", "--quiet",
                               "--fmu-dir", str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                              cwd=ROOT)
@@ -237,14 +238,16 @@ def test_a_batch_that_kills_every_worker_it_runs_on_is_marked_failed_with_the_re
 
 
 @pytest.mark.parametrize("content, message", [
-    ('[parameters]\n"plant.spool" = { distribution = "uniform", tolerance = 0.1 }\n', "unknown parameter 'plant.spool'"),
+    ('[parameters]\n"plant.spool" = { distribution = "uniform", tolerance = 0.1 }\n',
+     "unknown parameter 'plant.spool'"),
     ('[parameters]\nm_l = { distribution = "uniform", tolerance = 0.1 }\n', "write controller.m_l or plant.m_l"),
     ('[parameters]\n"plant.area" = { distribution = "uniform", low = -1e-4, high = 4e-4 }\n',
      "low = -0.0001 is below the parameter's minimum 1e-09"),
     ('[parameters]\n"controller.u_max" = { distribution = "grid", values = [8.0, 12.0] }\n',
      "value = 12 is above the parameter's maximum 10"),
     ('samples = -4\n[parameters]\nkp = { distribution = "normal", std = 0.5 }\n', "samples = -4 must be a positive"),
-    ('metrics = ["overshoot"]\n[parameters]\nkp = { distribution = "normal", std = 0.5 }\n', "unknown metric 'overshoot'"),
+    ('metrics = ["overshoot"]\n[parameters]\nkp = { distribution = "normal", std = 0.5 }\n',
+     "unknown metric 'overshoot'"),
     ('[parameters]\nkp = { distribution = "normal", mean = 3.0 }\n', "normal needs std"),
 ])
 def test_a_bad_sweep_file_is_refused_in_one_line_with_exit_2_before_any_work(tmp_path, capsys, content, message):
@@ -416,7 +419,7 @@ def test_the_shipped_studies_run_as_a_section_of_the_experiments_report(tmp_path
 
 
 def test_the_sweep_benchmark_reports_every_configuration(fmu_dir):
-    from build_tools.bench_sweep import format_sweep_benchmark, sweep_benchmark
+    from grindfmu.build_tools.bench.sweep import format_sweep_benchmark, sweep_benchmark
     result = sweep_benchmark(fmu_dir, samples=2, stop_time=0.1, max_workers=1, repeats=1)
     for runtime in ("python", "c"):
         for key in ("bare_fresh", "bare_reset", "sync", "local1"):

@@ -4,8 +4,8 @@ import random
 
 import pytest
 
-from fmu_src.plant import LOAD_CELL, PlantParams, PneumaticPlantModel
-from fmu_src.trackers import PD, PID, PSMC, ClassicPSMC, TrackerParams, make_tracker
+from grindfmu.fmu_src.controller.trackers import PD, PID, PSMC, ClassicPSMC, TrackerParams, make_tracker
+from grindfmu.fmu_src.plant.model import LOAD_CELL, PlantParams, PneumaticPlantModel
 
 
 def _bisect_tau(s, F):
@@ -161,7 +161,7 @@ def test_psmc_proxy_error_decays_like_exp_minus_t_over_lambda_in_the_sliding_pha
     tracker, plant = cls(params), PneumaticPlantModel(PlantParams(contact_mode=LOAD_CELL))
     p_ref = plant.pressure + 1.5
     proxy, bound = [], []
-    for k in range(400):
+    for _k in range(400):
         a_prev = tracker.a1
         u = tracker.step(p_ref, plant.pressure)
         if cls is PSMC:  # tau = u - p_p / G at the bound F

@@ -3,8 +3,16 @@ import math
 
 import pytest
 
-from build_tools.tuning import TUNING_PLANTS, Job, Score, _constraints, _grid_best, coordinate_descent, job
-from fmu_src.plant import PlantParams
+from grindfmu.build_tools.experiments.tuning import (
+    TUNING_PLANTS,
+    Job,
+    Score,
+    _constraints,
+    _grid_best,
+    coordinate_descent,
+    job,
+)
+from grindfmu.fmu_src.plant.model import PlantParams
 
 
 def test_the_tuning_plants_are_the_design_plant_and_the_eight_corners_20_percent_off():

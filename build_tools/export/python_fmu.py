@@ -1,0 +1,251 @@
+"""The exporter of the Python-backed FMUs: fmu_src on the embedded-Python runtime of our C framework.
+
+Each FMU holds
+* ``resources/_grindfmu_<model>_<digest>/``: the ``fmu_src`` package, standard library only,
+  under a name unique to its content, so that two different FMUs in one process never
+  share a module, and two identical builds share identical code;
+* ``resources/python_runtime.txt``: the libpython and prefix of the interpreter that built
+  it, the runtime's second choice after ``$GRINDFMU_PYTHON_LIBRARY`` (see
+  ``fmu_src/runtime/backend_python.c``);
+* ``resources/drnn_pi.json`` (controller): the shipped dRNN-PI planner, and any planner given
+  with ``grindfmu build --planner``;
+* ``sources/``: the C framework, the Python back end and the headers generated from the
+  spec, with the one-line gcc command in ``README.txt``;
+* ``binaries/linux64/<model>.so``, compiled here with exactly that command;
+* ``modelDescription.xml`` from the interface spec (:mod:`modeldescription`), with
+  ``needsExecutionTool="false"``.
+
+The build is deterministic: the same sources, spec and options give the same
+bytes (fixed zip timestamps, a content-derived GUID, no build date).
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import sys
+import sysconfig
+from collections.abc import Mapping
+from pathlib import Path
+
+from grindfmu.build_tools.errors import BuildError
+from grindfmu.build_tools.export import sources as fmu_build
+from grindfmu.build_tools.export.sources import FMU_SRC_DIR as SOURCE_DIR
+from grindfmu.build_tools.export.sources import RUNTIME_DIR, ensure_built, with_start_values
+from grindfmu.fmu_src.interface import ModelSpec
+from grindfmu.fmu_src.registry import MODELS, SPECS
+
+DATA_DIR = Path(__file__).parents[1] / "data"
+#: the dRNN-PI identified on the default plant, shipped in every controller FMU (see data/README.md)
+DEFAULT_PLANNER = DATA_DIR / "drnn_pi.json"
+#: resource name of a planner given with ``grindfmu build --planner``
+PLANNER_RESOURCE = "planner.json"
+#: the C files of the runtime, in fmu_src/runtime
+RUNTIME_SOURCES = ("backend_python.c",)
+RUNTIME_HEADERS = ("backend_python.h",)
+RUNTIME_LIBRARIES = ("-ldl", "-lpthread")
+#: the interpreter record the runtime reads (key=value lines)
+PYTHON_RECORD = "python_runtime.txt"
+
+
+def source_files() -> list[Path]:
+    """The Python files of ``fmu_src`` that travel inside every FMU."""
+    return sorted(p for p in SOURCE_DIR.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def gcc_command(model_name: str, fmi_version: int = 2) -> str:
+    """The gcc command that builds a Python-backed FMU's binary from its ``sources/``."""
+    return fmu_build.gcc_command(model_name, fmi_version, fmu_build.framework_sources(fmi_version, RUNTIME_SOURCES),
+                                 RUNTIME_LIBRARIES)
+
+
+def content_hash(spec: ModelSpec, resources: Mapping[str, bytes]) -> str:
+    """First 10 hex digits of a SHA-256 over the sources, the runtime, the spec and the resources."""
+    h = hashlib.sha256()
+    for path in source_files() + sorted(RUNTIME_DIR.glob("*.[ch]")):
+        h.update(str(path.relative_to(SOURCE_DIR)).encode())
+        h.update(path.read_bytes())
+    for module in (__file__, fmu_build.__file__):
+        h.update(Path(module).read_bytes())
+    h.update(repr(spec).encode())
+    for name in sorted(resources):
+        h.update(name.encode())
+        h.update(resources[name])
+    return h.hexdigest()[:10]
+
+
+def python_record() -> bytes:
+    """``python_runtime.txt``: the shared libpython and the prefix of the interpreter running this build."""
+    libdir, soname = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME")
+    library = str(Path(libdir, soname)) if libdir and soname and Path(libdir, soname).exists() else ""
+    lines = [f"version={sys.version_info[0]}.{sys.version_info[1]}", f"library={library}",
+             f"home={sys.base_prefix}"]
+    return ("\n".join(lines) + "\n").encode()
+
+
+def _readme(spec: ModelSpec, package: str, command: str, fmi_version: int) -> str:
+    return f"""{spec.model_name}: a Python-backed FMU of grindfmu, on its embedded-Python runtime.
+
+The model is plain Python (resources/{package}/, standard library only). The binary is
+the grindfmu C framework with its Python back end; it needs a Python 3.10 or newer
+shared library on the machine (libpython3.X.so), not a Python in the host process.
+It finds one in this order: the host's own interpreter; $GRINDFMU_PYTHON_LIBRARY;
+the library named in resources/{PYTHON_RECORD}; libpython3.14 down to 3.10 by their
+usual names.
+
+Build the binary from these sources alone. In the folder the FMU was unzipped into
+({fmu_build.BINARY_DIRS[fmi_version]}/ under binaries/ is part of the FMU), run this one line:
+
+    {command}
+
+then zip that folder again (modelDescription.xml at the top of the zip) to get the FMU.
+No Python headers are needed: the CPython functions are looked up at run time.
+
+Files:
+  framework.c/.h       the framework: state machine, argument checks, FMU states, logging
+  {fmu_build.FRONT_ENDS[fmi_version]:<20} the FMI {fmi_version}.0 functions
+  backend_python.c/.h  the Python back end: finds and enters Python, calls the slave object
+  config.h             generated from the interface spec: identity, value references, sizes
+  variables.h          generated: variable table, start values, parameter bounds
+  fmi*.h               the FMI headers
+"""
+
+
+@dataclasses.dataclass(frozen=True)
+class BuildPlan:
+    """The files of one Python-backed FMU before compilation (``files``: path in the FMU -> bytes)."""
+
+    spec: ModelSpec
+    files: dict[str, bytes]
+    digest: str
+    command: str
+    fmi_version: int
+
+    @property
+    def package(self) -> str:
+        """The content-unique name of the bundled ``fmu_src``."""
+        return f"_grindfmu_{self.spec.model_name}_{self.digest}"
+
+
+def plan_build(model_name: str, *, start_values: Mapping[str, object] | None = None,
+               resources: Mapping[str, bytes] | None = None, slave: tuple[str, str] | None = None,
+               modules: Mapping[str, bytes] | None = None, fmi_version: int = 2) -> BuildPlan:
+    """Resolve the spec, resources and content digest of one FMU, and collect its files.
+
+    ``slave`` and ``modules`` (see :func:`build_fmu`) replace the slave class and add modules.
+    """
+    if model_name not in SPECS:
+        raise BuildError(f"unknown FMU {model_name!r}; choose one of {', '.join(SPECS)}")
+    spec = with_start_values(SPECS[model_name], dict(start_values or {}))
+    resources = {**shipped_resources(model_name), **(resources or {})}
+    modules = dict(modules or {})
+    module, cls = slave or MODELS[model_name].slave
+    fmu_build.check_fmi_version(fmi_version)
+    digest = content_hash(spec, {**resources, **{f"module:{k}": v for k, v in modules.items()},
+                                 "slave": f"{module}:{cls}".encode(), "fmi": f"{fmi_version}".encode()})
+    package = f"_grindfmu_{model_name}_{digest}"
+    defines = {"PY_PACKAGE": package, "PY_SLAVE_MODULE": module, "PY_SLAVE_CLASS": cls}
+    build = fmu_build.source_build(spec, fmi_version=fmi_version, digest=digest, back_end=RUNTIME_SOURCES,
+                                   headers=RUNTIME_HEADERS, libraries=RUNTIME_LIBRARIES,
+                                   model_header="backend_python.h", defines=defines)
+    files = dict(build.files)
+    for path in source_files():
+        files[f"resources/{package}/{path.relative_to(SOURCE_DIR).as_posix()}"] = path.read_bytes()
+    for name, data in modules.items():
+        files[f"resources/{package}/{name}"] = data
+    for name, data in resources.items():
+        files[f"resources/{name}"] = data
+    files[f"resources/{PYTHON_RECORD}"] = python_record()
+    files["sources/README.txt"] = _readme(spec, package, build.command, fmi_version).encode()
+    return BuildPlan(spec, files, digest, build.command, fmi_version)
+
+
+def shipped_resources(model_name: str) -> dict[str, bytes]:
+    """Resources every build of an FMU carries: the default dRNN-PI planner for the controller.
+
+    It is shipped, not selected: ``planner_model`` stays ``""`` (the static line)
+    unless a master sets it to ``drnn_pi.json``.
+    """
+    if model_name == "GrindingController" and DEFAULT_PLANNER.exists():
+        return {DEFAULT_PLANNER.name: DEFAULT_PLANNER.read_bytes()}
+    return {}
+
+
+def read_planner(planner_file: str | Path):
+    """The bytes of a hysteresis-model JSON and the model they load as (BuildError if they do not)."""
+    from grindfmu.fmu_src.controller.hysteresis import load_model
+    path = Path(planner_file)
+    try:
+        data = path.read_bytes()
+        return data, load_model(json.loads(data))
+    except (OSError, ValueError) as exc:
+        raise BuildError(f"planner {path}: {exc}") from None
+
+
+def planner_options(planner_file: str | Path) -> tuple[dict, dict]:
+    """Start values and resources that ship ``planner_file`` and select it (``grindfmu build --planner``)."""
+    data, _ = read_planner(planner_file)
+    return {"planner_model": PLANNER_RESOURCE}, {PLANNER_RESOURCE: data}
+
+
+def build_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str, object] | None = None,
+              resources: Mapping[str, bytes] | None = None, slave: tuple[str, str] | None = None,
+              modules: Mapping[str, bytes] | None = None, fmi_version: int = 2) -> Path:
+    """Build one Python-backed FMU.
+
+    Parameters
+    ----------
+    model_name : str
+        ``GrindingController`` or ``PneumaticPlant``.
+    out_dir : path
+        Folder for ``<model_name>.fmu`` (written atomically).
+    start_values : mapping, optional
+        Start values to change, by variable name; they go into the XML and into the
+        runtime's generated start values.
+    resources : mapping, optional
+        Extra resource files, name -> bytes (e.g. an identified planner model).
+    slave : (str, str), optional
+        The slave class as (module inside the bundled package, class name); the model's own
+        slave (:data:`fmu_src.registry.MODELS`) if omitted. It must serve the same interface spec.
+    modules : mapping, optional
+        More modules for the bundled package, path inside it -> source bytes (e.g. a
+        slave subclass).
+    fmi_version : int
+        2 or 3: the front end and the model description.
+
+    Returns
+    -------
+    Path
+        The FMU.
+
+    Raises
+    ------
+    BuildError
+        On an unknown FMU or variable, or a failed compilation (gcc is needed).
+    """
+    plan = plan_build(model_name, start_values=start_values, resources=resources, slave=slave, modules=modules,
+                      fmi_version=fmi_version)
+    return fmu_build.compile_and_pack(plan.files, model_name, plan.command, Path(out_dir) / f"{model_name}.fmu",
+                                     fmi_version)
+
+
+def ensure_fmus(cache_dir: str | Path, *, fmi_version: int = 2) -> dict[str, Path]:
+    """Both default FMUs in ``cache_dir``, rebuilt only when missing or stale (their digest differs)."""
+    return ensure_built(cache_dir, lambda name: plan_build(name, fmi_version=fmi_version).digest,
+                        lambda name, folder: build_fmu(name, folder, fmi_version=fmi_version))
+
+
+def build_all(out_dir: str | Path, *, planner: str | Path | None = None, fmi_version: int = 2) -> dict[str, Path]:
+    """Build both FMUs into ``out_dir``; returns model name -> path.
+
+    Parameters
+    ----------
+    planner : path, optional
+        A hysteresis-model JSON (``grindfmu identify``) to ship in the controller and select.
+    """
+    start_values, resources = planner_options(planner) if planner is not None else ({}, {})
+    return {
+        "GrindingController": build_fmu("GrindingController", out_dir, start_values=start_values,
+                                        resources=resources, fmi_version=fmi_version),
+        "PneumaticPlant": build_fmu("PneumaticPlant", out_dir, fmi_version=fmi_version),
+    }

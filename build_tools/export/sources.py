@@ -1,0 +1,400 @@
+"""What both FMU exporters share: start values, the C sources generated from a spec, gcc, the zip, the cache.
+
+The two runtimes of an FMU, the native C twins (:mod:`build_tools.export.c_fmu`) and the
+embedded-Python runtime (:mod:`build_tools.export.python_fmu`), both compile the C framework
+``fmu_src/runtime/framework.c`` with a back end. This module writes what the
+framework needs from the interface spec, ``config.h`` (identity, value references,
+store slots and sizes, enumerations, constants) and ``variables.h`` (the variable
+table, start values and parameter bounds); compiles with one documented gcc
+command; packs the deterministic zip (sorted entries, fixed timestamps); and keeps
+a folder of FMUs current by the build digest each carries in its ``config.h``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import re
+import shlex
+import shutil
+import subprocess
+import tempfile
+import zipfile
+from collections.abc import Callable, Mapping
+from pathlib import Path
+
+import fmpy
+
+from grindfmu import fmu_src
+from grindfmu.build_tools.errors import BuildError
+from grindfmu.build_tools.files import write_zip
+from grindfmu.fmu_src.controller.slave import STEP_TOLERANCE
+from grindfmu.fmu_src.interface import STORE_OF_TYPE as _STORE
+from grindfmu.fmu_src.interface import ModelSpec, Variable
+from grindfmu.fmu_src.parameters import fmi_name
+from grindfmu.fmu_src.plant import model as plant_module
+from grindfmu.fmu_src.registry import MODELS, SPECS
+
+FMU_SRC_DIR = Path(fmu_src.__file__).parent
+#: the C framework and its back ends
+RUNTIME_DIR = FMU_SRC_DIR / "runtime"
+#: every hand-written C file by its name in an FMU's flat ``sources/``: the runtime's, then each model's
+C_FILES = {**{p.name: p for p in sorted(RUNTIME_DIR.glob("*.[ch]"))},
+           **{Path(f).name: FMU_SRC_DIR / f for entry in MODELS.values() for f in entry.c_sources}}
+FMI_HEADER_DIR = Path(fmpy.__file__).parent / "c-code"
+#: the FMI headers (from fmpy) each version's sources need; the core speaks in the FMI 2.0 types
+FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+               3: ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h", "fmi3Functions.h", "fmi3FunctionTypes.h",
+                   "fmi3PlatformTypes.h")}
+#: the framework's front end of each FMI version
+FRONT_ENDS = {2: "fmi2_functions.c", 3: "fmi3_functions.c"}
+#: the folder of the 64-bit Linux binary, as each version names it
+BINARY_DIRS = {2: "linux64", 3: "x86_64-linux"}
+FMI_VERSIONS = (2, 3)
+#: C flags: C99, no contraction into FMA and no fast-math, so the arithmetic is Python's
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra")
+MAX_STRING_LENGTH = 256  # framework.h
+
+_C_KEYWORDS = frozenset(
+    "auto break case char const continue default do double else enum extern float for goto if inline int "
+    "long register restrict return short signed sizeof static struct switch typedef union unsigned void "
+    "volatile while _Bool _Complex _Imaginary".split())
+_TYPES = {"Real": "TYPE_REAL", "Integer": "TYPE_INTEGER", "Enumeration": "TYPE_ENUMERATION",
+          "Boolean": "TYPE_BOOLEAN", "String": "TYPE_STRING"}
+
+
+def check_fmi_version(fmi_version: int) -> int:
+    """``fmi_version`` if it is 2 or 3 (BuildError otherwise)."""
+    if fmi_version not in FMI_VERSIONS:
+        raise BuildError(f"FMI version {fmi_version!r} is not supported; choose 2 or 3")
+    return fmi_version
+
+
+def binary_path(model_name: str, fmi_version: int) -> str:
+    """Where an FMU keeps its 64-bit Linux binary."""
+    return f"binaries/{BINARY_DIRS[fmi_version]}/{model_name}.so"
+
+
+def framework_sources(fmi_version: int, back_end: tuple[str, ...]) -> tuple[str, ...]:
+    """The C files an FMU compiles: the core, the front end of its FMI version and the back end's files."""
+    return ("framework.c", FRONT_ENDS[fmi_version], *back_end)
+
+
+def gcc_command(model_name: str, fmi_version: int, sources: tuple[str, ...], libraries: tuple[str, ...]) -> str:
+    """The one-line gcc command that builds an FMU's binary, run in the folder it was unzipped into.
+
+    Parameters
+    ----------
+    model_name : str
+        The FMU (its binary is :func:`binary_path`).
+    fmi_version : int
+        2 or 3.
+    sources : tuple of str
+        The C files in ``sources/``.
+    libraries : tuple of str
+        Linker flags after the sources.
+    """
+    return " ".join(("gcc", *CFLAGS, "-shared", "-Isources", f"-o {binary_path(model_name, fmi_version)}",
+                     *(f"sources/{name}" for name in sources), *libraries))
+
+
+def with_start_values(spec: ModelSpec, start_values: Mapping[str, object]) -> ModelSpec:
+    """The spec with some start values replaced (unknown names raise BuildError)."""
+    names = {v.name for v in spec.variables}
+    unknown = sorted(set(start_values) - names)
+    if unknown:
+        raise BuildError(f"{spec.model_name} has no variable {', '.join(unknown)}")
+    variables = tuple(dataclasses.replace(v, start=type(v.start)(start_values[v.name]))
+                      if v.name in start_values else v for v in spec.variables)
+    return dataclasses.replace(spec, variables=variables)
+
+
+# --------------------------------------------------------------------------- C literals
+
+
+def _c_double(value: float) -> str:
+    """A C double literal that reads back exactly (Python's repr is the shortest round-trip form)."""
+    value = float(value)
+    if value != value or value in (float("inf"), float("-inf")):
+        raise BuildError(f"{value!r} has no C literal here (values must be finite)")
+    text = repr(value)
+    return text if any(c in text for c in ".en") else text + ".0"
+
+
+def _c_string(text: str) -> str:
+    if not text.isascii() or any(ord(c) < 32 for c in text):
+        raise BuildError(f"string {text!r} must be printable ASCII to be a C literal")
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _c_array(values) -> str:
+    values = list(values) or [0.0]
+    return "{" + ", ".join(_c_double(v) for v in values) + "}"
+
+
+def _c_matrix(rows, cols: int) -> str:
+    rows = [list(r) for r in rows] or [[0.0] * max(cols, 1)]
+    return "{" + ", ".join(_c_array(r if r else [0.0]) for r in rows) + "}"
+
+
+def _identifier(spec: ModelSpec, v: Variable) -> str:
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", v.name) or v.name in _C_KEYWORDS:
+        raise BuildError(f"{spec.model_name}: variable name {v.name!r} is not usable as a C identifier")
+    return v.name
+
+
+# --------------------------------------------------------------------------- generated headers
+
+def config_header(spec: ModelSpec, guid: str, digest: str, *, model_header: str,
+                  defines: Mapping[str, str] | None = None) -> str:
+    """``config.h``: identity, value references, store slots and sizes, enumerations, constants.
+
+    Parameters
+    ----------
+    model_header : str
+        The header of the back end's ``ModelData``.
+    defines : mapping, optional
+        More string constants for the back end, name -> value (written as C string literals).
+    """
+    slots = {name: index for name, (_, index) in spec.slots().items()}
+    counts = spec.store_sizes()
+    inputs = [v for v in spec.variables if v.causality == "input"]
+    for v in inputs:
+        if v.type != "Real":
+            raise BuildError(f"{spec.model_name}: input {v.name!r} is {v.type}; the C framework checks Real inputs")
+    lines = [
+        f"/* config.h: {spec.model_name}, generated by grindfmu (build_tools/export/sources.py) from the",
+        " * interface spec fmu_src/interface.py. Do not edit: rebuild the FMU instead. */",
+        "#ifndef CONFIG_H",
+        "#define CONFIG_H",
+        "",
+        f"#define MODEL_NAME {_c_string(spec.model_name)}",
+        f"#define MODEL_GUID {_c_string(guid)}",
+        f"#define MODEL_BUILD_DIGEST {_c_string(digest)}",
+        f"#define MODEL_HEADER {_c_string(model_header)}",
+        "",
+        "/* value references: the positions in the interface spec */",
+    ]
+    for vr, v in enumerate(spec.variables):
+        lines.append(f"#define VR_{_identifier(spec, v)} {vr}u")
+    lines += [f"#define NUMBER_OF_VARIABLES {len(spec.variables)}", "",
+              "/* each variable's slot in the store of its type "
+              "(r Real, i Integer and Enumeration, b Boolean, s String) */"]
+    for v in spec.variables:
+        lines.append(f"#define {_STORE[v.type]}_{v.name} {slots[v.name]}")
+    for store, name in (("R", "REALS"), ("I", "INTEGERS"), ("B", "BOOLEANS"), ("S", "STRINGS")):
+        lines.append(f"#define N_{name} {counts[store]}")
+        lines.append(f"#define N_{name}_ALLOC {max(counts[store], 1)}")
+    lines += [f"#define N_INPUTS {len(inputs)}", f"#define N_INPUTS_ALLOC {max(len(inputs), 1)}", ""]
+    if defines:
+        lines.append("/* the back end's constants */")
+        lines += [f"#define {name} {_c_string(value)}" for name, value in defines.items()]
+        lines.append("")
+    lines += ["/* declared bounds */"]
+    for v in spec.variables:
+        if v.min is not None:
+            lines.append(f"#define MIN_{v.name} {_c_double(v.min)}")
+        if v.max is not None:
+            lines.append(f"#define MAX_{v.name} {_c_double(v.max)}")
+    lines += ["", "/* enumeration items */"]
+    for v in spec.variables:
+        if v.type == "Enumeration":
+            for k, item in enumerate(v.enum):
+                lines.append(f"#define {v.name.upper()}_{item.upper()} {k}")
+            lines.append(f"#define ENUM_COUNT_{v.name} {len(v.enum)}")
+            choices = ", ".join(f"{k} ({item})" for k, item in enumerate(v.enum))
+            lines.append(f"#define ENUM_CHOICES_{v.name} {_c_string(choices)}")
+    groups = MODELS[spec.model_name].parameter_groups
+    lines += ["", "/* parameter groups: the parameter dataclasses, checked in this order */", "enum {"]
+    lines += [f"    GROUP_{cls.__name__} = {k}," for k, cls in enumerate(groups)]
+    lines += ["};", f"#define N_PARAMETER_GROUPS {len(groups)}", "",
+              "/* constants of the Python model */",
+              f"#define BAR {_c_double(plant_module.BAR)}  /* Pa per bar */",
+              f"#define STEP_TOLERANCE {_c_double(STEP_TOLERANCE)}  /* step = n T, relative to the step */",
+              "", "#endif", ""]
+    return "\n".join(lines)
+
+
+def variables_header(spec: ModelSpec) -> str:
+    """``variables.h``: the variable table, start values, inputs and parameter bounds (framework only)."""
+    causality = {"parameter": "CAUSALITY_PARAMETER", "input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT",
+                 "local": "CAUSALITY_LOCAL"}
+    variability = {"fixed": "VARIABILITY_FIXED", "tunable": "VARIABILITY_TUNABLE",
+                   "discrete": "VARIABILITY_DISCRETE", "continuous": "VARIABILITY_CONTINUOUS"}
+    for v in spec.variables:
+        if v.causality not in causality or v.variability not in variability:
+            raise BuildError(f"{spec.model_name}: variable {v.name!r} is {v.causality}/{v.variability}, "
+                             "which the C framework does not handle")
+    lines = [f"/* variables.h: {spec.model_name}, generated by grindfmu from fmu_src/interface.py. Do not edit. */",
+             "#ifndef VARIABLES_H", "#define VARIABLES_H", "",
+             "static const VariableInfo VARIABLES[NUMBER_OF_VARIABLES] = {"]
+    for v in spec.variables:
+        lines.append(f"    {{{_c_string(v.name)}, {_TYPES[v.type]}, {causality[v.causality]}, "
+                     f"{variability[v.variability]}, {_STORE[v.type]}_{v.name}}},")
+    lines.append("};")
+
+    def starts(types):
+        return [v for v in spec.variables if v.type in types]
+    reals = starts(("Real",))
+    integers = starts(("Integer", "Enumeration"))
+    booleans = starts(("Boolean",))
+    strings = starts(("String",))
+    for v in strings:
+        if len(str(v.start)) >= MAX_STRING_LENGTH:
+            raise BuildError(f"start value of {v.name} is longer than {MAX_STRING_LENGTH - 1} characters")
+    lines.append("static const fmi2Real REAL_START[N_REALS_ALLOC] = {"
+                 + (", ".join(_c_double(v.start) for v in reals) or "0.0") + "};")
+    lines.append("static const fmi2Integer INTEGER_START[N_INTEGERS_ALLOC] = {"
+                 + (", ".join(str(int(v.start)) for v in integers) or "0") + "};")
+    lines.append("static const fmi2Boolean BOOLEAN_START[N_BOOLEANS_ALLOC] = {"
+                 + (", ".join("fmi2True" if v.start else "fmi2False" for v in booleans) or "fmi2False") + "};")
+    lines.append("static const char *const STRING_START[N_STRINGS_ALLOC] = {"
+                 + (", ".join(_c_string(str(v.start)) for v in strings) or '""') + "};")
+    inputs = [v for v in spec.variables if v.causality == "input"]
+    lines.append("static const unsigned INPUT_VRS[N_INPUTS_ALLOC] = {"
+                 + (", ".join(f"VR_{v.name}" for v in inputs) or "0") + "};")
+    lines.append("")
+    groups = MODELS[spec.model_name].parameter_groups
+    for cls in groups:
+        lines.append(f"static const ParameterBound {cls.__name__}_BOUNDS[] = {{")
+        for f in dataclasses.fields(cls):
+            v = spec.variable(fmi_name(f.name))
+            lo, hi = f.metadata.get("min"), f.metadata.get("max")
+            lines.append(f"    {{VR_{v.name}, {int(lo is not None)}, {_c_double(lo or 0.0)}, "
+                         f"{int(hi is not None)}, {_c_double(hi or 0.0)}}},")
+        lines.append("};")
+    lines.append("static const ParameterGroup PARAMETER_GROUPS[N_PARAMETER_GROUPS] = {")
+    for cls in groups:
+        lines.append(f"    {{{_c_string(cls.__name__)}, {cls.__name__}_BOUNDS, "
+                     f"{len(dataclasses.fields(cls))}}},")
+    lines += ["};", "", "#endif", ""]
+    return "\n".join(lines)
+
+
+def fmi_headers(fmi_version: int) -> dict[str, bytes]:
+    """The FMI headers (from fmpy) one version's sources need, as ``sources/`` entries of an FMU."""
+    files = {}
+    for name in FMI_HEADERS[fmi_version]:
+        path = FMI_HEADER_DIR / name
+        if not path.exists():
+            raise BuildError(f"the FMI header {path} is missing (it ships with fmpy)")
+        files[f"sources/{name}"] = path.read_bytes()
+    return files
+
+
+@dataclasses.dataclass(frozen=True)
+class SourceBuild:
+    """The model description and ``sources/`` of an FMU on the framework, and the command that compiles them."""
+
+    files: dict[str, bytes]
+    guid: str
+    command: str
+
+
+def source_build(spec: ModelSpec, *, fmi_version: int, digest: str, back_end: tuple[str, ...],
+                 headers: tuple[str, ...], libraries: tuple[str, ...], model_header: str,
+                 defines: Mapping[str, str] | None = None) -> SourceBuild:
+    """The modelDescription.xml and ``sources/`` of an FMU on the C framework.
+
+    Parameters
+    ----------
+    spec : ModelSpec
+        The interface spec, start values applied.
+    fmi_version : int
+        2 (``SourceFiles`` in the model description) or 3 (``sources/buildDescription.xml``).
+    digest : str
+        The build digest ``config.h`` carries (the build cache compares it).
+    back_end : tuple of str
+        The back end's C files (names in :data:`C_FILES`), compiled after the core and the front end.
+    headers : tuple of str
+        The back end's headers (names in :data:`C_FILES`).
+    libraries : tuple of str
+        Linker flags (``-lm``, ...).
+    model_header, defines
+        As :func:`config_header` takes them.
+    """
+    from grindfmu.modeldescription import model_description_xml
+    from grindfmu.modeldescription.fmi3 import build_description_xml
+    from grindfmu.modeldescription.fmi3 import model_description_xml as model_description3_xml
+    check_fmi_version(fmi_version)
+    sources = framework_sources(fmi_version, back_end)
+    if fmi_version == 2:
+        xml = model_description_xml(spec, needs_execution_tool=False, source_files=sources)
+        guid = re.search(rb'guid="([^"]+)"', xml).group(1).decode()
+    else:
+        xml = model_description3_xml(spec)
+        guid = re.search(rb'instantiationToken="([^"]+)"', xml).group(1).decode()
+    files = {"modelDescription.xml": xml}
+    for name in sources + ("framework.h",) + headers:
+        files[f"sources/{name}"] = C_FILES[name].read_bytes()
+    files.update(fmi_headers(fmi_version))
+    files["sources/config.h"] = config_header(spec, guid, digest, model_header=model_header,
+                                              defines=defines).encode()
+    files["sources/variables.h"] = variables_header(spec).encode()
+    if fmi_version == 3:
+        files["sources/buildDescription.xml"] = build_description_xml(
+            spec.model_name, sources, libraries=[flag[2:] for flag in libraries if flag.startswith("-l")],
+            compiler_options=" ".join(CFLAGS))
+    return SourceBuild(files, guid, gcc_command(spec.model_name, fmi_version, sources, libraries))
+
+
+def compile_binary(folder: str | Path, model_name: str, command: str, fmi_version: int = 2) -> str:
+    """Run a gcc ``command`` (:func:`gcc_command`) in an unzipped FMU ``folder``.
+
+    Returns gcc's messages (warnings).
+
+    Raises
+    ------
+    BuildError
+        If gcc is missing or the compilation fails.
+    """
+    folder = Path(folder)
+    (folder / binary_path(model_name, fmi_version)).parent.mkdir(parents=True, exist_ok=True)
+    if shutil.which("gcc") is None:
+        raise BuildError("gcc is needed to build the C twin of the FMUs, and it is not on PATH")
+    result = subprocess.run(shlex.split(command), cwd=folder, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise BuildError(f"gcc could not build {model_name}:\n{result.stderr.strip()}")
+    return result.stderr
+
+
+def pack_fmu(entries: Mapping[str, bytes], target: str | Path) -> Path:
+    """Write an FMU's ``entries`` as a deterministic zip, atomically (``binaries/`` executable)."""
+    return write_zip(target, entries, executable_prefix="binaries/")
+
+
+def compile_and_pack(files: Mapping[str, bytes], model_name: str, command: str, target: str | Path,
+                     fmi_version: int = 2) -> Path:
+    """Write ``files`` into a stage folder, run the gcc ``command`` there, and zip it all with the binary."""
+    with tempfile.TemporaryDirectory(prefix="grindfmu_build_") as tmp:
+        stage = Path(tmp)
+        for name, data in files.items():
+            (stage / name).parent.mkdir(parents=True, exist_ok=True)
+            (stage / name).write_bytes(data)
+        compile_binary(stage, model_name, command, fmi_version)
+        binary = binary_path(model_name, fmi_version)
+        entries = dict(files)
+        entries[binary] = (stage / binary).read_bytes()
+    return pack_fmu(entries, target)
+
+
+def built_digest(fmu_path: str | Path) -> str | None:
+    """The build digest an FMU of either runtime carries in its ``sources/config.h``, or None if unreadable."""
+    try:
+        with zipfile.ZipFile(fmu_path) as z:
+            text = z.read("sources/config.h").decode()
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return None
+    match = re.search(r'#define MODEL_BUILD_DIGEST "([0-9a-f]+)"', text)
+    return match.group(1) if match else None
+
+
+def ensure_built(cache_dir: str | Path, digest: Callable[[str], str],
+                 build: Callable[[str, Path], Path]) -> dict[str, Path]:
+    """``cache_dir/<model>.fmu`` for every FMU, calling ``build(model, cache_dir)`` where it is missing or
+    stale: where the digest it carries differs from ``digest(model)``, the digest a build would have now."""
+    paths = {}
+    for model_name in SPECS:
+        path = Path(cache_dir) / f"{model_name}.fmu"
+        if built_digest(path) != digest(model_name):
+            build(model_name, Path(cache_dir))
+        paths[model_name] = path
+    return paths

@@ -1,0 +1,88 @@
+"""PNG plots of tracking runs with matplotlib (Agg backend, no screen needed).
+
+Legends sit in a column to the right of the axes, so that they never cover data.
+"""
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from grindfmu.build_tools.files import atomic_path  # noqa: E402
+
+LEGEND_WIDTH = 0.19  #: share of the figure's width kept free for the legend
+
+
+def _save(fig, path: str | os.PathLike) -> Path:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def _legend_outside(fig, axes) -> None:
+    """One legend per axes with labelled lines, in the free column right of it."""
+    for ax in axes:
+        handles, labels = ax.get_legend_handles_labels()
+        if handles:
+            ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    fig.subplots_adjust(right=1.0 - LEGEND_WIDTH)
+
+
+def plot_tracking(runs: Mapping[str, Mapping[str, Sequence[float]]], path: str | os.PathLike,
+                  title: str = "", *, window: tuple[float, float] | None = None) -> Path:
+    """Force and its error, pressure and voltage of one or more runs of the same case.
+
+    Panels: contact force with its reference; force error ``F_ref - F``; pressure
+    with each run's reference (dotted); valve voltage.
+
+    Parameters
+    ----------
+    runs : mapping
+        Label -> series with ``time``, ``force_ref``, ``force``, ``pressure_ref``,
+        ``pressure`` and ``voltage``.
+    path : path
+        PNG file to write (atomically).
+    title : str
+        Figure title.
+    window : (start, end), optional
+        Time span to show [s]; the whole run if omitted.
+    """
+    fig, axes = plt.subplots(4, 1, figsize=(9.5, 9.5), sharex=True,
+                             gridspec_kw={"height_ratios": (3, 2, 3, 2)})
+    first = next(iter(runs.values()))
+
+    def cut(s, name):
+        t, y = np.asarray(s["time"]), np.asarray(s[name])
+        keep = slice(None) if window is None else (t >= window[0]) & (t <= window[1])
+        return t[keep], y[keep]
+
+    axes[0].plot(*cut(first, "force_ref"), "k--", lw=1, label="reference")
+    for label, s in runs.items():
+        line, = axes[0].plot(*cut(s, "force"), lw=1.1, label=label)
+        color = line.get_color()
+        t, f = cut(s, "force")
+        _, fr = cut(s, "force_ref")
+        axes[1].plot(t, fr - f, lw=0.9, color=color, label=label)
+        axes[2].plot(*cut(s, "pressure"), lw=1.1, color=color, label=label)
+        axes[2].plot(*cut(s, "pressure_ref"), ":", lw=1, color=color)
+        axes[3].plot(*cut(s, "voltage"), lw=0.8, color=color, label=label)
+    axes[1].axhline(0.0, color="k", lw=0.6)
+    axes[0].set_ylabel("contact force [N]")
+    axes[1].set_ylabel("F_ref - F [N]")
+    axes[2].set_ylabel("pressure [bar]\n(dotted: reference)")
+    axes[3].set_ylabel("voltage [V]")
+    axes[3].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0 - LEGEND_WIDTH, 1.0))
+    _legend_outside(fig, axes)
+    return _save(fig, path)

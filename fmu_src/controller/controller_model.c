@@ -1,0 +1,450 @@
+/* controller_model.c: the GrindingController C twin, equation for equation.
+ *
+ * planner (fmu_src/controller/planner.py):
+ *     F_p,ref = F_ref - m g cos(angle) + f_hat + trim,   p_ref = clamp(H^-1(F_p,ref), p_min, p_max)
+ * with H^-1 the static line (F + F_0)/(A 1e5) or the baked PI / RBF-PI / dRNN-PI model;
+ * with the guide friction in the direction of the planned motion, a lead on the force
+ * reference and the optional force trim (a PI on the low-passed measured force);
+ * tracker (fmu_src/controller/trackers.py): the 2-DOF PSMC (default), PID, PD or the classic PSMC;
+ * FMI behaviour (fmu_src/controller/slave.py): a step of n T runs n samples with the
+ * inputs held; a bad step is refused with the voltage held.
+ *
+ * Every expression keeps the operation order of the Python code (Python evaluates
+ * a + b + c as (a + b) + c), so with -ffp-contract=off the results are the Python
+ * twin's, bit for bit.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#define PLANNER_DEFINE_TABLES  /* the baked planner's arrays, from planner_data.h */
+#include "framework.h"
+
+#define PI_RAD 3.141592653589793        /* math.pi */
+#define MAX_SAMPLES_PER_STEP 1e15       /* a longer step is refused instead of run for ages */
+
+enum { WARN_FORCE_REF = 0, WARN_PRESSURE = 1 };
+
+/* Python's max(a, b) and min(a, b): the first argument unless the second is strictly beyond it */
+static double py_max(double a, double b) { return b > a ? b : a; }
+static double py_min(double a, double b) { return b < a ? b : a; }
+/* trackers._clamp */
+static double clamp(double value, double lo, double hi) { return value < lo ? lo : value > hi ? hi : value; }
+
+/* ============================================================ hysteresis.py */
+
+static int n_operators(const Inverse *inv) { return inv->kind == INVERSE_STATIC ? 0 : PLANNER_N; }
+
+/* _rest_unit: root of h - tanh(a + alpha h + beta) between 0 and the sign of tanh(a + beta) */
+static double rest_unit(double a, double alpha, double beta) {
+    double t0 = tanh(a + 0.0 + beta), lo, hi, h;
+    int k;
+    if (t0 == 0.0) return 0.0;
+    if (t0 > 0.0) { lo = 0.0; hi = 1.0; } else { lo = -1.0; hi = 0.0; }
+    h = t0;
+    for (k = 0; k < 200; k++) {
+        double t = tanh(a + alpha * h + beta);
+        double g = h - t, dg, h_new;
+        if (g == 0.0) return h;
+        if (g < 0.0) lo = h; else hi = h;
+        dg = 1.0 - alpha * (1.0 - t * t);
+        h_new = dg > 0.0 ? h - g / dg : lo;
+        if (!(lo < h_new && h_new < hi)) h_new = 0.5 * (lo + hi);
+        if (h_new == h || fabs(h_new - h) <= 1e-17 + 2.2e-16 * fabs(h)) return h_new;
+        h = h_new;
+    }
+    return h;
+}
+
+/* HysteresisModel.reset (and DRNNPIModel.reset): the input at rest at v0 forever */
+static int inverse_reset(Inverse *inv, double v0, char *why, size_t size) {
+    int i, j;
+    char a[REPR_LENGTH];
+    if (v0 - v0 != 0.0) {
+        snprintf(why, size, "input v0 = %s is not finite", fw_repr(v0, a));
+        return 0;
+    }
+    for (i = 0; i < n_operators(inv); i++) inv->y[i] = v0;
+    inv->v_prev = v0;
+    inv->started = 1;
+    if (inv->kind == INVERSE_BAKED && PLANNER_MODEL == PLANNER_DRNN_PI) {
+        double x0 = (inv->v_prev - PLANNER_INPUT_OFFSET) / PLANNER_INPUT_SCALE;
+        for (j = 0; j < PLANNER_M; j++)
+            inv->h[j] = rest_unit(PLANNER_W_HX[j][0] * x0 + PLANNER_W_HX[j][1] * 0.0, PLANNER_ALPHA[j], PLANNER_BETA[j]);
+    }
+    return 1;
+}
+
+/* HysteresisModel._update_plays */
+static void update_plays(Inverse *inv, double v) {
+    int i;
+    for (i = 0; i < n_operators(inv); i++) {
+        double r = PLANNER_THRESHOLDS[i];
+        double hi = v + r, lo, yi = inv->y[i];
+        if (yi > hi) yi = hi;
+        lo = v - r;
+        if (yi < lo) yi = lo;
+        inv->y[i] = yi;
+    }
+}
+
+/* HysteresisModel.step: one sample, force v [N] -> pressure [bar]; 0 (why set) if v0 is not finite */
+static int inverse_step(Inverse *inv, double v, double *out, char *why, size_t size) {
+    double acc = 0.0;
+    int i, j;
+    if (!inv->started && !inverse_reset(inv, v, why, size)) return 0;
+    if (inv->kind == INVERSE_STATIC || PLANNER_MODEL == PLANNER_PI) {
+        double w0 = inv->kind == INVERSE_STATIC ? inv->w0 : PLANNER_W0;
+        double bias = inv->kind == INVERSE_STATIC ? inv->bias : PLANNER_BIAS;
+        inv->v_prev = v;
+        update_plays(inv, v);
+        for (i = 0; i < n_operators(inv); i++) acc += PLANNER_WEIGHTS[i] * inv->y[i];
+        *out = w0 * v + acc + bias;
+    } else if (PLANNER_MODEL == PLANNER_RBF_PI) {
+        double rate = (v - inv->v_prev) / PLANNER_SAMPLE_PERIOD;
+        inv->v_prev = v;
+        for (j = 0; j < PLANNER_J; j++) {
+            double z = (rate - PLANNER_CENTERS[j]) / PLANNER_WIDTH;
+            inv->phi[j] = exp(-(z * z));
+        }
+        update_plays(inv, v);
+        for (i = 0; i < PLANNER_N; i++) {
+            double s = 0.0;
+            for (j = 0; j < PLANNER_J; j++) s += PLANNER_RBF_W[i][j] * inv->phi[j];
+            acc += (s + PLANNER_C[i]) * inv->y[i];
+        }
+        *out = PLANNER_W0 * v + acc + PLANNER_BIAS;
+    } else {  /* PLANNER_DRNN_PI: the RBF-PI's rate weights (PLANNER_RBF_W = V) plus the recurrent correction */
+        double rate = (v - inv->v_prev) / PLANNER_SAMPLE_PERIOD;
+        double x0 = (v - PLANNER_INPUT_OFFSET) / PLANNER_INPUT_SCALE;
+        double x1 = rate / PLANNER_RATE_SCALE;
+        inv->v_prev = v;
+        for (j = 0; j < PLANNER_J; j++) {
+            double z = (rate - PLANNER_CENTERS[j]) / PLANNER_WIDTH;
+            inv->phi[j] = exp(-(z * z));
+        }
+        for (j = 0; j < PLANNER_M; j++)
+            inv->h[j] = tanh(PLANNER_W_HX[j][0] * x0 + PLANNER_W_HX[j][1] * x1 + PLANNER_ALPHA[j] * inv->h[j]
+                             + PLANNER_BETA[j]);
+        update_plays(inv, v);
+        for (i = 0; i < PLANNER_N; i++) {
+            double s = 0.0;
+            for (j = 0; j < PLANNER_J; j++) s += PLANNER_RBF_W[i][j] * inv->phi[j];
+            for (j = 0; j < PLANNER_M; j++) s += PLANNER_W[i][j] * inv->h[j];
+            acc += (s + PLANNER_B_G[i]) * inv->y[i];
+        }
+        *out = PLANNER_W0 * v + acc + PLANNER_BIAS;
+    }
+    return 1;
+}
+
+/* ============================================================ planner.py */
+
+/* hysteresis.play: one sample of the play operator */
+static double play(double v, double y_prev, double r) {
+    double hi = v + r, y = y_prev > hi ? hi : y_prev, lo = v - r;
+    return y < lo ? lo : y;
+}
+
+/* ForcePlanner.step: the desired pressure [bar]; 0 (why set) if the inverse refuses its input */
+static int planner_step(ModelInstance *comp, double force_ref, double angle, double force, double T,
+                        char *why, size_t size) {
+    ModelData *m = &comp->d.model;
+    double p, lead, direction, c, band, error, x;
+    if (!m->planner_started) {
+        double x0 = py_min(py_max((force_ref - force) / PARAM_R(comp, friction_band), -1.0), 1.0);
+        m->force_filtered = m->force_filtered2 = force;
+        m->force_ref_prev = force_ref;
+        m->direction_play = force_ref - PARAM_R(comp, friction_band) * x0;
+        m->planner_started = 1;
+    }
+    lead = py_min(py_max(PARAM_R(comp, lead_time) * (force_ref - m->force_ref_prev) / T, -PARAM_R(comp, lead_limit)),
+                  PARAM_R(comp, lead_limit));
+    m->force_ref_prev = force_ref;
+    m->direction_play = play(force_ref, m->direction_play, PARAM_R(comp, friction_band));
+    x = (force_ref - m->direction_play) / PARAM_R(comp, friction_band);
+    direction = x * (1.5 - 0.5 * x * x);  /* smoothstep: the turn-over starts and ends at zero rate */
+    c = T / (PARAM_R(comp, force_filter_time) + T);
+    m->force_filtered += c * (force - m->force_filtered);
+    m->force_filtered2 += c * (m->force_filtered - m->force_filtered2);
+    band = PARAM_R(comp, force_trim_band);
+    error = force_ref - m->force_filtered2;
+    x = error / band;
+    if (PARAM_R(comp, force_trim_gain) > 0.0) {
+        double weight = 1.0 / ((1.0 + x * x) * (1.0 + x * x));
+        double integral = m->integral + T * PARAM_R(comp, force_trim_gain) * weight * error;
+        m->integral = py_min(py_max(integral, -PARAM_R(comp, trim_limit)), PARAM_R(comp, trim_limit));
+    }
+    m->trim = m->integral + PARAM_R(comp, force_trim_kp) * band * tanh(x);
+    /* cylinder_force_for: force_ref - mass g cos(angle) + friction_estimate, mass = m0 + m_l */
+    m->cylinder_force_ref = force_ref - (PARAM_R(comp, m0) + PARAM_R(comp, m_l)) * PARAM_R(comp, g) * cos(angle)
+                            + PARAM_R(comp, friction_estimate) + PARAM_R(comp, guide_friction) * direction
+                            + lead + m->trim;
+    if (!inverse_step(&m->inverse, m->cylinder_force_ref, &p, why, size)) return 0;
+    m->pressure_ref = py_min(py_max(p, PARAM_R(comp, p_min)), PARAM_R(comp, p_max));
+    return 1;
+}
+
+/* ============================================================ trackers.py */
+
+static double holding_voltage(const ModelInstance *comp, double p) { return p / PARAM_R(comp, valve_gain); }
+
+static void tracker_start(ModelInstance *comp, double p_ref, double p) {
+    ModelData *m = &comp->d.model;
+    switch (PARAM_I(comp, tracker)) {
+    case TRACKER_PSMC:
+        m->e_prev = m->a1 = m->a2 = 0.0;
+        m->p_prev = m->r = p;
+        break;
+    case TRACKER_CLASSIC_PSMC:
+        m->e_prev = p_ref - p;
+        m->a1 = m->a2 = holding_voltage(comp, p) / PARAM_R(comp, classic_ki);
+        break;
+    case TRACKER_PID: {
+        double u0;
+        m->e_prev = p_ref - p;
+        u0 = holding_voltage(comp, p);
+        if (PARAM_R(comp, pid_ki) > 0.0) { m->integral_pid = u0 / PARAM_R(comp, pid_ki); m->offset = 0.0; }
+        else { m->integral_pid = 0.0; m->offset = u0; }
+        break;
+    }
+    default:  /* TRACKER_PD */
+        m->e_prev = p_ref - p;
+        break;
+    }
+}
+
+/* PSMC._update: the two-degree-of-freedom PSMC */
+static double psmc_update(ModelInstance *comp, double p_ref, double p) {
+    ModelData *m = &comp->d.model;
+    double T = PARAM_R(comp, T), lam = PARAM_R(comp, lambda), kp = PARAM_R(comp, kp), ki = PARAM_R(comp, ki);
+    double lead = PARAM_R(comp, tau_lead) / PARAM_R(comp, valve_gain);
+    double k = PARAM_R(comp, kd) + lead;
+    double den = k + kp * T + ki * T * T;
+    double step = PARAM_R(comp, rate_limit) * T;
+    double r = m->r + clamp(p_ref - m->r, -step, step);
+    double e = r - p;
+    double sigma = e + lam * (e - m->e_prev) / T;
+    double q = lead * T * (p - m->p_prev);
+    double a_star = (T * T * sigma + (T + 2.0 * lam) * m->a1 - lam * m->a2) / (lam + T);
+    double f_star = (den * a_star - (2.0 * k + kp * T) * m->a1 + k * m->a2 + q) / (T * T);
+    double tau = clamp(f_star, -PARAM_R(comp, F), PARAM_R(comp, F));
+    double a = (T * T * tau + (2.0 * k + kp * T) * m->a1 - k * m->a2 - q) / den;
+    double proxy = p + (a - m->a1) / T;
+    m->a2 = m->a1;
+    m->a1 = a;
+    m->e_prev = e;
+    m->p_prev = p;
+    m->r = r;
+    return clamp(proxy / PARAM_R(comp, valve_gain) + tau, PARAM_R(comp, u_min), PARAM_R(comp, u_max));
+}
+
+/* ClassicPSMC._update: Kikuuwe's discrete PSMC without feedforward */
+static double classic_psmc_update(ModelInstance *comp, double p_ref, double p) {
+    ModelData *m = &comp->d.model;
+    double T = PARAM_R(comp, T), lam = PARAM_R(comp, classic_lambda), kp = PARAM_R(comp, classic_kp);
+    double ki = PARAM_R(comp, classic_ki), kd = PARAM_R(comp, classic_kd);
+    double e = p_ref - p;
+    double sigma = e + lam * (e - m->e_prev) / T;
+    double lt = (lam + T) * T;
+    double f_star = ((kd + kp * T + ki * T * T) / (lam + T) * sigma
+                     + (kp * lam - kd + ki * T * (2.0 * lam + T)) / lt * m->a1
+                     - (kp * lam - kd + ki * lam * T) / lt * m->a2);
+    double tau = clamp(f_star, -PARAM_R(comp, classic_F), PARAM_R(comp, classic_F));
+    double a = ((2.0 * kd + kp * T) * m->a1 - kd * m->a2 + T * T * tau) / (kd + kp * T + ki * T * T);
+    m->a2 = m->a1;
+    m->a1 = a;
+    m->e_prev = e;
+    return clamp(tau, PARAM_R(comp, u_min), PARAM_R(comp, u_max));
+}
+
+static double pid_update(ModelInstance *comp, double p_ref, double p) {
+    ModelData *m = &comp->d.model;
+    double kp = PARAM_R(comp, pid_kp), ki = PARAM_R(comp, pid_ki), kd = PARAM_R(comp, pid_kd);
+    double T = PARAM_R(comp, T);
+    double e = p_ref - p;
+    double integral = m->integral_pid + T * e;
+    double u = m->offset + kp * e + ki * integral + kd * (e - m->e_prev) / T;
+    if ((u > PARAM_R(comp, u_max) && e > 0.0) || (u < PARAM_R(comp, u_min) && e < 0.0)) {
+        integral = m->integral_pid;
+        u = m->offset + kp * e + ki * integral + kd * (e - m->e_prev) / T;
+    }
+    m->integral_pid = integral;
+    m->e_prev = e;
+    return clamp(u, PARAM_R(comp, u_min), PARAM_R(comp, u_max));
+}
+
+static double pd_update(ModelInstance *comp, double p_ref, double p) {
+    ModelData *m = &comp->d.model;
+    double e = p_ref - p;
+    double u = holding_voltage(comp, p_ref) + PARAM_R(comp, pd_kp) * e
+               + PARAM_R(comp, pd_kd) * (e - m->e_prev) / PARAM_R(comp, T);
+    m->e_prev = e;
+    return clamp(u, PARAM_R(comp, u_min), PARAM_R(comp, u_max));
+}
+
+/* Tracker.step */
+static double tracker_step(ModelInstance *comp, double p_ref, double p) {
+    ModelData *m = &comp->d.model;
+    if (!m->tracker_started) {
+        tracker_start(comp, p_ref, p);
+        m->tracker_started = 1;
+    }
+    switch (PARAM_I(comp, tracker)) {
+    case TRACKER_PSMC: m->tracker_voltage = psmc_update(comp, p_ref, p); break;
+    case TRACKER_PID: m->tracker_voltage = pid_update(comp, p_ref, p); break;
+    case TRACKER_CLASSIC_PSMC: m->tracker_voltage = classic_psmc_update(comp, p_ref, p); break;
+    default: m->tracker_voltage = pd_update(comp, p_ref, p); break;
+    }
+    return m->tracker_voltage;
+}
+
+/* ============================================================ parameters */
+
+/* TrackerParams.problems */
+static void tracker_problems(const ModelInstance *comp, char *out, size_t size) {
+    char a[REPR_LENGTH], b[REPR_LENGTH];
+    int tracker = VALUE_I(comp, tracker);
+    if (VALUE_R(comp, u_min) >= VALUE_R(comp, u_max))
+        fw_append(out, size, "parameter u_min = %s must be below u_max = %s", fw_repr(VALUE_R(comp, u_min), a),
+                  fw_repr(VALUE_R(comp, u_max), b));
+    if (!(0 <= tracker && tracker < ENUM_COUNT_tracker))
+        fw_append(out, size, "parameter tracker = %d is not one of %s", tracker, ENUM_CHOICES_tracker);
+    else if (tracker == TRACKER_CLASSIC_PSMC && VALUE_R(comp, classic_ki) <= 0.0)
+        fw_append(out, size, "parameter classic_ki = %s must be positive for the classic PSMC "
+                  "(its proxy holds the voltage)", fw_repr(VALUE_R(comp, classic_ki), a));
+    else if (tracker == TRACKER_PSMC && VALUE_R(comp, kp) == 0.0 && VALUE_R(comp, ki) == 0.0
+             && VALUE_R(comp, kd) == 0.0 && VALUE_R(comp, tau_lead) == 0.0)
+        fw_append(out, size, "parameters kp, ki, kd and tau_lead are all 0: the PSMC's proxy is tied to nothing");
+}
+
+/* PlannerParams.problems */
+static void planner_problems(const ModelInstance *comp, char *out, size_t size) {
+    char a[REPR_LENGTH], b[REPR_LENGTH];
+    if (VALUE_R(comp, p_min) >= VALUE_R(comp, p_max))
+        fw_append(out, size, "parameter p_min = %s must be below p_max = %s", fw_repr(VALUE_R(comp, p_min), a),
+                  fw_repr(VALUE_R(comp, p_max), b));
+}
+
+/* SpecSlave.params_of for each dataclass in turn: check, then take over; 1 (why set) at the first bad group */
+static int take_parameters(ModelInstance *comp, char *why, size_t size) {
+    why[0] = '\0';
+    fw_check_bounds(comp, GROUP_TrackerParams, why, size);
+    tracker_problems(comp, why, size);
+    if (why[0]) return 1;
+    fw_check_bounds(comp, GROUP_PlannerParams, why, size);
+    planner_problems(comp, why, size);
+    if (why[0]) return 1;
+    fw_apply_group(comp, GROUP_TrackerParams);  /* both groups or neither, as the Python twin */
+    fw_apply_group(comp, GROUP_PlannerParams);
+    return 0;
+}
+
+/* ============================================================ hooks */
+
+FW_INTERNAL int model_start(ModelInstance *comp, char *why, size_t size) {
+    ModelData *m = &comp->d.model;
+    const char *name = VALUE_S(comp, planner_model);
+    int kind;
+    ModelData saved;
+    if (name[0] == '\0') {
+        kind = INVERSE_STATIC;
+    } else if (PLANNER_BAKED && strcmp(name, PLANNER_NAME) == 0) {
+        kind = INVERSE_BAKED;
+    } else {
+        snprintf(why, size, "parameter planner_model = '%s': no planner model of that name is baked into "
+                 "this FMU (%s%s%s; empty = the static line)", name, PLANNER_BAKED ? "it has '" : "it has none",
+                 PLANNER_BAKED ? PLANNER_NAME : "", PLANNER_BAKED ? "'" : "");
+        return 1;
+    }
+    if (take_parameters(comp, why, size)) return 1;
+    /* GrindingControllerModel(...): a fresh planner and tracker */
+    memset(m, 0, sizeof *m);
+    m->inverse.kind = kind;
+    if (kind == INVERSE_STATIC) {  /* static_inverse(area, f_0) */
+        m->inverse.w0 = 1.0 / (PARAM_R(comp, area) * BAR);
+        m->inverse.bias = PARAM_R(comp, f_0) / (PARAM_R(comp, area) * BAR);
+    }
+    /* _initial_outputs: the plan for the current inputs, then the planner as it was */
+    saved = *m;
+    if (!planner_step(comp, VALUE_R(comp, force_ref), VALUE_R(comp, angle), VALUE_R(comp, force),
+                      PARAM_R(comp, T), why, size))
+        return 1;
+    VALUE_R(comp, pressure_ref) = m->pressure_ref;
+    VALUE_R(comp, cylinder_force_ref) = m->cylinder_force_ref;
+    *m = saved;
+    VALUE_R(comp, voltage) = py_min(py_max(holding_voltage(comp, VALUE_R(comp, pressure)), PARAM_R(comp, u_min)),
+                                    PARAM_R(comp, u_max));
+    return 0;
+}
+
+FW_INTERNAL int model_apply_params(ModelInstance *comp, char *why, size_t size) {
+    return take_parameters(comp, why, size);
+}
+
+FW_INTERNAL void model_safe_outputs(ModelInstance *comp) {
+    VALUE_R(comp, voltage) = MIN_voltage;  /* the valve vents, the tool backs off */
+}
+
+FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, double step_size) {
+    ModelData *m = &comp->d.model;
+    char why[MESSAGE_LENGTH] = "", t[REPR_LENGTH], a[REPR_LENGTH], b[REPR_LENGTH], c[REPR_LENGTH];
+    double period = PARAM_R(comp, T), n, k, force_ref, pressure, angle, force, voltage = 0.0;
+    double lo = PARAM_R(comp, p_min), hi = PARAM_R(comp, p_max);
+    int refused = fw_refuse_step(comp, step_size, why, sizeof why);
+    n = nearbyint(step_size / period);  /* Python's round(): half to even */
+    if (!refused && (n < 1.0 || fabs(step_size - n * period) > STEP_TOLERANCE * step_size)) {
+        snprintf(why, sizeof why, "communication step %s s is not a positive multiple of the controller period T = %s s",
+                 fw_repr(step_size, a), fw_repr(period, b));
+        refused = 1;
+    }
+    if (!refused && !(n <= MAX_SAMPLES_PER_STEP)) {
+        snprintf(why, sizeof why, "communication step %s s is more than 1e15 controller periods",
+                 fw_repr(step_size, a));
+        refused = 1;
+    }
+    if (!refused && !(-PI_RAD <= VALUE_R(comp, angle) && VALUE_R(comp, angle) <= PI_RAD)) {
+        snprintf(why, sizeof why, "input angle = %s rad is outside [-pi, pi] (degrees given for radians?)",
+                 fw_repr(VALUE_R(comp, angle), a));
+        refused = 1;
+    }
+    if (refused) {
+        fw_log(comp, fmi2Error, "doStep at t = %s refused: %s; voltage held at %s V", fw_repr(current_time, t), why,
+               fw_repr(VALUE_R(comp, voltage), a));
+        return fmi2Error;
+    }
+    /* _plausible: force_ref and pressure clamped, with a warning per episode */
+    force_ref = VALUE_R(comp, force_ref);
+    pressure = VALUE_R(comp, pressure);
+    if (force_ref < 0.0) {
+        fw_warn_once(comp, WARN_FORCE_REF, "t = %s: input force_ref = %s N is negative (a contact force cannot pull); "
+                     "using 0 N", fw_repr(current_time, t), fw_repr(force_ref, a));
+        force_ref = 0.0;
+    } else {
+        fw_clear_warning(comp, WARN_FORCE_REF);
+    }
+    if (!(lo <= pressure && pressure <= hi)) {
+        fw_warn_once(comp, WARN_PRESSURE, "t = %s: input pressure = %s bar is outside the valve range [%s, %s] bar; "
+                     "clamped", fw_repr(current_time, t), fw_repr(pressure, a), fw_repr(lo, b), fw_repr(hi, c));
+        pressure = py_min(py_max(pressure, lo), hi);
+    } else {
+        fw_clear_warning(comp, WARN_PRESSURE);
+    }
+    angle = VALUE_R(comp, angle);
+    force = VALUE_R(comp, force);
+    for (k = 0.0; k < n; k += 1.0) {
+        /* GrindingControllerModel.step */
+        if (!planner_step(comp, force_ref, angle, force, period, why, sizeof why)) {
+            char message[MESSAGE_LENGTH];
+            snprintf(message, sizeof message, "doStep at t = %s failed: ValueError: %s", fw_repr(current_time, t), why);
+            fw_fail(comp, message);
+            return fmi2Error;
+        }
+        voltage = tracker_step(comp, m->pressure_ref, pressure);
+        m->voltage = voltage;
+    }
+    VALUE_R(comp, voltage) = voltage;
+    VALUE_R(comp, pressure_ref) = m->pressure_ref;
+    VALUE_R(comp, cylinder_force_ref) = m->cylinder_force_ref;
+    return fmi2OK;
+}

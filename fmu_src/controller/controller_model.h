@@ -1,0 +1,42 @@
+/* controller_model.h: the state of the GrindingController C twin (fmu_src/controller/model.py).
+ *
+ * Planner (fmu_src/controller/planner.py) with its inverse hysteresis model (fmu_src/controller/hysteresis.py)
+ * and the pressure tracker (fmu_src/controller/trackers.py). The array sizes are the compile-time
+ * maxima of the planner model baked into planner_data.h (generated).
+ */
+#ifndef CONTROLLER_MODEL_H
+#define CONTROLLER_MODEL_H
+
+#include "planner_data.h"
+
+/* which inverse the planner runs: the static line, or the baked model of planner_data.h */
+enum { INVERSE_STATIC = 0, INVERSE_BAKED = 1 };
+
+/* HysteresisModel state: play outputs y, previous input, started flag, dRNN hidden state h */
+typedef struct {
+    int kind;
+    int started;
+    double v_prev;
+    double w0, bias;                      /* the static line: w0 v + b (a PI model without operators) */
+    double y[PLANNER_MAX_OPERATORS];
+    double h[PLANNER_MAX_HIDDEN];
+    double phi[PLANNER_MAX_CENTERS];      /* RBF-PI scratch */
+} Inverse;
+
+typedef struct {
+    /* ForcePlanner */
+    int planner_started;
+    double trim, integral;
+    double force_filtered, force_filtered2, direction_play, force_ref_prev;
+    double cylinder_force_ref;
+    double pressure_ref;
+    Inverse inverse;
+    /* Tracker (PSMC, PID, PD or classic PSMC; the fields of the one in use) */
+    int tracker_started;
+    double tracker_voltage;
+    double e_prev, a1, a2, p_prev, r, integral_pid, offset;
+    /* GrindingControllerModel */
+    double voltage;
+} ModelData;
+
+#endif

@@ -1,0 +1,153 @@
+"""GrindingController FMU: the planner and the pressure tracker behind the spec's ports."""
+from __future__ import annotations
+
+import json
+import math
+import os
+
+from ..runtime.slave import ERROR, OK, ModelError, SpecSlave
+from .hysteresis import load_model
+from .interface import CONTROLLER
+from .model import GrindingControllerModel
+from .planner import PlannerParams
+from .trackers import TrackerParams
+
+#: tolerance on "the step is a multiple of the controller period", relative to the step
+STEP_TOLERANCE = 1e-6
+#: longest communication step, in controller periods (a longer one would hang the host)
+MAX_SAMPLES_PER_STEP = 1e15
+
+_SLOTS = CONTROLLER.slots()
+_FORCE_REF, _PRESSURE, _ANGLE, _FORCE = (_SLOTS[n][1] for n in ("force_ref", "pressure", "angle", "force"))
+_VOLTAGE, _PRESSURE_REF, _CYLINDER_FORCE_REF = (_SLOTS[n][1] for n in ("voltage", "pressure_ref", "cylinder_force_ref"))
+
+
+class GrindingController(SpecSlave):
+    """Controller FMU: reads force_ref, pressure, angle and force; writes voltage.
+
+    The controller runs at its own period ``T``. A communication step of ``n*T``
+    runs ``n`` controller samples with the inputs held.
+
+    Refused steps (fmi2Error, an error message naming the cause, the voltage held
+    at its last value, the state not advanced): a step that is not a positive
+    multiple of ``T``, a non-finite input, ``|angle| > pi``. The next good step
+    continues from the held state; no reset is needed.
+
+    Clamped with a warning (once per episode): ``force_ref < 0`` (to 0) and a
+    ``pressure`` outside ``[p_min, p_max]``.
+
+    After a failed initialization the voltage is 0 V (the valve vents) and every step is refused.
+    """
+
+    spec = CONTROLLER
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        self._planner_files: dict[str, dict] = {}
+
+    def _inverse(self):
+        """A fresh inverse model from the ``planner_model`` resource (parsed once per instance), or None."""
+        name = self.value("planner_model")
+        if not name:
+            return None
+        if name not in self._planner_files:
+            path = os.path.join(self.resources, name)
+            try:
+                with open(path, encoding="utf-8") as f:
+                    data = json.load(f)
+                load_model(data)  # checks it
+            except (OSError, ValueError) as exc:
+                raise ModelError(f"parameter planner_model = {name!r}: {exc}") from None
+            self._planner_files[name] = data
+        return load_model(self._planner_files[name])
+
+    def build(self) -> GrindingControllerModel:
+        inverse = self._inverse()
+        return GrindingControllerModel(self.params_of(TrackerParams), self.params_of(PlannerParams), inverse)
+
+    def initial_outputs(self) -> None:
+        """Outputs before the first step: the plan for the current inputs and the holding voltage."""
+        m, r = self.model, self.r
+        saved = m.planner.get_state()
+        m.planner.step(r[_FORCE_REF], r[_ANGLE], r[_FORCE], m.period)
+        r[_PRESSURE_REF], r[_CYLINDER_FORCE_REF] = m.pressure_ref, m.cylinder_force_ref
+        m.planner.set_state(saved)
+        p = m.tracker.params
+        r[_VOLTAGE] = min(max(m.tracker.holding_voltage(r[_PRESSURE]), p.u_min), p.u_max)
+
+    def apply_params(self) -> None:
+        tracker, planner = self.params_of(TrackerParams), self.params_of(PlannerParams)  # both or neither
+        self.model.tracker.params, self.model.planner.params = tracker, planner
+        self.bind()
+
+    def bind(self) -> None:
+        m = self.model
+        self._period, self._step, self._planner = m.period, m.step, m.planner
+        self._lo, self._hi = m.planner.params.p_min, m.planner.params.p_max
+
+    def safe_outputs(self) -> None:
+        """Voltage at the declared minimum of ``voltage`` (0 V): the valve vents, the tool backs off."""
+        self.r[_VOLTAGE] = self.spec.variable("voltage").min
+
+    def samples(self, h: float) -> int:
+        """Controller samples in a communication step ``h``: ``n`` if ``h = n T`` (within
+        :data:`STEP_TOLERANCE`, at most :data:`MAX_SAMPLES_PER_STEP`), else 0."""
+        period = self._period
+        if not 0.0 < h < math.inf:
+            return 0
+        n = round(h / period)
+        if n < 1 or abs(h - n * period) > STEP_TOLERANCE * h or n > MAX_SAMPLES_PER_STEP:
+            return 0
+        return n
+
+    def do_step(self) -> int:
+        t, h = self.call
+        r = self.r
+        force_ref, pressure, angle, force = r[_FORCE_REF], r[_PRESSURE], r[_ANGLE], r[_FORCE]
+        n = 1 if h == self._period else self.samples(h)
+        if n == 0 or not (force_ref - force_ref == 0.0 and pressure - pressure == 0.0 and angle - angle == 0.0
+                          and force - force == 0.0 and -math.pi <= angle <= math.pi):
+            self.log(ERROR, f"doStep at t = {t!r} refused: {self._why_refused(h, angle)}; "
+                            f"voltage held at {r[_VOLTAGE]!r} V")
+            return ERROR
+        if force_ref < 0.0 or not self._lo <= pressure <= self._hi or self._warned:
+            force_ref, pressure = self._plausible(t, force_ref, pressure)
+        step = self._step
+        voltage = step(force_ref, pressure, angle, force)
+        for _ in range(n - 1):
+            voltage = step(force_ref, pressure, angle, force)
+        r[_VOLTAGE] = voltage
+        planner = self._planner
+        r[_PRESSURE_REF] = planner.pressure_ref
+        r[_CYLINDER_FORCE_REF] = planner.cylinder_force_ref
+        return OK
+
+    def _why_refused(self, h: float, angle: float) -> str:
+        """The first reason, in the C twin's order, why a step is refused."""
+        why = self.refuse_step(h)
+        if why is not None:
+            return why
+        period = self._period
+        n = round(h / period)
+        if n < 1 or abs(h - n * period) > STEP_TOLERANCE * h:
+            return f"communication step {h!r} s is not a positive multiple of the controller period T = {period!r} s"
+        if n > MAX_SAMPLES_PER_STEP:
+            return f"communication step {h!r} s is more than 1e15 controller periods"
+        return f"input angle = {angle!r} rad is outside [-pi, pi] (degrees given for radians?)"
+
+    def _plausible(self, t: float, force_ref: float, pressure: float) -> tuple[float, float]:
+        """force_ref and pressure, clamped to their plausible ranges (with a warning per episode)."""
+        if force_ref < 0.0:
+            self.warn_once("force_ref", f"t = {t!r}: input force_ref = {force_ref!r} N is negative (a contact "
+                                        "force cannot pull); using 0 N")
+            force_ref = 0.0
+        else:
+            self.clear_warning("force_ref")
+        lo, hi = self._lo, self._hi
+        if not lo <= pressure <= hi:
+            self.warn_once("pressure", f"t = {t!r}: input pressure = {pressure!r} bar is outside the valve range "
+                                       f"[{lo!r}, {hi!r}] bar; clamped")
+            pressure = min(max(pressure, lo), hi)
+        else:
+            self.clear_warning("pressure")
+        return force_ref, pressure

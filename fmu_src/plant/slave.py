@@ -1,0 +1,56 @@
+"""PneumaticPlant FMU: valve, line, cylinder and load end behind the spec's ports."""
+from __future__ import annotations
+
+from ..runtime.slave import ERROR, OK, SpecSlave
+from .interface import PLANT
+from .model import PlantParams, PneumaticPlantModel
+
+_SLOTS = PLANT.slots()
+_VOLTAGE, _ANGLE, _SURFACE_OFFSET, _DISTURBANCE_FORCE, _VALVE_DISTURBANCE = (
+    _SLOTS[n][1] for n in ("voltage", "angle", "surface_offset", "disturbance_force", "valve_disturbance"))
+_PRESSURE, _FORCE, _POSITION, _CYLINDER_FORCE = (_SLOTS[n][1] for n in ("pressure", "force", "position",
+                                                                        "cylinder_force"))
+
+
+class PneumaticPlant(SpecSlave):
+    """Plant FMU: reads voltage and the experiment inputs; writes pressure, force, position.
+
+    It starts in equilibrium at the inputs it has at the end of initialization and
+    accepts any positive communication step (RK4 substeps of at most ``internal_step``).
+    A step size <= 0 or a non-finite input is refused (fmi2Error, an error message
+    naming it, the outputs and the state unchanged). Any finite angle is physical
+    (only its cosine enters), and a voltage outside ``[u_min, u_max]`` saturates as the valve does.
+    """
+
+    spec = PLANT
+
+    def build(self) -> PneumaticPlantModel:
+        return PneumaticPlantModel(self.params_of(PlantParams))
+
+    def initial_outputs(self) -> None:
+        self.model.reset(self.value("angle"), self.value("surface_offset"))
+        self._outputs()
+
+    def apply_params(self) -> None:
+        self.model.params = self.params_of(PlantParams)
+
+    def _outputs(self) -> None:
+        m, r = self.model, self.r
+        r[_FORCE], r[_CYLINDER_FORCE] = m.output_forces()
+        r[_PRESSURE], r[_POSITION] = m.pressure, m.x
+
+    def do_step(self) -> int:
+        t, h = self.call
+        why = self.refuse_step(h)
+        if why is not None:
+            self.log(ERROR, f"doStep at t = {t!r} refused: {why}")
+            return ERROR
+        r = self.r
+        try:
+            self.model.step(h, r[_VOLTAGE], r[_ANGLE], r[_SURFACE_OFFSET], r[_DISTURBANCE_FORCE],
+                            r[_VALVE_DISTURBANCE])
+        except FloatingPointError as exc:
+            self.log(ERROR, f"doStep at t = {t!r} refused: {exc}; the outputs hold their last values")
+            return ERROR
+        self._outputs()
+        return OK
