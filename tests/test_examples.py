@@ -10,7 +10,7 @@ from grindfmu.build_tools.experiments.cases import get_case
 
 pytestmark = pytest.mark.integration
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-SCRIPTS = sorted(EXAMPLES.glob("*_*.py"))
+SCRIPTS = sorted(p for p in EXAMPLES.glob("*_*.py") if not p.name.startswith("_"))
 
 
 def load(name: str):
