@@ -1,13 +1,18 @@
-"""The ``grindfmu`` command line: a thin argparse layer over the library functions."""
+"""The ``grindfmu`` command line: a thin argparse layer over the library functions.
+
+Every error is one line on stderr and exit code 2 (``--debug`` shows the traceback);
+``validate`` exits 1 when the files it read have problems.
+"""
 from __future__ import annotations
 
 import argparse
 import json
 import math
 import sys
+from importlib import metadata
 from pathlib import Path
 
-from grindfmu.build_tools.errors import GrindfmuError
+from grindfmu.build_tools.errors import DataError, GrindfmuError
 from grindfmu.build_tools.experiments.cases import CASES
 from grindfmu.build_tools.experiments.plant_variants import read_plant_params
 from grindfmu.build_tools.experiments.run import (
@@ -57,6 +62,69 @@ def format_metrics(metrics: dict) -> str:
     return "\n".join(lines)
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """argparse's help, with ``(default: ...)`` after every option whose help does not state it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if (action.default in (None, False, argparse.SUPPRESS) or "default" in text
+                or action.option_strings == [] or isinstance(action, argparse._VersionAction)):
+            return text
+        return text + " (default: %(default)s)"
+
+
+class Parser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line: ``grindfmu CMD: error: ...``, exit 2."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"{text} must be a positive finite number")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text} must be a positive integer")
+    return value
+
+
+def natural_int(text: str) -> int:
+    """An argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text} must be a non-negative integer")
+    return value
+
+
+def version() -> str:
+    """The installed grindfmu's version."""
+    try:
+        return metadata.version("grindfmu")
+    except metadata.PackageNotFoundError:  # pragma: no cover - run from a bare source tree
+        return "unknown (not installed)"
+
+
 def _json_safe(obj: dict) -> dict:
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in obj.items()}
 
@@ -77,8 +145,30 @@ def cmd_build(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
+def readable_fmu(path: str) -> Path:
+    """``path`` if it is a readable zip or an extracted FMU folder; DataError (exit 2) otherwise."""
+    import zipfile
+    p = Path(path)
+    if p.is_dir():
+        if not (p / "modelDescription.xml").is_file():
+            raise DataError(f"{path}: a folder without modelDescription.xml is not an extracted FMU")
+        return p
+    if not p.exists():
+        raise DataError(f"{path}: no such file")
+    try:
+        with zipfile.ZipFile(p) as z:
+            z.getinfo("modelDescription.xml")
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise DataError(f"{path}: not an FMU (not a readable zip: {exc})") from None
+    except KeyError:
+        raise DataError(f"{path}: not an FMU (no modelDescription.xml in the zip)") from None
+    return p
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from grindfmu.modeldescription import fmu_problems
+    for path in args.fmu:
+        readable_fmu(path)
     total = 0
     for path in args.fmu:
         problems = fmu_problems(path)
@@ -89,35 +179,60 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 1 if total else 0
 
 
+def parameter_rows(md) -> list[tuple[str, ...]]:
+    """The parameters of an fmpy model description: name, type, unit, start, min, max, items, description."""
+    rows = []
+    for v in md.modelVariables:
+        if v.causality != "parameter":
+            continue
+        declared = v.declaredType
+        items = ", ".join(f"{i.value} = {i.name}" for i in (getattr(declared, "items", None) or []))
+        unit = v.unit or (getattr(declared, "unit", None) or "")
+        lo = v.min if v.min is not None else getattr(declared, "min", None)
+        hi = v.max if v.max is not None else getattr(declared, "max", None)
+        rows.append((v.name, v.type, unit, "" if v.start is None else str(v.start), "" if lo is None else str(lo),
+                     "" if hi is None else str(hi), items, v.description or ""))
+    return rows
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     from fmpy import read_model_description
-    md = read_model_description(args.fmu)
-    print(f"{md.modelName} (FMI {md.fmiVersion} co-simulation, generated by {md.generationTool})")
-    print(f"  {md.description}")
-    rows = [(v.name, v.causality, v.variability, v.type, v.unit or "",
-             "" if v.start is None else str(v.start), v.description or "") for v in md.modelVariables]
-    widths = [max(len(r[i]) for r in rows + [("name", "causality", "variability", "type", "unit", "start", "")])
-              for i in range(6)]
-    header = ("name", "causality", "variability", "type", "unit", "start")
+    from fmpy.util import fmu_info
+    path = readable_fmu(args.fmu)
+    print(fmu_info(str(path)).rstrip())
+    header = ("name", "type", "unit", "start", "min", "max", "items")
+    rows = parameter_rows(read_model_description(str(path)))
+    widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
+    print("\nParameters\n")
     print("  " + "  ".join(h.ljust(w) for h, w in zip(header, widths)) + "  description")
     for r in rows:
-        print("  " + "  ".join(c.ljust(w) for c, w in zip(r[:6], widths)) + "  " + r[6])
+        print("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)) + "  " + r[-1])
     return 0
+
+
+def assignments(texts: list[str]) -> tuple[dict, dict]:
+    """The ``--set NAME=VALUE`` values, checked against the spec: (controller values, plant values)."""
+    from grindfmu.build_tools.fmu_parameters import parse_assignment
+    values: dict[str, dict] = {"controller": {}, "plant": {}}
+    for text in texts:
+        component, name, value = parse_assignment(text)
+        values[component][name] = value
+    return values["controller"], values["plant"]
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     settings = SimulationSettings(stop_time=args.stop, step=args.step, engine=args.engine,
-                                  fmu_dir=Path(args.out) / ("fmus" if args.fmi_version == 2 else "fmus3"),
-                                  fmi_version=args.fmi_version)
+                                  fmu_dir=Path(args.fmu_dir) if args.fmu_dir else None, fmi_version=args.fmi_version)
+    controller_values, set_plant = assignments(args.set)
     case = case_from_csv(args.input, step=args.step) if args.input else args.case
     plant_values = read_plant_params(args.plant_params) if args.plant_params else {}
     if args.sensor_noise:
         plant_values.update(SENSOR_NOISE)
+    plant_values.update(set_plant)
     result = run_case(case, args.tracker, settings, out_dir=args.out, planner=args.planner,
-                      force_trim=args.force_trim, plant_values=plant_values)
-    print(f"{result.case.title}, tracker {args.tracker.upper()}, {args.planner} planner, force trim "
-          f"{'on' if args.force_trim else 'off'}, sensor noise {'on' if args.sensor_noise else 'off'} "
-          f"({args.engine} engine)")
+                      force_trim=args.force_trim, controller_values=controller_values, plant_values=plant_values,
+                      progress=not args.quiet)
+    print(f"{result.title} ({args.engine} engine, step {args.step:g} s)")
     print(format_metrics(result.metrics))
     for path in result.files:
         print(f"wrote {path}")
@@ -128,7 +243,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_experiments(args: argparse.Namespace) -> int:
     from grindfmu.build_tools.report.experiments_report import run_experiments
-    settings = SimulationSettings(step=args.step, engine=args.engine, fmu_dir=Path(args.out) / "fmus")
+    settings = SimulationSettings(step=args.step, engine=args.engine,
+                                  fmu_dir=Path(args.fmu_dir) if args.fmu_dir else None)
     report = run_experiments(args.out, settings=settings, progress=not args.quiet,
                              identification=not args.no_identification, variants=args.variants)
     print(f"wrote {report}")
@@ -152,8 +268,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
 def cmd_ssp(args: argparse.Namespace) -> int:
     from grindfmu.build_tools.cosim.ssp import write_ssp
     from grindfmu.build_tools.cosim.system import CONTROLLER, PLANT
-    from grindfmu.build_tools.export.python_fmu import ensure_fmus
-    fmus = ensure_fmus(args.fmu_dir, fmi_version=args.fmi_version)
+    from grindfmu.build_tools.export.cache import fmus_for
+    fmus = fmus_for(args.fmu_dir, fmi_version=args.fmi_version)
     path = write_ssp(args.out, {CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},
                      step=args.step, stop_time=args.stop)
     print(f"wrote {path}")
@@ -268,25 +384,39 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+FMU_DIR_HELP = ("prebuilt FMUs (grindfmu build --out DIR), run as they are and never rebuilt; default: grindfmu's "
+                "cache, rebuilt there when stale ($GRINDFMU_CACHE, else ~/.cache/grindfmu)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="grindfmu", description=__doc__)
+    parser = Parser(prog="grindfmu", description=__doc__.split("\n")[0])
+    parser.add_argument("--version", action="version", version=f"grindfmu {version()}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = sub.add_parser("run", help="simulate one tracking case and print its metrics")
-    run.add_argument("--case", choices=list(CASES), default="step")
+    run.add_argument("--case", choices=list(CASES), default="step", help="tracking case of Experiment 2")
     run.add_argument("--input", metavar="CSV", help="experiment inputs from a CSV with a time column "
-                     "(force_ref, angle, surface_offset, disturbance_force, valve_disturbance); replaces --case")
-    run.add_argument("--tracker", choices=TRACKERS, default="psmc")
-    run.add_argument("--stop", type=float, default=None, help="simulated time [s] (default: the case's)")
-    run.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
+                     "(force_ref, angle, surface_offset, disturbance_force, valve_disturbance; no other column); "
+                     "replaces --case")
+    run.add_argument("--tracker", choices=TRACKERS, default="psmc", help="pressure tracker")
+    run.add_argument("--stop", type=positive_float, default=None,
+                     help="simulated time [s], at least 10 controller periods (default: the case's)")
+    run.add_argument("--step", type=positive_float, default=1e-3,
+                     help="communication step [s]: a positive multiple n of the controller period T, which runs "
+                          "n samples per step")
+    run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                     help="set an FMU parameter by its FMI name, checked against its type, unit and bounds "
+                          "(repeatable; plant.NAME or controller.NAME where both FMUs have it; a Real may carry "
+                          "its declared unit: --set T=0.002s)")
     run.add_argument("--engine", choices=["fmu", "python"], default="fmu",
-                     help="fmu: co-simulate the two FMUs with fmpy (built into OUT/fmus when missing "
-                          "or stale); python: the plain-Python closed loop")
-    run.add_argument("--out", default="out", help="folder for the CSV and PNG files")
-    run.add_argument("--planner", choices=list(PLANNERS), default=DEFAULT_PLANNER_CHOICE,
-                     help="drnn-pi (default): the identified model the FMU ships, the paper's planner; "
-                          "static: the line p = (F + F_0)/A")
+                     help="fmu: co-simulate the two FMUs with fmpy; python: the plain-Python closed loop")
+    run.add_argument("--fmu-dir", metavar="DIR", help=FMU_DIR_HELP)
+    run.add_argument("--out", default="out", help="folder for the CSV and the PNG, named "
+                     "CASE_TRACKER_PLANNER[_trim][_noise]")
+    run.add_argument("--planner", default=DEFAULT_PLANNER_CHOICE, metavar="{" + ",".join(PLANNERS) + ",FILE.json}",
+                     help="drnn-pi: the identified model the FMU ships, the paper's planner; static: the line "
+                          "p = (F + F_0)/A; or a model JSON from grindfmu identify")
     run.add_argument("--force-trim", action="store_true",
                      help="close a PI loop on the measured contact force: " + ", ".join(
                          f"{k} = {v:g}" for k, v in FORCE_TRIM.items()) + " (default: off, open loop)")
@@ -296,66 +426,71 @@ def build_parser() -> argparse.ArgumentParser:
                      help="Gaussian noise on the measured force and pressure (the plant's noise_seed, "
                           "force_noise and pressure_noise; default: off)")
     run.add_argument("--fmi-version", type=int, choices=[2, 3], default=2,
-                     help="FMI version of the FMUs the fmu engine builds and runs")
+                     help="FMI version of the FMUs the fmu engine runs")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     run.set_defaults(func=cmd_run)
 
     exp = sub.add_parser("experiments", help="run the 4 cases with every tracker (and the trim, noise, static "
                          "planner and plant-variant rows) and write OUT/report.md")
-    exp.add_argument("--out", default="out/experiments")
-    exp.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
-    exp.add_argument("--engine", choices=["fmu", "python"], default="fmu")
+    exp.add_argument("--out", default="out/experiments", help="folder for report.md, its CSVs and figures")
+    exp.add_argument("--step", type=positive_float, default=1e-3,
+                     help="communication step [s], a multiple of the controller period")
+    exp.add_argument("--engine", choices=["fmu", "python"], default="fmu",
+                     help="fmu: the FMUs under fmpy; python: the plain-Python closed loop")
+    exp.add_argument("--fmu-dir", metavar="DIR", help=FMU_DIR_HELP)
     exp.add_argument("--quiet", action="store_true", help="no progress bar")
     exp.add_argument("--no-identification", action="store_true",
                      help="leave out Experiment 1 (Table 1, its robustness over 5 generated cylinders x 3 "
                           "training seeds, and the loop figures: about three minutes of fitting)")
-    exp.add_argument("--variants", type=int, default=8, help="seeded plant variants of the robustness table")
+    exp.add_argument("--variants", type=positive_int, default=8, help="seeded plant variants of the robustness table")
     exp.set_defaults(func=cmd_experiments)
 
     tune = sub.add_parser("tune", help="rerun the written tuning rules of the trackers, the planner's lead and "
                           "the force trim (build_tools/experiments/tuning.py); prints the tuned and the shipped values")
     tune.add_argument("--out", help="JSON file with everything each rule measured")
-    tune.add_argument("--workers", type=int, default=2, help="worker processes")
-    tune.add_argument("--passes", type=int, default=2, help="passes of the PSMC's coordinate descent")
+    tune.add_argument("--workers", type=positive_int, default=2, help="worker processes")
+    tune.add_argument("--passes", type=positive_int, default=2, help="passes of the PSMC's coordinate descent")
     tune.add_argument("--quiet", action="store_true", help="no progress bar")
     tune.set_defaults(func=cmd_tune)
 
     build = sub.add_parser("build", help="build and validate GrindingController.fmu and PneumaticPlant.fmu")
     build.add_argument("--out", default="out/fmus", help="folder for the FMUs")
     build.add_argument("--planner", metavar="JSON", help="an identified hysteresis model (grindfmu identify) "
-                       "to ship in the controller and select; default: the static line, with the default "
-                       "dRNN-PI shipped as drnn_pi.json")
+                       "to ship in the controller and select (default: the static line, with the default "
+                       "dRNN-PI shipped as drnn_pi.json)")
     build.add_argument("--runtime", choices=["python", "c"], default="python",
                        help="python: Python-backed FMUs on the embedded-Python runtime; "
                             "c: their C-source twins (both compiled with gcc)")
     build.add_argument("--fmi-version", type=int, choices=[2, 3], default=2, help="FMI version of the FMUs")
     build.set_defaults(func=cmd_build)
 
-    validate = sub.add_parser("validate", help="check FMUs against the FMI 2.0 schema and with fmpy")
-    validate.add_argument("fmu", nargs="+")
+    validate = sub.add_parser("validate", help="check FMUs against the FMI schema and with fmpy (exit 1 on problems)")
+    validate.add_argument("fmu", nargs="+", help="FMU files or extracted FMU folders")
     validate.set_defaults(func=cmd_validate)
 
     rec = sub.add_parser("record", help="drive the plant open loop on the load-cell bench and record it (CSV)")
     rec.add_argument("--signal", choices=["chirp", "multisine", "train"], required=True,
                      help="chirp, multisine: the paper's Experiment 1 cases; train: a seeded rich excitation")
-    rec.add_argument("--seed", type=int, default=0)
-    rec.add_argument("--duration", type=float, default=None, help="recorded time [s] (default: the signal's)")
+    rec.add_argument("--seed", type=natural_int, default=0, help="seed of the signal")
+    rec.add_argument("--duration", type=positive_float, default=None,
+                     help="recorded time [s] (default: the signal's)")
     rec.add_argument("--plant-params", metavar="JSON", help="plant parameters by FMI name that differ from "
                      "the design cylinder (a JSON object, e.g. one of build_tools.experiments.plant_variants)")
     rec.add_argument("--scale", choices=["range", "none"], default="range",
-                     help="range (default): scale the signal from the design cylinder's force range to this "
+                     help="range: scale the signal from the design cylinder's force range to this "
                           "cylinder's; none: drive the design cylinder's newtons as they are")
     rec.add_argument("--out", required=True, help="CSV file: time, voltage, pressure, force, cylinder_force")
     rec.set_defaults(func=cmd_record)
 
     ident = sub.add_parser("identify", help="fit a force -> pressure hysteresis model to bench data")
     ident.add_argument("data", help="training CSV, as grindfmu record writes it")
-    ident.add_argument("--model", choices=["pi", "rbf-pi", "drnn-pi"], required=True)
+    ident.add_argument("--model", choices=["pi", "rbf-pi", "drnn-pi"], required=True, help="hysteresis model")
     ident.add_argument("--out", required=True, help="parameter JSON, loadable by the controller FMU")
     ident.add_argument("--validate", nargs="*", default=[], metavar="CSV", help="files to score the fit on")
     ident.add_argument("--input-column", default="cylinder_force", help="model input (force) column")
     ident.add_argument("--output-column", default="pressure", help="model output (pressure) column")
-    ident.add_argument("--seed", type=int, default=0, help="seed of the dRNN-PI's initial guess")
+    ident.add_argument("--seed", type=natural_int, default=0, help="seed of the dRNN-PI's initial guess")
     ident.add_argument("--no-search", action="store_true",
                        help="fit with the default settings instead of choosing them by validation on the last "
                             "quarter of the training record")
@@ -366,17 +501,18 @@ def build_parser() -> argparse.ArgumentParser:
     ident.set_defaults(func=cmd_identify)
 
     ssp = sub.add_parser("ssp", help="write an SSP 1.0 package of the closed loop on the 40 N step (both FMUs inside)")
-    ssp.add_argument("--out", default="out/loop.ssp")
-    ssp.add_argument("--stop", type=float, default=2.0, help="default experiment stop time [s]")
-    ssp.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
-    ssp.add_argument("--fmu-dir", default="out/fmus", help="FMU cache (built when missing or stale)")
+    ssp.add_argument("--out", default="out/loop.ssp", help="the .ssp file")
+    ssp.add_argument("--stop", type=positive_float, default=2.0, help="default experiment stop time [s]")
+    ssp.add_argument("--step", type=positive_float, default=1e-3, help="communication step [s]")
+    ssp.add_argument("--fmu-dir", metavar="DIR", help=FMU_DIR_HELP)
     ssp.add_argument("--fmi-version", type=int, choices=[2, 3], default=2, help="FMI version of the FMUs inside")
     ssp.set_defaults(func=cmd_ssp)
 
     bench = sub.add_parser("bench", help="per-step costs: FMU loop vs plain-Python loop, each FMU, real-time factor")
-    bench.add_argument("--fmu-dir", default="out/fmus", help="FMU cache (built when missing or stale)")
-    bench.add_argument("--stop", type=float, default=2.0, help="simulated time per run [s]")
-    bench.add_argument("--repeats", type=int, default=None, help="interleaved runs of each configuration "
+    bench.add_argument("--fmu-dir", metavar="DIR", help="prebuilt Python FMUs to time, never rebuilt (default: "
+                       "grindfmu's cache); the C twins and the FMI 3.0 rows come from the cache")
+    bench.add_argument("--stop", type=positive_float, default=2.0, help="simulated time per run [s]")
+    bench.add_argument("--repeats", type=positive_int, default=None, help="interleaved runs of each configuration "
                        "(default: 5; 3 with --sweep)")
     bench.add_argument("--fits", action="store_true",
                        help="instead: fit time of each hysteresis model, its hyperparameter search included, "
@@ -384,7 +520,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--sweep", action="store_true",
                        help="instead: samples per second of grindfmu sweep, serially and on a LocalCluster of "
                             "1 .. cores workers, Python FMUs and C twins, and its per-sample overhead over a bare run")
-    bench.add_argument("--samples", type=int, default=32, help="samples per sweep of --sweep")
+    bench.add_argument("--samples", type=positive_int, default=32, help="samples per sweep of --sweep")
     bench.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     bench.set_defaults(func=cmd_bench)
 
@@ -392,13 +528,12 @@ def build_parser() -> argparse.ArgumentParser:
     sweep = sub.add_parser("sweep", help="a Monte-Carlo or grid study of the closed loop on Dask "
                            "(see examples/sweep_*.toml)")
     sweep.add_argument("file", help="sweep file, TOML or JSON")
-    sweep.add_argument("--samples", type=int, help="random draws per grid point (default: the file's)")
-    sweep.add_argument("--seed", type=int, help="seed of the draws (default: the file's)")
-    sweep.add_argument("--stop", type=float,
+    sweep.add_argument("--samples", type=positive_int, help="random draws per grid point (default: the file's)")
+    sweep.add_argument("--seed", type=natural_int, help="seed of the draws (default: the file's)")
+    sweep.add_argument("--stop", type=positive_float,
                        help="simulated time of each case [s] (default: the file's, or the case's)")
     sweep.add_argument("--out", help="sweep folder: table, summary.md, plots, finished parts "
-                       "(default: out/sweep_NAME); "
-                       "rerunning into it runs only the samples it lacks")
+                       "(default: out/sweep_NAME); rerunning into it runs only the samples it lacks")
     sweep.add_argument("--engine", choices=["fmu", "python"], default="fmu",
                        help="fmu: co-simulate the two FMUs with fmpy; python: the plain-Python closed loop")
     sweep.add_argument("--runtime", choices=["python", "c"], default="python",
@@ -406,21 +541,24 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", default="local", metavar="{local,synchronous,tcp://HOST:PORT}",
                        help="local: a LocalCluster of worker processes; synchronous: in this process; "
                             "an address: a running Dask scheduler")
-    sweep.add_argument("--workers", type=int, help="worker processes of the LocalCluster (default: the cores)")
-    sweep.add_argument("--batch-size", type=int,
+    sweep.add_argument("--workers", type=positive_int,
+                       help="worker processes of the LocalCluster (default: the cores)")
+    sweep.add_argument("--batch-size", type=positive_int,
                        help="samples per task (default: about 4 tasks per worker, at most 16)")
-    sweep.add_argument("--retries", type=int, default=2,
-                       help="times a batch is given to another worker after its worker died (default 2)")
+    sweep.add_argument("--retries", type=natural_int, default=2,
+                       help="times a batch is given to another worker after its worker died")
     sweep.add_argument("--format", choices=TABLE_FORMATS, default="auto",
                        help="results table: parquet (needs pyarrow), csv, or auto (parquet if pyarrow is installed)")
     sweep.add_argument("--retry-failed", action="store_true", help="run the samples whose row says failed again")
-    sweep.add_argument("--fmu-dir", help="FMU cache (default: OUT/fmus; the C twins in its c/ folder)")
+    sweep.add_argument("--fmu-dir", metavar="DIR", help="prebuilt FMUs of --runtime, run as they are and never "
+                       "rebuilt (default: grindfmu's cache)")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     sweep.set_defaults(func=cmd_sweep)
 
-    info = sub.add_parser("info", help="print an FMU's ports with their units")
-    info.add_argument("fmu")
+    info = sub.add_parser("info", help="print an FMU's model info (fmpy), its ports and its parameters with units, "
+                          "bounds and enumeration items")
+    info.add_argument("fmu", help="an FMU file or an extracted FMU folder")
     info.set_defaults(func=cmd_info)
     return parser
 
@@ -428,13 +566,25 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``grindfmu`` console script; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a usage error (one line, see Parser.error), --help or --version
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return args.func(args)
+    except KeyboardInterrupt:
+        print(f"grindfmu {args.command}: interrupted", file=sys.stderr)
+        return 130
     except (GrindfmuError, ValueError, OSError, KeyError) as exc:
         if args.debug:
             raise
-        print(f"grindfmu {args.command}: error: {exc}", file=sys.stderr)
+        print(f"grindfmu {args.command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug: still one line, with what to do
+        if args.debug:
+            raise
+        print(f"grindfmu {args.command}: internal error: {type(exc).__name__}: {' '.join(str(exc).split())} "
+              "(rerun with --debug for the traceback, and please report it)", file=sys.stderr)
         return 2
 
 

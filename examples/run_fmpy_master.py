@@ -12,16 +12,13 @@ Run it with ``python examples/run_fmpy_master.py``; it builds the FMUs on first 
 from __future__ import annotations
 
 import shutil
-import tempfile
 from pathlib import Path
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from grindfmu.build_tools.export.python_fmu import ensure_fmus
+from grindfmu.build_tools.export.cache import fmus_for
 
-#: where the FMUs are built when no ``fmu_dir`` is given (rebuilt only when stale)
-DEFAULT_FMU_DIR = Path(tempfile.gettempdir()) / "grindfmu-examples" / "fmus"
 STEP_FORCE = 40.0  # [N], from t > 0 on (0 N at t = 0, as in case 1)
 
 
@@ -60,8 +57,8 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, stop_time
     show_plot : bool
         Plot force, pressure and voltage with matplotlib.
     fmu_dir : path, optional
-        Folder for the FMUs (built there when missing or stale). Default: a folder in the
-        system's temp dir.
+        Prebuilt FMUs (``grindfmu build --out DIR``), run as they are. Default: grindfmu's
+        cache, where they are built when missing or stale.
     stop_time, step : float
         Simulated time and communication step [s].
 
@@ -71,7 +68,7 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, stop_time
         ``final_force_N``, ``max_pressure_bar`` and ``series`` (``time``, ``force``,
         ``pressure``, ``voltage`` lists, one row per step from t = 0).
     """
-    fmus = ensure_fmus(fmu_dir or DEFAULT_FMU_DIR)
+    fmus = fmus_for(fmu_dir)
     controller = Slave(fmus["GrindingController"], "controller")
     plant = Slave(fmus["PneumaticPlant"], "plant")
     try:

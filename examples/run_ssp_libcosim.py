@@ -17,10 +17,7 @@ from pathlib import Path
 
 from grindfmu.build_tools.cosim.ssp import simulate_ssp_libcosim, write_ssp
 from grindfmu.build_tools.cosim.system import COMPONENTS
-from grindfmu.build_tools.export.python_fmu import ensure_fmus
-
-#: where the FMUs are built when no ``fmu_dir`` is given (rebuilt only when stale)
-DEFAULT_FMU_DIR = Path(tempfile.gettempdir()) / "grindfmu-examples" / "fmus"
+from grindfmu.build_tools.export.cache import fmus_for
 
 
 def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, ssp_path: str | Path | None = None,
@@ -32,8 +29,8 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, ssp_path:
     show_plot : bool
         Plot force and pressure with matplotlib.
     fmu_dir : path, optional
-        Folder for the FMUs (built there when missing or stale). Default: a folder in the
-        system's temp dir.
+        Prebuilt FMUs (``grindfmu build --out DIR``), run as they are. Default: grindfmu's
+        cache, where they are built when missing or stale.
     ssp_path : path, optional
         Where to keep the ``.ssp`` file; by default it goes to a temporary folder and is removed.
     stop_time, step : float
@@ -45,7 +42,7 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, ssp_path:
         ``final_force_N``, ``max_pressure_bar``, ``samples`` and ``series`` (``time`` and
         ``component.output`` arrays, one sample per step after t = 0).
     """
-    built = ensure_fmus(fmu_dir or DEFAULT_FMU_DIR)
+    built = fmus_for(fmu_dir)
     fmus = {component: built[model] for component, model in COMPONENTS.items()}
     with tempfile.TemporaryDirectory(prefix="grindfmu_ssp_") as tmp:
         target = Path(ssp_path) if ssp_path else Path(tmp) / "loop.ssp"

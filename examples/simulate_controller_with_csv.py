@@ -23,11 +23,9 @@ import numpy as np
 from fmpy import read_model_description, simulate_fmu
 from fmpy.util import read_csv
 
-from grindfmu.build_tools.export.python_fmu import ensure_fmus
+from grindfmu.build_tools.export.cache import fmus_for
 from grindfmu.build_tools.files import write_text
 
-#: where the FMUs are built when no ``fmu_dir`` is given (rebuilt only when stale)
-DEFAULT_FMU_DIR = Path(tempfile.gettempdir()) / "grindfmu-examples" / "fmus"
 PERIOD = 1e-3  #: the controller's sampling period T [s]
 
 
@@ -67,8 +65,8 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None,
     show_plot : bool
         Plot the measured and planned pressure and the voltage with matplotlib.
     fmu_dir : path, optional
-        Folder for the FMUs (built there when missing or stale). Default: a folder in the
-        system's temp dir.
+        Prebuilt FMUs (``grindfmu build --out DIR``), run as they are. Default: grindfmu's
+        cache, where they are built when missing or stale.
     csv_path : path, optional
         The input file; by default an example file is written to a temporary folder.
 
@@ -78,7 +76,7 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None,
         ``voltage_min_V``, ``voltage_max_V``, ``voltage_mean_V``, ``voltage_final_V``,
         ``pressure_ref_final_bar``, ``samples`` and ``result`` (fmpy's structured array).
     """
-    controller = ensure_fmus(fmu_dir or DEFAULT_FMU_DIR)["GrindingController"]
+    controller = fmus_for(fmu_dir)["GrindingController"]
     with tempfile.TemporaryDirectory(prefix="grindfmu_csv_") as tmp:
         csv_file = Path(csv_path) if csv_path else write_example_csv(Path(tmp) / "measured_pressure.csv")
         signals = read_inputs(csv_file, controller)

@@ -12,15 +12,13 @@ from __future__ import annotations
 
 import math
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 from grindfmu.build_tools.cosim.master import ClosedLoop
 from grindfmu.build_tools.experiments.cases import get_case
-from grindfmu.build_tools.export.python_fmu import ensure_fmus
+from grindfmu.build_tools.export.cache import fmus_for
 
-DEFAULT_FMU_DIR = Path(tempfile.gettempdir()) / "grindfmu-examples" / "fmus"
 WARM_UP_S = 10.0
 
 
@@ -44,7 +42,7 @@ def main(show_plot: bool = False, *, duration: float = 3600.0, fmu_dir: str | Pa
     duration : float
         Simulated time [s].
     fmu_dir : path, optional
-        FMU cache; a temporary folder by default.
+        Prebuilt FMUs (``grindfmu build --out DIR``); default: grindfmu's cache.
     step : float
         Communication step [s].
     progress : bool
@@ -57,7 +55,7 @@ def main(show_plot: bool = False, *, duration: float = 3600.0, fmu_dir: str | Pa
         outputs), ``final_force_error_N`` (mean |force_ref - force| over the last simulated
         second), ``max_force_error_N`` (after the warm-up), ``real_time_factor``.
     """
-    fmus = ensure_fmus(fmu_dir or DEFAULT_FMU_DIR)
+    fmus = fmus_for(fmu_dir)
     base = get_case("multisine")
     period = base.stop_time
 

@@ -23,8 +23,10 @@ def run_closed_loop(signals: Callable[[float], Mapping[str, float]], stop_time: 
     """Simulate planner + tracker + plant from t = 0 to ``stop_time``.
 
     At each step k the controller reads the plant's outputs at t_k and the
-    experiment inputs at t_k, then the plant integrates from t_k to t_k + step
-    with the new voltage held. The plant starts in equilibrium at the inputs of t = 0.
+    experiment inputs at t_k and runs its n = step / T samples on them (as the
+    controller FMU does in one ``doStep``), then the plant integrates from t_k to
+    t_k + step with the last voltage held. The plant starts in equilibrium at the
+    inputs of t = 0.
 
     Parameters
     ----------
@@ -33,7 +35,7 @@ def run_closed_loop(signals: Callable[[float], Mapping[str, float]], stop_time: 
     stop_time : float
         End of the simulation [s].
     step : float
-        Fixed step, the controller's period [s].
+        Fixed communication step [s], a multiple of the controller's period ``T``.
     controller, plant : optional
         Models to run; defaults if omitted. They are reset here.
 
@@ -45,6 +47,7 @@ def run_closed_loop(signals: Callable[[float], Mapping[str, float]], stop_time: 
     controller = controller if controller is not None else GrindingControllerModel()
     plant = plant if plant is not None else PneumaticPlantModel()
     n = int(round(stop_time / step)) + 1
+    samples = max(1, round(step / controller.period))
     first = signals(0.0)
     plant.reset(first.get("angle", 0.0), first.get("surface_offset", 0.0))
     controller.reset()
@@ -55,6 +58,8 @@ def run_closed_loop(signals: Callable[[float], Mapping[str, float]], stop_time: 
         u = [s.get(name, 0.0) for name in INPUTS]
         force, cylinder_force = plant.output_forces()
         voltage = controller.step(u[0], plant.pressure, u[1], force)
+        for _ in range(samples - 1):
+            voltage = controller.step(u[0], plant.pressure, u[1], force)
         row = (t, *u, controller.pressure_ref, controller.cylinder_force_ref, voltage,
                plant.pressure, force, plant.position, cylinder_force)
         for series, value in zip(out.values(), row):

@@ -1,5 +1,13 @@
 """Shared fixtures: the FMUs of both runtimes, built once per test session into a temporary folder."""
+import os
+import tempfile
+
 import pytest
+
+
+def pytest_configure(config):
+    """grindfmu's FMU cache in a folder of this session, so that tests never touch the user's."""
+    os.environ["GRINDFMU_CACHE"] = tempfile.mkdtemp(prefix="grindfmu_test_cache_")
 
 
 @pytest.fixture(scope="session")

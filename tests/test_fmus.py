@@ -152,7 +152,7 @@ def test_bundled_python_imports_only_the_standard_library(fmus, model):
     offenders = {(name, mod) for name, src in files.items() for mod, level in _imports(src)
                  if level == 0 and mod not in allowed}
     assert offenders == set()  # and every import inside the package is relative
-    assert any("hysteresis.py" in n for n in files) and any("plant.py" in n for n in files)
+    assert any("hysteresis.py" in n for n in files) and any("plant/model.py" in n for n in files)
     assert all(n.startswith("resources/_grindfmu_") for n in files)
 
 

@@ -29,7 +29,7 @@ from grindfmu.build_tools.cosim.native import compile_master, run_master, unzip_
 from grindfmu.build_tools.cosim.system import CONTROLLER, PLANT
 from grindfmu.build_tools.errors import BuildError
 from grindfmu.build_tools.experiments.cases import get_case
-from grindfmu.build_tools.export.python_fmu import ensure_fmus
+from grindfmu.build_tools.export.cache import fmus_for
 from grindfmu.fmu_src.closed_loop import run_closed_loop
 from grindfmu.fmu_src.controller.model import GrindingControllerModel
 from grindfmu.fmu_src.plant.model import PneumaticPlantModel
@@ -102,7 +102,7 @@ def _timed(fn: Callable) -> float:
     return time.perf_counter() - t0
 
 
-def benchmark(fmu_dir: str | Path = "out/fmus", *, stop_time: float = 2.0, step: float = 1e-3,
+def benchmark(fmu_dir: str | Path | None = None, *, stop_time: float = 2.0, step: float = 1e-3,
               repeats: int = 5) -> dict:
     """Measure the per-step costs on the 40 N step.
 
@@ -121,13 +121,11 @@ def benchmark(fmu_dir: str | Path = "out/fmus", *, stop_time: float = 2.0, step:
     """
     if not (stop_time > 0.0 and step > 0.0 and repeats >= 1):
         raise ValueError(f"stop time {stop_time}, step {step} and repeats {repeats} must be positive")
-    from grindfmu.build_tools.export.c_fmu import ensure_c_fmus  # imported here: bench works without the C twin too
 
-    fmus = ensure_fmus(fmu_dir)
+    fmus = fmus_for(fmu_dir)
     try:
-        c_fmus, c_missing = ensure_c_fmus(Path(fmu_dir) / "c"), None
-        fmi3 = {"python": ensure_fmus(Path(fmu_dir) / "fmi3", fmi_version=3),
-                "c": ensure_c_fmus(Path(fmu_dir) / "fmi3" / "c", fmi_version=3)}
+        c_fmus, c_missing = fmus_for(runtime="c"), None
+        fmi3 = {runtime: fmus_for(runtime=runtime, fmi_version=3) for runtime in ("python", "c")}
     except BuildError as exc:
         c_fmus, fmi3, c_missing = None, None, str(exc)
     case = get_case("step")

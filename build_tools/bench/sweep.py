@@ -31,9 +31,10 @@ from grindfmu.build_tools.cosim.system import COMPONENTS
 from grindfmu.build_tools.errors import BuildError
 from grindfmu.build_tools.experiments.cases import CASES
 from grindfmu.build_tools.experiments.metrics import tracking_metrics
+from grindfmu.build_tools.export.cache import fmus_for
 from grindfmu.build_tools.sweep.file import read_sweep
 from grindfmu.build_tools.sweep.report import EXAMPLES
-from grindfmu.build_tools.sweep.run import dask_client, fmu_bytes, run_spec, run_sweep, start_values
+from grindfmu.build_tools.sweep.run import dask_client, run_spec, run_sweep, start_values
 
 RUNTIMES = {"python": "Python FMUs", "c": "C twins"}
 
@@ -66,7 +67,7 @@ def _warm_up() -> None:
     importlib.import_module("grindfmu.build_tools.sweep.run")  # fmpy, numpy and the models come with it
 
 
-def sweep_benchmark(fmu_dir: str | Path = "out/fmus", *, samples: int = 32, stop_time: float = 2.0,
+def sweep_benchmark(fmu_dir: str | Path | None = None, *, samples: int = 32, stop_time: float = 2.0,
                     max_workers: int | None = None, repeats: int = 3) -> dict:
     """Measure the sweep against bare runs, for each runtime: the median of ``repeats`` interleaved runs.
 
@@ -94,12 +95,12 @@ def sweep_benchmark(fmu_dir: str | Path = "out/fmus", *, samples: int = 32, stop
     out: dict = {"samples": samples, "stop_time_s": stop_time, "cores": cores, "workers": workers,
                  "repeats": repeats}
     for runtime in RUNTIMES:
-        try:
-            fmu_bytes(runtime, fmu_dir)  # builds when missing or stale
+        try:  # fmu_dir holds the Python FMUs; the C twins come from the cache
+            built = fmus_for(fmu_dir if runtime == "python" else None, runtime=runtime)
         except BuildError as exc:
             out[f"{runtime}_missing"] = str(exc)
             continue
-        paths = {c: (Path(fmu_dir) / ("c" if runtime == "c" else "") / f"{m}.fmu") for c, m in COMPONENTS.items()}
+        paths = {c: built[m] for c, m in COMPONENTS.items()}
         _bare(paths, spec, drawn[:1], case, stop_time, reuse=False)  # warm up: imports, first loads
         times: dict[str, list[float]] = {}
         with contextlib.ExitStack() as stack, tempfile.TemporaryDirectory(prefix="grindfmu_bench_sweep_") as tmp:
@@ -110,7 +111,8 @@ def sweep_benchmark(fmu_dir: str | Path = "out/fmus", *, samples: int = 32, stop
                 clients[w].wait_for_workers(w)
                 clients[w].run(_warm_up)  # imports on the workers, as a long sweep amortises them
                 out[f"{runtime}_local{w}_startup_s"] = time.perf_counter() - t0
-            common = dict(engine="fmu", runtime=runtime, fmu_dir=fmu_dir, progress=False, report=False)
+            common = dict(engine="fmu", runtime=runtime, fmu_dir=built[next(iter(built))].parent, progress=False,
+                          report=False)
             for r in range(repeats):
                 times.setdefault("bare_fresh", []).append(_bare(paths, spec, drawn, case, stop_time, reuse=False))
                 times.setdefault("bare_reset", []).append(_bare(paths, spec, drawn, case, stop_time, reuse=True))

@@ -2,22 +2,29 @@
 from __future__ import annotations
 
 import dataclasses
+import math
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from tqdm import tqdm
+
 from grindfmu.build_tools.cosim.master import cosimulate
 from grindfmu.build_tools.cosim.system import CONTROLLER, PLANT
+from grindfmu.build_tools.errors import DataError
 from grindfmu.build_tools.experiments.cases import Case, get_case
 from grindfmu.build_tools.experiments.metrics import tracking_metrics
 from grindfmu.build_tools.experiments.plant_variants import plant_params
-from grindfmu.build_tools.export.python_fmu import DATA_DIR, DEFAULT_PLANNER, ensure_fmus
+from grindfmu.build_tools.export.cache import fmus_for
+from grindfmu.build_tools.export.python_fmu import DATA_DIR, DEFAULT_PLANNER, read_planner
 from grindfmu.build_tools.files import write_csv
 from grindfmu.build_tools.report.plots import plot_tracking
-from grindfmu.fmu_src.closed_loop import run_closed_loop
+from grindfmu.fmu_src.closed_loop import INPUTS, OUTPUTS, run_closed_loop
 from grindfmu.fmu_src.controller.hysteresis import load_model
 from grindfmu.fmu_src.controller.model import GrindingControllerModel
 from grindfmu.fmu_src.controller.planner import PlannerParams
+from grindfmu.fmu_src.controller.slave import STEP_TOLERANCE
 from grindfmu.fmu_src.controller.trackers import TrackerParams, tracker_index
 from grindfmu.fmu_src.parameters import fmi_name
 from grindfmu.fmu_src.plant.model import NOISE_GAUSSIAN, PneumaticPlantModel
@@ -32,12 +39,14 @@ class SimulationSettings:
     stop_time : float or None
         Simulated time [s]; the case's default if None.
     step : float
-        Communication step [s].
+        Communication step [s]: a positive multiple n of the controller period ``T``,
+        which then runs n samples per step on inputs held over it.
     engine : str
         ``fmu`` co-simulates the two FMUs with fmpy; ``python`` runs the
         plain-Python closed loop (same models, no FMU).
-    fmu_dir : path
-        Cache of built FMUs for the ``fmu`` engine (rebuilt when stale).
+    fmu_dir : path or None
+        Prebuilt FMUs for the ``fmu`` engine, run as they are (never rebuilt); None
+        takes them from grindfmu's cache (:mod:`build_tools.export.cache`).
     fmi_version : int
         FMI version of the FMUs the ``fmu`` engine builds and runs (2 or 3).
     """
@@ -45,7 +54,7 @@ class SimulationSettings:
     stop_time: float | None = None
     step: float = 1e-3
     engine: str = "fmu"
-    fmu_dir: Path = Path("out/fmus")
+    fmu_dir: Path | None = None
     fmi_version: int = 2
 
 
@@ -61,10 +70,27 @@ class RunResult:
     planner: str = "drnn-pi"
     force_trim: bool = False
 
+    sensor_noise: bool = False
+    step: float = 1e-3
+    parameters: dict = field(default_factory=dict)
+
     def summary(self) -> dict:
         """The JSON object of ``grindfmu run --json``."""
         return {"case": self.case.name, "tracker": self.tracker, "planner": self.planner,
-                "force_trim": self.force_trim, **self.metrics}
+                "force_trim": self.force_trim, "sensor_noise": self.sensor_noise, "step_s": self.step,
+                "parameters": self.parameters, **self.metrics}
+
+    @property
+    def label(self) -> str:
+        """What sets this run apart: ``<case>_<tracker>_<planner>[_trim][_noise]`` (file names)."""
+        return "_".join([self.case.name, self.tracker, self.planner] + ["trim"] * self.force_trim
+                        + ["noise"] * self.sensor_noise)
+
+    @property
+    def title(self) -> str:
+        """The plot title: the case, the tracker, the planner, the trim and the noise."""
+        return (f"{self.case.title}: {self.tracker.upper()}, {self.planner} planner, force trim "
+                f"{'on' if self.force_trim else 'off'}" + (", sensor noise" if self.sensor_noise else ""))
 
 
 PLANNERS = {"static": "", "drnn-pi": DEFAULT_PLANNER.name}  #: --planner choice -> planner_model
@@ -76,10 +102,53 @@ FORCE_TRIM = {"force_trim_kp": 0.4, "force_trim_gain": 25.0, "force_trim_band": 
 SENSOR_NOISE = {"sensor_noise": NOISE_GAUSSIAN}
 
 
-def run_case(case: Case | str, tracker: str, settings: SimulationSettings = SimulationSettings(), *,
+#: the column order of every run's series and CSV, whichever engine ran it
+COLUMNS = ("time",) + INPUTS + OUTPUTS
+MIN_PERIODS = 10  #: the shortest run, in controller periods
+
+
+def planner_choice(planner: str) -> tuple[str, str]:
+    """(label, ``planner_model`` value) of a ``--planner``: a key of :data:`PLANNERS` or a model JSON file.
+
+    A file is checked (:func:`~build_tools.export.python_fmu.read_planner`) and passed by its absolute
+    path, which the controller FMU reads as it reads its own resources.
+    """
+    if planner in PLANNERS:
+        return planner, PLANNERS[planner]
+    path = Path(planner)
+    if path.suffix.lower() != ".json" and not path.exists():
+        raise DataError(f"unknown planner {planner!r}; choose {' or '.join(PLANNERS)}, or give a model JSON "
+                        "file from grindfmu identify")
+    read_planner(path)  # BuildError naming the file if it does not load
+    return path.stem, str(path.resolve())
+
+
+def check_timing(step: float, stop: float, period: float) -> int:
+    """Controller samples per communication step; DataError for a step or a stop time that cannot run.
+
+    ``step`` must be a positive multiple of the controller period ``period`` (as the
+    controller FMU requires), ``stop`` finite, at least :data:`MIN_PERIODS` periods and
+    at least one step.
+    """
+    for name, value in (("step", step), ("stop time", stop)):
+        if not math.isfinite(value) or value <= 0.0:
+            raise DataError(f"{name} {value:g} s must be a positive finite number")
+    n = round(step / period)
+    if n < 1 or abs(step - n * period) > STEP_TOLERANCE * step:
+        raise DataError(f"step {step:g} s is not a positive multiple of the controller period T = {period:g} s "
+                        "(set T with --set T=VALUE)")
+    if stop < MIN_PERIODS * period:
+        raise DataError(f"stop time {stop:g} s is shorter than {MIN_PERIODS} controller periods "
+                        f"({MIN_PERIODS * period:g} s): too short to measure anything")
+    if step > stop:
+        raise DataError(f"step {step:g} s is longer than the run ({stop:g} s)")
+    return n
+
+
+def run_case(case: Case | str, tracker: str, settings: SimulationSettings | None = None, *,
              out_dir: str | Path | None = None, planner: str = DEFAULT_PLANNER_CHOICE, force_trim: bool = False,
              controller_values: dict[str, object] | None = None,
-             plant_values: dict[str, object] | None = None) -> RunResult:
+             plant_values: dict[str, object] | None = None, progress: bool = False) -> RunResult:
     """Simulate one case with one tracker; write CSV and PNG to ``out_dir`` if given.
 
     Parameters
@@ -93,47 +162,54 @@ def run_case(case: Case | str, tracker: str, settings: SimulationSettings = Simu
     out_dir : path, optional
         Where ``<case>_<tracker>.csv`` and ``.png`` go.
     planner : str
-        A key of :data:`PLANNERS`: ``drnn-pi`` (the default) or ``static``.
+        A key of :data:`PLANNERS` (``drnn-pi``, the default, or ``static``), or a model JSON
+        file from ``grindfmu identify`` (see :func:`planner_choice`).
     force_trim : bool
         Switch on the force trim of :data:`FORCE_TRIM`.
     controller_values : dict, optional
         Further controller parameters by FMI name (e.g. ``{"kp": 4.0}``); they win over the above.
     plant_values : dict, optional
         Plant parameters by FMI name (a plant variant, the sensor noise); both engines set them.
+    progress : bool
+        Show a tqdm bar of the simulated time on stderr if the run takes more than 2 s.
     """
+    settings = settings or SimulationSettings()
     case = get_case(case) if isinstance(case, str) else case
     index = tracker_index(tracker)
-    if planner not in PLANNERS:
-        raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
+    label, planner_model = planner_choice(planner)
     stop = case.stop_time if settings.stop_time is None else settings.stop_time
-    if not stop > 0.0:
-        raise ValueError(f"stop time {stop} must be positive")
-    if not settings.step > 0.0:
-        raise ValueError(f"step {settings.step} must be positive")
-    values = {"tracker": index, "T": settings.step, "planner_model": PLANNERS[planner],
+    values = {"tracker": index, "planner_model": planner_model,
               **(FORCE_TRIM if force_trim else {}), **(controller_values or {})}
+    check_timing(settings.step, stop, float(values.get("T", TrackerParams.T)))
     plant_values = dict(plant_values or {})
     plant = PneumaticPlantModel(plant_params(plant_values))  # checks the values for both engines
-    if settings.engine == "fmu":
-        fmus = ensure_fmus(settings.fmu_dir, fmi_version=settings.fmi_version)
+    controller = controller_model(values)  # checks the controller's values for both engines
+    if settings.engine not in ("fmu", "python"):
+        raise DataError(f"unknown engine {settings.engine!r}; choose fmu or python")
+    fmus = fmus_for(settings.fmu_dir, fmi_version=settings.fmi_version) if settings.engine == "fmu" else None
+    with tqdm(total=stop, desc=f"{case.name} {tracker}", unit="s", unit_scale=False, delay=2.0, file=sys.stderr,
+              disable=not progress, bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}]") as bar:
+        def signals(t: float):
+            bar.update(t - bar.n)
+            return case.signals(t)
         wall = time.perf_counter()
-        series = cosimulate({CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},
-                            case.signals, stop, step=settings.step,
-                            start_values={CONTROLLER: values, PLANT: plant_values})
-    elif settings.engine == "python":
-        wall = time.perf_counter()
-        series = run_closed_loop(case.signals, stop, step=settings.step, controller=controller_model(values),
-                                 plant=plant)
-    else:
-        raise ValueError(f"unknown engine {settings.engine!r}; choose fmu or python")
-    wall = time.perf_counter() - wall
+        if fmus is not None:
+            series = cosimulate({CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},
+                                signals, stop, step=settings.step,
+                                start_values={CONTROLLER: values, PLANT: plant_values})
+        else:
+            series = run_closed_loop(signals, stop, step=settings.step, controller=controller, plant=plant)
+        wall = time.perf_counter() - wall
+    series = {**{k: series[k] for k in COLUMNS}, **series}
     metrics = tracking_metrics(series, is_step=case.is_step, disturbances=case.disturbances)
     metrics.update(sim_time_s=stop, wall_time_s=wall)
-    result = RunResult(case, tracker, series, metrics, planner=planner, force_trim=force_trim)
+    result = RunResult(case, tracker, series, metrics, planner=label, force_trim=force_trim,
+                       sensor_noise=bool(plant_values.get("sensor_noise")), step=settings.step,
+                       parameters={**(controller_values or {}), **{f"plant.{k}": v for k, v in plant_values.items()}})
     if out_dir is not None:
-        stem = Path(out_dir) / f"{case.name}_{tracker}"
+        stem = Path(out_dir) / result.label
         result.files.append(write_csv(stem.with_suffix(".csv"), series))
-        result.files.append(plot_tracking({tracker.upper(): series}, stem.with_suffix(".png"), case.title))
+        result.files.append(plot_tracking({tracker.upper(): series}, stem.with_suffix(".png"), result.title))
     return result
 
 
@@ -141,7 +217,7 @@ def controller_model(values: dict[str, object]) -> GrindingControllerModel:
     """The plain-Python controller with parameters given by FMI name, as the FMU takes them.
 
     ``planner_model`` names a resource the controller FMU ships (the files of
-    ``build_tools/data``), as in the FMU.
+    ``build_tools/data``), or a model file by its absolute path, as in the FMU.
     """
     values = dict(values)
     resource = values.pop("planner_model", "")
@@ -150,7 +226,7 @@ def controller_model(values: dict[str, object]) -> GrindingControllerModel:
              for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(known))
     if unknown:
-        raise ValueError(f"unknown controller parameter {', '.join(unknown)}")
+        raise DataError(f"unknown controller parameter {', '.join(unknown)}")
     kwargs = {TrackerParams: {}, PlannerParams: {}}
     for name, value in values.items():
         cls, field = known[name]

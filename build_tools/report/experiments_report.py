@@ -15,10 +15,17 @@ from tqdm import tqdm
 from grindfmu.build_tools.experiments.cases import CASES
 from grindfmu.build_tools.experiments.metrics import DEFAULT_SKIP_S, RECOVERY_KEYS
 from grindfmu.build_tools.experiments.plant_variants import plant_variant
-from grindfmu.build_tools.experiments.run import FORCE_TRIM, SENSOR_NOISE, RunResult, SimulationSettings, run_case
+from grindfmu.build_tools.experiments.run import (
+    FORCE_TRIM,
+    SENSOR_NOISE,
+    RunResult,
+    SimulationSettings,
+    check_timing,
+    run_case,
+)
 from grindfmu.build_tools.files import write_csv, write_text
 from grindfmu.build_tools.report.plots import plot_tracking
-from grindfmu.fmu_src.controller.trackers import TRACKERS
+from grindfmu.fmu_src.controller.trackers import TRACKERS, TrackerParams
 
 AREA_BAR = 3.5e-4 * 1e5  #: piston area times 1e5: newtons per bar
 PAPER_TRACKERS = ("psmc", "pid", "pd")  #: the three trackers of the paper's Fig. 8
@@ -190,6 +197,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
         ``out_dir/report.md``.
     """
     settings = settings or SimulationSettings()
+    check_timing(settings.step, min(c.stop_time for c in CASES.values()), TrackerParams.T)  # before any run
     out_dir = Path(out_dir)
     plants = [plant_variant(k, spread=ROBUST_SPREAD, properties=ROBUST_PROPERTIES) for k in range(variants)]
     jobs = [((c, t), dict(case=c, tracker=t)) for c in CASES for t in TRACKERS]

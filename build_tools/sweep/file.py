@@ -76,15 +76,14 @@ from typing import Any
 
 import numpy as np
 
-from grindfmu.build_tools.cosim.system import COMPONENTS
 from grindfmu.build_tools.errors import DataError
 from grindfmu.build_tools.experiments.cases import CASES
 from grindfmu.build_tools.experiments.metrics import tracking_metrics
 from grindfmu.build_tools.experiments.run import PLANNERS
+from grindfmu.build_tools.fmu_parameters import convert, fail, finite_number, in_bounds, parameters, resolve_name
 from grindfmu.fmu_src.closed_loop import run_closed_loop
 from grindfmu.fmu_src.controller.trackers import TRACKERS
 from grindfmu.fmu_src.interface import Variable
-from grindfmu.fmu_src.registry import SPECS
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -106,10 +105,6 @@ TABLE_FORMATS = ("auto", "parquet", "csv")  #: the results table: auto = Parquet
 _STD_NORMAL = statistics.NormalDist()
 
 
-def _fail(where: str, message: str):
-    raise DataError(f"{where}: {message}")
-
-
 @functools.cache
 def metric_names(case: str) -> tuple[str, ...]:
     """The metric keys of ``grindfmu run --json`` for a case, from :func:`tracking_metrics` itself.
@@ -122,36 +117,6 @@ def metric_names(case: str) -> tuple[str, ...]:
         warnings.simplefilter("ignore")
         series = run_closed_loop(c.signals, 0.02)
         return tuple(tracking_metrics(series, is_step=c.is_step, disturbances=c.disturbances))
-
-
-def _parameters() -> dict[str, tuple[str, Variable]]:
-    """Every settable FMU parameter: ``component.name`` -> (component, variable)."""
-    out = {}
-    for component, model in COMPONENTS.items():
-        for v in SPECS[model].variables:
-            if v.causality == "parameter":
-                out[f"{component}.{v.name}"] = (component, v)
-    return out
-
-
-def resolve_name(name: str, where: str) -> str:
-    """The qualified ``component.name`` of a parameter name in a sweep file (DataError if unknown or ambiguous)."""
-    known = _parameters()
-    if name in known:
-        return name
-    matches = [q for q, (_, v) in known.items() if v.name == name]
-    if len(matches) == 1:
-        return matches[0]
-    if matches:
-        _fail(where, f"{name} is a parameter of both FMUs; write {' or '.join(sorted(matches))}")
-    _fail(where, f"unknown parameter {name!r}: not a parameter of "
-                 + " or ".join(f"{m} ({c})" for c, m in COMPONENTS.items()) + " (see grindfmu info FMU)")
-
-
-def _number(value, where: str, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        _fail(where, f"{key} = {value!r} is not a finite number")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -203,130 +168,98 @@ class Parameter:
         return math.exp(x) if self.distribution == "lognormal" else x
 
 
-def _convert(value, v: Variable, where: str):
-    """A list or grid value converted to the variable's type and checked against its bounds."""
-    if v.type == "String":
-        if not isinstance(value, str):
-            _fail(where, f"value {value!r} is not a string")
-        return value
-    if v.type == "Boolean":
-        if not isinstance(value, bool):
-            _fail(where, f"value {value!r} is not true or false")
-        return value
-    if v.type == "Enumeration" and isinstance(value, str):
-        if value not in v.enum:
-            _fail(where, f"value {value!r} is not one of {', '.join(v.enum)}")
-        return v.enum.index(value)
-    if v.type in ("Integer", "Enumeration"):
-        if isinstance(value, bool) or not isinstance(value, int):
-            _fail(where, f"value {value!r} is not an integer")
-        if v.enum and not 0 <= value < len(v.enum):
-            _fail(where, f"value {value} is not one of 0..{len(v.enum) - 1} ({', '.join(v.enum)})")
-        return value
-    x = _number(value, where, "value")
-    _in_bounds(x, v, where, "value")
-    return x
-
-
-def _in_bounds(x: float, v: Variable, where: str, key: str) -> None:
-    if v.min is not None and x < v.min:
-        _fail(where, f"{key} = {x:g} is below the parameter's minimum {v.min:g}")
-    if v.max is not None and x > v.max:
-        _fail(where, f"{key} = {x:g} is above the parameter's maximum {v.max:g}")
-
-
 def parse_parameter(name: str, spec, where: str) -> Parameter:
     """Check one ``[parameters]`` entry against the interface spec; DataError naming the fault."""
     qualified = resolve_name(name, where)
     where = f"{where}: {qualified}"
-    component, v = _parameters()[qualified]
+    component, v = parameters()[qualified]
     if not isinstance(spec, Mapping):
-        _fail(where, "expected a table such as { distribution = \"uniform\", low = ..., high = ... }")
+        fail(where, "expected a table such as { distribution = \"uniform\", low = ..., high = ... }")
     spec = dict(spec)
     dist = spec.pop("distribution", None)
     if dist not in DISTRIBUTIONS:
-        _fail(where, f"distribution = {dist!r}; choose one of {', '.join(DISTRIBUTIONS)}")
+        fail(where, f"distribution = {dist!r}; choose one of {', '.join(DISTRIBUTIONS)}")
     required, optional = DISTRIBUTIONS[dist]
     unknown = sorted(set(spec) - set(required) - set(optional))
     if unknown:
-        _fail(where, f"{dist} takes {', '.join(required + optional)}, not {', '.join(unknown)}")
+        fail(where, f"{dist} takes {', '.join(required + optional)}, not {', '.join(unknown)}")
     missing = [k for k in required if k not in spec]
     if missing:
-        _fail(where, f"{dist} needs {', '.join(missing)}")
+        fail(where, f"{dist} needs {', '.join(missing)}")
     if dist in ("uniform", "normal", "lognormal") and v.type != "Real":
-        _fail(where, f"{dist} needs a Real parameter; {v.name} is {v.type}: use list or grid")
+        fail(where, f"{dist} needs a Real parameter; {v.name} is {v.type}: use list or grid")
     o: dict[str, Any] = {}
     if dist in ("list", "grid") and "values" in spec:
         if set(spec) - {"values"}:
-            _fail(where, "give values, or low, high and num, not both")
+            fail(where, "give values, or low, high and num, not both")
         values = spec["values"]
         if not isinstance(values, list) or not values:
-            _fail(where, "values must be a non-empty list")
-        o["values"] = tuple(_convert(x, v, where) for x in values)
+            fail(where, "values must be a non-empty list")
+        o["values"] = tuple(convert(x, v, where) for x in values)
     elif dist == "grid":
         if v.type != "Real":
-            _fail(where, f"a grid of {v.type} values needs values = [...]")
+            fail(where, f"a grid of {v.type} values needs values = [...]")
         for key in ("low", "high", "num"):
             if key not in spec:
-                _fail(where, "grid needs values, or low, high and num")
-        low, high = (_number(spec[k], where, k) for k in ("low", "high"))
+                fail(where, "grid needs values, or low, high and num")
+        low, high = (finite_number(spec[k], where, k) for k in ("low", "high"))
         num, scale = spec["num"], spec.get("scale", "linear")
         if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-            _fail(where, f"num = {num!r} must be a positive integer")
+            fail(where, f"num = {num!r} must be a positive integer")
         if scale not in ("linear", "log"):
-            _fail(where, f"scale = {scale!r}; choose linear or log")
+            fail(where, f"scale = {scale!r}; choose linear or log")
         if scale == "log" and not 0.0 < low:
-            _fail(where, "a log grid needs low > 0")
+            fail(where, "a log grid needs low > 0")
         for key, x in (("low", low), ("high", high)):
-            _in_bounds(x, v, where, key)
+            in_bounds(x, v, where, key)
         points = np.geomspace(low, high, num) if scale == "log" else np.linspace(low, high, num)
         o["values"] = tuple(float(x) for x in points)
     elif dist == "uniform":
         start = float(v.start)
         if "tolerance" in spec:
             if "low" in spec or "high" in spec:
-                _fail(where, "give low and high, or tolerance, not both")
-            t = _number(spec["tolerance"], where, "tolerance")
+                fail(where, "give low and high, or tolerance, not both")
+            t = finite_number(spec["tolerance"], where, "tolerance")
             if not 0.0 < t:
-                _fail(where, f"tolerance = {t:g} must be positive")
+                fail(where, f"tolerance = {t:g} must be positive")
             low, high = sorted((start * (1.0 - t), start * (1.0 + t)))
         elif "low" in spec and "high" in spec:
-            low, high = (_number(spec[k], where, k) for k in ("low", "high"))
+            low, high = (finite_number(spec[k], where, k) for k in ("low", "high"))
         else:
-            _fail(where, "uniform needs low and high, or tolerance")
+            fail(where, "uniform needs low and high, or tolerance")
         if not low < high:
-            _fail(where, f"low = {low:g} must be below high = {high:g}")
+            fail(where, f"low = {low:g} must be below high = {high:g}")
         for key, x in (("low", low), ("high", high)):
-            _in_bounds(x, v, where, key)
+            in_bounds(x, v, where, key)
         o.update(low=low, high=high)
     else:  # normal, lognormal
         centre_key, spread_key = ("mean", "std") if dist == "normal" else ("median", "sigma")
-        centre = _number(spec.get(centre_key, v.start), where, centre_key)
-        spread = _number(spec[spread_key], where, spread_key)
+        centre = finite_number(spec.get(centre_key, v.start), where, centre_key)
+        spread = finite_number(spec[spread_key], where, spread_key)
         if not spread > 0.0:
-            _fail(where, f"{spread_key} = {spread:g} must be positive")
-        _in_bounds(centre, v, where, centre_key)
-        low = _number(spec["low"], where, "low") if "low" in spec else -math.inf
-        high = _number(spec["high"], where, "high") if "high" in spec else math.inf
+            fail(where, f"{spread_key} = {spread:g} must be positive")
+        in_bounds(centre, v, where, centre_key)
+        low = finite_number(spec["low"], where, "low") if "low" in spec else -math.inf
+        high = finite_number(spec["high"], where, "high") if "high" in spec else math.inf
         for key in ("low", "high"):
             if key in spec:
-                _in_bounds(low if key == "low" else high, v, where, key)
+                in_bounds(low if key == "low" else high, v, where, key)
         low = max(low, v.min if v.min is not None else -math.inf)
         high = min(high, v.max if v.max is not None else math.inf)
         if not low < high:
-            _fail(where, f"low = {low:g} must be below high = {high:g}")
+            fail(where, f"low = {low:g} must be below high = {high:g}")
         if dist == "lognormal":
             if not centre > 0.0:
-                _fail(where, f"median = {centre:g} must be positive")
+                fail(where, f"median = {centre:g} must be positive")
             if not high > 0.0:
-                _fail(where, "a lognormal parameter needs positive values")
+                fail(where, "a lognormal parameter needs positive values")
             mu, sd = math.log(centre), spread
             tlow, thigh = (math.log(low) if low > 0.0 else -math.inf), math.log(high)
         else:
             mu, sd, tlow, thigh = centre, spread, low, high
         a, b = (_STD_NORMAL.cdf(t) if math.isfinite(t) else float(t > 0) for t in ((tlow - mu) / sd, (thigh - mu) / sd))
         if not b - a > MIN_MASS:
-            _fail(where, f"the bounds [{low:g}, {high:g}] keep almost none of the {dist} law")
+            fail(where, f"the bounds [{low:g}, {high:g}] keep almost none of the {dist} law")
         o.update(mu=mu, sd=sd, tlow=tlow, thigh=thigh, cdf=(a, b), **{centre_key: centre, spread_key: spread})
     return Parameter(qualified, component, v, dist, tuple(sorted(o.items())))
 
@@ -437,28 +370,28 @@ class Sweep:
 def check_samples(n, where: str, random: tuple) -> int:
     """A number of samples: a positive integer, and 1 if nothing is random."""
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        _fail(where, f"samples = {n!r} must be a positive integer")
+        fail(where, f"samples = {n!r} must be a positive integer")
     if n > 1 and not random:
-        _fail(where, f"samples = {n} repeats identical runs: the file varies nothing at random")
+        fail(where, f"samples = {n} repeats identical runs: the file varies nothing at random")
     return n
 
 
 def check_seed(seed, where: str) -> int:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        _fail(where, f"seed = {seed!r} must be a non-negative integer")
+        fail(where, f"seed = {seed!r} must be a non-negative integer")
     return seed
 
 
 def check_positive(x, where: str, key: str) -> float:
-    x = _number(x, where, key)
+    x = finite_number(x, where, key)
     if not x > 0.0:
-        _fail(where, f"{key} = {x:g} must be positive")
+        fail(where, f"{key} = {x:g} must be positive")
     return x
 
 
 def _choice(value, choices, where: str, key: str):
     if value not in choices:
-        _fail(where, f"{key} = {value!r}; choose one of {', '.join(map(str, choices))}")
+        fail(where, f"{key} = {value!r}; choose one of {', '.join(map(str, choices))}")
     return value
 
 
@@ -473,39 +406,39 @@ def parse_sweep(data: Mapping, where: str, default_name: str = "sweep") -> Sweep
         bad distribution, a non-positive number of samples.
     """
     if not isinstance(data, Mapping):
-        _fail(where, "expected a table of keys")
+        fail(where, "expected a table of keys")
     unknown = sorted(set(data) - set(TOP_KEYS))
     if unknown:
-        _fail(where, f"unknown key {unknown[0]!r}; expected {', '.join(TOP_KEYS)}")
+        fail(where, f"unknown key {unknown[0]!r}; expected {', '.join(TOP_KEYS)}")
     run = data.get("run", {})
     if not isinstance(run, Mapping):
-        _fail(where, "[run] must be a table")
+        fail(where, "[run] must be a table")
     unknown = sorted(set(run) - set(RUN_KEYS))
     if unknown:
-        _fail(where, f"[run]: unknown key {unknown[0]!r}; expected {', '.join(RUN_KEYS)}")
+        fail(where, f"[run]: unknown key {unknown[0]!r}; expected {', '.join(RUN_KEYS)}")
     if "case" in run and "cases" in run:
-        _fail(where, "[run]: give case or cases, not both")
+        fail(where, "[run]: give case or cases, not both")
     cases = run.get("cases", [run.get("case", "step")])
     if isinstance(cases, str) or not isinstance(cases, list) or not cases:
-        _fail(where, "[run]: cases must be a non-empty list of case names")
+        fail(where, "[run]: cases must be a non-empty list of case names")
     cases = tuple(_choice(c, list(CASES), where, "[run] case") for c in cases)
     if len(set(cases)) != len(cases):
-        _fail(where, "[run]: a case is listed twice")
+        fail(where, "[run]: a case is listed twice")
     tracker = _choice(run.get("tracker", "psmc"), TRACKERS, where, "[run] tracker")
     planner = _choice(run.get("planner", "static"), list(PLANNERS), where, "[run] planner")
     force_trim = run.get("force_trim", False)
     if not isinstance(force_trim, bool):
-        _fail(where, f"[run] force_trim = {force_trim!r} must be true or false")
+        fail(where, f"[run] force_trim = {force_trim!r} must be true or false")
     stop = check_positive(run["stop"], where, "[run] stop") if "stop" in run else None
     step = check_positive(run.get("step", 1e-3), where, "[run] step")
 
     params = data.get("parameters", {})
     if not isinstance(params, Mapping) or not params:
-        _fail(where, "[parameters] must name at least one parameter to vary")
+        fail(where, "[parameters] must name at least one parameter to vary")
     parameters = tuple(parse_parameter(name, spec, f"{where}: [parameters]") for name, spec in params.items())
     names = [p.name for p in parameters]
     if len(set(names)) != len(names):
-        _fail(where, f"[parameters]: {next(n for n in names if names.count(n) > 1)} is given twice")
+        fail(where, f"[parameters]: {next(n for n in names if names.count(n) > 1)} is given twice")
     random = tuple(p for p in parameters if p.distribution in RANDOM)
     samples = check_samples(data.get("samples", 1 if not random else 100), where, random)
     seed = check_seed(data.get("seed", 0), where)
@@ -513,28 +446,28 @@ def parse_sweep(data: Mapping, where: str, default_name: str = "sweep") -> Sweep
     valid = [f"{c}.{k}" if len(cases) > 1 else k for c in cases for k in metric_names(c)]
     metrics = data.get("metrics", valid)
     if isinstance(metrics, str) or not isinstance(metrics, list) or not metrics:
-        _fail(where, "metrics must be a non-empty list of names")
+        fail(where, "metrics must be a non-empty list of names")
     for m in metrics:
         if m not in valid:
             hint = " (with several cases write case.metric)" if len(cases) > 1 and "." not in str(m) else ""
-            _fail(where, f"unknown metric {m!r}{hint}; choose from {', '.join(valid)}")
+            fail(where, f"unknown metric {m!r}{hint}; choose from {', '.join(valid)}")
     limits_in = data.get("limits", {})
     if not isinstance(limits_in, Mapping):
-        _fail(where, "[limits] must be a table of metric = { min = ..., max = ... }")
+        fail(where, "[limits] must be a table of metric = { min = ..., max = ... }")
     limits = {}
     for m, lim in limits_in.items():
         if m not in metrics:
-            _fail(where, f"[limits]: {m!r} is not among the metrics collected")
+            fail(where, f"[limits]: {m!r} is not among the metrics collected")
         if not isinstance(lim, Mapping) or not lim or set(lim) - {"min", "max"}:
-            _fail(where, f"[limits]: {m} must be {{ min = ... }}, {{ max = ... }} or both")
-        lo = _number(lim["min"], where, f"[limits] {m}.min") if "min" in lim else None
-        hi = _number(lim["max"], where, f"[limits] {m}.max") if "max" in lim else None
+            fail(where, f"[limits]: {m} must be {{ min = ... }}, {{ max = ... }} or both")
+        lo = finite_number(lim["min"], where, f"[limits] {m}.min") if "min" in lim else None
+        hi = finite_number(lim["max"], where, f"[limits] {m}.max") if "max" in lim else None
         if lo is not None and hi is not None and not lo <= hi:
-            _fail(where, f"[limits]: {m} min = {lo:g} is above max = {hi:g}")
+            fail(where, f"[limits]: {m} min = {lo:g} is above max = {hi:g}")
         limits[m] = (lo, hi)
     name = data.get("name", default_name)
     if not isinstance(name, str) or not name:
-        _fail(where, f"name = {name!r} must be a non-empty string")
+        fail(where, f"name = {name!r} must be a non-empty string")
     return Sweep(name=name, cases=cases, tracker=tracker, planner=planner, force_trim=force_trim, stop=stop,
                  step=step, parameters=parameters, samples=samples, seed=seed, metrics=tuple(metrics),
                  limits=limits, description=str(data.get("description", "")))

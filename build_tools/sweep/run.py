@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
 import importlib
 import json
 import logging
@@ -63,6 +64,7 @@ from grindfmu.build_tools.experiments.cases import CASES
 from grindfmu.build_tools.experiments.metrics import tracking_metrics
 from grindfmu.build_tools.experiments.plant_variants import plant_params
 from grindfmu.build_tools.experiments.run import FORCE_TRIM, PLANNERS, controller_model
+from grindfmu.build_tools.export.cache import fmus_for
 from grindfmu.build_tools.files import atomic_path, write_text
 from grindfmu.build_tools.sweep.file import TABLE_FORMATS, Sweep
 from grindfmu.fmu_src.closed_loop import run_closed_loop
@@ -260,24 +262,18 @@ def make_row(index: int, seed: int, values: Mapping, metric_names: Sequence[str]
 
 # ------------------------------------------------------------------------------------ the client side
 
-def model_digests(runtime: str) -> dict[str, str]:
-    """Digest of each FMU's sources and spec, as the cache checks them (decides the results)."""
-    if runtime == "c":
-        from grindfmu.build_tools.export.c_fmu import plan_c_build
-        return {m: plan_c_build(m).digest for m in COMPONENTS.values()}
+def model_digests(fmus: dict[str, bytes] | None) -> dict[str, str]:
+    """What decides the results besides the sweep: each FMU's bytes (deterministic zips), or, for
+    the plain-Python engine, the models' sources (the digest of a Python FMU build of them)."""
+    if fmus is not None:
+        return {m: hashlib.sha256(data).hexdigest()[:16] for m, data in sorted(fmus.items())}
     from grindfmu.build_tools.export.python_fmu import plan_build
     return {m: plan_build(m).digest for m in COMPONENTS.values()}
 
 
-def fmu_bytes(runtime: str, fmu_dir: str | Path) -> dict[str, bytes]:
-    """The FMUs (built into ``fmu_dir`` when missing or stale) as bytes to send to the workers."""
-    if runtime == "c":
-        from grindfmu.build_tools.export.c_fmu import ensure_c_fmus
-        paths = ensure_c_fmus(Path(fmu_dir) / "c")
-    else:
-        from grindfmu.build_tools.export.python_fmu import ensure_fmus
-        paths = ensure_fmus(fmu_dir)
-    return {model: Path(path).read_bytes() for model, path in paths.items()}
+def fmu_bytes(runtime: str, fmu_dir: str | Path | None) -> dict[str, bytes]:
+    """The FMUs as bytes to send to the workers: the prebuilt ones of ``fmu_dir``, or the cache's."""
+    return {model: Path(path).read_bytes() for model, path in fmus_for(fmu_dir, runtime=runtime).items()}
 
 
 class ResultStore:
@@ -471,7 +467,8 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, engine: str = "fmu", runtime
     retries : int
         How often a batch is given to another worker after its worker died or its task raised.
     fmu_dir : path, optional
-        FMU cache (default ``out_dir/fmus``); the C twins go to its ``c`` subfolder.
+        Prebuilt FMUs of ``runtime``, run as they are (never rebuilt); default: grindfmu's cache
+        (:mod:`build_tools.export.cache`).
     table_format : str
         ``auto`` (Parquet if pyarrow is installed, else CSV), ``parquet`` or ``csv``.
     retry_failed : bool
@@ -501,14 +498,14 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, engine: str = "fmu", runtime
         raise ValueError(f"workers = {workers} must be positive")
     out_dir = Path(out_dir)
     spec = run_spec(sweep, engine)
+    fmus = fmu_bytes(runtime, fmu_dir) if engine == "fmu" else None
     digest = sweep.digest({"engine": engine, "runtime": runtime if engine == "fmu" else None,
-                           "models": model_digests(runtime)})
+                           "models": model_digests(fmus)})
     store = ResultStore(out_dir, {"name": sweep.name, "digest": digest, "definition": sweep.definition(),
                                          "engine": engine, "runtime": runtime})
     todo = [(i, v) for i, v in sweep.draw_all() if not store.done(i, sweep.seed, retry_failed=retry_failed)]
     run_time = 0.0
     if todo:
-        fmus = fmu_bytes(runtime, fmu_dir if fmu_dir is not None else out_dir / "fmus") if engine == "fmu" else None
         size = batch_size or default_batch_size(len(todo), 1 if scheduler == "synchronous" else workers)
         batches = [todo[k:k + size] for k in range(0, len(todo), size)]
         bar = functools.partial(tqdm, total=len(todo), unit="sample", desc=f"sweep {sweep.name}",

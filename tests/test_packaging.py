@@ -1,0 +1,44 @@
+"""The wheel's package list names every package folder, and its data every file the code reads."""
+import sys
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+
+
+def _folder(package: str) -> Path:
+    """The source folder of an installed package name, through package-dir."""
+    mapping = CONFIG["package-dir"]
+    for prefix in sorted(mapping, key=len, reverse=True):
+        if package == prefix or package.startswith(prefix + "."):
+            return ROOT / mapping[prefix] / Path(*package[len(prefix):].lstrip(".").split(".") if
+                                                  package != prefix else ())
+    raise AssertionError(f"{package} is outside package-dir")
+
+
+def test_every_package_folder_is_listed_and_every_listed_one_exists():
+    listed = set(CONFIG["packages"])
+    found = set()
+    for prefix, folder in CONFIG["package-dir"].items():
+        for init in (ROOT / folder).rglob("__init__.py"):
+            rel = init.parent.relative_to(ROOT / folder)
+            found.add(".".join([prefix, *rel.parts]))
+    assert listed == found
+    assert all((_folder(p) / "__init__.py").is_file() for p in listed)
+
+
+def test_package_data_covers_the_c_sources_the_planner_and_the_sweep_files():
+    data = CONFIG["package-data"]
+    needed = [p for p in ROOT.glob("fmu_src/**/*.[ch]")] + [ROOT / "build_tools/data/drnn_pi.json",
+                                                            ROOT / "build_tools/cosim/native_master.c",
+                                                            *ROOT.glob("examples/*.toml")]
+    for path in needed:
+        package = next(p for p in sorted(CONFIG["packages"], key=len, reverse=True)
+                       if path.is_relative_to(_folder(p)))
+        rel = path.relative_to(_folder(package))
+        assert any(rel.match(pattern) for pattern in data.get(package, ())), (path, package)
