@@ -156,7 +156,7 @@ def test_run_and_ssp_take_fmi3_fmus(tmp_path, capsys):
     two = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     del three["wall_time_s"], two["wall_time_s"]
     assert three == two
-    assert main(["ssp", "--fmi-version", "3", "--fmu-dir", str(tmp_path / "fmus3"), "--out",
+    assert main(["ssp", "--fmi-version", "3", "--out",
                  str(tmp_path / "loop.ssp")]) == 0
     ssd = read_ssd(str(tmp_path / "loop.ssp"))
     assert sorted(e.name for e in ssd.system.elements) == ["controller", "plant"]

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
 from loop_helpers import drnn_planner, state_round_trip
 
 from grindfmu.build_tools.cli import main
 from grindfmu.build_tools.cosim.master import Component, cosimulate
-from grindfmu.build_tools.errors import SimulationError
 from grindfmu.build_tools.experiments.cases import get_case
 from grindfmu.build_tools.export.python_fmu import build_fmu
 from grindfmu.fmu_src.closed_loop import run_closed_loop
@@ -217,7 +217,7 @@ def test_state_round_trip_covers_the_drnn_planner_inside_the_fmu(fmus, tmp_path)
 
 
 def test_a_missing_planner_resource_is_reported_naming_the_parameter(loop_fmus, capfd):
-    with pytest.raises(SimulationError, match="refused"):
+    with pytest.raises(FMICallException, match="ExitInitializationMode failed"):
         cosimulate(loop_fmus, get_case("step").signals, 0.01,
                    start_values={"controller": {"planner_model": "missing.json"}})
     err = capfd.readouterr().err

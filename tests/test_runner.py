@@ -11,7 +11,8 @@ from grindfmu.build_tools.experiments.signals import case_from_csv
 from grindfmu.build_tools.report.experiments_report import FIGURES, NOISE_FIGURE, TRIM_FIGURE, run_experiments
 from grindfmu.build_tools.tables import read_table
 
-JSON_KEYS = {"case", "tracker", "planner", "force_trim", "pressure_overshoot_pct", "force_overshoot_pct",
+JSON_KEYS = {"case", "tracker", "planner", "force_trim", "sensor_noise", "step_s", "parameters",
+             "pressure_overshoot_pct", "force_overshoot_pct",
              "rise_time_s", "settling_time_s", "voltage_kick_V", "steady_state_force_error_N",
              "max_abs_force_error_N", "rms_force_error_N", "rms_pressure_error_bar", "control_energy_V2s",
              "voltage_total_variation_V", "voltage_reversals_per_s", "sim_time_s", "wall_time_s"}
@@ -29,8 +30,8 @@ def test_run_json_is_one_object_on_the_last_line_with_the_documented_keys(tmp_pa
     assert result["planner"] == "drnn-pi" and result["force_trim"] is False  # the paper's system by default
     assert result["pressure_overshoot_pct"] > 5.0
     assert result["force_recovery_time_s"] is None  # open loop in force: the sag leaves it off for good
-    assert (tmp_path / "disturbance_pid.csv").read_text().startswith("time,")
-    assert (tmp_path / "disturbance_pid.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "disturbance_pid_drnn-pi.csv").read_text().startswith("time,")
+    assert (tmp_path / "disturbance_pid_drnn-pi.png").read_bytes()[:4] == b"\x89PNG"
 
 
 @pytest.mark.integration
@@ -39,7 +40,7 @@ def test_fmu_and_python_engines_give_identical_series_with_trim_noise_and_a_plan
     path.write_text(json.dumps({**plant_variant(2, spread=0.2), "sensor_noise": 1}))
     runs = {}
     for engine in ("fmu", "python"):
-        settings = SimulationSettings(stop_time=1.0, engine=engine, fmu_dir=tmp_path / "fmus")
+        settings = SimulationSettings(stop_time=1.0, engine=engine)
         runs[engine] = run_case("chirp", "psmc", settings, force_trim=True, plant_values=read_plant_params(path))
     for name in ("force", "pressure", "voltage", "pressure_ref", "position"):
         assert runs["fmu"].series[name] == runs["python"].series[name]
@@ -64,7 +65,7 @@ def test_run_takes_plant_parameters_and_sensor_noise_and_refuses_a_bad_file_in_o
 
 def test_inputs_from_a_csv_file_are_interpolated_onto_the_step(tmp_path):
     path = tmp_path / "in.csv"
-    path.write_text("time,force_ref,valve_disturbance,comment\n0,0,0,1\n0.1,20,0,2\n0.3,20,100,3\n")
+    path.write_text("time,force_ref,valve_disturbance\n0,0,0\n0.1,20,0\n0.3,20,100\n")
     case = case_from_csv(path)
     assert case.stop_time == pytest.approx(0.3)
     assert case.signals(0.05)["force_ref"] == pytest.approx(10.0)
@@ -81,7 +82,8 @@ def test_inputs_from_a_csv_file_are_interpolated_onto_the_step(tmp_path):
     ("time,force_ref\n0,1\n0.1,nan\n", "line 3: nan in column 'force_ref' is not finite"),
     ("time,force_ref\n0,1\n0.2,1\n0.1,1\n", "line 4: time 0.1 s does not increase"),
     ("time,force_ref\n0,1\n0.1,abc\n", "'abc' in column 'force_ref' is not a number"),
-    ("time,speed\n0,1\n0.1,2\n", "no experiment input column"),
+    ("time,speed\n0,1\n0.1,2\n", "unknown column .speed."),
+    ("time\n0\n0.1\n", "no experiment input column"),
 ])
 def test_a_corrupt_csv_gives_one_line_naming_the_problem(tmp_path, text, match):
     path = tmp_path / "bad.csv"

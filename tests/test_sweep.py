@@ -263,7 +263,7 @@ def test_a_bad_sweep_file_is_refused_in_one_line_with_exit_2_before_any_work(tmp
 def test_a_negative_samples_option_is_refused_in_one_line_with_exit_2(tmp_path, capsys):
     assert main(["sweep", str(ROBUSTNESS), "--samples", "-3", "--out", str(tmp_path / "S")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--samples: samples = -3 must be a positive integer" in err[0]
+    assert len(err) == 1 and "argument --samples: -3 must be a positive integer" in err[0]
     assert not (tmp_path / "S").exists()
 
 
@@ -341,7 +341,8 @@ def test_a_failing_sample_is_a_row_with_its_error_and_the_next_sample_gets_fresh
 def test_the_c_twins_and_the_python_engine_give_the_metrics_of_the_python_fmus(fmu_dir, tmp_path):
     sweep = read_sweep(ROBUSTNESS).replace(samples=3, stop=0.3)
     tables = [run_sweep(sweep, tmp_path / f"{engine}-{runtime}", engine=engine, runtime=runtime,
-                        scheduler="synchronous", fmu_dir=fmu_dir, progress=False, report=False).rows
+                        scheduler="synchronous", fmu_dir=fmu_dir if runtime == "python" else None, progress=False,
+                        report=False).rows
               for engine, runtime in (("fmu", "python"), ("fmu", "c"), ("python", "python"))]
     assert tables[0][0]["rise_time_s"] > 0
     for other in tables[1:]:
