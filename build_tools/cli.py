@@ -174,8 +174,12 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from grindfmu.build_tools.identification.identify import SKIP, VALIDATION, fit_model, rmse, search_model
+    from grindfmu.build_tools.identification.data import SKIP
+    from grindfmu.build_tools.identification.evaluators import rmse
+    from grindfmu.build_tools.identification.fitters import fit_model
     from grindfmu.build_tools.identification.recording import read_bench_csv
+    from grindfmu.build_tools.identification.search import search_model
+    from grindfmu.build_tools.identification.training_record import VALIDATION
     columns = (args.input_column, args.output_column)
     train = read_bench_csv(args.data, columns)
     checks = {Path(v).name: read_bench_csv(v, columns) for v in args.validate}
@@ -206,7 +210,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         print(f"  {name:<40} {value:.4f} bar")
     print(f"wrote {args.out}")
     if args.plot:
-        from grindfmu.build_tools.identification.identify import evaluate
+        from grindfmu.build_tools.identification.evaluators import evaluate
         from grindfmu.build_tools.report.identification_report import plot_fit
         for name, d in {Path(args.data).name: train, **checks}.items():
             v = d[args.input_column]

@@ -6,21 +6,18 @@ import math
 import numpy as np
 import pytest
 
-from grindfmu.build_tools.errors import GrindfmuError
+from grindfmu.build_tools.errors import DataError, GrindfmuError, IdentificationError
 from grindfmu.build_tools.experiments.plant_variants import plant_params, plant_variant
-from grindfmu.build_tools.identification import identify
-from grindfmu.build_tools.identification.identify import (
-    DataError,
-    IdentificationError,
-    evaluate,
+from grindfmu.build_tools.identification.data import SKIP
+from grindfmu.build_tools.identification.evaluators import evaluate, input_rate, play_outputs, rmse
+from grindfmu.build_tools.identification.fitters import (
+    ALPHA_MAX,
+    KINDS,
+    _rbf_as_drnn,
     fit_drnn_pi,
     fit_model,
     fit_pi,
     fit_rbf_pi,
-    play_outputs,
-    rmse,
-    search_model,
-    search_models,
 )
 from grindfmu.build_tools.identification.recording import (
     COLUMNS,
@@ -31,6 +28,16 @@ from grindfmu.build_tools.identification.recording import (
     target_force,
     write_bench_csv,
 )
+from grindfmu.build_tools.identification.scores import band_rmse, local_speed, speed_balanced_rmse, speed_weights
+from grindfmu.build_tools.identification.search import (
+    CENTER_GRID,
+    HIDDEN_GRID,
+    RIDGES,
+    THRESHOLD_GRID,
+    search_model,
+    search_models,
+)
+from grindfmu.build_tools.identification.training_record import _Record, default_thresholds
 from grindfmu.fmu_src.controller.hysteresis import DRNNPIModel, PIModel, RBFPIModel
 from grindfmu.fmu_src.plant.model import LOAD_CELL
 
@@ -168,7 +175,7 @@ def lagged_rate_plant(v: np.ndarray, tau: float = 0.03) -> np.ndarray:
 
     p = (v + 60)/35 + (tau/35) * LPF(v'), LPF a first-order lag of time constant tau [bar].
     """
-    rate = identify.input_rate(v, T)
+    rate = input_rate(v, T)
     a = math.exp(-T / tau)
     lag = np.empty_like(rate)
     y = 0.0
@@ -190,7 +197,7 @@ def test_fit_drnn_pi_learns_the_rate_memory_an_rbf_pi_cannot_have():
     held_out = {name: rmse(res.model, v2, lagged_rate_plant(v2)) for name, res in
                 (("rbf", rbf), ("drnn", drnn))}
     assert held_out["drnn"] < 0.8 * held_out["rbf"], held_out
-    assert all(0.0 <= a <= identify.ALPHA_MAX for a in drnn.model.alpha)
+    assert all(0.0 <= a <= ALPHA_MAX for a in drnn.model.alpha)
     assert all(row[0] == 0.0 for row in drnn.model.w_hx)  # driven by the rate only
 
 
@@ -205,7 +212,7 @@ def test_fit_drnn_pi_is_deterministic_for_a_seed():
 def test_fitted_models_round_trip_through_their_dict_and_evaluate_exactly():
     v = excitation(4000, seed=3, scale=3.0)
     p = lagged_rate_plant(v)
-    for kind in identify.KINDS:
+    for kind in KINDS:
         extra = {"n_hidden": 2, "max_nfev": 3, "progress": False, "validation": 0.0} if kind == "drnn-pi" else {}
         res = fit_model(kind, v, p, n_operators=3, **extra)
         back = type(res.model).from_dict(res.model.to_dict())
@@ -248,20 +255,20 @@ def test_errors_belong_to_the_grindfmu_hierarchy():
 def test_the_speed_balanced_score_weighs_every_speed_band_alike():
     speed = np.repeat([10.0, 100.0, 1000.0], 1000)  # three bands of equal size
     error = np.repeat([0.01, 0.01, 0.1], 1000)  # the fast band's error dominates the plain RMSE
-    base = identify.speed_balanced_rmse(error, speed)
+    base = speed_balanced_rmse(error, speed)
     assert base == pytest.approx((0.01 * 0.01 * 0.1) ** (1 / 3))
     worse_slow = error.copy()
     worse_slow[:1000] *= 2.0
     # doubling the slow band's error: the plain RMSE moves by 1.5 %, the score by 2**(1/3)
     assert np.sqrt(np.mean(worse_slow ** 2)) < 1.02 * np.sqrt(np.mean(error ** 2))
-    assert identify.speed_balanced_rmse(worse_slow, speed) == pytest.approx(base * 2 ** (1 / 3))
-    assert identify.band_rmse(error, speed) == pytest.approx([0.01, 0.01, 0.1])
+    assert speed_balanced_rmse(worse_slow, speed) == pytest.approx(base * 2 ** (1 / 3))
+    assert band_rmse(error, speed) == pytest.approx([0.01, 0.01, 0.1])
 
 
 def test_speed_weights_make_the_weighted_error_of_every_band_equal():
     speed = np.repeat([10.0, 100.0, 1000.0], 1000)
     error = np.repeat([0.01, 0.03, 0.1], 1000) * np.random.default_rng(0).choice([-1, 1], 3000)
-    w = identify.speed_weights(error, speed)
+    w = speed_weights(error, speed)
     assert np.mean(w) == pytest.approx(1.0)
     per_band = [np.mean(w[b] * error[b] ** 2) for b in (slice(0, 1000), slice(1000, 2000), slice(2000, 3000))]
     assert per_band == pytest.approx([per_band[0]] * 3)
@@ -270,7 +277,7 @@ def test_speed_weights_make_the_weighted_error_of_every_band_equal():
 def test_local_speed_rates_a_fast_swing_as_fast_at_its_turning_points():
     t = np.arange(4000) * T
     v = np.where(t < 2.0, 5.0 * np.sin(2 * np.pi * 0.2 * t), 50.0 * np.sin(2 * np.pi * 5.0 * t))
-    s = identify.local_speed(v, T)
+    s = local_speed(v, T)
     turning = 2000 + np.argmin(np.abs(np.cos(2 * np.pi * 5.0 * t[2000:3000])))  # rate 0 there
     assert s[turning] > 100.0 * s[1000]
 
@@ -279,7 +286,7 @@ def test_local_speed_rates_a_fast_swing_as_fast_at_its_turning_points():
 
 def test_the_held_out_block_is_the_end_of_the_record_and_starts_from_rest():
     v = excitation(8000, seed=1)
-    rec = identify._Record(v, v / 35.0, T, identify.SKIP, 0.25)
+    rec = _Record(v, v / 35.0, T, SKIP, 0.25)
     fit, val = rec.rows("fit"), rec.rows("val")
     assert fit[0] == 500 and fit[-1] + 1 == rec.k_val == 8000 - 1875 and val[0] == rec.k_val + 500
     assert val[-1] == 7999
@@ -294,14 +301,14 @@ def test_candidates_are_fitted_without_the_held_out_block(bench):
     """Shift the held-out block's pressure by +c and -c: if no candidate fit used it, each candidate's errors
     there just move by -+c, so RMSE(+c)**2 + RMSE(-c)**2 = 2 RMSE(0)**2 + 2 c**2 exactly."""
     v, p = bench["train"]
-    rec = identify._Record(v, p, T, identify.SKIP, 0.25)
+    rec = _Record(v, p, T, SKIP, 0.25)
     c = 0.5
     runs = []
     for shift in (0.0, c, -c):
         q = p.copy()
         q[rec.k_val:] += shift
         runs.append(search_model("pi", v, q, progress=False).search)
-    assert len(runs[0]) == len(identify.THRESHOLD_GRID)
+    assert len(runs[0]) == len(THRESHOLD_GRID)
     for r0, rp, rm in zip(*runs):
         assert r0["settings"] == rp["settings"] == rm["settings"]
         lhs = rp["validation_rmse_bar"] ** 2 + rm["validation_rmse_bar"] ** 2
@@ -311,7 +318,7 @@ def test_candidates_are_fitted_without_the_held_out_block(bench):
 def test_the_search_chooses_the_best_scoring_candidate_and_refits_on_the_whole_record(bench):
     v, p = bench["train"]
     fit = search_model("rbf-pi", v, p, progress=False)
-    assert len(fit.search) == (len(identify.THRESHOLD_GRID) + len(identify.CENTER_GRID)) * len(identify.RIDGES)
+    assert len(fit.search) == (len(THRESHOLD_GRID) + len(CENTER_GRID)) * len(RIDGES)
     best = min(fit.search, key=lambda c: c["validation_score_bar"])
     assert fit.settings == best["settings"] and fit.validation_score == best["validation_score_bar"]
     assert fit.n_samples == len(v) - 500  # the refit uses the whole record past the skip
@@ -329,7 +336,7 @@ def test_the_drnn_pi_is_never_worse_than_its_rbf_pi_on_validation_and_is_it_when
     assert drnn.validation_score <= rbf.validation_score
     assert {k: drnn.settings[k] for k in rbf.settings} == rbf.settings  # the correction sits on that RBF-PI
     corrections = [c for c in drnn.search if c["settings"].get("n_hidden")]
-    assert [c["settings"]["n_hidden"] for c in corrections] == list(identify.HIDDEN_GRID)
+    assert [c["settings"]["n_hidden"] for c in corrections] == list(HIDDEN_GRID)
     if drnn.info["correction_kept"]:
         assert drnn.validation_score == min(c["validation_score_bar"] for c in corrections)
     else:
@@ -338,7 +345,7 @@ def test_the_drnn_pi_is_never_worse_than_its_rbf_pi_on_validation_and_is_it_when
 
 def test_an_rbf_pi_as_a_drnn_pi_without_hidden_units_gives_the_same_outputs_bit_for_bit():
     rbf = make_rbf()
-    as_drnn = identify._rbf_as_drnn(rbf)
+    as_drnn = _rbf_as_drnn(rbf)
     v = excitation(3000, seed=6)
     assert as_drnn.evaluate(v.tolist()) == rbf.evaluate(v.tolist())
     assert len(as_drnn.alpha) == 0 and as_drnn.V == rbf.W
@@ -451,10 +458,10 @@ def test_missing_bench_csv_raises_data_error_naming_the_file(tmp_path):
 
 def test_default_thresholds_crowd_towards_zero_and_keep_the_span():
     v = np.array([0.0, 100.0])
-    assert identify.default_thresholds(v, 4, span=0.25, power=1.0) == pytest.approx([6.25, 12.5, 18.75, 25])
-    r = identify.default_thresholds(v, 4)  # span 0.35 and power 2 by default
+    assert default_thresholds(v, 4, span=0.25, power=1.0) == pytest.approx([6.25, 12.5, 18.75, 25])
+    r = default_thresholds(v, 4)  # span 0.35 and power 2 by default
     assert r == pytest.approx([35 / 16, 35 / 4, 35 * 9 / 16, 35])
     with pytest.raises(ValueError, match="power"):
-        identify.default_thresholds(v, 4, power=0.0)
+        default_thresholds(v, 4, power=0.0)
     with pytest.raises(ValueError, match=r"span = 0.5 must be in \(0, 0.35\]"):
-        identify.default_thresholds(v, 4, span=0.5)
+        default_thresholds(v, 4, span=0.5)

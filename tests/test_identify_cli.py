@@ -8,7 +8,7 @@ import pytest
 from grindfmu.build_tools.cli import main
 from grindfmu.build_tools.experiments.plant_variants import plant_variant
 from grindfmu.build_tools.export.python_fmu import DEFAULT_PLANNER, PLANNER_RESOURCE
-from grindfmu.build_tools.identification.identify import rmse
+from grindfmu.build_tools.identification.evaluators import rmse
 from grindfmu.build_tools.identification.recording import read_bench_csv
 from grindfmu.fmu_src.controller.hysteresis import load_model
 

@@ -1,7 +1,7 @@
 """Benchmark of fit time against the number of training samples, for each hysteresis model with its search.
 
 The training record is the seeded ``train`` excitation of the load-cell bench;
-each size takes its first N samples. Every fit is :func:`~build_tools.identification.identify.search_model`,
+each size takes its first N samples. Every fit is :func:`~build_tools.identification.search.search_model`,
 the hyperparameter search by blocked validation and the refit on the whole
 record, as ``grindfmu identify`` runs it. The fits run one after another in one
 process, so their times compare side by side, and each prints a line as it
@@ -13,8 +13,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from grindfmu.build_tools.identification.identify import KINDS, search_model
+from grindfmu.build_tools.identification.fitters import KINDS
 from grindfmu.build_tools.identification.recording import record
+from grindfmu.build_tools.identification.search import search_model
 
 SIZES = (5000, 10000, 20000, 30000)  #: training samples; 30000 is the default 30 s record
 GOAL = {"drnn-pi": (20000, 60.0)}  #: the fit-time goal: (samples, s), see issue 12

@@ -309,7 +309,7 @@ def record(signal: str, *, seed: int = 0, duration: float | None = None,
     signal : {"chirp", "multisine", "train"}
         The target cylinder force: Case 1 (chirp, default 10 s), Case 2
         (multisine, default 20 s: two periods of its 10 s period, so the
-        0.5 s skipped by :func:`~build_tools.identification.identify.rmse` is a small part and
+        0.5 s skipped by :func:`~build_tools.identification.evaluators.rmse` is a small part and
         the steady loop is seen twice) or the training excitation (default 30 s).
     seed : int
         Seed of the training signal (the cases are deterministic).

@@ -19,8 +19,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from grindfmu.build_tools.identification.identify import GOALS, KINDS, SKIP, evaluate, table1  # noqa: E402
+from grindfmu.build_tools.identification.data import SKIP  # noqa: E402
+from grindfmu.build_tools.identification.evaluators import evaluate  # noqa: E402
+from grindfmu.build_tools.identification.fitters import KINDS  # noqa: E402
 from grindfmu.build_tools.identification.recording import DURATIONS, record  # noqa: E402
+from grindfmu.build_tools.identification.table1 import GOALS, table1  # noqa: E402
 from grindfmu.build_tools.report.plots import _save  # noqa: E402
 from grindfmu.fmu_src.controller.hysteresis import load_model  # noqa: E402
 from grindfmu.fmu_src.plant.model import LOAD_CELL, PlantParams, PneumaticPlantModel  # noqa: E402
@@ -82,7 +85,7 @@ def plot_fit(path: str | Path, time, force, pressure, predictions: dict, *, titl
         Figure title.
     skip : float
         Time left out of the error panels and the RMSEs in the legends [s], as
-        :func:`~build_tools.identification.identify.rmse` does.
+        :func:`~build_tools.identification.evaluators.rmse` does.
     """
     time, force, pressure = (np.asarray(x, dtype=float) for x in (time, force, pressure))
     scored = time >= time[0] + skip
@@ -150,7 +153,7 @@ def robustness(variants=VARIANTS, seeds=SEEDS, *, durations: dict | None = None,
 
     Each variant (:func:`build_tools.experiments.plant_variants.plant_variant`) records its
     chirp and multisine once, scaled to its force range; each seed records a
-    training excitation and runs :func:`~build_tools.identification.identify.table1` on it.
+    training excitation and runs :func:`~build_tools.identification.table1.table1` on it.
 
     Parameters
     ----------

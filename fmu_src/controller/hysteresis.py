@@ -27,7 +27,7 @@ Numerics
 --------
 The per-step updates are written element by element in a fixed order, so that a
 vectorised (numpy) re-implementation that keeps that order and calls the same
-:mod:`math` functions (``build_tools.identification.identify.evaluate``) and the C twin
+:mod:`math` functions (``build_tools.identification.evaluators.evaluate``) and the C twin
 (``build_tools/c_src/controller_model.c``) agree with them bit for bit:
 
 * play: ``y = max(v - r, min(v + r, y))``;
@@ -537,7 +537,7 @@ class DRNNPIModel(HysteresisModel):
     ``W = 0`` (or ``m = 0``) the model *is* that RBF-PI, output for output, bit
     for bit; with ``J = 0`` it is the paper's dRNN-PI. The dRNN adds what an
     instantaneous function of the rate cannot have: memory of the recent input
-    (the paper's argument for it). :func:`build_tools.identification.identify.fit_drnn_pi`
+    (the paper's argument for it). :func:`build_tools.identification.fitters.fit_drnn_pi`
     starts from the fitted RBF-PI with the correction at zero.
 
     **Extension of the paper:** the paper feeds the dRNN the scalar input
