@@ -7,6 +7,7 @@ import numpy as np
 
 from grindfmu.build_tools.identification.evaluators import rmse
 from grindfmu.build_tools.identification.fitters import KINDS
+from grindfmu.build_tools.identification.recording import record
 from grindfmu.build_tools.identification.search import search_models
 
 #: the paper's Table 1: RMSE [bar] per case and model
@@ -56,10 +57,6 @@ def table1(*, seed: int = 0, plant: Mapping[str, float] | None = None,
         ``fit_time``: ``{kind: s}``; ``models``: ``{kind: model.to_dict()}``;
         ``settings``: ``{kind: chosen settings}``; ``info``: ``{kind: FitResult.info}``.
     """
-    from grindfmu.build_tools.identification.recording import (
-        record,  # imported here: recording imports this module's users
-    )
-
     durations = dict(durations or {})
     data = dict(cases or {})
     for name, signal in (("train", "train"), ("case1", "chirp"), ("case2", "multisine")):

@@ -28,7 +28,7 @@ Numerics
 The per-step updates are written element by element in a fixed order, so that a
 vectorised (numpy) re-implementation that keeps that order and calls the same
 :mod:`math` functions (``build_tools.identification.evaluators.evaluate``) and the C twin
-(``build_tools/c_src/controller_model.c``) agree with them bit for bit:
+(``fmu_src/controller/controller_model.c``) agree with them bit for bit:
 
 * play: ``y = max(v - r, min(v + r, y))``;
 * rate: ``(v - v_prev) / T``, and the dRNN's scaled rate ``x1 = rate / s_rate``;
