@@ -19,11 +19,13 @@ from typing import Any
 
 from .parameters import fmi_name
 
+BAR = 1e5  #: Pa per bar: the one home of the factor (the models and UNITS use it)
+
 #: Units used by the FMUs: name -> SI base-unit exponents, plus ``factor`` (value in SI =
 #: factor * value) and optional display units {name: (factor, offset)} where
 #: display = factor * value + offset.
 UNITS: dict[str, dict[str, Any]] = {
-    "bar": {"kg": 1, "m": -1, "s": -2, "factor": 1e5},
+    "bar": {"kg": 1, "m": -1, "s": -2, "factor": BAR},
     "N": {"kg": 1, "m": 1, "s": -2},
     "m": {"m": 1},
     "m2": {"m": 2},

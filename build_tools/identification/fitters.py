@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares, nnls
+from tqdm import tqdm
 
 from grindfmu.build_tools.errors import IdentificationError
 from grindfmu.build_tools.identification.data import SKIP, _check_int
@@ -432,7 +433,7 @@ class _Correction:
         return self.static[rows] + (self.dynamic(Hc, rows) * self.s_dyn) @ sol
 
     def optimise(self, theta0: np.ndarray, *, ridge_hidden: float, max_nfev: int, stride: int,
-                 bar: _Progress) -> tuple[np.ndarray, dict]:
+                 bar: tqdm) -> tuple[np.ndarray, dict]:
         """Variable projection on the fitting block; keeps the iterate with the best validation score.
 
         The residual includes the ridge rows, and the Jacobian is analytic in
@@ -479,7 +480,8 @@ class _Correction:
 
         def fun(theta):
             f = forward(theta)
-            bar.update(float(np.sqrt(np.mean(f["res"] ** 2))))
+            bar.set_postfix(rmse=f"{float(np.sqrt(np.mean(f['res'] ** 2))):.4f}", refresh=False)
+            bar.update(1)
             return np.concatenate([f["res"], sqrt_pen * f["c"]]) / sqrt_n
 
         def jac(theta):
@@ -613,7 +615,7 @@ def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_ope
     t0 = time.perf_counter()
     rec = _Record(force, pressure, sample_period, skip, validation)
     rec.balance()
-    bar = _Progress(max_nfev, progress, "dRNN-PI fit")
+    bar = tqdm(total=max_nfev, desc="dRNN-PI fit", unit="eval", leave=False, disable=not progress)
     try:
         if not validation:
             return _final(rec, "drnn-pi", settings, t0, options=options, bar=bar)
@@ -627,25 +629,6 @@ def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_ope
                   validation=chosen, search=[base, trial],
                   info={**options, **trial.get("info", {}), "correction_kept": chosen is trial,
                         "rbf_pi_validation_score_bar": base["validation_score_bar"]})
-
-
-class _Progress:
-    """A tqdm bar over residual evaluations and candidates (a no-op when disabled)."""
-
-    def __init__(self, total: int, enabled: bool, desc: str):
-        self.bar = None
-        if enabled:
-            from tqdm import tqdm
-            self.bar = tqdm(total=total, desc=desc, unit="eval", leave=False)
-
-    def update(self, rms: float, n: int = 1) -> None:
-        if self.bar is not None:
-            self.bar.update(n)
-            self.bar.set_postfix(rmse=f"{rms:.4f}", refresh=False)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
 
 
 # --------------------------------------------------------------------------- fitting and scoring
@@ -692,7 +675,7 @@ def _score_rbf(rec: _Record, settings_list: Sequence[Mapping], ridges: Sequence[
 RIDGE_HIDDEN_STEPS = (1.0, 10.0, 100.0, 1000.0)  #: correction ridges tried, times ``ridge_hidden`` [-]
 
 
-def _score_correction(rec: _Record, settings: Mapping, options: Mapping, bar: _Progress) -> dict:
+def _score_correction(rec: _Record, settings: Mapping, options: Mapping, bar: tqdm) -> dict:
     """The recurrent correction on the RBF-PI of ``settings``: fitted on the fitting block, scored on validation."""
     fit, val = rec.rows("fit"), rec.rows("val")
     rbf = _RBFDesign(rec, settings, fit)
@@ -712,7 +695,7 @@ def _score_correction(rec: _Record, settings: Mapping, options: Mapping, bar: _P
 
 def _final(rec: _Record, kind: str, settings: Mapping, t0: float, *, theta: np.ndarray | None = None,
            validation: Mapping | None = None, search: Sequence[Mapping] = (), info: Mapping | None = None,
-           options: Mapping | None = None, bar: _Progress | None = None) -> FitResult:
+           options: Mapping | None = None, bar: tqdm | None = None) -> FitResult:
     """Fit ``kind`` with ``settings`` on the whole record (rows past the skip) and wrap it up.
 
     For the dRNN-PI, ``theta`` (from the validation stage) fixes the recurrent

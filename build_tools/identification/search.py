@@ -21,12 +21,13 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from tqdm import tqdm
+
 from grindfmu.build_tools.identification.data import SKIP, _check_int
 from grindfmu.build_tools.identification.fitters import (
     KINDS,
     FitResult,
     _final,
-    _Progress,
     _score_correction,
     _score_pi,
     _score_rbf,
@@ -54,15 +55,17 @@ def _threshold_settings(base: Mapping) -> list[dict]:
             for n, span, power in THRESHOLD_GRID]
 
 
-def _search_rbf(rec: _Record, bar: _Progress) -> tuple[dict, list[dict]]:
+def _search_rbf(rec: _Record, bar: tqdm) -> tuple[dict, list[dict]]:
     """Coordinate search of the RBF-PI: thresholds (at the default centres), then centres; ridges throughout."""
     stage1 = _score_rbf(rec, _threshold_settings(RBF_DEFAULTS), RIDGES)
-    bar.update(min(c["validation_score_bar"] for c in stage1), len(THRESHOLD_GRID))
+    bar.set_postfix(rmse=f"{min(c['validation_score_bar'] for c in stage1):.4f}", refresh=False)
+    bar.update(len(THRESHOLD_GRID))
     best = min(stage1, key=lambda c: c["validation_score_bar"])["settings"]
     stage2 = _score_rbf(rec, [{**best, "n_centers": J, "rate_quantile": q} for J, q in CENTER_GRID], RIDGES)
     tried = stage1 + stage2
     winner = min(tried, key=lambda c: c["validation_score_bar"])
-    bar.update(winner["validation_score_bar"], len(CENTER_GRID))
+    bar.set_postfix(rmse=f"{winner['validation_score_bar']:.4f}", refresh=False)
+    bar.update(len(CENTER_GRID))
     return winner, tried
 
 
@@ -150,8 +153,8 @@ def search_models(force: Any, pressure: Any, *, kinds: Sequence[str] = KINDS, sa
         return out
     start = time.perf_counter()
     drnn = "drnn-pi" in kinds
-    bar = _Progress(len(THRESHOLD_GRID) + len(CENTER_GRID) + (len(HIDDEN_GRID) * max_nfev if drnn else 0),
-                    progress, "dRNN-PI search" if drnn else "RBF-PI search")
+    bar = tqdm(total=len(THRESHOLD_GRID) + len(CENTER_GRID) + (len(HIDDEN_GRID) * max_nfev if drnn else 0),
+               desc="dRNN-PI search" if drnn else "RBF-PI search", unit="eval", leave=False, disable=not progress)
     try:
         base, tried = _search_rbf(rec, bar)
         searched = time.perf_counter() - start + prepared  # the RBF-PI's search, shared

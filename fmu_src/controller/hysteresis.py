@@ -57,7 +57,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-BAR = 1e5  #: Pa per bar
+from ..interface import BAR
 
 MODELS = ("pi", "rbf-pi", "drnn-pi")  #: model names, the ``"model"`` key of a saved model
 

@@ -32,9 +32,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..interface import BAR
 from ..parameters import param
-
-BAR = 1e5  #: Pa per bar
 
 WORKPIECE = 0  #: contact_mode value: unilateral contact with a compliant workpiece
 LOAD_CELL = 1  #: contact_mode value: signed load-cell fixture (identification bench)
