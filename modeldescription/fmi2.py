@@ -118,8 +118,25 @@ def _check(spec: ModelSpec) -> None:
                              "equals a variable name")
 
 
-def _unit_definitions(root, spec: ModelSpec) -> None:
-    used = {v.unit for v in spec.variables if v.unit is not None}
+def description_root(spec: ModelSpec, fmi_version: str, token: str, generation_tool: str,
+                     model_identifier: str | None) -> tuple[Element, str]:
+    """The ``fmiModelDescription`` element of a checked spec, its ``token`` attribute (the GUID or the
+    instantiation token) still empty, and the model identifier (FMI 2.0 and 3.0 alike)."""
+    _check(spec)
+    identifier = spec.model_name if model_identifier is None else model_identifier
+    if not identifier.isidentifier() or not identifier.isascii():
+        raise ValueError(f"model identifier {identifier!r} is not a C identifier")
+    root = Element("fmiModelDescription", {"fmiVersion": fmi_version, "modelName": spec.model_name, token: ""})
+    if spec.description:
+        root.set("description", spec.description)
+    root.set("generationTool", generation_tool)
+    root.set("variableNamingConvention", "flat")
+    return root, identifier
+
+
+def unit_definitions(root, variables: Sequence[Variable]) -> None:
+    """``UnitDefinitions`` of the units ``variables`` use, in :data:`UNITS` order (FMI 2.0 and 3.0 alike)."""
+    used = {v.unit for v in variables if v.unit is not None}
     if not used:
         return
     definitions = SubElement(root, "UnitDefinitions")
@@ -140,48 +157,68 @@ def _unit_definitions(root, spec: ModelSpec) -> None:
                 du.set("offset", literal(offset))
 
 
-def _type_definitions(root, spec: ModelSpec) -> None:
-    reals = {v.unit for v in spec.variables if v.type == "Real" and v.unit is not None}
-    enums = [v for v in spec.variables if v.type == "Enumeration"]
+def type_definitions(root, variables: Sequence[Variable], real_type, enumeration_type) -> None:
+    """``TypeDefinitions``: a Real type per unit the Real ``variables`` use (in :data:`UNITS` order, with
+    the unit's first display unit) and an enumeration type per Enumeration variable. FMI 2.0 and 3.0
+    spell them differently: ``real_type(definitions, name, unit)`` and ``enumeration_type(definitions,
+    name, description)`` make the elements and return the one that takes ``displayUnit`` or the items."""
+    reals = {v.unit for v in variables if v.type == "Real" and v.unit is not None}
+    enums = [v for v in variables if v.type == "Enumeration"]
     if not reals and not enums:
         return
     definitions = SubElement(root, "TypeDefinitions")
     for unit in UNITS:
         if unit in reals:
-            simple = SubElement(definitions, "SimpleType", name=f"Real_{unit}")
-            real = SubElement(simple, "Real", unit=unit)
+            element = real_type(definitions, f"Real_{unit}", unit)
             displays = UNITS[unit].get("display", {})
             if displays:
-                real.set("displayUnit", next(iter(displays)))
+                element.set("displayUnit", next(iter(displays)))
     for v in enums:
-        simple = SubElement(definitions, "SimpleType", name=type_name(v), description=v.description)
-        enumeration = SubElement(simple, "Enumeration")
+        element = enumeration_type(definitions, type_name(v), v.description)
         for value, item in enumerate(v.enum):
-            SubElement(enumeration, "Item", name=item, value=str(value), description=f"{v.description}: {item}")
+            SubElement(element, "Item", name=item, value=str(value), description=f"{v.description}: {item}")
+
+
+def _real_type(definitions, name: str, unit: str):
+    return SubElement(SubElement(definitions, "SimpleType", name=name), "Real", unit=unit)
+
+
+def _enumeration_type(definitions, name: str, description: str):
+    return SubElement(SubElement(definitions, "SimpleType", name=name, description=description), "Enumeration")
 
 
 def _model_variables(root, spec: ModelSpec) -> None:
     variables = SubElement(root, "ModelVariables")
     for vr, v in enumerate(spec.variables):
         sv = SubElement(variables, "ScalarVariable", name=v.name, valueReference=str(vr))
-        if v.description:
-            sv.set("description", v.description)
-        sv.set("causality", v.causality)
-        sv.set("variability", v.variability)
-        if v.initial is not None:
-            sv.set("initial", v.initial)
+        set_variable_attributes(sv, v)
         element = SubElement(sv, v.type)
-        declared = type_name(v)
-        if declared is not None:
-            element.set("declaredType", declared)
-        if v.unit is not None:  # repeated from the type for readers that ignore declaredType
-            element.set("unit", v.unit)
-        if v.min is not None:
-            element.set("min", literal(v.min, v.type))
-        if v.max is not None:
-            element.set("max", literal(v.max, v.type))
+        set_type_attributes(element, v)
         if has_start(v):
             element.set("start", literal(v.start, v.type))
+
+
+def set_variable_attributes(element, v: Variable) -> None:
+    """A variable's description, causality, variability and initial (FMI 2.0 and 3.0 alike)."""
+    if v.description:
+        element.set("description", v.description)
+    element.set("causality", v.causality)
+    element.set("variability", v.variability)
+    if v.initial is not None:
+        element.set("initial", v.initial)
+
+
+def set_type_attributes(element, v: Variable) -> None:
+    """A variable's declaredType, unit (repeated from the type for readers that ignore declaredType), min, max."""
+    declared = type_name(v)
+    if declared is not None:
+        element.set("declaredType", declared)
+    if v.unit is not None:
+        element.set("unit", v.unit)
+    if v.min is not None:
+        element.set("min", literal(v.min, v.type))
+    if v.max is not None:
+        element.set("max", literal(v.max, v.type))
 
 
 def _model_structure(root, spec: ModelSpec) -> None:
@@ -242,16 +279,7 @@ def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
     KeyError
         If a dependency names a variable the spec does not have.
     """
-    _check(spec)
-    identifier = spec.model_name if model_identifier is None else model_identifier
-    if not identifier.isidentifier() or not identifier.isascii():
-        raise ValueError(f"model identifier {identifier!r} is not a C identifier")
-
-    root = Element("fmiModelDescription", fmiVersion="2.0", modelName=spec.model_name, guid="")
-    if spec.description:
-        root.set("description", spec.description)
-    root.set("generationTool", generation_tool)
-    root.set("variableNamingConvention", "flat")
+    root, identifier = description_root(spec, "2.0", "guid", generation_tool, model_identifier)
 
     cosimulation = SubElement(root, "CoSimulation", {
         "modelIdentifier": identifier,
@@ -267,8 +295,8 @@ def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
         files = SubElement(cosimulation, "SourceFiles")
         for name in source_files:
             SubElement(files, "File", name=name)
-    _unit_definitions(root, spec)
-    _type_definitions(root, spec)
+    unit_definitions(root, spec.variables)
+    type_definitions(root, spec.variables, _real_type, _enumeration_type)
     categories = SubElement(root, "LogCategories")
     for name, description in LOG_CATEGORIES:
         SubElement(categories, "Category", name=name, description=description)

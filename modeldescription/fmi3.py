@@ -30,16 +30,18 @@ import fmpy
 from lxml import etree
 from lxml.etree import Element, SubElement, tostring
 
-from grindfmu.fmu_src.interface import UNITS, ModelSpec, Variable
+from grindfmu.fmu_src.interface import ModelSpec, Variable
 from grindfmu.modeldescription.fmi2 import (
-    BASE_UNIT_ATTRIBUTES,
     GUID_NAMESPACE,
     LOG_CATEGORIES,
-    _check,
+    description_root,
     has_start,
     is_initial_unknown,
     literal,
-    type_name,
+    set_type_attributes,
+    set_variable_attributes,
+    type_definitions,
+    unit_definitions,
 )
 
 #: the element of each spec type in FMI 3.0
@@ -60,63 +62,18 @@ def _value_references(spec: ModelSpec, names) -> str:
     return " ".join(str(vr) for vr in sorted(spec.value_reference(n) for n in names))
 
 
-def _units(root, spec: ModelSpec) -> None:
-    used = {v.unit for v in spec.variables + (INDEPENDENT,) if v.unit is not None}
-    if not used:
-        return
-    definitions = SubElement(root, "UnitDefinitions")
-    for name, unit in UNITS.items():
-        if name not in used:
-            continue
-        element = SubElement(definitions, "Unit", name=name)
-        base = SubElement(element, "BaseUnit")
-        for attribute, default in BASE_UNIT_ATTRIBUTES:
-            value = unit.get(attribute, default)
-            if value != default:
-                base.set(attribute, literal(value, "Integer" if isinstance(default, int) else "Real"))
-        for display, (factor, offset) in unit.get("display", {}).items():
-            du = SubElement(element, "DisplayUnit", name=display)
-            if factor != 1.0:
-                du.set("factor", literal(factor))
-            if offset != 0.0:
-                du.set("offset", literal(offset))
+def _float64_type(definitions, name: str, unit: str):
+    return SubElement(definitions, "Float64Type", name=name, unit=unit)
 
 
-def _types(root, spec: ModelSpec) -> None:
-    reals = {v.unit for v in spec.variables + (INDEPENDENT,) if v.type == "Real" and v.unit is not None}
-    enums = [v for v in spec.variables if v.type == "Enumeration"]
-    if not reals and not enums:
-        return
-    definitions = SubElement(root, "TypeDefinitions")
-    for unit in UNITS:
-        if unit in reals:
-            element = SubElement(definitions, "Float64Type", name=f"Real_{unit}", unit=unit)
-            displays = UNITS[unit].get("display", {})
-            if displays:
-                element.set("displayUnit", next(iter(displays)))
-    for v in enums:
-        element = SubElement(definitions, "EnumerationType", name=type_name(v), description=v.description)
-        for value, item in enumerate(v.enum):
-            SubElement(element, "Item", name=item, value=str(value), description=f"{v.description}: {item}")
+def _enumeration_type(definitions, name: str, description: str):
+    return SubElement(definitions, "EnumerationType", name=name, description=description)
 
 
 def _variable(parent, vr: int, v: Variable) -> None:
     element = SubElement(parent, ELEMENTS[v.type], name=v.name, valueReference=str(vr))
-    if v.description:
-        element.set("description", v.description)
-    element.set("causality", v.causality)
-    element.set("variability", v.variability)
-    if v.initial is not None:
-        element.set("initial", v.initial)
-    declared = type_name(v)
-    if declared is not None:
-        element.set("declaredType", declared)
-    if v.unit is not None:
-        element.set("unit", v.unit)
-    if v.min is not None:
-        element.set("min", literal(v.min, v.type))
-    if v.max is not None:
-        element.set("max", literal(v.max, v.type))
+    set_variable_attributes(element, v)
+    set_type_attributes(element, v)
     if has_start(v):
         if v.type == "String":
             SubElement(element, "Start", value=str(v.start))
@@ -159,15 +116,7 @@ def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
     bytes
         Pretty-printed UTF-8 XML with an XML declaration.
     """
-    _check(spec)
-    identifier = spec.model_name if model_identifier is None else model_identifier
-    if not identifier.isidentifier() or not identifier.isascii():
-        raise ValueError(f"model identifier {identifier!r} is not a C identifier")
-    root = Element("fmiModelDescription", fmiVersion="3.0", modelName=spec.model_name, instantiationToken="")
-    if spec.description:
-        root.set("description", spec.description)
-    root.set("generationTool", generation_tool)
-    root.set("variableNamingConvention", "flat")
+    root, identifier = description_root(spec, "3.0", "instantiationToken", generation_tool, model_identifier)
     SubElement(root, "CoSimulation", {
         "modelIdentifier": identifier,
         "needsExecutionTool": "false",
@@ -179,8 +128,8 @@ def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
         "providesIntermediateUpdate": "false",
         "mightReturnEarlyFromDoStep": "false",
     })
-    _units(root, spec)
-    _types(root, spec)
+    unit_definitions(root, spec.variables + (INDEPENDENT,))
+    type_definitions(root, spec.variables + (INDEPENDENT,), _float64_type, _enumeration_type)
     categories = SubElement(root, "LogCategories")
     for name, description in LOG_CATEGORIES:
         SubElement(categories, "Category", name=name, description=description)

@@ -17,10 +17,15 @@ def fmus(tmp_path_factory):
     return build_all(tmp_path_factory.mktemp("fmus"))
 
 
+def by_component(fmus):
+    """Model name -> path, keyed by component name instead, as the master takes them."""
+    return {"controller": fmus["GrindingController"], "plant": fmus["PneumaticPlant"]}
+
+
 @pytest.fixture(scope="session")
 def loop_fmus(fmus):
     """The default FMUs keyed by component name, as the master takes them."""
-    return {"controller": fmus["GrindingController"], "plant": fmus["PneumaticPlant"]}
+    return by_component(fmus)
 
 
 @pytest.fixture(scope="session")
@@ -32,7 +37,8 @@ def c_fmus(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def c_loop(c_fmus):
-    return {"controller": c_fmus["GrindingController"], "plant": c_fmus["PneumaticPlant"]}
+    """The C twins keyed by component name."""
+    return by_component(c_fmus)
 
 
 @pytest.fixture(params=["python", "c"])

@@ -23,7 +23,7 @@ def load(name: str):
 
 @pytest.fixture(scope="module")
 def fmu_dir(fmus):
-    """The session's freshly built FMUs; ensure_fmus finds them up to date there."""
+    """The session's freshly built FMUs, run as prebuilt ones."""
     return fmus["GrindingController"].parent
 
 

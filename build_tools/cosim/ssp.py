@@ -383,10 +383,9 @@ def simulate_ssp_libcosim(ssp_path: str | Path, stop_time: float | None = None,
 
     Parameters
     ----------
-    ssp_path : path
-        The ``.ssp`` file.
-    stop_time, step : float, optional
-        Stop time and communication step [s]; the SSD's default experiment if None.
+    ssp_path, stop_time, step
+        As :func:`simulate_ssp_fmpy`: the ``.ssp`` file, and the stop time and communication step
+        [s] (the SSD's default experiment if None).
     log_level : str
         libcosim's output log level (``trace`` ... ``fatal``). It applies to the whole
         process, and libcosim's own default is ``debug``.

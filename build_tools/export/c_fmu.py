@@ -21,7 +21,6 @@ gives the same binary. The zip is deterministic: sorted entries, fixed timestamp
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import re
@@ -34,13 +33,13 @@ from grindfmu.build_tools.export import sources as fmu_build
 from grindfmu.build_tools.export.python_fmu import read_planner
 from grindfmu.build_tools.export.sources import (
     C_FILES,
+    BuildPlan,
     _c_array,
     _c_double,
     _c_matrix,
     _c_string,
     check_fmi_version,
     compile_and_pack,
-    ensure_built,
     source_build,
     with_start_values,
 )
@@ -188,18 +187,6 @@ def _digest(spec: ModelSpec, planner_json: bytes, planner_name: str | None, fmi_
     return h.hexdigest()[:16]
 
 
-@dataclasses.dataclass(frozen=True)
-class CBuildPlan:
-    """The files of one C FMU before compilation (``files``: path in the FMU -> bytes)."""
-
-    spec: ModelSpec
-    files: dict[str, bytes]
-    digest: str
-    guid: str
-    command: str
-    fmi_version: int
-
-
 def shipped_planner(model_name: str) -> tuple[dict | None, str | None]:
     """The planner model every Python build of the FMU ships (``export.shipped_resources``), and its name.
 
@@ -216,7 +203,7 @@ def shipped_planner(model_name: str) -> tuple[dict | None, str | None]:
 
 def plan_c_build(model_name: str, *, start_values: Mapping[str, object] | None = None,
                  planner: Mapping | None = None, planner_name: str = DEFAULT_PLANNER_NAME,
-                 fmi_version: int = 2) -> CBuildPlan:
+                 fmi_version: int = 2) -> BuildPlan:
     """Resolve the spec, generate the model description and headers, and collect the sources.
 
     Without ``planner``, the controller bakes the planner the Python FMU ships
@@ -252,7 +239,7 @@ def plan_c_build(model_name: str, *, start_values: Mapping[str, object] | None =
             files[f"sources/{planner_name}"] = planner_json
     files["sources/README.txt"] = _readme(spec, planner_name if model is not None else None, build.command,
                                           fmi_version).encode()
-    return CBuildPlan(spec, files, digest, build.guid, build.command, fmi_version)
+    return BuildPlan(spec, files, digest, build.command, fmi_version)
 
 
 def build_c_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str, object] | None = None,
@@ -262,14 +249,12 @@ def build_c_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[s
 
     Parameters
     ----------
-    model_name : str
-        ``GrindingController`` or ``PneumaticPlant``.
-    out_dir : path
-        Folder for ``<model_name>.fmu`` (written atomically).
+    model_name, out_dir
+        As :func:`build_tools.export.python_fmu.build_fmu`: the FMU, and the folder for
+        ``<model_name>.fmu`` (written atomically).
     start_values : mapping, optional
-        Start values to change, by variable name; they go into the XML and into the
-        generated ``config.h`` defaults. ``{"planner_model": planner_name}`` makes the
-        baked planner the default.
+        Start values to change, by variable name, for the XML and the generated ``config.h``
+        defaults. ``{"planner_model": planner_name}`` makes the baked planner the default.
     planner : dict, optional
         A hysteresis model's ``to_dict()`` (PI, RBF-PI or dRNN-PI; controller only),
         baked into ``sources/planner_data.h`` as C constants. ``planner_model =
@@ -293,12 +278,6 @@ def build_c_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[s
     plan = plan_c_build(model_name, start_values=start_values, planner=planner, planner_name=planner_name,
                         fmi_version=fmi_version)
     return compile_and_pack(plan.files, model_name, plan.command, Path(out_dir) / f"{model_name}.fmu", fmi_version)
-
-
-def ensure_c_fmus(cache_dir: str | Path, *, fmi_version: int = 2) -> dict[str, Path]:
-    """Both default C FMUs in ``cache_dir``, rebuilt only when missing or stale (their digest differs)."""
-    return ensure_built(cache_dir, lambda name: plan_c_build(name, fmi_version=fmi_version).digest,
-                        lambda name, folder: build_c_fmu(name, folder, fmi_version=fmi_version))
 
 
 def build_all_c(out_dir: str | Path, *, planner: str | Path | None = None, fmi_version: int = 2) -> dict[str, Path]:

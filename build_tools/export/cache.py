@@ -14,7 +14,7 @@ import zipfile
 from pathlib import Path
 
 from grindfmu.build_tools.errors import BuildError
-from grindfmu.build_tools.export.sources import check_fmi_version
+from grindfmu.build_tools.export.sources import check_fmi_version, ensure_built
 from grindfmu.fmu_src.registry import SPECS
 
 RUNTIMES = ("python", "c")
@@ -76,7 +76,10 @@ def fmus_for(fmu_dir: str | Path | None = None, *, runtime: str = "python", fmi_
     if fmu_dir is not None:
         return prebuilt_fmus(fmu_dir, runtime=runtime, fmi_version=fmi_version)
     if runtime == "c":
-        from grindfmu.build_tools.export.c_fmu import ensure_c_fmus
-        return ensure_c_fmus(cache_dir("c", fmi_version), fmi_version=fmi_version)
-    from grindfmu.build_tools.export.python_fmu import ensure_fmus
-    return ensure_fmus(cache_dir("python", fmi_version), fmi_version=fmi_version)
+        from grindfmu.build_tools.export.c_fmu import build_c_fmu as build
+        from grindfmu.build_tools.export.c_fmu import plan_c_build as plan
+    else:
+        from grindfmu.build_tools.export.python_fmu import build_fmu as build
+        from grindfmu.build_tools.export.python_fmu import plan_build as plan
+    return ensure_built(cache_dir(runtime, fmi_version), lambda name: plan(name, fmi_version=fmi_version).digest,
+                        lambda name, folder: build(name, folder, fmi_version=fmi_version))

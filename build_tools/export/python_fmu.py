@@ -20,7 +20,6 @@ bytes (fixed zip timestamps, a content-derived GUID, no build date).
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import sys
@@ -31,7 +30,7 @@ from pathlib import Path
 from grindfmu.build_tools.errors import BuildError
 from grindfmu.build_tools.export import sources as fmu_build
 from grindfmu.build_tools.export.sources import FMU_SRC_DIR as SOURCE_DIR
-from grindfmu.build_tools.export.sources import RUNTIME_DIR, ensure_built, with_start_values
+from grindfmu.build_tools.export.sources import RUNTIME_DIR, BuildPlan, with_start_values
 from grindfmu.fmu_src.interface import ModelSpec
 from grindfmu.fmu_src.registry import MODELS, SPECS
 
@@ -109,22 +108,6 @@ Files:
   variables.h          generated: variable table, start values, parameter bounds
   fmi*.h               the FMI headers
 """
-
-
-@dataclasses.dataclass(frozen=True)
-class BuildPlan:
-    """The files of one Python-backed FMU before compilation (``files``: path in the FMU -> bytes)."""
-
-    spec: ModelSpec
-    files: dict[str, bytes]
-    digest: str
-    command: str
-    fmi_version: int
-
-    @property
-    def package(self) -> str:
-        """The content-unique name of the bundled ``fmu_src``."""
-        return f"_grindfmu_{self.spec.model_name}_{self.digest}"
 
 
 def plan_build(model_name: str, *, start_values: Mapping[str, object] | None = None,
@@ -227,12 +210,6 @@ def build_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str
                       fmi_version=fmi_version)
     return fmu_build.compile_and_pack(plan.files, model_name, plan.command, Path(out_dir) / f"{model_name}.fmu",
                                      fmi_version)
-
-
-def ensure_fmus(cache_dir: str | Path, *, fmi_version: int = 2) -> dict[str, Path]:
-    """Both default FMUs in ``cache_dir``, rebuilt only when missing or stale (their digest differs)."""
-    return ensure_built(cache_dir, lambda name: plan_build(name, fmi_version=fmi_version).digest,
-                        lambda name, folder: build_fmu(name, folder, fmi_version=fmi_version))
 
 
 def build_all(out_dir: str | Path, *, planner: str | Path | None = None, fmi_version: int = 2) -> dict[str, Path]:

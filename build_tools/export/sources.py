@@ -289,6 +289,17 @@ class SourceBuild:
     command: str
 
 
+@dataclasses.dataclass(frozen=True)
+class BuildPlan:
+    """The files of one FMU of either runtime before compilation (``files``: path in the FMU -> bytes)."""
+
+    spec: ModelSpec
+    files: dict[str, bytes]
+    digest: str  #: what the build cache compares (``MODEL_BUILD_DIGEST`` in ``config.h``)
+    command: str  #: the gcc command, run in the unzipped FMU
+    fmi_version: int
+
+
 def source_build(spec: ModelSpec, *, fmi_version: int, digest: str, back_end: tuple[str, ...],
                  headers: tuple[str, ...], libraries: tuple[str, ...], model_header: str,
                  defines: Mapping[str, str] | None = None) -> SourceBuild:

@@ -175,10 +175,8 @@ def rmse(model: HysteresisModel, force: Any, pressure: Any, *, sample_period: fl
 
     Parameters
     ----------
-    model : PIModel, RBFPIModel or DRNNPIModel
-        The model.
-    force : array of float
-        Input cylinder force [N].
+    model, force
+        As :func:`evaluate`: the model, and the input cylinder force [N].
     pressure : array of float
         Measured pressure [bar].
     sample_period : float

@@ -577,10 +577,8 @@ def fit_drnn_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_ope
 
     Parameters
     ----------
-    force, pressure : array of float
-        Training input [N] and output [bar] at ``sample_period``.
-    sample_period : float
-        Sample period [s]; also the model's.
+    force, pressure, sample_period
+        Training input [N] and output [bar], and their sample period [s], as :func:`fit_rbf_pi`.
     n_operators, n_centers, thresholds, centers, width, rate_quantile, ridge, threshold_power, span
         The RBF part, as :func:`fit_rbf_pi`.
     n_hidden : int

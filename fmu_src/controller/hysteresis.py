@@ -84,15 +84,20 @@ def _positive(name: str, value: Any) -> float:
     return value
 
 
+def _items(name: str, value: Any, what: str, kind: str) -> list:
+    """``value`` as a list (ValueError naming ``what name`` unless it is a non-string sequence)."""
+    if isinstance(value, (str, bytes, Mapping)):
+        raise ValueError(f"{what} {name} must be {kind}, got {value!r}")
+    try:
+        return list(value)
+    except TypeError:
+        raise ValueError(f"{what} {name} must be {kind}, got {value!r}") from None
+
+
 def _vector(name: str, value: Any, length: int | None = None, why: str = "",
             what: str = "parameter") -> tuple[float, ...]:
     """``value`` as a tuple of finite floats, of ``length`` entries if given."""
-    if isinstance(value, (str, bytes, Mapping)):
-        raise ValueError(f"{what} {name} must be a list of numbers, got {value!r}")
-    try:
-        items = list(value)
-    except TypeError:
-        raise ValueError(f"{what} {name} must be a list of numbers, got {value!r}") from None
+    items = _items(name, value, what, "a list of numbers")
     if length is not None and len(items) != length:
         raise ValueError(f"{what} {name} has {len(items)} entries, expected {length}"
                          + (f" ({why})" if why else ""))
@@ -102,12 +107,7 @@ def _vector(name: str, value: Any, length: int | None = None, why: str = "",
 def _matrix(name: str, value: Any, rows: int, cols: int | None, rows_why: str,
             cols_why: str) -> tuple[tuple[float, ...], ...]:
     """``value`` as ``rows`` tuples of ``cols`` finite floats each."""
-    if isinstance(value, (str, bytes, Mapping)):
-        raise ValueError(f"parameter {name} must be a list of lists of numbers, got {value!r}")
-    try:
-        items = list(value)
-    except TypeError:
-        raise ValueError(f"parameter {name} must be a list of lists of numbers, got {value!r}") from None
+    items = _items(name, value, "parameter", "a list of lists of numbers")
     if len(items) != rows:
         raise ValueError(f"parameter {name} has {len(items)} rows, expected {rows} ({rows_why})")
     return tuple(_vector(f"{name}[{i}]", row, cols, cols_why) for i, row in enumerate(items))
@@ -554,10 +554,8 @@ class DRNNPIModel(HysteresisModel):
 
     Parameters
     ----------
-    w0 : float
-        Linear gain [bar/N].
-    thresholds : list of float
-        Operator thresholds :math:`r_i \ge 0` [N].
+    w0, thresholds
+        As :class:`RBFPIModel`: the linear gain [bar/N] and the operator thresholds [N].
     w_hx : list of list of float
         ``m`` rows ``[gain on the scaled input, gain on the scaled rate]`` [-].
     alpha : list of float
