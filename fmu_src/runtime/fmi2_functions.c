@@ -133,107 +133,61 @@ fmi2Status fmi2Reset(fmi2Component c) {
     if (nvr == 0) return fmi2OK; \
     if (!fw_not_null(comp, function, vr, "vr") || !fw_not_null(comp, function, value, "value")) return fmi2Error
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    size_t k;
-    fmi2Status status = fmi2OK;
-    BEGIN_ACCESS("fmi2GetReal", GET_STATES, vr, nvr, value);
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = fw_variable(comp, "fmi2GetReal", vr[k], TYPE_BIT(TYPE_REAL), "Real");
-        if (v == NULL) { value[k] = NAN; status = fmi2Error; continue; }
-        value[k] = comp->d.values.r[v->index];
+/* STORE(name, T, store, stored) defines name(comp, function, v, x), a `set` of SETTER for numbers: stored (an
+ * expression of x) into v's slot of the store comp->d.values.<store>, then fw_value_set; fmi2OK */
+#define STORE(name, T, store, stored) \
+    static fmi2Status name(ModelInstance *comp, const char *function, const VariableInfo *v, T x) { \
+        (void)function; \
+        comp->d.values.store[v->index] = stored; \
+        fw_value_set(comp, v); \
+        return fmi2OK; \
     }
-    return status;
-}
+STORE(set_real, fmi2Real, r, x)
+STORE(set_integer, fmi2Integer, i, x)
+STORE(set_boolean, fmi2Boolean, b, x ? fmi2True : fmi2False)
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
-    size_t k;
-    fmi2Status status = fmi2OK;
-    BEGIN_ACCESS("fmi2GetInteger", GET_STATES, vr, nvr, value);
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = fw_variable(comp, "fmi2GetInteger", vr[k],
-                                            TYPE_BIT(TYPE_INTEGER) | TYPE_BIT(TYPE_ENUMERATION), "Integer");
-        if (v == NULL) { value[k] = 0; status = fmi2Error; continue; }
-        value[k] = comp->d.values.i[v->index];
+/* GETTER(Name, T, types, fallback, store) defines fmi2Get<Name>: value[k] is the slot comp->d.values.<store> of
+ * the variable behind vr[k] if its type is in types (a TYPE_BIT mask); else fallback, logged, and the status is
+ * fmi2Error */
+#define GETTER(Name, T, types, fallback, store) \
+    fmi2Status fmi2Get##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) { \
+        size_t k; \
+        fmi2Status status = fmi2OK; \
+        BEGIN_ACCESS("fmi2Get" #Name, GET_STATES, vr, nvr, value); \
+        for (k = 0; k < nvr; k++) { \
+            const VariableInfo *v = fw_variable(comp, "fmi2Get" #Name, vr[k], types, #Name); \
+            if (v == NULL) { value[k] = fallback; status = fmi2Error; continue; } \
+            value[k] = comp->d.values.store[v->index]; \
+        } \
+        return status; \
     }
-    return status;
-}
 
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    size_t k;
-    fmi2Status status = fmi2OK;
-    BEGIN_ACCESS("fmi2GetBoolean", GET_STATES, vr, nvr, value);
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = fw_variable(comp, "fmi2GetBoolean", vr[k], TYPE_BIT(TYPE_BOOLEAN), "Boolean");
-        if (v == NULL) { value[k] = fmi2False; status = fmi2Error; continue; }
-        value[k] = comp->d.values.b[v->index];
+/* SETTER(Name, T, types, set) defines fmi2Set<Name>: set(comp, function, v, value[k]) puts the value into the
+ * variable v behind vr[k] (fmi2OK, or fmi2Error logged) if its type is in types and it may be set now; every
+ * refusal is logged and makes the status fmi2Error */
+#define SETTER(Name, T, types, set) \
+    fmi2Status fmi2Set##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const T value[]) { \
+        size_t k; \
+        fmi2Status status = fmi2OK; \
+        BEGIN_ACCESS("fmi2Set" #Name, SET_STATES, vr, nvr, value); \
+        for (k = 0; k < nvr; k++) { \
+            const VariableInfo *v = fw_variable(comp, "fmi2Set" #Name, vr[k], types, #Name); \
+            if (v == NULL || !fw_settable(comp, "fmi2Set" #Name, v, vr[k]) \
+                || set(comp, "fmi2Set" #Name, v, value[k]) != fmi2OK) \
+                status = fmi2Error; \
+        } \
+        return status; \
     }
-    return status;
-}
 
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
-    size_t k;
-    fmi2Status status = fmi2OK;
-    BEGIN_ACCESS("fmi2GetString", GET_STATES, vr, nvr, value);
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = fw_variable(comp, "fmi2GetString", vr[k], TYPE_BIT(TYPE_STRING), "String");
-        if (v == NULL) { value[k] = ""; status = fmi2Error; continue; }
-        value[k] = comp->d.values.s[v->index];
-    }
-    return status;
-}
-
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
-    size_t k;
-    fmi2Status status = fmi2OK;
-    BEGIN_ACCESS("fmi2SetReal", SET_STATES, vr, nvr, value);
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = fw_variable(comp, "fmi2SetReal", vr[k], TYPE_BIT(TYPE_REAL), "Real");
-        if (v == NULL || !fw_settable(comp, "fmi2SetReal", v, vr[k])) { status = fmi2Error; continue; }
-        comp->d.values.r[v->index] = value[k];
-        fw_value_set(comp, v);
-    }
-    return status;
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
-    size_t k;
-    fmi2Status status = fmi2OK;
-    BEGIN_ACCESS("fmi2SetInteger", SET_STATES, vr, nvr, value);
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = fw_variable(comp, "fmi2SetInteger", vr[k],
-                                            TYPE_BIT(TYPE_INTEGER) | TYPE_BIT(TYPE_ENUMERATION), "Integer");
-        if (v == NULL || !fw_settable(comp, "fmi2SetInteger", v, vr[k])) { status = fmi2Error; continue; }
-        comp->d.values.i[v->index] = value[k];
-        fw_value_set(comp, v);
-    }
-    return status;
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
-    size_t k;
-    fmi2Status status = fmi2OK;
-    BEGIN_ACCESS("fmi2SetBoolean", SET_STATES, vr, nvr, value);
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = fw_variable(comp, "fmi2SetBoolean", vr[k], TYPE_BIT(TYPE_BOOLEAN), "Boolean");
-        if (v == NULL || !fw_settable(comp, "fmi2SetBoolean", v, vr[k])) { status = fmi2Error; continue; }
-        comp->d.values.b[v->index] = value[k] ? fmi2True : fmi2False;
-        fw_value_set(comp, v);
-    }
-    return status;
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
-    size_t k;
-    fmi2Status status = fmi2OK;
-    BEGIN_ACCESS("fmi2SetString", SET_STATES, vr, nvr, value);
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = fw_variable(comp, "fmi2SetString", vr[k], TYPE_BIT(TYPE_STRING), "String");
-        if (v == NULL || !fw_settable(comp, "fmi2SetString", v, vr[k])
-            || fw_set_string(comp, "fmi2SetString", v, value[k]) != fmi2OK)
-            status = fmi2Error;
-    }
-    return status;
-}
+#define INTEGERS (TYPE_BIT(TYPE_INTEGER) | TYPE_BIT(TYPE_ENUMERATION))  /* an FMI 2.0 Integer or Enumeration */
+GETTER(Real, fmi2Real, TYPE_BIT(TYPE_REAL), NAN, r)
+GETTER(Integer, fmi2Integer, INTEGERS, 0, i)
+GETTER(Boolean, fmi2Boolean, TYPE_BIT(TYPE_BOOLEAN), fmi2False, b)
+GETTER(String, fmi2String, TYPE_BIT(TYPE_STRING), "", s)
+SETTER(Real, fmi2Real, TYPE_BIT(TYPE_REAL), set_real)
+SETTER(Integer, fmi2Integer, INTEGERS, set_integer)
+SETTER(Boolean, fmi2Boolean, TYPE_BIT(TYPE_BOOLEAN), set_boolean)
+SETTER(String, fmi2String, TYPE_BIT(TYPE_STRING), fw_set_string)
 
 /* ======================================================================= FMU states */
 
@@ -305,42 +259,32 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
                            "fmi2DoStep never returns fmi2Pending, so there is no step to cancel");
 }
 
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    CHECK_COMPONENT(c);
-    (void)s;
-    if (!fw_not_null(comp, "fmi2GetStatus", value, "value")) return fmi2Error;
-    fw_log(comp, fmi2Discard, "fmi2GetStatus: no status of this kind (fmi2DoStep is synchronous)");
+/* the end of every status getter: fmi2Error if value is NULL, else fmi2Discard with why in the log */
+static fmi2Status no_status(ModelInstance *comp, const char *function, const void *value, const char *why) {
+    if (!fw_not_null(comp, function, value, "value")) return fmi2Error;
+    fw_log(comp, fmi2Discard, "%s: %s", function, why);
     return fmi2Discard;
 }
 
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    CHECK_COMPONENT(c);
-    if (!fw_not_null(comp, "fmi2GetRealStatus", value, "value")) return fmi2Error;
-    if (s == fmi2LastSuccessfulTime) { *value = comp->d.time; return fmi2OK; }
-    fw_log(comp, fmi2Discard, "fmi2GetRealStatus: only fmi2LastSuccessfulTime is available");
-    return fmi2Discard;
-}
+/* NO_STATUS(Kind, T, why) defines fmi2Get<Kind>Status, which has no status of any kind: no_status */
+#define NO_STATUS(Kind, T, why) \
+    fmi2Status fmi2Get##Kind##Status(fmi2Component c, const fmi2StatusKind s, T *value) { \
+        CHECK_COMPONENT(c); \
+        (void)s; \
+        return no_status(comp, "fmi2Get" #Kind "Status", value, why); \
+    }
 
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    CHECK_COMPONENT(c);
-    (void)s;
-    if (!fw_not_null(comp, "fmi2GetIntegerStatus", value, "value")) return fmi2Error;
-    fw_log(comp, fmi2Discard, "fmi2GetIntegerStatus: no Integer status is available");
-    return fmi2Discard;
-}
+/* ONE_STATUS(Kind, T, kind, known) defines fmi2Get<Kind>Status, which has the status kind only: *value = known
+ * and fmi2OK for it, no_status for the others */
+#define ONE_STATUS(Kind, T, kind, known) \
+    fmi2Status fmi2Get##Kind##Status(fmi2Component c, const fmi2StatusKind s, T *value) { \
+        CHECK_COMPONENT(c); \
+        if (value != NULL && s == kind) { *value = known; return fmi2OK; } \
+        return no_status(comp, "fmi2Get" #Kind "Status", value, "only " #kind " is available"); \
+    }
 
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    CHECK_COMPONENT(c);
-    if (!fw_not_null(comp, "fmi2GetBooleanStatus", value, "value")) return fmi2Error;
-    if (s == fmi2Terminated) { *value = fmi2False; return fmi2OK; }
-    fw_log(comp, fmi2Discard, "fmi2GetBooleanStatus: only fmi2Terminated is available");
-    return fmi2Discard;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    CHECK_COMPONENT(c);
-    (void)s;
-    if (!fw_not_null(comp, "fmi2GetStringStatus", value, "value")) return fmi2Error;
-    fw_log(comp, fmi2Discard, "fmi2GetStringStatus: no String status is available");
-    return fmi2Discard;
-}
+NO_STATUS(, fmi2Status, "no status of this kind (fmi2DoStep is synchronous)")
+ONE_STATUS(Real, fmi2Real, fmi2LastSuccessfulTime, comp->d.time)
+NO_STATUS(Integer, fmi2Integer, "no Integer status is available")
+ONE_STATUS(Boolean, fmi2Boolean, fmi2Terminated, fmi2False)
+NO_STATUS(String, fmi2String, "no String status is available")

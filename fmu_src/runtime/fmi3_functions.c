@@ -185,173 +185,86 @@ static int begin_access(ModelInstance *comp, const char *function, unsigned stat
     return 1;
 }
 
-/* the variable of vr[k] for a getter or setter of the types in mask, or NULL (logged) */
-#define VARIABLE(function, mask, wanted) fw_variable(comp, function, vr[k], mask, wanted)
-
-fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
-                          size_t nValues) {
-    size_t k;
-    fmi3Status status = fmi3OK;
-    CHECK_INSTANCE(instance);
-    if (!begin_access(comp, "fmi3GetFloat64", GET_STATES_3, vr, nvr, values, nValues)) return fmi3Error;
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v;
-        if (vr[k] == VR_TIME) { values[k] = comp->d.time; continue; }
-        v = VARIABLE("fmi3GetFloat64", TYPE_BIT(TYPE_REAL), "Float64");
-        if (v == NULL) { values[k] = NAN; status = fmi3Error; continue; }
-        values[k] = comp->d.values.r[v->index];
+/* the independent variable time, tried before the variables of the spec: fmi3GetFloat64 reads it as the FMU's
+ * time, fmi3SetFloat64 refuses it; the other types have no such variable (NO_TIME) */
+#define TIME_READ if (vr[k] == VR_TIME) { values[k] = comp->d.time; continue; }
+#define TIME_REFUSED \
+    if (vr[k] == VR_TIME) { \
+        fw_log(comp, fmi2Error, "fmi3SetFloat64: the independent variable time (value reference %u) cannot be " \
+               "set; ignored", vr[k]); \
+        status = fmi3Error; \
+        continue; \
     }
-    return status;
-}
+#define NO_TIME
 
-fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 values[],
-                        size_t nValues) {
-    size_t k;
-    fmi3Status status = fmi3OK;
-    CHECK_INSTANCE(instance);
-    if (!begin_access(comp, "fmi3GetInt32", GET_STATES_3, vr, nvr, values, nValues)) return fmi3Error;
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = VARIABLE("fmi3GetInt32", TYPE_BIT(TYPE_INTEGER), "Int32");
-        if (v == NULL) { values[k] = 0; status = fmi3Error; continue; }
-        values[k] = comp->d.values.i[v->index];
+/* ACCESSOR(Verb, Name, values_parameter, states, type, time, element) defines fmi3<Verb><Name>, a getter or setter:
+ * the checks of begin_access, then for each k `time`, then v = the variable behind vr[k] if it is of the store type
+ * `type` (else NULL, logged), then the statement `element`, which sets status to fmi3Error on a failure */
+#define ACCESSOR(Verb, Name, values_parameter, states, type, time, element) \
+    fmi3Status fmi3##Verb##Name(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, \
+                                values_parameter, size_t nValues) { \
+        size_t k; \
+        fmi3Status status = fmi3OK; \
+        CHECK_INSTANCE(instance); \
+        if (!begin_access(comp, "fmi3" #Verb #Name, states, vr, nvr, values, nValues)) return fmi3Error; \
+        for (k = 0; k < nvr; k++) { \
+            const VariableInfo *v; \
+            time \
+            v = fw_variable(comp, "fmi3" #Verb #Name, vr[k], TYPE_BIT(type), #Name); \
+            element; \
+        } \
+        return status; \
     }
-    return status;
-}
 
-fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Int64 values[],
-                        size_t nValues) {
-    size_t k;
-    fmi3Status status = fmi3OK;
-    CHECK_INSTANCE(instance);
-    if (!begin_access(comp, "fmi3GetInt64", GET_STATES_3, vr, nvr, values, nValues)) return fmi3Error;
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = VARIABLE("fmi3GetInt64", TYPE_BIT(TYPE_ENUMERATION), "Int64");
-        if (v == NULL) { values[k] = 0; status = fmi3Error; continue; }
-        values[k] = comp->d.values.i[v->index];
-    }
-    return status;
-}
+/* GETTER(Name, T, type, fallback, read, time) defines fmi3Get<Name>: values[k] = read, an expression of v; or
+ * fallback where v is NULL */
+#define GETTER(Name, T, type, fallback, read, time) \
+    ACCESSOR(Get, Name, T values[], GET_STATES_3, type, time, \
+             if (v == NULL) { values[k] = fallback; status = fmi3Error; continue; } values[k] = read)
 
-fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
-                          size_t nValues) {
-    size_t k;
-    fmi3Status status = fmi3OK;
-    CHECK_INSTANCE(instance);
-    if (!begin_access(comp, "fmi3GetBoolean", GET_STATES_3, vr, nvr, values, nValues)) return fmi3Error;
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = VARIABLE("fmi3GetBoolean", TYPE_BIT(TYPE_BOOLEAN), "Boolean");
-        if (v == NULL) { values[k] = fmi3False; status = fmi3Error; continue; }
-        values[k] = comp->d.values.b[v->index] ? fmi3True : fmi3False;
-    }
-    return status;
-}
+/* SETTER(Name, T, type, store, time) defines fmi3Set<Name>: store(comp, function, v, values[k]) puts the value
+ * into v (fmi2OK, or fmi2Error logged) if v may be set now (fw_settable, which logs why not) */
+#define SETTER(Name, T, type, store, time) \
+    ACCESSOR(Set, Name, const T values[], SET_STATES_3, type, time, \
+             if (v == NULL || !fw_settable(comp, "fmi3Set" #Name, v, vr[k]) \
+                 || store(comp, "fmi3Set" #Name, v, values[k]) != fmi2OK) status = fmi3Error)
 
-fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3String values[],
-                         size_t nValues) {
-    size_t k;
-    fmi3Status status = fmi3OK;
-    CHECK_INSTANCE(instance);
-    if (!begin_access(comp, "fmi3GetString", GET_STATES_3, vr, nvr, values, nValues)) return fmi3Error;
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = VARIABLE("fmi3GetString", TYPE_BIT(TYPE_STRING), "String");
-        if (v == NULL) { values[k] = ""; status = fmi3Error; continue; }
-        values[k] = comp->d.values.s[v->index];
-    }
-    return status;
-}
-
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Float64 values[], size_t nValues) {
-    size_t k;
-    fmi3Status status = fmi3OK;
-    CHECK_INSTANCE(instance);
-    if (!begin_access(comp, "fmi3SetFloat64", SET_STATES_3, vr, nvr, values, nValues)) return fmi3Error;
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v;
-        if (vr[k] == VR_TIME) {
-            fw_log(comp, fmi2Error, "fmi3SetFloat64: the independent variable time (value reference %u) cannot be "
-                   "set; ignored", vr[k]);
-            status = fmi3Error;
-            continue;
-        }
-        v = VARIABLE("fmi3SetFloat64", TYPE_BIT(TYPE_REAL), "Float64");
-        if (v == NULL || !fw_settable(comp, "fmi3SetFloat64", v, vr[k])) { status = fmi3Error; continue; }
-        comp->d.values.r[v->index] = values[k];
-        fw_value_set(comp, v);
-    }
-    return status;
+/* the stores of SETTER: a value into the store of v, then fw_value_set */
+static fmi2Status set_real(ModelInstance *comp, const char *function, const VariableInfo *v, double value) {
+    (void)function;
+    comp->d.values.r[v->index] = value;
+    fw_value_set(comp, v);
+    return fmi2OK;
 }
 
 /* an Int32 or Int64 value into the int store, refusing what does not fit */
-static int set_integer(ModelInstance *comp, const char *function, const VariableInfo *v, long long value) {
+static fmi2Status set_integer(ModelInstance *comp, const char *function, const VariableInfo *v, long long value) {
     if (value < -2147483647LL - 1 || value > 2147483647LL) {
         fw_log(comp, fmi2Error, "%s: %lld is out of range for %s; ignored", function, value, v->name);
-        return 0;
+        return fmi2Error;
     }
     comp->d.values.i[v->index] = (int)value;
     fw_value_set(comp, v);
-    return 1;
+    return fmi2OK;
 }
 
-fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 values[],
-                        size_t nValues) {
-    size_t k;
-    fmi3Status status = fmi3OK;
-    CHECK_INSTANCE(instance);
-    if (!begin_access(comp, "fmi3SetInt32", SET_STATES_3, vr, nvr, values, nValues)) return fmi3Error;
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = VARIABLE("fmi3SetInt32", TYPE_BIT(TYPE_INTEGER), "Int32");
-        if (v == NULL || !fw_settable(comp, "fmi3SetInt32", v, vr[k])
-            || !set_integer(comp, "fmi3SetInt32", v, values[k]))
-            status = fmi3Error;
-    }
-    return status;
+static fmi2Status set_boolean(ModelInstance *comp, const char *function, const VariableInfo *v, fmi3Boolean value) {
+    (void)function;
+    comp->d.values.b[v->index] = value ? fmi2True : fmi2False;
+    fw_value_set(comp, v);
+    return fmi2OK;
 }
 
-fmi3Status fmi3SetInt64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Int64 values[],
-                        size_t nValues) {
-    size_t k;
-    fmi3Status status = fmi3OK;
-    CHECK_INSTANCE(instance);
-    if (!begin_access(comp, "fmi3SetInt64", SET_STATES_3, vr, nvr, values, nValues)) return fmi3Error;
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = VARIABLE("fmi3SetInt64", TYPE_BIT(TYPE_ENUMERATION), "Int64");
-        if (v == NULL || !fw_settable(comp, "fmi3SetInt64", v, vr[k])
-            || !set_integer(comp, "fmi3SetInt64", v, (long long)values[k]))
-            status = fmi3Error;
-    }
-    return status;
-}
-
-fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Boolean values[], size_t nValues) {
-    size_t k;
-    fmi3Status status = fmi3OK;
-    CHECK_INSTANCE(instance);
-    if (!begin_access(comp, "fmi3SetBoolean", SET_STATES_3, vr, nvr, values, nValues)) return fmi3Error;
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = VARIABLE("fmi3SetBoolean", TYPE_BIT(TYPE_BOOLEAN), "Boolean");
-        if (v == NULL || !fw_settable(comp, "fmi3SetBoolean", v, vr[k])) { status = fmi3Error; continue; }
-        comp->d.values.b[v->index] = values[k] ? fmi2True : fmi2False;
-        fw_value_set(comp, v);
-    }
-    return status;
-}
-
-fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3String values[],
-                         size_t nValues) {
-    size_t k;
-    fmi3Status status = fmi3OK;
-    CHECK_INSTANCE(instance);
-    if (!begin_access(comp, "fmi3SetString", SET_STATES_3, vr, nvr, values, nValues)) return fmi3Error;
-    for (k = 0; k < nvr; k++) {
-        const VariableInfo *v = VARIABLE("fmi3SetString", TYPE_BIT(TYPE_STRING), "String");
-        if (v == NULL || !fw_settable(comp, "fmi3SetString", v, vr[k])
-            || fw_set_string(comp, "fmi3SetString", v, values[k]) != fmi2OK)
-            status = fmi3Error;
-    }
-    return status;
-}
+GETTER(Float64, fmi3Float64, TYPE_REAL, NAN, comp->d.values.r[v->index], TIME_READ)
+GETTER(Int32, fmi3Int32, TYPE_INTEGER, 0, comp->d.values.i[v->index], NO_TIME)
+GETTER(Int64, fmi3Int64, TYPE_ENUMERATION, 0, comp->d.values.i[v->index], NO_TIME)
+GETTER(Boolean, fmi3Boolean, TYPE_BOOLEAN, fmi3False, comp->d.values.b[v->index] ? fmi3True : fmi3False, NO_TIME)
+GETTER(String, fmi3String, TYPE_STRING, "", comp->d.values.s[v->index], NO_TIME)
+SETTER(Float64, fmi3Float64, TYPE_REAL, set_real, TIME_REFUSED)
+SETTER(Int32, fmi3Int32, TYPE_INTEGER, set_integer, NO_TIME)
+SETTER(Int64, fmi3Int64, TYPE_ENUMERATION, set_integer, NO_TIME)
+SETTER(Boolean, fmi3Boolean, TYPE_BOOLEAN, set_boolean, NO_TIME)
+SETTER(String, fmi3String, TYPE_STRING, fw_set_string, NO_TIME)
 
 /* The types this FMU has no variables of: every value reference is an error naming what it is. */
 static fmi3Status no_variables_of(fmi3Instance instance, const char *function, const char *type, unsigned states,
@@ -417,16 +330,6 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], s
     return no_variables_of(instance, "fmi3SetBinary", "Binary", SET_STATES_3, vr, nvr, values, nValues, NULL);
 }
 
-fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[]) {
-    (void)vr; (void)nvr; (void)values;
-    NOT_PROVIDED(instance, "fmi3GetClock", "this FMU has no clocks");
-}
-
-fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[]) {
-    (void)vr; (void)nvr; (void)values;
-    NOT_PROVIDED(instance, "fmi3SetClock", "this FMU has no clocks");
-}
-
 /* ======================================================================= dependencies and derivatives */
 
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
@@ -446,21 +349,20 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
                  "not provided (providesPerElementDependencies is false; ModelStructure lists the dependencies)");
 }
 
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
-                                        const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
-                                        size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
-    (void)nSensitivity;
-    NOT_PROVIDED(instance, "fmi3GetDirectionalDerivative", "not provided (providesDirectionalDerivatives is false)");
-}
+/* NO_DERIVATIVE(Kind, why) defines fmi3Get<Kind>Derivative, a derivative this FMU does not provide: fmi3Error with
+ * why in the log */
+#define NO_DERIVATIVE(Kind, why) \
+    fmi3Status fmi3Get##Kind##Derivative(fmi3Instance instance, const fmi3ValueReference unknowns[], \
+                                         size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, \
+                                         const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], \
+                                         size_t nSensitivity) { \
+        (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity; \
+        (void)nSensitivity; \
+        NOT_PROVIDED(instance, "fmi3Get" #Kind "Derivative", why); \
+    }
 
-fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
-                                    const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
-                                    size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
-    (void)nSensitivity;
-    NOT_PROVIDED(instance, "fmi3GetAdjointDerivative", "not provided (providesAdjointDerivatives is false)");
-}
+NO_DERIVATIVE(Directional, "not provided (providesDirectionalDerivatives is false)")
+NO_DERIVATIVE(Adjoint, "not provided (providesAdjointDerivatives is false)")
 
 /* ======================================================================= FMU states */
 
@@ -498,54 +400,28 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
 
 /* ======================================================================= clocks and discrete states */
 
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                  fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]) {
-    (void)vr; (void)nvr; (void)intervals; (void)qualifiers;
-    NOT_PROVIDED(instance, "fmi3GetIntervalDecimal", "this FMU has no clocks");
-}
+/* NO_CLOCK(Name, unused, ...) defines fmi3<Name>(instance, vr, nvr, ...), a function of clocks with the further
+ * parameters ...: fmi3Error with "this FMU has no clocks" in the log; unused voids those further parameters */
+#define NO_CLOCK(Name, unused, ...) \
+    fmi3Status fmi3##Name(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, __VA_ARGS__) { \
+        (void)vr; (void)nvr; unused; \
+        NOT_PROVIDED(instance, "fmi3" #Name, "this FMU has no clocks"); \
+    }
 
-fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                   fmi3UInt64 counters[], fmi3UInt64 resolutions[],
-                                   fmi3IntervalQualifier qualifiers[]) {
-    (void)vr; (void)nvr; (void)counters; (void)resolutions; (void)qualifiers;
-    NOT_PROVIDED(instance, "fmi3GetIntervalFraction", "this FMU has no clocks");
-}
-
-fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                               fmi3Float64 shifts[]) {
-    (void)vr; (void)nvr; (void)shifts;
-    NOT_PROVIDED(instance, "fmi3GetShiftDecimal", "this FMU has no clocks");
-}
-
-fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                fmi3UInt64 counters[], fmi3UInt64 resolutions[]) {
-    (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    NOT_PROVIDED(instance, "fmi3GetShiftFraction", "this FMU has no clocks");
-}
-
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                  const fmi3Float64 intervals[]) {
-    (void)vr; (void)nvr; (void)intervals;
-    NOT_PROVIDED(instance, "fmi3SetIntervalDecimal", "this FMU has no clocks");
-}
-
-fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                   const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    NOT_PROVIDED(instance, "fmi3SetIntervalFraction", "this FMU has no clocks");
-}
-
-fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                               const fmi3Float64 shifts[]) {
-    (void)vr; (void)nvr; (void)shifts;
-    NOT_PROVIDED(instance, "fmi3SetShiftDecimal", "this FMU has no clocks");
-}
-
-fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    NOT_PROVIDED(instance, "fmi3SetShiftFraction", "this FMU has no clocks");
-}
+NO_CLOCK(GetClock, (void)values, fmi3Clock values[])
+NO_CLOCK(SetClock, (void)values, const fmi3Clock values[])
+NO_CLOCK(GetIntervalDecimal, (void)intervals; (void)qualifiers,
+         fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
+NO_CLOCK(GetIntervalFraction, (void)counters; (void)resolutions; (void)qualifiers,
+         fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[])
+NO_CLOCK(GetShiftDecimal, (void)shifts, fmi3Float64 shifts[])
+NO_CLOCK(GetShiftFraction, (void)counters; (void)resolutions, fmi3UInt64 counters[], fmi3UInt64 resolutions[])
+NO_CLOCK(SetIntervalDecimal, (void)intervals, const fmi3Float64 intervals[])
+NO_CLOCK(SetIntervalFraction, (void)counters; (void)resolutions,
+         const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
+NO_CLOCK(SetShiftDecimal, (void)shifts, const fmi3Float64 shifts[])
+NO_CLOCK(SetShiftFraction, (void)counters; (void)resolutions,
+         const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
     NOT_PROVIDED(instance, "fmi3EvaluateDiscreteStates", "this FMU has no event mode (hasEventMode is false)");

@@ -460,6 +460,13 @@ static int slot_of(const ModelInstance *comp, const void *state) {
     return (int)k;
 }
 
+/* index of the state FMUstate of this instance's pool, or -1 after logging that it is not one */
+static int slot_of_argument(ModelInstance *comp, const char *function, const void *FMUstate) {
+    int k = slot_of(comp, FMUstate);
+    if (k < 0) fw_log(comp, fmi2Error, "%s: argument FMUstate is not a state of this instance", function);
+    return k;
+}
+
 /* a slot for an FMU state: *state if it is one of ours, else a free one (-1 if none, logged) */
 static int slot_for(ModelInstance *comp, const char *function, void **state) {
     int k = *state != NULL ? slot_of(comp, *state) : -1;
@@ -511,11 +518,8 @@ FW_INTERNAL fmi2Status fw_free_state(ModelInstance *comp, const char *function, 
     int k;
     if (!fw_not_null(comp, function, FMUstate, "FMUstate")) return fmi2Error;
     if (*FMUstate == NULL) return fmi2OK;
-    k = slot_of(comp, *FMUstate);
-    if (k < 0) {
-        fw_log(comp, fmi2Error, "%s: argument FMUstate is not a state of this instance", function);
-        return fmi2Error;
-    }
+    k = slot_of_argument(comp, function, *FMUstate);
+    if (k < 0) return fmi2Error;
     model_state_free(comp, k);
     comp->pool_used[k] = 0;
     *FMUstate = NULL;
@@ -532,11 +536,8 @@ static size_t serialized_size(ModelInstance *comp, int k) {
 FW_INTERNAL fmi2Status fw_serialized_size(ModelInstance *comp, const char *function, void *FMUstate, size_t *size) {
     int k;
     if (!fw_not_null(comp, function, size, "size")) return fmi2Error;
-    k = slot_of(comp, FMUstate);
-    if (k < 0) {
-        fw_log(comp, fmi2Error, "%s: argument FMUstate is not a state of this instance", function);
-        return fmi2Error;
-    }
+    k = slot_of_argument(comp, function, FMUstate);
+    if (k < 0) return fmi2Error;
     *size = serialized_size(comp, k);
     return fmi2OK;
 }
@@ -567,11 +568,8 @@ FW_INTERNAL fmi2Status fw_serialize(ModelInstance *comp, const char *function, v
     size_t n, total;
     int k;
     if (!fw_not_null(comp, function, out, "serializedState")) return fmi2Error;
-    k = slot_of(comp, FMUstate);
-    if (k < 0) {
-        fw_log(comp, fmi2Error, "%s: argument FMUstate is not a state of this instance", function);
-        return fmi2Error;
-    }
+    k = slot_of_argument(comp, function, FMUstate);
+    if (k < 0) return fmi2Error;
     model_state_bytes(comp, k, &extra, &n);
     total = SERIAL_FIXED + n;
     if (size < total) {
