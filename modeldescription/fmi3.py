@@ -104,9 +104,8 @@ def model_description_xml(spec: ModelSpec, *, generation_tool: str = "grindfmu",
 
     Parameters
     ----------
-    spec : ModelSpec
-        Interface spec (see :mod:`fmu_src.interface`).
-    generation_tool : str
+    spec, generation_tool
+        As :func:`modeldescription.fmi2.model_description_xml`: the interface spec and the
         ``generationTool`` attribute.
     model_identifier : str, optional
         ``modelIdentifier`` (the binary's name); ``spec.model_name`` if omitted.

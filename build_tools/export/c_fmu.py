@@ -265,15 +265,8 @@ def build_c_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[s
     fmi_version : int
         2 or 3.
 
-    Returns
-    -------
-    Path
-        The FMU.
-
-    Raises
-    ------
-    BuildError
-        On an unknown FMU or variable, a bad planner, or a failed compilation.
+    Returns the FMU's path; raises :class:`BuildError` on an unknown FMU or variable, a bad
+    planner, or a failed compilation.
     """
     plan = plan_c_build(model_name, start_values=start_values, planner=planner, planner_name=planner_name,
                         fmi_version=fmi_version)

@@ -430,6 +430,14 @@ class PIModel(HysteresisModel):
         return self.w0 * v + acc + self.bias
 
 
+
+def _rbf(phi: list, centers: Sequence[float], width: float, rate: float) -> list:
+    """``phi[j] = exp(-((rate - centers[j]) / width)^2)``, in place; returns ``phi``."""
+    for j, kappa in enumerate(centers):
+        z = (rate - kappa) / width
+        phi[j] = _exp(-(z * z))
+    return phi
+
 @dataclass
 class RBFPIModel(HysteresisModel):
     r"""Rate-dependent PI model whose weights are Gaussian RBFs of the input rate (paper refs 31-32).
@@ -497,11 +505,7 @@ class RBFPIModel(HysteresisModel):
             self.reset(v)
         rate = (v - self.v_prev) / self.sample_period
         self.v_prev = v
-        phi = self._phi
-        width = self.width
-        for j, kappa in enumerate(self.centers):
-            z = (rate - kappa) / width
-            phi[j] = _exp(-(z * z))
+        phi = _rbf(self._phi, self.centers, self.width, rate)
         y = self._update_plays(v)
         acc = 0.0
         c = self.c
@@ -686,11 +690,7 @@ class DRNNPIModel(HysteresisModel):
         x0 = (v - self.input_offset) / self.input_scale
         x1 = rate / self.rate_scale
         self.v_prev = v
-        phi = self._phi
-        width = self.width
-        for j, kappa in enumerate(self.centers):
-            z = (rate - kappa) / width
-            phi[j] = _exp(-(z * z))
+        phi = _rbf(self._phi, self.centers, self.width, rate)
         h = self.h
         for j, (g0, g1, a, b) in enumerate(self._units):
             h[j] = _tanh(g0 * x0 + g1 * x1 + a * h[j] + b)
