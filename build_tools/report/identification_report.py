@@ -269,7 +269,8 @@ def identification_section(out_dir: str | Path, *, seed: int = 0, variants=VARIA
               "(`build_tools.experiments.plant_variants.plant_variant(k)`); `record` scales every signal to the "
               "variant's "
               "force range. The same commands with `--plant-params variant.json` on each `record` reproduce a "
-              "run, after `python -c \"import json; from build_tools.experiments.plant_variants import plant_variant; "
+              "run, after `python -c \"import json; "
+              "from grindfmu.build_tools.experiments.plant_variants import plant_variant; "
               "print(json.dumps(plant_variant(0)))\" > variant.json`." + (
                   f" Records: {', '.join(f'{k} {v:g} s' for k, v in durations.items())}." if durations else ""), "",
               "| dRNN-PI RMSE below | mean | worst run | largest ratio |", "|---|---|---|---|"]
