@@ -3,10 +3,29 @@
 Each case is a function of time returning the experiment inputs of both FMUs.
 A burr raises the surface toward the tool, i.e. ``surface_offset`` moves toward
 the flange (negative x).
+
+Case 5, ``tilt``, is ours (SYSTEM.md names no angle case): the paper plans for the
+case "where the end angle of the robotic arm changes rapidly and irregularly", so the
+tool holds the 40 N of case 1 while the robot tilts it through :data:`TILT_WAYPOINTS`
+(0 -> 60 -> -30 -> 45 degrees). Each move between two waypoints is split at a seeded
+via point into two quintic (minimum-jerk) segments, each of a seeded peak rate within
+``[0.5, 1]`` times :data:`TILT_MAX_RATE` (90 deg/s; the largest segment runs at it),
+with seeded rests between the moves:
+
+.. math::
+
+    \\alpha(t) = \\alpha_0 + (\\alpha_1 - \\alpha_0)\\,s^3 (10 - 15 s + 6 s^2),\\qquad
+    s = (t - t_0)/(t_1 - t_0),\\qquad
+    \\max|\\dot\\alpha| = \\tfrac{15}{8}\\,|\\alpha_1 - \\alpha_0|/(t_1 - t_0)
+
+so the angle, its rate and its acceleration are continuous, and the motion is irregular
+(uneven segment lengths, rates and rests) but the same for the same seed.
 """
 from __future__ import annotations
 
+import bisect
 import math
+import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -41,6 +60,60 @@ def multisine_force(t: float) -> float:
             + 6.0 * math.sin(1.2 * math.pi * t) + 3.0 * math.sin(0.6 * math.pi * t) + 30.0)
 
 
+#: the angles case 5 tilts the tool through [rad] (0, 60, -30 and 45 degrees)
+TILT_WAYPOINTS = tuple(math.radians(d) for d in (0.0, 60.0, -30.0, 45.0))
+TILT_MAX_RATE = math.radians(90.0)  #: the fastest tilt rate of case 5 [rad/s]
+TILT_START = 0.6  #: case 5 tilts from here on [s], after the step has settled (and after the 0.5 s metrics skip)
+TILT_SEED = 0  #: the seed of case 5's segments
+_QUINTIC_PEAK = 15.0 / 8.0  # the peak of d/ds of s^3 (10 - 15 s + 6 s^2)
+
+
+def tilt_segments(seed: int = TILT_SEED, *, start: float = TILT_START, waypoints: tuple[float, ...] = TILT_WAYPOINTS,
+                  max_rate: float = TILT_MAX_RATE) -> list[tuple[float, float, float, float]]:
+    """The quintic segments of case 5's tilt: ``(t0, t1, angle0, angle1)`` each [s, s, rad, rad].
+
+    Each move between two waypoints goes through a via point at a seeded 30-70 % of
+    the move; each segment gets a seeded peak rate in ``[0.5, 1] * max_rate``, the
+    longest one exactly ``max_rate``; each move is followed by a seeded rest of 0.15-0.5 s.
+    """
+    rng = random.Random(seed)
+    pieces = []
+    for a0, a1 in zip(waypoints, waypoints[1:]):
+        via = a0 + rng.uniform(0.3, 0.7) * (a1 - a0)
+        pieces += [[a0, via, rng.uniform(0.5, 1.0)], [via, a1, rng.uniform(0.5, 1.0)], rng.uniform(0.15, 0.5)]
+    longest = max((p for p in pieces if isinstance(p, list)), key=lambda p: abs(p[1] - p[0]))
+    longest[2] = 1.0
+    segments, t = [], start
+    for p in pieces:
+        if isinstance(p, float):  # a rest
+            t += p
+            continue
+        a0, a1, share = p
+        duration = _QUINTIC_PEAK * abs(a1 - a0) / (share * max_rate)
+        segments.append((t, t + duration, a0, a1))
+        t += duration
+    return segments
+
+
+def tilt_angle(segments: list[tuple[float, float, float, float]]) -> Callable[[float], float]:
+    """The angle of time [rad] along ``segments`` (held before the first and after each)."""
+    starts = [s[0] for s in segments]
+
+    def angle(t: float) -> float:
+        k = bisect.bisect_right(starts, t) - 1
+        if k < 0:
+            return segments[0][2]
+        t0, t1, a0, a1 = segments[k]
+        if t >= t1:
+            return a1
+        s = (t - t0) / (t1 - t0)
+        return a0 + (a1 - a0) * s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+    return angle
+
+
+_TILT = tilt_segments()
+
+
 @dataclass(frozen=True)
 class Case:
     """One tracking experiment.
@@ -53,8 +126,8 @@ class Case:
         One line for reports.
     stop_time : float
         Default simulated time [s].
-    force_ref, valve_disturbance, surface_offset : callable
-        Signals of time [N], [bar/s^2], [m].
+    force_ref, valve_disturbance, surface_offset, angle : callable
+        Signals of time [N], [bar/s^2], [m], [rad].
     disturbances : tuple of (start, end)
         Disturbance windows [s], for the recovery metrics.
     is_step : bool
@@ -69,6 +142,7 @@ class Case:
     force_ref: Callable[[float], float]
     valve_disturbance: Callable[[float], float] = field(default=lambda t: 0.0)
     surface_offset: Callable[[float], float] = field(default=lambda t: 0.0)
+    angle: Callable[[float], float] = field(default=lambda t: 0.0)
     disturbances: tuple[tuple[float, float], ...] = ()
     is_step: bool = False
     signals_function: Callable[[float], dict[str, float]] | None = None
@@ -77,7 +151,7 @@ class Case:
         """The experiment inputs at time ``t``."""
         if self.signals_function is not None:
             return self.signals_function(t)
-        return {"force_ref": self.force_ref(t), "angle": 0.0,
+        return {"force_ref": self.force_ref(t), "angle": self.angle(t),
                 "surface_offset": self.surface_offset(t), "disturbance_force": 0.0,
                 "valve_disturbance": self.valve_disturbance(t)}
 
@@ -88,6 +162,8 @@ CASES = {c.name: c for c in (
          step_force, valve_sag, burr, disturbances=((1.0, 1.2), (1.5, 1.54)), is_step=True),
     Case("chirp", "Case 3: chirp 15 cos(0.2 pi t^2 + 2t) + 25 N", 10.0, chirp_force),
     Case("multisine", "Case 4: multisine + 30 N", 10.0, multisine_force),
+    Case("tilt", "Case 5: 40 N held while the tool tilts 0 -> 60 -> -30 -> 45 deg (up to 90 deg/s)",
+         round(_TILT[-1][1] + 0.5, 1), step_force, angle=tilt_angle(_TILT)),
 )}
 
 

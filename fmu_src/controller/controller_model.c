@@ -1,7 +1,7 @@
 /* controller_model.c: the GrindingController C twin, equation for equation.
  *
  * planner (fmu_src/controller/planner.py):
- *     F_p,ref = F_ref - m g cos(angle) + f_hat + trim,   p_ref = clamp(H^-1(F_p,ref), p_min, p_max)
+ *     F_p,ref = F_ref - m g cos(angle) + f_hat + trim  (cos(angle) = 1 with angle_compensation off),   p_ref = clamp(H^-1(F_p,ref), p_min, p_max)
  * with H^-1 the static line (F + F_0)/(A 1e5) or the baked PI / RBF-PI / dRNN-PI model;
  * with the guide friction in the direction of the planned motion, a lead on the force
  * reference and the optional force trim (a PI on the low-passed measured force);
@@ -150,7 +150,7 @@ static double play(double v, double y_prev, double r) {
 static int planner_step(ModelInstance *comp, double force_ref, double angle, double force, double T,
                         char *why, size_t size) {
     ModelData *m = &comp->d.model;
-    double p, lead, direction, c, band, error, x;
+    double p, lead, direction, c, band, error, x, cos_angle;
     if (!m->planner_started) {
         double x0 = py_min(py_max((force_ref - force) / PARAM_R(comp, friction_band), -1.0), 1.0);
         m->force_filtered = m->force_filtered2 = force;
@@ -176,8 +176,10 @@ static int planner_step(ModelInstance *comp, double force_ref, double angle, dou
         m->integral = py_min(py_max(integral, -PARAM_R(comp, trim_limit)), PARAM_R(comp, trim_limit));
     }
     m->trim = m->integral + PARAM_R(comp, force_trim_kp) * band * tanh(x);
-    /* cylinder_force_for: force_ref - mass g cos(angle) + friction_estimate, mass = m0 + m_l */
-    m->cylinder_force_ref = force_ref - (PARAM_R(comp, m0) + PARAM_R(comp, m_l)) * PARAM_R(comp, g) * cos(angle)
+    /* cylinder_force_for: force_ref - mass g cos(angle) + friction_estimate, mass = m0 + m_l;
+     * cos(angle) is 1 with the angle compensation off */
+    cos_angle = PARAM_B(comp, angle_compensation) ? cos(angle) : 1.0;
+    m->cylinder_force_ref = force_ref - (PARAM_R(comp, m0) + PARAM_R(comp, m_l)) * PARAM_R(comp, g) * cos_angle
                             + PARAM_R(comp, friction_estimate) + PARAM_R(comp, guide_friction) * direction
                             + lead + m->trim;
     if (!inverse_step(&m->inverse, m->cylinder_force_ref, &p, why, size)) return 0;

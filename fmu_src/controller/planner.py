@@ -7,8 +7,13 @@
 
 ``H^{-1}`` is any hysteresis model of :mod:`fmu_src.controller.hysteresis` fitted in the
 force -> pressure direction (the paper's "direct inverse"); without one, the
-static line ``p = (F + F_0)/A`` is used. It maps the cylinder's rod force, so it
-carries the piston seal's friction as the bench saw it; the other terms are what
+static line ``p = (F + F_0)/A`` is used. The gravity term uses the robot's angle
+:math:`\\alpha` (the ``angle`` input) while ``angle_compensation`` is on (the default); off,
+the planner takes :math:`\\alpha = 0` whatever the input, the tool pointing straight down,
+as a planner without the robot's angle would (the ablation of Experiment 2's case 5: its
+plan is off by :math:`m g (1 - \\cos\\alpha)`, 17 N at 60 degrees for the 3.5 kg tool, of
+which the friction's hysteresis takes up part). The inverse maps the cylinder's rod force,
+so it carries the piston seal's friction as the bench saw it; the other terms are what
 the rod force must add on the workpiece (paper eq. 1):
 
 * **guide friction** :math:`\\hat f_g\\,d` (``guide_friction``, the plant's 1 N by
@@ -75,6 +80,8 @@ class PlannerParams:
     m0: float = param(1.5, "kg", "mass of the moving end", min=1e-9)
     m_l: float = param(2.0, "kg", "mass of the tool load", min=0.0)
     g: float = param(9.81, "m/s2", "gravitational acceleration")
+    angle_compensation: bool = param(True, None, "plan gravity's axial share m g cos(angle) at the input "
+                                     "angle (off: at angle 0, the tool pointing down)", tunable=True)
     friction_estimate: float = param(0.0, "N", "friction estimate added to the cylinder force", tunable=True)
     guide_friction: float = param(1.0, "N", "guide friction the plan adds in the direction of the planned motion",
                                   min=0.0, tunable=True)
@@ -131,9 +138,13 @@ class ForcePlanner:
         self.pressure_ref = 0.0
 
     def cylinder_force_for(self, force_ref: float, angle: float) -> float:
-        """Cylinder force that balances ``force_ref`` at ``angle`` at rest [N] (paper eq. 1, no friction, no lead)."""
+        """Cylinder force that balances ``force_ref`` at ``angle`` at rest [N] (paper eq. 1, no friction, no lead).
+
+        With ``angle_compensation`` off, ``angle`` is taken as 0.
+        """
         P = self.params
-        return force_ref - P.mass * P.g * math.cos(angle) + P.friction_estimate
+        cos_angle = math.cos(angle) if P.angle_compensation else 1.0
+        return force_ref - P.mass * P.g * cos_angle + P.friction_estimate
 
     def reset(self) -> None:
         """Forget the trim, the filters and the model's history (they restart from the next inputs)."""
