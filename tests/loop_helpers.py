@@ -1,6 +1,11 @@
 """Helpers the FMU tests share: a small dRNN-PI planner and the state round trip of a closed loop."""
 from grindfmu.build_tools.cosim.master import ClosedLoop
+from grindfmu.build_tools.experiments.run import FORCE_TRIM, SENSOR_NOISE
+from grindfmu.build_tools.export.python_fmu import DEFAULT_PLANNER
 from grindfmu.fmu_src.controller.hysteresis import DRNNPIModel
+
+#: every option on: the shipped dRNN-PI planner, the force trim, the sensor noise
+EVERY_OPTION = {"controller": {"planner_model": DEFAULT_PLANNER.name, **FORCE_TRIM}, "plant": SENSOR_NOISE}
 
 
 def drnn_planner() -> DRNNPIModel:
@@ -11,18 +16,20 @@ def drnn_planner() -> DRNNPIModel:
         bias=60.0 / 35.0, sample_period=1e-3, input_scale=50.0, rate_scale=200.0, input_offset=20.0)
 
 
-def state_round_trip(loop_fmus, case, stop: float, *, split_step: int = 500, serialized: bool = False):
+def state_round_trip(loop_fmus, case, stop: float, *, split_step: int = 500, serialized: bool = False,
+                     start_values=None):
     """Run to ``split_step``, take the FMU states, run to ``stop``, restore them, run to ``stop`` again.
 
     With ``serialized`` the states go through fmi2SerializeFMUstate and back, and
-    serializing the restored state must give the same bytes.
+    serializing the restored state must give the same bytes. ``start_values``:
+    component name -> {variable: value}, set before initialization.
 
     Returns
     -------
     tuple of dict
         The rows before the split, and the two runs after it.
     """
-    loop = ClosedLoop(loop_fmus)
+    loop = ClosedLoop(loop_fmus, start_values=start_values)
     try:
         loop.initialize(case.signals(0.0))
         prefix, first, second = {}, {}, {}

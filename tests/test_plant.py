@@ -14,7 +14,7 @@ def test_static_valve_gain_is_0_6_bar_per_volt(voltage):
     assert plant.pressure / voltage == pytest.approx(0.6, abs=1e-6)
 
 
-@pytest.mark.parametrize("angle", [0.0, 0.6])
+@pytest.mark.parametrize("angle", [0.0, 0.6, -1.2, math.pi / 2, 2.4, math.pi, -math.pi])
 def test_equilibrium_start_holds_zero_contact_force_for_1s(angle):
     plant = PneumaticPlantModel()
     plant.reset(angle=angle, surface_offset=0.003)
@@ -27,6 +27,20 @@ def test_equilibrium_start_holds_zero_contact_force_for_1s(angle):
         forces.append(plant.force)
     assert max(abs(f) for f in forces) <= 0.01
     assert plant.position == pytest.approx(0.003, abs=1e-6)
+
+
+@pytest.mark.parametrize("angle", [0.0, 1.0, -0.5, math.pi / 2, 2.8])
+def test_at_rest_under_load_the_contact_force_balances_the_rod_force_and_gravity_at_the_angle(angle):
+    # paper eq. (1) at rest: F_contact = F_p + m g cos(angle) (no guide friction without motion)
+    plant = PneumaticPlantModel()
+    plant.reset(angle=angle)
+    u = plant.holding_voltage(plant.pressure + 0.6)  # about 21 N more rod force than the start's
+    for _ in range(3000):
+        plant.step(1e-3, u, angle=angle)
+    force, cylinder_force = plant.output_forces()
+    assert abs(plant.v) < 1e-9
+    assert force == pytest.approx(cylinder_force + 3.5 * 9.81 * math.cos(angle), abs=1e-5)
+    assert 15.0 < force < 25.0  # loaded: the 21 N less what the seal holds
 
 
 def loop_width_at_3bar(frequency, cycles=3, settle=4.0):
