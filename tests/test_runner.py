@@ -8,7 +8,13 @@ from grindfmu.build_tools.errors import DataError
 from grindfmu.build_tools.experiments.plant_variants import plant_variant, read_plant_params
 from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
 from grindfmu.build_tools.experiments.signals import case_from_csv
-from grindfmu.build_tools.report.experiments_report import FIGURES, NOISE_FIGURE, TRIM_FIGURE, run_experiments
+from grindfmu.build_tools.report.experiments_report import (
+    FIGURES,
+    NOISE_FIGURE,
+    TILT_FIGURE,
+    TRIM_FIGURE,
+    run_experiments,
+)
 from grindfmu.build_tools.tables import read_table
 
 JSON_KEYS = {"case", "tracker", "planner", "force_trim", "pressure_overshoot_pct", "force_overshoot_pct",
@@ -109,7 +115,9 @@ def test_experiments_report_has_the_claims_table_the_ablation_the_trim_the_robus
     assert text.count("| step | ") == 4 + 2 + 1 + 3  # 4 trackers, the planner ablation, the trim, 3 with noise
     assert "| step | PSMC, static |" in text and "| chirp | PSMC, trim on, noise |" in text
     assert "## Robustness: 1 plant variants" in text and "Lag budget" in text
-    for figure in list(FIGURES.values()) + [TRIM_FIGURE, NOISE_FIGURE]:
+    tilt = text.split("## Case 5: the robot tilts the tool")[1].split("## ")[0]
+    assert "| tilt | PSMC, angle compensation off |" in tilt and "| tilt | PD |" in tilt
+    for figure in list(FIGURES.values()) + [TRIM_FIGURE, NOISE_FIGURE, TILT_FIGURE]:
         assert f"]({figure})" in text
         assert (tmp_path / figure).read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "chirp_pd.csv").exists() and (tmp_path / "chirp_psmc_trim_noise.csv").exists()

@@ -33,6 +33,8 @@ FIGURES = {"step": "fig8a_step.png", "disturbance": "fig8b_disturbance.png",
 #: multisine after its start-up
 WINDOWS = {"step": (0.0, 0.4), "disturbance": (0.8, 2.0), "chirp": (7.0, 10.0), "multisine": (0.5, 10.0)}
 TRIM_FIGURE, NOISE_FIGURE = "fig_trim_chirp.png", "fig_noise_chirp.png"
+TILT_FIGURE = "fig_tilt.png"  #: case 5, the paper's trackers and the PSMC without its angle compensation
+NO_ANGLE = {"angle_compensation": False}  #: the planner's angle compensation off: the ablation of case 5
 
 COLUMNS = [
     ("pressure_overshoot_pct", "p overshoot [%]", ".2f"),
@@ -178,8 +180,9 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
                     progress: bool = True, identification: bool = True, variants: int = 8) -> Path:
     """Run the cases with every tracker and the further rows; write CSVs, figures and report.md.
 
-    Runs: 4 cases x 4 trackers with the dRNN-PI planner; the PSMC with the static
-    planner and with the force trim on every case; cases 3-4 with sensor noise,
+    Runs: 5 cases x 4 trackers with the dRNN-PI planner; the PSMC with the static
+    planner and with the force trim on every case, and on case 5 without its angle
+    compensation; cases 3-4 with sensor noise,
     trim off and on; ``variants`` seeded plant variants (step, cases 3-4, and the
     chirp with the trim). With ``identification`` the report also gets Experiment 1:
     Table 1 and the hysteresis-loop figures (:mod:`build_tools.report.identification_report`).
@@ -197,6 +200,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
              for t in PAPER_TRACKERS]
     jobs += [((c, "psmc static"), dict(case=c, tracker="psmc", planner="static")) for c in CASES]
     jobs += [((c, "psmc + trim"), dict(case=c, tracker="psmc", force_trim=True)) for c in CASES]
+    jobs.append((("tilt", "psmc no angle"), dict(case="tilt", tracker="psmc", controller_values=NO_ANGLE)))
     jobs += [((c, f"psmc{' + trim' if trim else ''} + noise"),
               dict(case=c, tracker="psmc", force_trim=trim, plant_values=SENSOR_NOISE))
              for c in ("chirp", "multisine") for trim in (False, True)]
@@ -214,6 +218,9 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
     for case, figure in FIGURES.items():
         plot_tracking({LABELS[t]: runs[(case, t)].series for t in PAPER_TRACKERS}, out_dir / figure,
                       f"{CASES[case].title}, dRNN-PI planner (cf. the paper's Fig. 8)", window=WINDOWS[case])
+    plot_tracking({**{LABELS[t]: runs[("tilt", t)].series for t in PAPER_TRACKERS},
+                   "PSMC, angle compensation off": runs[("tilt", "psmc no angle")].series}, out_dir / TILT_FIGURE,
+                  CASES["tilt"].title, window=(0.4, CASES["tilt"].stop_time), show_angle=True)
     plot_tracking({"PSMC, trim off": runs[("chirp", "psmc")].series,
                    "PSMC, trim on": runs[("chirp", "psmc + trim")].series}, out_dir / TRIM_FIGURE,
                   "Case 3, the force trim off and on (last 3 s)", window=(7.0, 10.0))
@@ -242,6 +249,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
         "friction and lead).", "",
         metrics_table({(c, f"PSMC, {p}"): runs[(c, k)] for c in CASES
                        for p, k in (("dRNN-PI", "psmc"), ("static", "psmc static"))}), "",
+        tilt_section(runs), "",
         f"## The force trim ({trim_text}) and sensor noise", "",
         "The trim is an option of the planner (`grindfmu run --force-trim`), off by default: a PI on the "
         "measured contact force, low-passed, with smooth windup protection (`fmu_src/controller/planner.py`); "
@@ -271,6 +279,30 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
         from grindfmu.build_tools.report.identification_report import identification_section
         lines.append(identification_section(out_dir, progress=progress))
     return write_text(out_dir / "report.md", "\n".join(lines))
+
+
+def tilt_section(runs: dict) -> str:
+    """Case 5: the trackers while the robot tilts the tool, and the planner without its angle compensation."""
+    from grindfmu.build_tools.experiments.cases import TILT_WAYPOINTS
+    from grindfmu.fmu_src.controller.planner import PlannerParams
+    P = PlannerParams()
+    swing = max(P.mass * P.g * (1.0 - math.cos(a)) for a in TILT_WAYPOINTS)
+    on, off = (runs[("tilt", k)].metrics["max_abs_force_error_N"] for k in ("psmc", "psmc no angle"))
+    rows = {("tilt", LABELS[t]): runs[("tilt", t)] for t in PAPER_TRACKERS}
+    rows[("tilt", "PSMC, angle compensation off")] = runs[("tilt", "psmc no angle")]
+    return "\n".join([
+        "## Case 5: the robot tilts the tool (ablation: the angle compensation off)", "",
+        "The tool holds 40 N while the robot tilts it 0 → 60 → −30 → 45°, at up to 90°/s in smooth, seeded, "
+        "irregular segments (`build_tools/experiments/cases.py`). The planner takes gravity's axial share "
+        "m·g·cos(angle) from the angle input; with `angle_compensation = false` it plans as if the tool "
+        "pointed straight down.", "",
+        metrics_table(rows), "",
+        f"Without the compensation the plan is off by up to m·g·(1 − cos 60°) = {swing:.1f} N; the PSMC's "
+        f"max abs force error goes from {on:.2f} N with the compensation to {off:.2f} N without "
+        f"({off / on:.1f}×). It is less than the plan's {swing:.1f} N because the seal's and the guide's "
+        "friction turn over as the tool backs off and take up part of it, which a planner cannot rely on.", "",
+        f"![tilt]({TILT_FIGURE})",
+    ])
 
 
 def trim_summary(runs: dict) -> str:

@@ -36,11 +36,12 @@ def _legend_outside(fig, axes) -> None:
 
 
 def plot_tracking(runs: Mapping[str, Mapping[str, Sequence[float]]], path: str | os.PathLike,
-                  title: str = "", *, window: tuple[float, float] | None = None) -> Path:
+                  title: str = "", *, window: tuple[float, float] | None = None, show_angle: bool = False) -> Path:
     """Force and its error, pressure and voltage of one or more runs of the same case.
 
     Panels: contact force with its reference; force error ``F_ref - F``; pressure
-    with each run's reference (dotted); valve voltage.
+    with each run's reference (dotted); valve voltage; with ``show_angle``, first the
+    robot's angle (of the first run) in degrees.
 
     Parameters
     ----------
@@ -54,14 +55,23 @@ def plot_tracking(runs: Mapping[str, Mapping[str, Sequence[float]]], path: str |
     window : (start, end), optional
         Time span to show [s]; the whole run if omitted.
     """
-    fig, axes = plt.subplots(4, 1, figsize=(9.5, 9.5), sharex=True,
-                             gridspec_kw={"height_ratios": (3, 2, 3, 2)})
+    ratios = (2, 3, 2, 3, 2) if show_angle else (3, 2, 3, 2)
+    fig, axes = plt.subplots(len(ratios), 1, figsize=(9.5, 9.5 + 1.5 * show_angle), sharex=True,
+                             gridspec_kw={"height_ratios": ratios})
     first = next(iter(runs.values()))
 
     def cut(s, name):
         t, y = np.asarray(s["time"]), np.asarray(s[name])
         keep = slice(None) if window is None else (t >= window[0]) & (t <= window[1])
         return t[keep], y[keep]
+
+    if show_angle:
+        t, angle = cut(first, "angle")
+        axes[0].plot(t, np.degrees(angle), "k", lw=1.1)
+        axes[0].set_ylabel("angle [deg]")
+        axes[0].grid(True, alpha=0.3)
+        fig.align_ylabels(axes)
+        axes = axes[1:]
 
     axes[0].plot(*cut(first, "force_ref"), "k--", lw=1, label="reference")
     for label, s in runs.items():
