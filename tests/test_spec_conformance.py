@@ -1,14 +1,20 @@
-"""Every default of the plant is SYSTEM.md's, so that a changed constant is a visible decision.
+"""Every default of the plant and the controller is SYSTEM.md's, so that a changed constant is a visible decision.
 
-The table below is SYSTEM.md section 3 (and section 8's sensor noise) (the design's spec, outside this repository),
-transcribed once with its units. A default that differs from it fails here; the
-decisions that depart from SYSTEM.md on purpose are listed in DECIDED, each with the
-reason, which the README's model section also gives.
+The tables below are SYSTEM.md sections 3 (and section 8's sensor noise) for the plant and
+sections 1, 4, 6 and 7 for the controller (the design's spec, outside this repository),
+transcribed once with their units. A default that differs from them fails here; the
+decisions that depart from SYSTEM.md on purpose are listed in DECIDED (plant) and
+CONTROLLER_DECIDED, each with the reason, which the README's model section also gives;
+the controller's parameters on which SYSTEM.md is silent are in CONTROLLER_SILENT, each
+with where its value comes from.
 """
 import dataclasses
 
 import pytest
 
+from grindfmu.fmu_src.controller.interface import CONTROLLER
+from grindfmu.fmu_src.controller.planner import PlannerParams
+from grindfmu.fmu_src.controller.trackers import TRACKERS, TrackerParams
 from grindfmu.fmu_src.plant.model import PlantParams
 
 #: SYSTEM.md section 3, field by field
@@ -60,3 +66,78 @@ def test_every_plant_parameter_is_either_from_the_table_or_a_recorded_decision_o
 
 def test_the_static_valve_gain_follows_from_the_table():
     assert PlantParams().valve_gain == pytest.approx(0.6)  # SYSTEM.md: gain 0.6 bar/V = a / c
+
+
+#: SYSTEM.md sections 1, 4, 6 and 7 for the controller, field by field
+CONTROLLER_TABLE = {
+    # section 1: the controller's sample period is 1 ms
+    "T": 0.001,
+    # section 6: the default tracker is the two-degree-of-freedom PSMC; G_v the static valve gain (0.6 bar/V)
+    "tracker": TRACKERS.index("psmc"), "valve_gain": 0.6,
+    # section 6, the classic PSMC kept for the comparison: F = 10 V, lambda = 0.03 s, K_p = 3, K_i = 30, K_d = 0.02
+    "classic_F": 10.0, "classic_lambda": 0.03, "classic_kp": 3.0, "classic_ki": 30.0, "classic_kd": 0.02,
+    # section 3's valve range u in [0, 10] V, section 7's voltage limits
+    "u_min": 0.0, "u_max": 10.0,
+    # section 4: F_p,ref = F_ref - m g cos(angle) + f_hat with the plant's m0 + m_l = 1.5 + 2.0 kg and g = 9.81;
+    # f_hat defaults to 0; the static line p = (F + F_0)/(A 1e5) with A = 3.5e-4 m^2, F_0 = 60 N; p_ref is
+    # clamped to the valve's pressure range, 0 to 6.5 bar
+    "m0": 1.5, "m_l": 2.0, "g": 9.81, "angle_compensation": True, "friction_estimate": 0.0,
+    "area": 3.5e-4, "f_0": 60.0, "p_min": 0.0, "p_max": 6.5,
+    # section 7: "force trim gain (0 = off)"; section 1: the trim is off by default
+    "force_trim_gain": 0.0, "force_trim_kp": 0.0,
+}
+
+#: controller defaults that depart from SYSTEM.md on purpose: field -> (SYSTEM.md's value, ours, why)
+CONTROLLER_DECIDED = {
+    "lambda_": (0.05, 0.03, "section 6's trial value; grindfmu tune's 2-DOF PSMC rule chose 30 ms"),
+    "tau_lead": (0.04, 0.05, "section 6's trial value; grindfmu tune's 2-DOF PSMC rule chose 50 ms"),
+    "F": (10.0, 6.0, "section 6's turn-1 value; grindfmu tune's rule chose 6 V (the bound on what the "
+                     "voltage adds to the proxy's holding voltage)"),
+    "kp": (3.0, 15.0, "section 6's turn-1 value; tuned by the 2-DOF PSMC rule (section 6: 'do not treat "
+                      "the trial numbers as the answer')"),
+    "ki": (30.0, 20.0, "as kp"),
+    "kd": (0.02, 0.05, "as kp"),
+}
+
+#: controller parameters on which SYSTEM.md is silent: field -> where the default comes from
+CONTROLLER_SILENT = {
+    "rate_limit": "about the valve's fastest rise on a full 0 -> 10 V step (trackers.py)",
+    **{name: "the PID's tuning rule (section 6 gives the rule, not the gains)" for name in ("pid_kp", "pid_ki",
+                                                                                          "pid_kd")},
+    **{name: "the PD's tuning rule (section 6 gives the rule, not the gains)" for name in ("pd_kp", "pd_kd")},
+    "guide_friction": "the plant's guide friction F_g = 1 N, which the rod force must add on the workpiece",
+    "friction_band": "the reversal over which the guide friction turns over (planner.py)",
+    "lead_time": "grindfmu tune's lead rule (the line's and load end's lag)",
+    "lead_limit": "keeps a reference step from planning a spike (planner.py)",
+    "force_trim_band": "grindfmu tune's force-trim rule",
+    "force_filter_time": "grindfmu tune's force-trim rule",
+    "trim_limit": "bound on the trim's integral (planner.py)",
+}
+
+
+def _controller_default(name):
+    return getattr(TrackerParams() if name in {f.name for f in dataclasses.fields(TrackerParams)}
+                   else PlannerParams(), name)
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLER_TABLE))
+def test_the_controller_default_is_system_md_s(name):
+    assert _controller_default(name) == CONTROLLER_TABLE[name]
+
+
+def test_the_planners_model_knowledge_is_the_default_plants():
+    plant, planner = PlantParams(), PlannerParams()
+    for name in ("m0", "m_l", "g", "area", "f_0", "p_min"):
+        assert getattr(planner, name) == getattr(plant, name), name
+    assert planner.p_max == plant.p_supply and planner.guide_friction == plant.f_g
+    assert TrackerParams().valve_gain == pytest.approx(plant.valve_gain, rel=1e-15)
+
+
+def test_every_controller_parameter_is_from_the_table_a_recorded_decision_or_where_the_spec_is_silent():
+    fields = {f.name for cls in (TrackerParams, PlannerParams) for f in dataclasses.fields(cls)}
+    groups = (set(CONTROLLER_TABLE), set(CONTROLLER_DECIDED), set(CONTROLLER_SILENT))
+    assert fields == set.union(*groups) and sum(map(len, groups)) == len(fields)  # each in exactly one
+    for name, (system, ours, why) in CONTROLLER_DECIDED.items():
+        assert _controller_default(name) == ours and system != ours and why
+    # section 4: the static line is the fallback, so it is the FMU's default planner
+    assert CONTROLLER.variable("planner_model").start == ""
