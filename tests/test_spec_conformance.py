@@ -99,19 +99,21 @@ CONTROLLER_DECIDED = {
     "kd": (0.02, 0.05, "as kp"),
 }
 
-#: controller parameters on which SYSTEM.md is silent: field -> where the default comes from
+#: controller parameters on which SYSTEM.md is silent: field -> (default, where it comes from)
 CONTROLLER_SILENT = {
-    "rate_limit": "about the valve's fastest rise on a full 0 -> 10 V step (trackers.py)",
-    **{name: "the PID's tuning rule (section 6 gives the rule, not the gains)" for name in ("pid_kp", "pid_ki",
-                                                                                          "pid_kd")},
-    **{name: "the PD's tuning rule (section 6 gives the rule, not the gains)" for name in ("pd_kp", "pd_kd")},
-    "guide_friction": "the plant's guide friction F_g = 1 N, which the rod force must add on the workpiece",
-    "friction_band": "the reversal over which the guide friction turns over (planner.py)",
-    "lead_time": "grindfmu tune's lead rule (the line's and load end's lag)",
-    "lead_limit": "keeps a reference step from planning a spike (planner.py)",
-    "force_trim_band": "grindfmu tune's force-trim rule",
-    "force_filter_time": "grindfmu tune's force-trim rule",
-    "trim_limit": "bound on the trim's integral (planner.py)",
+    "rate_limit": (100.0, "about the valve's fastest rise on a full 0 -> 10 V step (trackers.py)"),
+    "pid_kp": (15.0, "the PID's tuning rule (section 6 gives the rule, not the gains)"),
+    "pid_ki": (240.0, "the PID's tuning rule"),
+    "pid_kd": (0.1, "the PID's tuning rule"),
+    "pd_kp": (13.0, "the PD's tuning rule (section 6 gives the rule, not the gains)"),
+    "pd_kd": (0.3, "the PD's tuning rule"),
+    "guide_friction": (1.0, "the plant's guide friction F_g, which the rod force must add on the workpiece"),
+    "friction_band": (1.0, "the reversal over which the guide friction turns over (planner.py)"),
+    "lead_time": (0.02, "grindfmu tune's lead rule (the line's and load end's lag)"),
+    "lead_limit": (5.0, "keeps a reference step from planning a spike (planner.py)"),
+    "force_trim_band": (5.0, "grindfmu tune's force-trim rule"),
+    "force_filter_time": (0.002, "grindfmu tune's force-trim rule"),
+    "trim_limit": (20.0, "bound on the trim's integral (planner.py)"),
 }
 
 
@@ -139,5 +141,7 @@ def test_every_controller_parameter_is_from_the_table_a_recorded_decision_or_whe
     assert fields == set.union(*groups) and sum(map(len, groups)) == len(fields)  # each in exactly one
     for name, (system, ours, why) in CONTROLLER_DECIDED.items():
         assert _controller_default(name) == ours and system != ours and why
+    for name, (ours, source) in CONTROLLER_SILENT.items():  # a changed default is a visible decision here too
+        assert _controller_default(name) == ours and source, name
     # section 4: the static line is the fallback, so it is the FMU's default planner
     assert CONTROLLER.variable("planner_model").start == ""
