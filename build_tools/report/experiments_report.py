@@ -7,6 +7,7 @@ the runs it describes, and so is every verdict of the claims table.
 """
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -33,6 +34,7 @@ FIGURES = {"step": "fig8a_step.png", "disturbance": "fig8b_disturbance.png",
 #: multisine after its start-up
 WINDOWS = {"step": (0.0, 0.4), "disturbance": (0.8, 2.0), "chirp": (7.0, 10.0), "multisine": (0.5, 10.0)}
 TRIM_FIGURE, NOISE_FIGURE = "fig_trim_chirp.png", "fig_noise_chirp.png"
+SUMMARY = "summary.json"  #: every run's metrics, by "case/label" (the README's findings come from it)
 TILT_FIGURE = "fig_tilt.png"  #: case 5, the paper's trackers and the PSMC without its angle compensation
 NO_ANGLE = {"angle_compensation": False}  #: the planner's angle compensation off: the ablation of case 5
 
@@ -213,6 +215,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
         kwargs = dict(kwargs)
         runs[key] = r = run_case(kwargs.pop("case"), kwargs.pop("tracker"), settings, **kwargs)
         write_csv(out_dir / f"{key[0]}_{key[1].replace(' + ', '_').replace(' ', '_')}.csv", r.series)
+    write_text(out_dir / SUMMARY, json.dumps(summary(runs), indent=1, sort_keys=True, allow_nan=False) + "\n")
     main = {k: runs[k] for k in ((c, t) for c in CASES for t in TRACKERS)}
     paper = {**main, **{("step", f"{t} + noise"): runs[("step", f"{t} + noise")] for t in PAPER_TRACKERS}}
     for case, figure in FIGURES.items():
@@ -279,6 +282,17 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
         from grindfmu.build_tools.report.identification_report import identification_section
         lines.append(identification_section(out_dir, progress=progress))
     return write_text(out_dir / "report.md", "\n".join(lines))
+
+
+def summary(runs: dict[tuple[str, str], RunResult]) -> dict[str, dict]:
+    """Every run's metrics by ``"case/label"`` (the job labels of :func:`run_experiments`), without the wall time.
+
+    NaN (a metric that does not apply) becomes None, as in ``grindfmu run --json``.
+    """
+    def clean(v):
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+    return {f"{case}/{label}": {k: clean(v) for k, v in r.metrics.items() if k != "wall_time_s"}
+            for (case, label), r in runs.items()}
 
 
 def tilt_section(runs: dict) -> str:
