@@ -2,10 +2,13 @@
 
 A generated section sits between ``<!-- generated:NAME -->`` and ``<!-- end:NAME -->``.
 ``python -m grindfmu.build_tools.readme`` rewrites every section of README.md from :data:`SECTIONS`;
-``tests/test_readme.py`` fails when one is stale, so the README cannot drift from the spec.
+``tests/test_readme.py`` fails when one is stale, so the README cannot drift from the spec. The
+findings of Experiment 2 come from :data:`FINDINGS`, a copy of the ``summary.json`` that
+``grindfmu experiments`` writes.
 """
 from __future__ import annotations
 
+import json
 import re
 import sys
 from collections.abc import Callable
@@ -17,6 +20,14 @@ from grindfmu.fmu_src.plant.interface import PLANT
 from grindfmu.modeldescription import ports_markdown
 
 README = Path(__file__).resolve().parents[1] / "README.md"
+#: the metrics of every run of ``grindfmu experiments`` (its ``summary.json``), from which the README's
+#: findings are written; tests/test_readme.py reruns the cases it cites and compares at the stated precision
+FINDINGS = Path(__file__).resolve().parent / "data" / "experiments_summary.json"
+
+
+def _findings() -> str:
+    from grindfmu.build_tools.report.experiments_report import readme_findings
+    return readme_findings(json.loads(FINDINGS.read_text(encoding="utf-8")))
 
 
 def _ports(spec) -> Callable[[], str]:
@@ -33,6 +44,7 @@ SECTIONS: dict[str, Callable[[], str]] = {
     "controller-parameters": _parameters(CONTROLLER),
     "plant-ports": _ports(PLANT),
     "plant-parameters": _parameters(PLANT),
+    "findings": _findings,
 }
 
 _PATTERN = re.compile(r"(<!-- generated:(?P<name>[a-z0-9-]+) -->\n)(?P<body>.*?)(<!-- end:(?P=name) -->)", re.S)

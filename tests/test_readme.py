@@ -1,4 +1,7 @@
-"""The README's generated sections are current: the port and parameter tables come from the spec."""
+"""The README's generated sections are current: the port and parameter tables from the spec, the findings
+from the experiments (rerun here)."""
+import pytest
+
 from grindfmu.build_tools.readme import README, SECTIONS, render, section_names
 
 
@@ -12,3 +15,33 @@ def test_a_stale_section_is_seen_and_rewritten():
     stale = "a\n<!-- generated:plant-ports -->\n| old |\n<!-- end:plant-ports -->\nb\n"
     fresh = render(stale)
     assert "| old |" not in fresh and "`voltage`" in fresh and fresh.startswith("a\n") and fresh.endswith("b\n")
+
+
+def test_the_readme_findings_are_what_the_cases_give_now_at_the_precision_they_are_stated():
+    """Rerun every case the findings cite (the plain-Python loop gives the FMU loop's series bit for bit,
+    tests/test_runner.py) and render them as the README does: each figure must agree to its last digit."""
+    import json
+
+    from grindfmu.build_tools.experiments.plant_variants import plant_variant
+    from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
+    from grindfmu.build_tools.readme import FINDINGS
+    from grindfmu.build_tools.report.experiments_report import (
+        ROBUST_PROPERTIES,
+        ROBUST_SPREAD,
+        experiment_jobs,
+        readme_findings,
+        summary,
+    )
+    shipped = json.loads(FINDINGS.read_text(encoding="utf-8"))
+    cited = {"psmc", "pid", "pd", "psmc + trim", "psmc + noise", "psmc + trim + noise", "pid + noise", "pd + noise",
+             "psmc no angle", "variant 0", "variant 0 + trim"}  # the variants 1 to 7 are taken as shipped
+    settings = SimulationSettings(engine="python")
+    plants = [plant_variant(0, spread=ROBUST_SPREAD, properties=ROBUST_PROPERTIES)]
+    runs = {key: run_case(kwargs.pop("case"), kwargs.pop("tracker"), settings, **kwargs)
+            for key, kwargs in experiment_jobs(plants) if key[1] in cited}
+    fresh = summary(runs)
+    assert readme_findings({**shipped, **fresh}) == readme_findings(shipped)
+    for key, metrics in fresh.items():  # every cited metric, not only the README's choice of them
+        for name, value in metrics.items():
+            assert value == pytest.approx(shipped[key][name], rel=1e-9, abs=1e-12) if value is not None \
+                else shipped[key][name] is None, (key, name)

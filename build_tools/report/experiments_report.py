@@ -178,6 +178,24 @@ def claims_table(rows: list[dict]) -> str:
 
 # --------------------------------------------------------------------------- the report
 
+def experiment_jobs(plants: list[dict]) -> list[tuple[tuple[str, str], dict]]:
+    """The runs of :func:`run_experiments`: ``((case, label), run_case keyword arguments)`` each."""
+    jobs = [((c, t), dict(case=c, tracker=t)) for c in CASES for t in TRACKERS]
+    jobs += [(("step", f"{t} + noise"), dict(case="step", tracker=t, plant_values=SENSOR_NOISE))
+             for t in PAPER_TRACKERS]
+    jobs += [((c, "psmc static"), dict(case=c, tracker="psmc", planner="static")) for c in CASES]
+    jobs += [((c, "psmc + trim"), dict(case=c, tracker="psmc", force_trim=True)) for c in CASES]
+    jobs.append((("tilt", "psmc no angle"), dict(case="tilt", tracker="psmc", controller_values=NO_ANGLE)))
+    jobs += [((c, f"psmc{' + trim' if trim else ''} + noise"),
+              dict(case=c, tracker="psmc", force_trim=trim, plant_values=SENSOR_NOISE))
+             for c in ("chirp", "multisine") for trim in (False, True)]
+    jobs += [((c, f"variant {k}{' + trim' if trim else ''}"), dict(case=c, tracker="psmc", force_trim=trim,
+                                                                    plant_values=plant))
+             for k, plant in enumerate(plants) for c, trim in (("step", False), ("chirp", False),
+                                                               ("multisine", False), ("chirp", True))]
+    return jobs
+
+
 def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None = None,
                     progress: bool = True, identification: bool = True, variants: int = 8) -> Path:
     """Run the cases with every tracker and the further rows; write CSVs, figures and report.md.
@@ -197,19 +215,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
     settings = settings or SimulationSettings()
     out_dir = Path(out_dir)
     plants = [plant_variant(k, spread=ROBUST_SPREAD, properties=ROBUST_PROPERTIES) for k in range(variants)]
-    jobs = [((c, t), dict(case=c, tracker=t)) for c in CASES for t in TRACKERS]
-    jobs += [(("step", f"{t} + noise"), dict(case="step", tracker=t, plant_values=SENSOR_NOISE))
-             for t in PAPER_TRACKERS]
-    jobs += [((c, "psmc static"), dict(case=c, tracker="psmc", planner="static")) for c in CASES]
-    jobs += [((c, "psmc + trim"), dict(case=c, tracker="psmc", force_trim=True)) for c in CASES]
-    jobs.append((("tilt", "psmc no angle"), dict(case="tilt", tracker="psmc", controller_values=NO_ANGLE)))
-    jobs += [((c, f"psmc{' + trim' if trim else ''} + noise"),
-              dict(case=c, tracker="psmc", force_trim=trim, plant_values=SENSOR_NOISE))
-             for c in ("chirp", "multisine") for trim in (False, True)]
-    jobs += [((c, f"variant {k}{' + trim' if trim else ''}"), dict(case=c, tracker="psmc", force_trim=trim,
-                                                                    plant_values=plant))
-             for k, plant in enumerate(plants) for c, trim in (("step", False), ("chirp", False),
-                                                               ("multisine", False), ("chirp", True))]
+    jobs = experiment_jobs(plants)
     runs: dict[tuple[str, str], RunResult] = {}
     for key, kwargs in tqdm(jobs, desc="experiments", unit="run", disable=not progress):
         kwargs = dict(kwargs)
@@ -295,12 +301,17 @@ def summary(runs: dict[tuple[str, str], RunResult]) -> dict[str, dict]:
             for (case, label), r in runs.items()}
 
 
-def tilt_section(runs: dict) -> str:
-    """Case 5: the trackers while the robot tilts the tool, and the planner without its angle compensation."""
+def tilt_plan_error() -> float:
+    """The largest error of a plan without the angle over case 5's waypoints: m g (1 - cos(angle)) [N]."""
     from grindfmu.build_tools.experiments.cases import TILT_WAYPOINTS
     from grindfmu.fmu_src.controller.planner import PlannerParams
     P = PlannerParams()
-    swing = max(P.mass * P.g * (1.0 - math.cos(a)) for a in TILT_WAYPOINTS)
+    return max(P.mass * P.g * (1.0 - math.cos(a)) for a in TILT_WAYPOINTS)
+
+
+def tilt_section(runs: dict) -> str:
+    """Case 5: the trackers while the robot tilts the tool, and the planner without its angle compensation."""
+    swing = tilt_plan_error()
     on, off = (runs[("tilt", k)].metrics["max_abs_force_error_N"] for k in ("psmc", "psmc no angle"))
     rows = {("tilt", LABELS[t]): runs[("tilt", t)] for t in PAPER_TRACKERS}
     rows[("tilt", "PSMC, angle compensation off")] = runs[("tilt", "psmc no angle")]
@@ -377,3 +388,93 @@ def lag_section(runs: dict) -> str:
     lines += ["", "The planner's lead (`lead_time`) offsets part of the cylinder's and the load's delay, so the total "
               "can be shorter than the cylinder's share.", ""]
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- the README's findings
+
+def _ms(value) -> str:
+    return "not settled" if value is None else f"{value * 1e3:.0f} ms"
+
+
+def readme_findings(summary: dict[str, dict]) -> str:
+    """The README's table and findings of Experiment 2, from a :data:`SUMMARY` of ``grindfmu experiments``.
+
+    Every figure is formatted at the precision the README states it, so a test that reruns
+    a case and formats it the same way checks it at that precision.
+    """
+    def m(case, label):
+        return summary[f"{case}/{label}"]
+
+    def cells(fn):
+        return " | ".join(fn(t) for t in PAPER_TRACKERS)
+
+    def pair(key, fmt, unit):
+        return lambda t: f"{format(m('chirp', t)[key], fmt)} / {format(m('multisine', t)[key], fmt)} {unit}"
+
+    def settling(t):
+        s = m("step", t)["settling_time_s"]
+        return f"{_ms(m('step', t)['rise_time_s'])}, " + ("not settled" if s is None else f"{s:.2f} s")
+
+    kick = {t: m("step", t)["voltage_kick_V"] for t in PAPER_TRACKERS}
+    rows = [
+        ("step: pressure / force overshoot", lambda t: f"{m('step', t)['pressure_overshoot_pct']:.2f} / "
+                                                       f"{m('step', t)['force_overshoot_pct']:.2f} %"),
+        ("step: force rise 10–90 %, settling into ±0.8 N", settling),
+        ("step: voltage kick (drop in the first 5 ms)",
+         lambda t: f"{kick[t]:.2f} V" + (" (none)" if kick[t] < 0.0 else "")),
+        ("chirp / multisine: max abs force error", pair("max_abs_force_error_N", ".2f", "N")),
+        ("chirp / multisine: RMS force error", pair("rms_force_error_N", ".2f", "N")),
+        ("chirp / multisine: RMS pressure error", pair("rms_pressure_error_bar", ".4f", "bar")),
+        ("disturbance: pressure back within 0.02 bar", lambda t: _ms(m("disturbance", t)["pressure_recovery_time_s"])),
+        ("tilt: max abs force error", lambda t: f"{m('tilt', t)['max_abs_force_error_N']:.2f} N"),
+    ]
+    lines = ["| | PSMC | PID | PD |", "|---|---|---|---|"]
+    lines += [f"| {label} | {cells(fn)} |" for label, fn in rows]
+    trim = {c: (m(c, "psmc"), m(c, "psmc + trim"), m(c, "psmc + noise"), m(c, "psmc + trim + noise"))
+            for c in ("chirp", "multisine")}
+
+    def err(r):
+        return f"{r['max_abs_force_error_N']:.2f}"
+
+    def tv(on, off):
+        return f"×{on['voltage_total_variation_V'] / off['voltage_total_variation_V']:.2f}"
+    c, u = trim["chirp"], trim["multisine"]
+    sag_off, sag_on = m("disturbance", "psmc"), m("disturbance", "psmc + trim")
+    sag_on_text = ("never gets back within 1 N" if sag_on["force_recovery_time_s"] is None else
+                   f"is back within 1 N after {_ms(sag_on['force_recovery_time_s'])}")
+    samples = {t: round((m("step", f"{t} + noise")["sim_time_s"] - DEFAULT_SKIP_S) * 1e3) for t in PAPER_TRACKERS}
+    jitter = {t: m("step", f"{t} + noise")["voltage_total_variation_V"] / samples[t] for t in PAPER_TRACKERS}
+    variants = sorted({k.split("/")[1] for k in summary if k.split("/")[1].startswith("variant ")
+                       and "trim" not in k})
+    no_angle, tilt_on = m("tilt", "psmc no angle"), m("tilt", "psmc")
+    out = "\n".join(lines) + "\n\n" + "\n".join([
+        f"- **The PID** sticks at {40.0 - m('step', 'pid')['steady_state_force_error_N']:.0f} N after its overshoot "
+        "(seal friction).",
+        f"- **The force trim** (`--force-trim`) brings the max abs force error of cases 3 and 4 from {err(c[0])} and "
+        f"{err(u[0])} N to {err(c[1])} and {err(u[1])} N, with the voltage's total variation {tv(c[1], c[0])} and "
+        f"{tv(u[1], u[0])}; with the sensor noise from {err(c[2])} and {err(u[2])} N to {err(c[3])} and "
+        f"{err(u[3])} N, {tv(c[3], c[2])} and {tv(u[3], u[2])}. After the valve sag the force stays "
+        f"{abs(sag_off['steady_state_force_error_N']):.1f} N off with the trim off (the sag moved the seal "
+        f"friction) and {sag_on_text} with it.",
+        "- **Sensor noise** makes the voltage jitter: the derivative gains act on the noisy pressure. On the step "
+        f"the voltage moves by {jitter['psmc']:.2f} V from sample to sample on average with the PSMC, "
+        f"{jitter['pid']:.2f} V with the PID and {jitter['pd']:.2f} V with the PD (total variation after "
+        f"{DEFAULT_SKIP_S:g} s over {samples['psmc']} samples). The valve's bandwidth filters it (RMS pressure error "
+        f"on the chirp {c[2]['rms_pressure_error_bar']:.4f} bar with the noise, {c[0]['rms_pressure_error_bar']:.4f} "
+        "bar without), but a derivative filter would be the next refinement.",
+    ])
+    if variants:
+        over = max(m("step", v)["pressure_overshoot_pct"] for v in variants)
+        ratio = max(m(case, v)["rms_pressure_error_bar"] / m(case, "psmc")["rms_pressure_error_bar"]
+                    for v in variants for case in ("chirp", "multisine"))
+        worst = max(m("chirp", f"{v} + trim")["max_abs_force_error_N"] for v in variants)
+        out += ("\n" + f"- **On {len(variants)} seeded plant variants** (valve natural frequency, line time constants, "
+                f"seal friction and tool mass each within ±20 %), the same gains keep the pressure overshoot at "
+                f"{over:.2f} % or less, the RMS pressure error of cases 3 and 4 within {ratio:.2f}× the design "
+                f"plant's, and the chirp's max abs force error with the trim at {worst:.2f} N or less.")
+    out += ("\n" + f"- **Case 5, the tilt:** with the angle compensation off, the PSMC's max abs force error is "
+            f"{no_angle['max_abs_force_error_N']:.2f} N against {tilt_on['max_abs_force_error_N']:.2f} N with it "
+            f"({no_angle['max_abs_force_error_N'] / tilt_on['max_abs_force_error_N']:.1f}×): the plan misses "
+            f"m·g·(1 − cos θ), {tilt_plan_error():.1f} N at 60°, and the seal's and the guide's friction, "
+            "which turn over as the tool backs off, take up part of it.")
+    return out + "\n"
