@@ -228,7 +228,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
         plot_tracking({LABELS[t]: runs[(case, t)].series for t in PAPER_TRACKERS}, out_dir / figure,
                       f"{CASES[case].title}, dRNN-PI planner (cf. the paper's Fig. 8)", window=WINDOWS[case])
     plot_tracking({**{LABELS[t]: runs[("tilt", t)].series for t in PAPER_TRACKERS},
-                   "PSMC, angle compensation off": runs[("tilt", "psmc no angle")].series}, out_dir / TILT_FIGURE,
+                   "PSMC, no angle": runs[("tilt", "psmc no angle")].series}, out_dir / TILT_FIGURE,
                   CASES["tilt"].title, window=(0.4, CASES["tilt"].stop_time), show_angle=True)
     plot_tracking({"PSMC, trim off": runs[("chirp", "psmc")].series,
                    "PSMC, trim on": runs[("chirp", "psmc + trim")].series}, out_dir / TRIM_FIGURE,
