@@ -183,3 +183,51 @@ def test_sensor_noise_state_round_trip_is_bit_identical():
         plant.step(1e-3, 2.0)
         second.append((plant.pressure, plant.force))
     assert first == second
+
+
+@pytest.mark.parametrize("voltage, end", [(10.0, "x_max"), (0.0, "x_min")])
+def test_an_end_stop_holds_the_tool_where_its_spring_balances_the_rod_force_and_gravity(voltage, end):
+    # the surface moves 5 cm away, so the tool runs into a stop: x_max at full pressure, x_min vented
+    P = PlantParams()
+    plant = PneumaticPlantModel()
+    plant.reset()
+    for _ in range(3000):
+        plant.step(1e-3, voltage, surface_offset=0.05)
+    assert plant.force == 0.0 and abs(plant.v) < 1e-9
+    # at rest: k_stop (x - x_end) = F_p + m g (no contact, no guide friction)
+    expected = getattr(P, end) + (plant.cylinder_force + (P.m0 + P.m_l) * P.g) / P.k_stop
+    assert plant.position == pytest.approx(expected, abs=1e-9)
+    assert 1e-5 < abs(plant.position - getattr(P, end)) < 2e-4
+
+
+def test_the_rod_force_is_the_piston_force_less_preload_and_lugre_seal_friction_while_moving():
+    # SYSTEM.md section 3: F_p = A p_c 1e5 - F_0 - (sigma0 z + sigma1 dz/dt + sigma2 v), with the LuGre
+    # dz/dt = v - sigma0 |v| z / g(v), g(v) = F_c + (F_s - F_c) exp(-(v/v_s)^2), F_c = F_c0 + mu_c A p_c 1e5
+    P = PlantParams()
+    plant = PneumaticPlantModel()
+    plant.reset()
+    speeds = []
+    for k in range(400):
+        plant.step(1e-3, 2.0 + 3.0 * math.sin(2 * math.pi * 4.0 * k * 1e-3))
+        if k % 40 == 39:
+            piston = P.area * 1e5 * plant.pc
+            fc = P.f_c0 + P.mu_c * abs(piston)
+            g = fc + (P.fs_ratio * fc - fc) * math.exp(-(plant.v / P.v_s) ** 2)
+            dz = plant.v - P.sigma0 * abs(plant.v) * plant.z / g
+            seal = P.sigma0 * plant.z + P.sigma1 * dz + P.sigma2 * plant.v
+            assert plant.cylinder_force == pytest.approx(piston - P.f_0 - seal, rel=1e-12, abs=1e-9)
+            speeds.append(abs(plant.v))
+    assert max(speeds) > 0.01  # moving: the viscous and bristle-rate terms count (sigma2 v > 0.1 N)
+
+
+@pytest.mark.parametrize("state, physical", [
+    ((1.0, 0.0, 1.0, 0.005, 0.01, 1e-5), True),
+    ((1.0, 0.0, 1.0, 1.5, 0.0, 0.0), False),      # a metre and a half out of the cylinder
+    ((1.0, 0.0, 1.0, 0.0, 150.0, 0.0), False),    # 150 m/s
+    ((1.0, 0.0, 1.0, 0.0, 0.0, 2.0), False),      # a bristle 2 m long
+    ((1.0, 0.0, 2e3, 0.0, 0.0, 0.0), False),      # 2000 bar in the chamber
+    ((float("nan"), 0.0, 1.0, 0.0, 0.0, 0.0), False),
+])
+def test_an_unstable_state_is_told_apart_from_a_physical_one(state, physical):
+    from grindfmu.fmu_src.plant.model import _physical
+    assert _physical(state) is physical
