@@ -231,3 +231,25 @@ def test_the_rod_force_is_the_piston_force_less_preload_and_lugre_seal_friction_
 def test_an_unstable_state_is_told_apart_from_a_physical_one(state, physical):
     from grindfmu.fmu_src.plant.model import _physical
     assert _physical(state) is physical
+
+
+def test_the_load_end_accelerates_by_paper_eq_1_with_guide_friction_and_a_unilateral_contact():
+    # m dv/dt = F_p + m g cos(angle) - F_contact - F_g tanh(v / v_g) - c_g v + F_d, F_contact = max(0, k d + c dd/dt)
+    P = PlantParams()
+    f = PneumaticPlantModel()._derivative_function()
+    f_ext = P.mass * P.g * math.cos(0.7) + 3.0
+    for x, v in ((0.002, 0.0004), (0.001, -0.03), (-0.001, 0.05), (0.0005, -0.2), (0.003, 0.002)):
+        out = f(1.0, 0.0, 1.2, x, v, 1e-5, 0.0, f_ext)
+        contact = max(0.0, P.k_e * x + P.c_e * v) if x > 0.0 else 0.0
+        assert out[6] == contact  # pulled away fast (0.5 mm, -0.2 m/s): no pull, exactly 0
+        expected = (out[7] + f_ext - contact - P.f_g * math.tanh(v / P.v_g) - P.c_g * v) / P.mass
+        assert out[4] == pytest.approx(expected, rel=1e-12, abs=1e-9), (x, v)
+
+
+def test_vented_to_0_bar_the_valve_pressure_rests_there_with_no_falling_rate_left():
+    # SYSTEM.md: the valve cannot deliver below 0 bar: saturate p and stop its rate at the bound
+    plant = PneumaticPlantModel()
+    plant.reset()
+    for _ in range(300):
+        plant.step(1e-3, 0.0)
+    assert plant.p == 0.0 and plant.dp == 0.0

@@ -299,3 +299,29 @@ def test_state_round_trip_is_bit_identical(cls):
 def test_make_tracker_rejects_bad_parameters_by_name(changes, match):
     with pytest.raises(ValueError, match=match):
         make_tracker(TrackerParams(**changes))
+
+
+def test_the_pid_unwinds_at_saturation_and_recomputes_its_voltage_when_it_freezes_the_integral():
+    # conditional integration: beyond u_max the integral stops only while the error pushes further
+    from grindfmu.fmu_src.controller.trackers import make_tracker
+    P = TrackerParams(tracker=1)
+    kp, ki, kd, T = P.pid_kp, P.pid_ki, P.pid_kd, P.T
+    pid = make_tracker(P)
+    pid.step(1.0, 1.0)
+    for e_prev, e, integral in ((-0.5, -0.5, 0.2), (1.0, 0.2, None)):
+        if integral is None:  # just above u_max with the error still positive, falling fast
+            integral = (10.02 - kp * e - kd * (e - e_prev) / T) / ki - T * e
+        pid.set_state({**pid.get_state(), "e_prev": e_prev, "integral": integral, "offset": 0.0})
+        u = pid.step(1.0 + e, 1.0)
+        if e < 0.0:  # beyond u_max but unwinding: it integrates
+            assert pid.integral == integral + T * e and u == 10.0
+        else:  # frozen: the voltage is recomputed without the step's integration, inside the limits
+            assert pid.integral == integral
+            assert u == 0.0 + kp * e + ki * integral + kd * (e - e_prev) / T < 10.0
+
+
+def test_an_unknown_tracker_name_is_a_value_error_listing_the_choices():
+    from grindfmu.fmu_src.controller.trackers import tracker_index
+    assert tracker_index("pd") == 2
+    with pytest.raises(ValueError, match="psmc, pid, pd, classic_psmc"):
+        tracker_index("lqr")
