@@ -145,3 +145,16 @@ def test_every_controller_parameter_is_from_the_table_a_recorded_decision_or_whe
         assert _controller_default(name) == ours and source, name
     # section 4: the static line is the fallback, so it is the FMU's default planner
     assert CONTROLLER.variable("planner_model").start == ""
+
+
+#: SYSTEM.md section 7: "tunable where it makes sense". The controller's model knowledge, limits, period and
+#: tracker choice are fixed (a master that changes them mid-run changes the device, not the tuning); every
+#: gain, friction, lead and trim setting is tunable. The plant's parameters are the device: all fixed.
+CONTROLLER_FIXED = {"tracker", "T", "u_min", "u_max", "valve_gain", "m0", "m_l", "g", "area", "f_0", "p_min", "p_max"}
+
+
+def test_the_controller_s_gains_and_settings_are_tunable_and_its_model_knowledge_and_the_plant_are_fixed():
+    for cls in (TrackerParams, PlannerParams):
+        for f in dataclasses.fields(cls):
+            assert f.metadata["tunable"] is (f.name not in CONTROLLER_FIXED), f.name
+    assert not any(f.metadata["tunable"] for f in dataclasses.fields(PlantParams))
