@@ -46,3 +46,18 @@ def state_round_trip(loop_fmus, case, stop: float, *, split_step: int = 500, ser
     finally:
         loop.free()
     return prefix, first, second
+
+
+def check_round_trip_with_every_option(loop_fmus, *, serialized: bool) -> None:
+    """The state round trip of case 5 split at 1.0 s, while the tool tilts, with :data:`EVERY_OPTION` on.
+
+    The trim's integral and filters, the dRNN's hidden state and the noise generator all
+    carry over the split, so a state that loses one of them gives another second run.
+    """
+    from grindfmu.build_tools.experiments.cases import get_case
+    case = get_case("tilt")
+    _, first, second = state_round_trip(loop_fmus, case, 1.8, split_step=1000, serialized=serialized,
+                                        start_values=EVERY_OPTION)
+    assert first == second
+    _, plain, _ = state_round_trip(loop_fmus, case, 1.8, split_step=1000)
+    assert first["voltage"] != plain["voltage"]  # the options were on

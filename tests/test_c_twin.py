@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from fmi_harness import OK, H, Slave, unzip
 from fmpy import extract, read_model_description
-from loop_helpers import EVERY_OPTION, drnn_planner, state_round_trip
+from loop_helpers import check_round_trip_with_every_option, drnn_planner, state_round_trip
 from lxml import etree
 
 from grindfmu.build_tools.cli import main
@@ -269,12 +269,7 @@ def test_fmu_state_round_trip_is_bit_identical(c_loop, drnn_controllers, seriali
 @pytest.mark.parametrize("serialized", [False, True])
 def test_fmu_state_round_trip_is_bit_identical_with_the_trim_the_drnn_planner_and_sensor_noise_on(c_loop,
                                                                                                  serialized):
-    case = get_case("tilt")
-    _, first, second = state_round_trip(c_loop, case, 1.8, split_step=1000, serialized=serialized,
-                                        start_values=EVERY_OPTION)
-    assert first == second
-    _, plain, _ = state_round_trip(c_loop, case, 1.8, split_step=1000)
-    assert first["voltage"] != plain["voltage"]  # the options were on
+    check_round_trip_with_every_option(c_loop, serialized=serialized)
 
 
 @pytest.fixture

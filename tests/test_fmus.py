@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
-from loop_helpers import EVERY_OPTION, drnn_planner, state_round_trip
+from loop_helpers import check_round_trip_with_every_option, drnn_planner, state_round_trip
 
 from grindfmu.build_tools.cli import main
 from grindfmu.build_tools.cosim.master import Component, cosimulate
@@ -138,14 +138,7 @@ def test_fmu_state_round_trip_is_bit_identical(loop_fmus, serialized):
 @pytest.mark.parametrize("serialized", [False, True])
 def test_fmu_state_round_trip_is_bit_identical_with_the_trim_the_drnn_planner_and_sensor_noise_on(loop_fmus,
                                                                                                  serialized):
-    # split at 1.0 s, while the tool tilts: the trim's integral, its filters, the dRNN's hidden
-    # state and the noise generator all carry over the split
-    case = get_case("tilt")
-    _, first, second = state_round_trip(loop_fmus, case, 1.8, split_step=1000, serialized=serialized,
-                                        start_values=EVERY_OPTION)
-    assert first == second
-    _, plain, _ = state_round_trip(loop_fmus, case, 1.8, split_step=1000)
-    assert first["voltage"] != plain["voltage"]  # the options were on
+    check_round_trip_with_every_option(loop_fmus, serialized=serialized)
 
 
 def _imports(source: str):

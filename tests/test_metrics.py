@@ -123,3 +123,36 @@ def test_step_metrics_of_a_disturbed_case_use_the_samples_before_the_disturbance
     m = tracking_metrics(series, is_step=True, disturbances=((1.5, 1.6),))
     assert m["force_overshoot_pct"] == pytest.approx(0.0, abs=1e-3)
     assert m["disturbance_peak_deviation_N"] == pytest.approx(20.0, abs=0.01)
+
+
+# --------------------------------------------------------------------------- edges (from mutation testing)
+def test_reversals_count_zig_zags_beyond_the_threshold_from_the_last_extreme():
+    from grindfmu.build_tools.experiments.metrics import reversals
+    assert reversals([]) == 0 and reversals([3.0]) == 0
+    assert reversals([0.0, 0.05, 0.0, 0.05, 0.0]) == 0  # within 0.1 V: no direction is even taken
+    assert reversals([0.0, 0.2, 0.4, 0.25, 0.6, 0.3]) == 3  # turns at 0.4 (down 0.15), 0.25 and 0.6
+    assert reversals([0.0, -0.2, -0.05, -0.5, 1.0]) == 3  # the first move is down: turns at -0.2, -0.05, -0.5
+    assert reversals([1.0, 1.2, 1.2, 1.05]) == 1  # a plateau at the extreme does not turn it
+
+
+def test_a_response_exactly_at_90_percent_has_risen_and_a_flat_one_settles_at_0():
+    from grindfmu.build_tools.experiments.metrics import final_value, rise_time, settling_time
+    t = np.linspace(0.0, 1.0, 11)
+    assert final_value([5.0]) == 5.0 and final_value(np.arange(20.0)) == pytest.approx(18.5)  # the last 2 of 20
+    assert rise_time(t, [0.0] * 10 + [1.0]) == 0.0  # 10 % and 90 % in the same sample
+    assert rise_time(t, [0.0, 0.9] + [1.0] * 9) == 0.0  # 10 % and exactly 90 % of its own final value at 0.1 s
+    assert settling_time(t, [1.0] * 11, [1.0] * 11) == 0.0
+
+
+def test_the_chatter_metrics_run_over_the_time_after_the_skip_and_recovery_ends_at_the_next_disturbance():
+    t = np.arange(0.0, 2.0005, 1e-3)
+    u = 3.0 + 0.2 * np.sign(np.sin(2 * np.pi * 5.0 * t))  # 5 Hz square wave: 10 reversals per second
+    series = {"time": t, "force_ref": np.full_like(t, 40.0), "force": np.full_like(t, 40.0),
+              "pressure_ref": np.full_like(t, 2.0), "pressure": np.full_like(t, 2.0), "voltage": u}
+    m = tracking_metrics(series, is_step=False)
+    assert m["voltage_reversals_per_s"] == pytest.approx(10.0, rel=0.07)  # 15 turns over the 1.5 s after 0.5 s
+    # two windows: the first one's recovery is judged up to the second one's start, not its end
+    f = np.where((t >= 1.0) & (t < 1.3), 35.0, 40.0)
+    d = tracking_metrics({**series, "force": f}, is_step=False, disturbances=((0.5, 0.6), (1.2, 1.4)))
+    assert d["force_recovery_time_s"] is None  # the first window ends off: still out of band at 1.2 s
+    assert d["disturbance_peak_deviation_N"] == 5.0
