@@ -140,7 +140,7 @@ def relative_error(a, b):
 
 # ------------------------------------------------------------------ equivalence
 @pytest.mark.parametrize("planner", PLANNERS)
-def test_c_controller_voltage_matches_the_python_controller_at_every_step_of_the_four_cases(
+def test_c_controller_voltage_matches_the_python_controller_at_every_step_of_every_case(
         planner, c_fmus, drnn_controllers, python_runs):
     path = drnn_controllers["c"] if planner == "drnn" else c_fmus["GrindingController"]
     start_values = {"planner_model": SHIPPED_NAME} if planner == "shipped" else None
@@ -159,7 +159,7 @@ def test_c_controller_voltage_matches_the_python_controller_at_every_step_of_the
 
 
 @pytest.mark.parametrize("planner", ["static", "drnn"])
-def test_c_plant_outputs_match_the_python_plant_at_every_step_of_the_four_cases(planner, c_fmus, python_runs):
+def test_c_plant_outputs_match_the_python_plant_at_every_step_of_every_case(planner, c_fmus, python_runs):
     for name in CASES:
         run = python_runs[planner, name]
         got = replay_plant(c_fmus["PneumaticPlant"], run)
