@@ -97,3 +97,79 @@ def test_the_angle_compensation_lowers_the_tilt_error_on_plant_variants_it_was_n
     off = run_case("tilt", "psmc", settings, plant_values=plant,
                    controller_values={"angle_compensation": False}).metrics["max_abs_force_error_N"]
     assert on <= 4.5 and off >= 1.5 * on
+
+
+# --------------------------------------------------------------------------- the planner's other terms
+T = 1e-3
+
+
+def test_the_force_trim_is_a_pi_on_the_twice_low_passed_force_with_a_fading_integral():
+    # planner.py's discrete equations, written out: two low-pass stages, weight 1/(1 + (e/b)^2)^2, tanh-saturated P
+    P = PlannerParams(force_trim_gain=25.0, force_trim_kp=0.4, force_trim_band=5.0, force_filter_time=0.002,
+                      trim_limit=0.3, guide_friction=0.0, lead_time=0.0)
+    planner = ForcePlanner(P)
+    forces = [38.0, 37.0, 39.5, 41.0] + [36.0] * 400
+    c = T / (P.force_filter_time + T)
+    f1 = f2 = forces[0]
+    integral = 0.0
+    for k, force in enumerate(forces):
+        planner.step(40.0, 0.3, force, T)
+        f1 += c * (force - f1)
+        f2 += c * (f1 - f2)
+        e = 40.0 - f2
+        x = e / P.force_trim_band
+        integral = min(max(integral + T * P.force_trim_gain * e / (1.0 + x * x) ** 2, -P.trim_limit), P.trim_limit)
+        trim = integral + P.force_trim_kp * P.force_trim_band * math.tanh(x)
+        assert planner.trim == pytest.approx(trim, rel=1e-12, abs=1e-15), k
+        assert planner.cylinder_force_ref == pytest.approx(closed_form_no_f(40.0, 0.3) + trim, rel=1e-12)
+    assert planner.integral == P.trim_limit  # the bound was reached
+
+
+def closed_form_no_f(force_ref, angle):
+    return force_ref - MG * math.cos(angle)
+
+
+@pytest.mark.parametrize("force, direction", [(0.0, 1.0), (40.0, 0.0), (40.5, -0.6875), (45.0, -1.0)])
+def test_the_guide_friction_starts_in_the_direction_the_reference_asks_of_the_measured_force(force, direction):
+    # x0 = clamp((F_ref - F)/r, -1, 1) with r = 1 N, d = x (3 - x^2)/2: at 0.5 N above, d = -0.6875
+    planner = ForcePlanner(PlannerParams(friction_band=1.0, guide_friction=2.0))
+    planner.step(40.0, 0.0, force, T)
+    assert planner.cylinder_force_ref == closed_form_no_f(40.0, 0.0) + 2.0 * direction
+
+
+def test_the_guide_friction_turns_over_smoothly_while_the_reference_reverses_by_twice_the_band():
+    planner = ForcePlanner(PlannerParams(friction_band=1.0, guide_friction=1.0, lead_time=0.0))
+    planner.step(40.0, 0.0, 40.0, T)
+    got = []
+    for ref in (41.0, 42.0, 41.5, 41.0, 40.5, 40.0, 39.0):  # up by 2 N, then down by 3 N
+        planner.step(ref, 0.0, 40.0, T)
+        got.append(planner.cylinder_force_ref - closed_form_no_f(ref, 0.0))
+    x = [1.0, 1.0, 0.5, 0.0, -0.5, -1.0, -1.0]
+    assert got == pytest.approx([v * (1.5 - 0.5 * v * v) for v in x], abs=1e-12)
+
+
+def test_the_lead_is_the_reference_rate_times_lead_time_bounded_by_lead_limit():
+    planner = ForcePlanner(PlannerParams(guide_friction=0.0, lead_time=0.02, lead_limit=5.0))
+    planner.step(40.0, 0.0, 40.0, T)
+    for ref, lead in ((40.1, 2.0), (40.2, 2.0), (45.0, 5.0), (40.0, -5.0), (40.0, 0.0)):
+        planner.step(ref, 0.0, 40.0, T)
+        assert planner.cylinder_force_ref - closed_form_no_f(ref, 0.0) == pytest.approx(lead, abs=1e-9)
+
+
+def test_a_restored_planner_with_the_trim_and_the_drnn_pi_plans_bit_for_bit_as_the_original():
+    import json
+
+    from grindfmu.build_tools.export.python_fmu import DEFAULT_PLANNER
+    from grindfmu.fmu_src.controller.hysteresis import load_model
+    planner = ForcePlanner(PlannerParams(force_trim_gain=25.0, force_trim_kp=0.4),
+                           load_model(json.loads(DEFAULT_PLANNER.read_text())))
+
+    def run(k0):
+        return [planner.step(30.0 + 10.0 * math.sin(0.01 * k), 0.2, 28.0 + 9.0 * math.sin(0.01 * k - 0.3), T)
+                for k in range(k0, k0 + 300)]
+    run(0)
+    saved = json.loads(json.dumps(planner.get_state()))  # plain data
+    first = run(300)
+    planner.set_state(saved)
+    assert run(300) == first
+    assert planner.integral != 0.0 and planner.started
