@@ -325,3 +325,25 @@ def test_an_unknown_tracker_name_is_a_value_error_listing_the_choices():
     assert tracker_index("pd") == 2
     with pytest.raises(ValueError, match="psmc, pid, pd, classic_psmc"):
         tracker_index("lqr")
+
+
+def test_the_pd_is_the_holding_voltage_of_the_reference_plus_its_proportional_and_derivative_terms():
+    from grindfmu.fmu_src.controller.trackers import make_tracker
+    P = TrackerParams(tracker=2)
+    pd = make_tracker(P)
+    e_prev = None
+    for p_ref, p in ((2.0, 1.9), (2.0, 1.95), (2.1, 2.05), (1.5, 1.7)):
+        u = pd.step(p_ref, p)
+        e = p_ref - p
+        expected = p_ref / P.valve_gain + P.pd_kp * e + (0.0 if e_prev is None else P.pd_kd * (e - e_prev) / P.T)
+        assert u == pytest.approx(min(max(expected, P.u_min), P.u_max), rel=1e-12), (p_ref, p)
+        e_prev = e
+
+
+def test_the_default_trackers_have_no_problems_and_a_psmc_tied_to_nothing_has_one():
+    for tracker in range(4):
+        assert TrackerParams(tracker=tracker).problems() == []
+    assert TrackerParams(tracker=1, kp=0.0, ki=0.0, kd=0.0, tau_lead=0.0).problems() == []  # the PID has its own
+    tied = TrackerParams(kp=0.0, ki=0.0, kd=0.0, tau_lead=0.0).problems()
+    assert len(tied) == 1 and "tied to nothing" in tied[0]
+    assert "u_min = 5.0 must be below u_max = 5.0" in TrackerParams(u_min=5.0, u_max=5.0).problems()[0]
