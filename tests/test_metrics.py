@@ -156,3 +156,11 @@ def test_the_chatter_metrics_run_over_the_time_after_the_skip_and_recovery_ends_
     d = tracking_metrics({**series, "force": f}, is_step=False, disturbances=((0.5, 0.6), (1.2, 1.4)))
     assert d["force_recovery_time_s"] is None  # the first window ends off: still out of band at 1.2 s
     assert d["disturbance_peak_deviation_N"] == 5.0
+
+
+def test_a_run_with_one_sample_after_the_skip_has_no_chatter_rate():
+    t = np.array([0.0, 0.25, 0.5])
+    series = {"time": t, "force_ref": np.full(3, 40.0), "force": np.full(3, 39.0), "pressure_ref": np.full(3, 2.0),
+              "pressure": np.full(3, 2.0), "voltage": np.array([3.0, 3.5, 3.0])}
+    m = tracking_metrics(series, is_step=False)
+    assert math.isnan(m["voltage_reversals_per_s"]) and m["max_abs_force_error_N"] == 1.0

@@ -238,10 +238,10 @@ def test_the_load_end_accelerates_by_paper_eq_1_with_guide_friction_and_a_unilat
     P = PlantParams()
     f = PneumaticPlantModel()._derivative_function()
     f_ext = P.mass * P.g * math.cos(0.7) + 3.0
-    for x, v in ((0.002, 0.0004), (0.001, -0.03), (-0.001, 0.05), (0.0005, -0.2), (0.003, 0.002)):
+    for x, v in ((0.002, 0.0004), (0.001, -0.03), (-0.001, 0.1), (0.0005, -0.035), (0.003, 0.002)):
         out = f(1.0, 0.0, 1.2, x, v, 1e-5, 0.0, f_ext)
         contact = max(0.0, P.k_e * x + P.c_e * v) if x > 0.0 else 0.0
-        assert out[6] == contact  # pulled away fast (0.5 mm, -0.2 m/s): no pull, exactly 0
+        assert out[6] == contact  # no pull (k d + c v = -0.5 N at 0.5 mm, -35 mm/s), no contact when off it
         expected = (out[7] + f_ext - contact - P.f_g * math.tanh(v / P.v_g) - P.c_g * v) / P.mass
         assert out[4] == pytest.approx(expected, rel=1e-12, abs=1e-9), (x, v)
 
