@@ -450,3 +450,21 @@ def test_a_drnn_pi_file_without_the_rbf_part_loads_and_runs_as_before():
 def test_a_bad_rbf_part_of_a_drnn_pi_is_refused_naming_the_parameter(change, match):
     with pytest.raises(ValueError, match=match):
         DRNNPIModel.from_dict({**make_superset().to_dict(), **change})
+
+
+@pytest.mark.parametrize("alpha", [-0.8, 0.0, 0.5, 0.95, 1.5, 3.0])
+def test_the_drnn_rest_state_is_the_fixed_point_between_0_and_the_sign_of_tanh_a_plus_beta(alpha):
+    # the hidden unit at rest: h = tanh(a + alpha h + beta), the root on the side of tanh(a + beta)
+    from grindfmu.fmu_src.controller.hysteresis import _rest_unit
+    for a, beta in ((0.3, 0.2), (-0.3, 0.1), (0.05, -0.4), (2.0, -0.5), (-1.5, -1.0), (0.0, 0.0), (0.7, -0.7)):
+        h = _rest_unit(a, alpha, beta)
+        t0 = math.tanh(a + beta)
+        assert abs(h - math.tanh(a + alpha * h + beta)) <= 4e-16, (a, alpha, beta)
+        assert (h == 0.0) if t0 == 0.0 else (0.0 < h * math.copysign(1.0, t0) <= 1.0), (a, alpha, beta)
+
+
+def test_a_saved_model_file_is_readable_by_everyone_and_writable_by_its_owner(tmp_path):
+    import stat
+    path = tmp_path / "m.json"
+    PIModel(w0=0.03, weights=[0.01], thresholds=[1.0], bias=1.7).save(path)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
