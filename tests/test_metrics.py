@@ -164,3 +164,24 @@ def test_a_run_with_one_sample_after_the_skip_has_no_chatter_rate():
               "pressure": np.full(3, 2.0), "voltage": np.array([3.0, 3.5, 3.0])}
     m = tracking_metrics(series, is_step=False)
     assert math.isnan(m["voltage_reversals_per_s"]) and m["max_abs_force_error_N"] == 1.0
+
+
+def test_the_step_metrics_of_a_known_response_and_none_without_a_step():
+    # 0 until 0.1 s, a ramp to 44 N at 0.2 s, back to 39.5 N at 0.3 s, held; the reference 40 N after t = 0
+    t = np.round(np.arange(0.0, 2.0005, 1e-3), 12)
+    f = np.interp(t, [0.0, 0.1, 0.2, 0.3, 2.0], [0.0, 0.0, 44.0, 39.5, 39.5])
+    u = np.full_like(t, 2.0)
+    u[6] = 6.0  # 5 ms after the step's first sample: the last sample of the kick window
+    series = {"time": t, "force_ref": np.where(t > 0.0, 40.0, 0.0), "force": f, "pressure_ref": f / 20.0,
+              "pressure": f / 20.0, "voltage": u}
+    m = tracking_metrics(series, is_step=True)
+    assert m["force_overshoot_pct"] == pytest.approx(4.5 / 39.5 * 100.0, rel=1e-9)
+    assert m["pressure_overshoot_pct"] == pytest.approx(4.5 / 39.5 * 100.0, rel=1e-9)
+    assert m["rise_time_s"] == pytest.approx(0.181 - 0.109, abs=1e-12)  # 3.96 N at 0.109 s, 35.64 N at 0.181 s
+    assert m["settling_time_s"] == pytest.approx(0.271, abs=1e-12)  # last outside 40 +- 0.8 N: 40.805 N
+    assert m["steady_state_force_error_N"] == pytest.approx(0.5, abs=1e-12)
+    assert m["voltage_kick_V"] == 4.0
+    flat = tracking_metrics(series, is_step=False)
+    assert all(math.isnan(flat[k]) for k in ("force_overshoot_pct", "rise_time_s", "settling_time_s",
+                                              "voltage_kick_V"))
+    assert flat["steady_state_force_error_N"] == m["steady_state_force_error_N"]
