@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from fmi_harness import OK, H, Slave, unzip
 from fmpy import extract, read_model_description
-from loop_helpers import drnn_planner, state_round_trip
+from loop_helpers import check_round_trip_with_every_option, drnn_planner, state_round_trip
 from lxml import etree
 
 from grindfmu.build_tools.cli import main
@@ -140,7 +140,7 @@ def relative_error(a, b):
 
 # ------------------------------------------------------------------ equivalence
 @pytest.mark.parametrize("planner", PLANNERS)
-def test_c_controller_voltage_matches_the_python_controller_at_every_step_of_the_four_cases(
+def test_c_controller_voltage_matches_the_python_controller_at_every_step_of_every_case(
         planner, c_fmus, drnn_controllers, python_runs):
     path = drnn_controllers["c"] if planner == "drnn" else c_fmus["GrindingController"]
     start_values = {"planner_model": SHIPPED_NAME} if planner == "shipped" else None
@@ -159,7 +159,7 @@ def test_c_controller_voltage_matches_the_python_controller_at_every_step_of_the
 
 
 @pytest.mark.parametrize("planner", ["static", "drnn"])
-def test_c_plant_outputs_match_the_python_plant_at_every_step_of_the_four_cases(planner, c_fmus, python_runs):
+def test_c_plant_outputs_match_the_python_plant_at_every_step_of_every_case(planner, c_fmus, python_runs):
     for name in CASES:
         run = python_runs[planner, name]
         got = replay_plant(c_fmus["PneumaticPlant"], run)
@@ -264,6 +264,12 @@ def test_fmu_state_round_trip_is_bit_identical(c_loop, drnn_controllers, seriali
         _, first, second = state_round_trip(loop_fmus, case, 1.6, serialized=serialized)
         assert first == second
         assert max(first["force"]) - min(first["force"]) > 5.0  # the window was eventful
+
+
+@pytest.mark.parametrize("serialized", [False, True])
+def test_fmu_state_round_trip_is_bit_identical_with_the_trim_the_drnn_planner_and_sensor_noise_on(c_loop,
+                                                                                                 serialized):
+    check_round_trip_with_every_option(c_loop, serialized=serialized)
 
 
 @pytest.fixture

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from loop_helpers import drnn_planner, state_round_trip
+from loop_helpers import check_round_trip_with_every_option, drnn_planner, state_round_trip
 
 from grindfmu.build_tools.cli import main
 from grindfmu.build_tools.cosim.master import Component, cosimulate
@@ -133,6 +133,12 @@ def test_fmu_state_round_trip_is_bit_identical(loop_fmus, serialized):
     _, first, second = state_round_trip(loop_fmus, get_case("disturbance"), 1.6, serialized=serialized)
     assert first == second
     assert max(first["force"]) - min(first["force"]) > 10.0  # the disturbances happened in the window
+
+
+@pytest.mark.parametrize("serialized", [False, True])
+def test_fmu_state_round_trip_is_bit_identical_with_the_trim_the_drnn_planner_and_sensor_noise_on(loop_fmus,
+                                                                                                 serialized):
+    check_round_trip_with_every_option(loop_fmus, serialized=serialized)
 
 
 def _imports(source: str):

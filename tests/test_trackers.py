@@ -299,3 +299,51 @@ def test_state_round_trip_is_bit_identical(cls):
 def test_make_tracker_rejects_bad_parameters_by_name(changes, match):
     with pytest.raises(ValueError, match=match):
         make_tracker(TrackerParams(**changes))
+
+
+def test_the_pid_unwinds_at_saturation_and_recomputes_its_voltage_when_it_freezes_the_integral():
+    # conditional integration: beyond u_max the integral stops only while the error pushes further
+    from grindfmu.fmu_src.controller.trackers import make_tracker
+    P = TrackerParams(tracker=1)
+    kp, ki, kd, T = P.pid_kp, P.pid_ki, P.pid_kd, P.T
+    pid = make_tracker(P)
+    pid.step(1.0, 1.0)
+    for e_prev, e, integral in ((-0.5, -0.5, 0.2), (1.0, 0.2, None)):
+        if integral is None:  # just above u_max with the error still positive, falling fast
+            integral = (10.02 - kp * e - kd * (e - e_prev) / T) / ki - T * e
+        pid.set_state({**pid.get_state(), "e_prev": e_prev, "integral": integral, "offset": 0.0})
+        u = pid.step(1.0 + e, 1.0)
+        if e < 0.0:  # beyond u_max but unwinding: it integrates
+            assert pid.integral == integral + T * e and u == 10.0
+        else:  # frozen: the voltage is recomputed without the step's integration, inside the limits
+            assert pid.integral == integral
+            assert u == 0.0 + kp * e + ki * integral + kd * (e - e_prev) / T < 10.0
+
+
+def test_an_unknown_tracker_name_is_a_value_error_listing_the_choices():
+    from grindfmu.fmu_src.controller.trackers import tracker_index
+    assert tracker_index("pd") == 2
+    with pytest.raises(ValueError, match="psmc, pid, pd, classic_psmc"):
+        tracker_index("lqr")
+
+
+def test_the_pd_is_the_holding_voltage_of_the_reference_plus_its_proportional_and_derivative_terms():
+    from grindfmu.fmu_src.controller.trackers import make_tracker
+    P = TrackerParams(tracker=2)
+    pd = make_tracker(P)
+    e_prev = None
+    for p_ref, p in ((2.0, 1.9), (2.0, 1.95), (2.1, 2.05), (1.5, 1.7)):
+        u = pd.step(p_ref, p)
+        e = p_ref - p
+        expected = p_ref / P.valve_gain + P.pd_kp * e + (0.0 if e_prev is None else P.pd_kd * (e - e_prev) / P.T)
+        assert u == pytest.approx(min(max(expected, P.u_min), P.u_max), rel=1e-12), (p_ref, p)
+        e_prev = e
+
+
+def test_the_default_trackers_have_no_problems_and_a_psmc_tied_to_nothing_has_one():
+    for tracker in range(4):
+        assert TrackerParams(tracker=tracker).problems() == []
+    assert TrackerParams(tracker=1, kp=0.0, ki=0.0, kd=0.0, tau_lead=0.0).problems() == []  # the PID has its own
+    tied = TrackerParams(kp=0.0, ki=0.0, kd=0.0, tau_lead=0.0).problems()
+    assert len(tied) == 1 and "tied to nothing" in tied[0]
+    assert "u_min = 5.0 must be below u_max = 5.0" in TrackerParams(u_min=5.0, u_max=5.0).problems()[0]

@@ -7,6 +7,7 @@ the runs it describes, and so is every verdict of the claims table.
 """
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -40,6 +41,9 @@ FIGURES = {"step": "fig8a_step.png", "disturbance": "fig8b_disturbance.png",
 #: multisine after its start-up
 WINDOWS = {"step": (0.0, 0.4), "disturbance": (0.8, 2.0), "chirp": (7.0, 10.0), "multisine": (0.5, 10.0)}
 TRIM_FIGURE, NOISE_FIGURE = "fig_trim_chirp.png", "fig_noise_chirp.png"
+SUMMARY = "summary.json"  #: every run's metrics, by "case/label" (the README's findings come from it)
+TILT_FIGURE = "fig_tilt.png"  #: case 5, the paper's trackers and the PSMC without its angle compensation
+NO_ANGLE = {"angle_compensation": False}  #: the planner's angle compensation off: the ablation of case 5
 
 COLUMNS = [
     ("pressure_overshoot_pct", "p overshoot [%]", ".2f"),
@@ -181,12 +185,31 @@ def claims_table(rows: list[dict]) -> str:
 
 # --------------------------------------------------------------------------- the report
 
+def experiment_jobs(plants: list[dict]) -> list[tuple[tuple[str, str], dict]]:
+    """The runs of :func:`run_experiments`: ``((case, label), run_case keyword arguments)`` each."""
+    jobs = [((c, t), dict(case=c, tracker=t)) for c in CASES for t in TRACKERS]
+    jobs += [(("step", f"{t} + noise"), dict(case="step", tracker=t, plant_values=SENSOR_NOISE))
+             for t in PAPER_TRACKERS]
+    jobs += [((c, "psmc static"), dict(case=c, tracker="psmc", planner="static")) for c in CASES]
+    jobs += [((c, "psmc + trim"), dict(case=c, tracker="psmc", force_trim=True)) for c in CASES]
+    jobs.append((("tilt", "psmc no angle"), dict(case="tilt", tracker="psmc", controller_values=NO_ANGLE)))
+    jobs += [((c, f"psmc{' + trim' if trim else ''} + noise"),
+              dict(case=c, tracker="psmc", force_trim=trim, plant_values=SENSOR_NOISE))
+             for c in ("chirp", "multisine") for trim in (False, True)]
+    jobs += [((c, f"variant {k}{' + trim' if trim else ''}"), dict(case=c, tracker="psmc", force_trim=trim,
+                                                                    plant_values=plant))
+             for k, plant in enumerate(plants) for c, trim in (("step", False), ("chirp", False),
+                                                               ("multisine", False), ("chirp", True))]
+    return jobs
+
+
 def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None = None,
                     progress: bool = True, identification: bool = True, variants: int = 8) -> Path:
     """Run the cases with every tracker and the further rows; write CSVs, figures and report.md.
 
-    Runs: 4 cases x 4 trackers with the dRNN-PI planner; the PSMC with the static
-    planner and with the force trim on every case; cases 3-4 with sensor noise,
+    Runs: 5 cases x 4 trackers with the dRNN-PI planner; the PSMC with the static
+    planner and with the force trim on every case, and on case 5 without its angle
+    compensation; cases 3-4 with sensor noise,
     trim off and on; ``variants`` seeded plant variants (step, cases 3-4, and the
     chirp with the trim). With ``identification`` the report also gets Experiment 1:
     Table 1 and the hysteresis-loop figures (:mod:`build_tools.report.identification_report`).
@@ -200,28 +223,21 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
     check_timing(settings.step, min(c.stop_time for c in CASES.values()), TrackerParams.T)  # before any run
     out_dir = Path(out_dir)
     plants = [plant_variant(k, spread=ROBUST_SPREAD, properties=ROBUST_PROPERTIES) for k in range(variants)]
-    jobs = [((c, t), dict(case=c, tracker=t)) for c in CASES for t in TRACKERS]
-    jobs += [(("step", f"{t} + noise"), dict(case="step", tracker=t, plant_values=SENSOR_NOISE))
-             for t in PAPER_TRACKERS]
-    jobs += [((c, "psmc static"), dict(case=c, tracker="psmc", planner="static")) for c in CASES]
-    jobs += [((c, "psmc + trim"), dict(case=c, tracker="psmc", force_trim=True)) for c in CASES]
-    jobs += [((c, f"psmc{' + trim' if trim else ''} + noise"),
-              dict(case=c, tracker="psmc", force_trim=trim, plant_values=SENSOR_NOISE))
-             for c in ("chirp", "multisine") for trim in (False, True)]
-    jobs += [((c, f"variant {k}{' + trim' if trim else ''}"), dict(case=c, tracker="psmc", force_trim=trim,
-                                                                    plant_values=plant))
-             for k, plant in enumerate(plants) for c, trim in (("step", False), ("chirp", False),
-                                                               ("multisine", False), ("chirp", True))]
+    jobs = experiment_jobs(plants)
     runs: dict[tuple[str, str], RunResult] = {}
     for key, kwargs in tqdm(jobs, desc="experiments", unit="run", disable=not progress):
         kwargs = dict(kwargs)
         runs[key] = r = run_case(kwargs.pop("case"), kwargs.pop("tracker"), settings, **kwargs)
         write_csv(out_dir / f"{key[0]}_{key[1].replace(' + ', '_').replace(' ', '_')}.csv", r.series)
+    write_text(out_dir / SUMMARY, json.dumps(summary(runs), indent=1, sort_keys=True, allow_nan=False) + "\n")
     main = {k: runs[k] for k in ((c, t) for c in CASES for t in TRACKERS)}
     paper = {**main, **{("step", f"{t} + noise"): runs[("step", f"{t} + noise")] for t in PAPER_TRACKERS}}
     for case, figure in FIGURES.items():
         plot_tracking({LABELS[t]: runs[(case, t)].series for t in PAPER_TRACKERS}, out_dir / figure,
                       f"{CASES[case].title}, dRNN-PI planner (cf. the paper's Fig. 8)", window=WINDOWS[case])
+    plot_tracking({**{LABELS[t]: runs[("tilt", t)].series for t in PAPER_TRACKERS},
+                   "PSMC, no angle": runs[("tilt", "psmc no angle")].series}, out_dir / TILT_FIGURE,
+                  CASES["tilt"].title, window=(0.4, CASES["tilt"].stop_time), show_angle=True)
     plot_tracking({"PSMC, trim off": runs[("chirp", "psmc")].series,
                    "PSMC, trim on": runs[("chirp", "psmc + trim")].series}, out_dir / TRIM_FIGURE,
                   "Case 3, the force trim off and on (last 3 s)", window=(7.0, 10.0))
@@ -250,6 +266,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
         "friction and lead).", "",
         metrics_table({(c, f"PSMC, {p}"): runs[(c, k)] for c in CASES
                        for p, k in (("dRNN-PI", "psmc"), ("static", "psmc static"))}), "",
+        tilt_section(runs), "",
         f"## The force trim ({trim_text}) and sensor noise", "",
         "The trim is an option of the planner (`grindfmu run --force-trim`), off by default: a PI on the "
         "measured contact force, low-passed, with smooth windup protection (`fmu_src/controller/planner.py`); "
@@ -279,6 +296,46 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
         from grindfmu.build_tools.report.identification_report import identification_section
         lines.append(identification_section(out_dir, progress=progress))
     return write_text(out_dir / "report.md", "\n".join(lines))
+
+
+def summary(runs: dict[tuple[str, str], RunResult]) -> dict[str, dict]:
+    """Every run's metrics by ``"case/label"`` (the job labels of :func:`run_experiments`), without the wall time.
+
+    NaN (a metric that does not apply) becomes None, as in ``grindfmu run --json``.
+    """
+    def clean(v):
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+    return {f"{case}/{label}": {k: clean(v) for k, v in r.metrics.items() if k != "wall_time_s"}
+            for (case, label), r in runs.items()}
+
+
+def tilt_plan_error() -> float:
+    """The largest error of a plan without the angle over case 5's waypoints: m g (1 - cos(angle)) [N]."""
+    from grindfmu.build_tools.experiments.cases import TILT_WAYPOINTS
+    from grindfmu.fmu_src.controller.planner import PlannerParams
+    P = PlannerParams()
+    return max(P.mass * P.g * (1.0 - math.cos(a)) for a in TILT_WAYPOINTS)
+
+
+def tilt_section(runs: dict) -> str:
+    """Case 5: the trackers while the robot tilts the tool, and the planner without its angle compensation."""
+    swing = tilt_plan_error()
+    on, off = (runs[("tilt", k)].metrics["max_abs_force_error_N"] for k in ("psmc", "psmc no angle"))
+    rows = {("tilt", LABELS[t]): runs[("tilt", t)] for t in PAPER_TRACKERS}
+    rows[("tilt", "PSMC, angle compensation off")] = runs[("tilt", "psmc no angle")]
+    return "\n".join([
+        "## Case 5: the robot tilts the tool (ablation: the angle compensation off)", "",
+        "The tool holds 40 N while the robot tilts it 0 → 60 → −30 → 45°, at up to 90°/s in smooth, seeded, "
+        "irregular segments (`build_tools/experiments/cases.py`). The planner takes gravity's axial share "
+        "m·g·cos(angle) from the angle input; with `angle_compensation = false` it plans as if the tool "
+        "pointed straight down.", "",
+        metrics_table(rows), "",
+        f"Without the compensation the plan is off by up to m·g·(1 − cos 60°) = {swing:.1f} N; the PSMC's "
+        f"max abs force error goes from {on:.2f} N with the compensation to {off:.2f} N without "
+        f"({off / on:.1f}×). It is less than the plan's {swing:.1f} N because the seal's and the guide's "
+        "friction turn over as the tool backs off and take up part of it, which a planner cannot rely on.", "",
+        f"![tilt]({TILT_FIGURE})",
+    ])
 
 
 def trim_summary(runs: dict) -> str:
@@ -339,3 +396,93 @@ def lag_section(runs: dict) -> str:
     lines += ["", "The planner's lead (`lead_time`) offsets part of the cylinder's and the load's delay, so the total "
               "can be shorter than the cylinder's share.", ""]
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- the README's findings
+
+def _ms(value) -> str:
+    return "not settled" if value is None else f"{value * 1e3:.0f} ms"
+
+
+def readme_findings(summary: dict[str, dict]) -> str:
+    """The README's table and findings of Experiment 2, from a :data:`SUMMARY` of ``grindfmu experiments``.
+
+    Every figure is formatted at the precision the README states it, so a test that reruns
+    a case and formats it the same way checks it at that precision.
+    """
+    def m(case, label):
+        return summary[f"{case}/{label}"]
+
+    def cells(fn):
+        return " | ".join(fn(t) for t in PAPER_TRACKERS)
+
+    def pair(key, fmt, unit):
+        return lambda t: f"{format(m('chirp', t)[key], fmt)} / {format(m('multisine', t)[key], fmt)} {unit}"
+
+    def settling(t):
+        s = m("step", t)["settling_time_s"]
+        return f"{_ms(m('step', t)['rise_time_s'])}, " + ("not settled" if s is None else f"{s:.2f} s")
+
+    kick = {t: m("step", t)["voltage_kick_V"] for t in PAPER_TRACKERS}
+    rows = [
+        ("step: pressure / force overshoot", lambda t: f"{m('step', t)['pressure_overshoot_pct']:.2f} / "
+                                                       f"{m('step', t)['force_overshoot_pct']:.2f} %"),
+        ("step: force rise 10–90 %, settling into ±0.8 N", settling),
+        ("step: voltage kick (drop in the first 5 ms)",
+         lambda t: f"{kick[t]:.2f} V" + (" (none)" if kick[t] < 0.0 else "")),
+        ("chirp / multisine: max abs force error", pair("max_abs_force_error_N", ".2f", "N")),
+        ("chirp / multisine: RMS force error", pair("rms_force_error_N", ".2f", "N")),
+        ("chirp / multisine: RMS pressure error", pair("rms_pressure_error_bar", ".4f", "bar")),
+        ("disturbance: pressure back within 0.02 bar", lambda t: _ms(m("disturbance", t)["pressure_recovery_time_s"])),
+        ("tilt: max abs force error", lambda t: f"{m('tilt', t)['max_abs_force_error_N']:.2f} N"),
+    ]
+    lines = ["| | PSMC | PID | PD |", "|---|---|---|---|"]
+    lines += [f"| {label} | {cells(fn)} |" for label, fn in rows]
+    trim = {c: (m(c, "psmc"), m(c, "psmc + trim"), m(c, "psmc + noise"), m(c, "psmc + trim + noise"))
+            for c in ("chirp", "multisine")}
+
+    def err(r):
+        return f"{r['max_abs_force_error_N']:.2f}"
+
+    def tv(on, off):
+        return f"×{on['voltage_total_variation_V'] / off['voltage_total_variation_V']:.2f}"
+    c, u = trim["chirp"], trim["multisine"]
+    sag_off, sag_on = m("disturbance", "psmc"), m("disturbance", "psmc + trim")
+    sag_on_text = ("never gets back within 1 N" if sag_on["force_recovery_time_s"] is None else
+                   f"is back within 1 N after {_ms(sag_on['force_recovery_time_s'])}")
+    samples = {t: round((m("step", f"{t} + noise")["sim_time_s"] - DEFAULT_SKIP_S) * 1e3) for t in PAPER_TRACKERS}
+    jitter = {t: m("step", f"{t} + noise")["voltage_total_variation_V"] / samples[t] for t in PAPER_TRACKERS}
+    variants = sorted({k.split("/")[1] for k in summary if k.split("/")[1].startswith("variant ")
+                       and "trim" not in k})
+    no_angle, tilt_on = m("tilt", "psmc no angle"), m("tilt", "psmc")
+    out = "\n".join(lines) + "\n\n" + "\n".join([
+        f"- **The PID** sticks at {40.0 - m('step', 'pid')['steady_state_force_error_N']:.0f} N after its overshoot "
+        "(seal friction).",
+        f"- **The force trim** (`--force-trim`) brings the max abs force error of cases 3 and 4 from {err(c[0])} and "
+        f"{err(u[0])} N to {err(c[1])} and {err(u[1])} N, with the voltage's total variation {tv(c[1], c[0])} and "
+        f"{tv(u[1], u[0])}; with the sensor noise from {err(c[2])} and {err(u[2])} N to {err(c[3])} and "
+        f"{err(u[3])} N, {tv(c[3], c[2])} and {tv(u[3], u[2])}. After the valve sag the force stays "
+        f"{abs(sag_off['steady_state_force_error_N']):.1f} N off with the trim off (the sag moved the seal "
+        f"friction) and {sag_on_text} with it.",
+        "- **Sensor noise** makes the voltage jitter: the derivative gains act on the noisy pressure. On the step "
+        f"the voltage moves by {jitter['psmc']:.2f} V from sample to sample on average with the PSMC, "
+        f"{jitter['pid']:.2f} V with the PID and {jitter['pd']:.2f} V with the PD (total variation after "
+        f"{DEFAULT_SKIP_S:g} s over {samples['psmc']} samples). The valve's bandwidth filters it (RMS pressure error "
+        f"on the chirp {c[2]['rms_pressure_error_bar']:.4f} bar with the noise, {c[0]['rms_pressure_error_bar']:.4f} "
+        "bar without), but a derivative filter would be the next refinement.",
+    ])
+    if variants:
+        over = max(m("step", v)["pressure_overshoot_pct"] for v in variants)
+        ratio = max(m(case, v)["rms_pressure_error_bar"] / m(case, "psmc")["rms_pressure_error_bar"]
+                    for v in variants for case in ("chirp", "multisine"))
+        worst = max(m("chirp", f"{v} + trim")["max_abs_force_error_N"] for v in variants)
+        out += ("\n" + f"- **On {len(variants)} seeded plant variants** (valve natural frequency, line time constants, "
+                f"seal friction and tool mass each within ±20 %), the same gains keep the pressure overshoot at "
+                f"{over:.2f} % or less, the RMS pressure error of cases 3 and 4 within {ratio:.2f}× the design "
+                f"plant's, and the chirp's max abs force error with the trim at {worst:.2f} N or less.")
+    out += ("\n" + f"- **Case 5, the tilt:** with the angle compensation off, the PSMC's max abs force error is "
+            f"{no_angle['max_abs_force_error_N']:.2f} N against {tilt_on['max_abs_force_error_N']:.2f} N with it "
+            f"({no_angle['max_abs_force_error_N'] / tilt_on['max_abs_force_error_N']:.1f}×): the plan misses "
+            f"m·g·(1 − cos θ), {tilt_plan_error():.1f} N at 60°, and the seal's and the guide's friction, "
+            "which turn over as the tool backs off, take up part of it.")
+    return out + "\n"
