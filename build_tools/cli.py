@@ -433,7 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     run.set_defaults(func=cmd_run)
 
-    exp = sub.add_parser("experiments", help="run the 4 cases with every tracker (and the trim, noise, static "
+    exp = sub.add_parser("experiments", help="run the 5 cases with every tracker (and the trim, noise, static "
                          "planner and plant-variant rows) and write OUT/report.md")
     exp.add_argument("--out", default="out/experiments", help="folder for report.md, its CSVs and figures")
     exp.add_argument("--step", type=positive_float, default=1e-3,

@@ -45,3 +45,12 @@ def c_loop(c_fmus):
 def runtime_fmus(request, fmus, c_fmus):
     """The default FMUs of each runtime in turn (the embedded-Python one and the C twins)."""
     return fmus if request.param == "python" else c_fmus
+
+
+@pytest.fixture
+def slaves():
+    """A list to put harness slaves in; each is freed after the test."""
+    made = []
+    yield made
+    for s in made:
+        s.free()

@@ -1,5 +1,6 @@
 """A test harness for one FMU instance under fmpy: every log message captured, statuses returned, not raised."""
 import shutil
+import subprocess
 import zipfile
 from pathlib import Path
 
@@ -87,3 +88,11 @@ def unzip(fmu, folder):
     with zipfile.ZipFile(fmu) as z:
         z.extractall(folder)
     return Path(folder)
+
+
+def binary_in(fmu, model: str, folder: Path) -> tuple[Path, str]:
+    """An FMU's linux64 binary written into ``folder``, and what ``ldd`` says of it."""
+    with zipfile.ZipFile(fmu) as z:
+        binary = Path(folder) / f"{model}.so"
+        binary.write_bytes(z.read(f"binaries/linux64/{model}.so"))
+    return binary, subprocess.run(["ldd", str(binary)], capture_output=True, text=True).stdout

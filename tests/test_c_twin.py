@@ -8,7 +8,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from fmi_harness import OK, H, Slave, unzip
+from fmi_harness import OK, H, Slave, binary_in, unzip
 from fmpy import extract, read_model_description
 from loop_helpers import check_round_trip_with_every_option, drnn_planner, state_round_trip
 from lxml import etree
@@ -85,27 +85,33 @@ def python_runs(loop_fmus, drnn_controllers):
 
 
 # ------------------------------------------------------------------ replay helpers
-def replay_controller(path, run, start_values=None):
-    """The C controller alone, fed the inputs the Python controller got at every step of ``run``."""
-    comp = Component("controller", path)
+def _replay(component, path, run, inputs, outputs, start_values=None, *, plant=False):
+    """One C FMU alone, fed the inputs of every step of ``run`` (see replay_controller, replay_plant)."""
+    comp = Component(component, path)
     try:
         s = comp.slave
-        in_vrs, out_vrs = [comp.vr(n) for n in CONTROLLER_IN], [comp.vr(n) for n in CONTROLLER_OUT]
-        rows = [list(r) for r in zip(*(run[n] for n in CONTROLLER_IN))]
+        in_vrs, out_vrs = [comp.vr(n) for n in inputs], [comp.vr(n) for n in outputs]
+        rows = [list(r) for r in zip(*(run[n] for n in inputs))]
         s.setupExperiment(startTime=0.0)
         comp.set(start_values or {})
         s.enterInitializationMode()
-        s.setReal(in_vrs, rows[0])
+        # the plant sees the master's voltage before the controller's first output: 0 V
+        s.setReal(in_vrs, [0.0] + rows[0][1:] if plant else rows[0])
         s.exitInitializationMode()
-        out = {n: [] for n in CONTROLLER_OUT}
-        for k, row in enumerate(rows):
+        out = {n: [v] for n, v in zip(outputs, s.getReal(out_vrs))} if plant else {n: [] for n in outputs}
+        for k, row in enumerate(rows[:-1] if plant else rows):
             s.setReal(in_vrs, row)
             s.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
-            for n, value in zip(CONTROLLER_OUT, s.getReal(out_vrs)):
+            for n, value in zip(outputs, s.getReal(out_vrs)):
                 out[n].append(value)
         return out
     finally:
         comp.free()
+
+
+def replay_controller(path, run, start_values=None):
+    """The C controller alone, fed the inputs the Python controller got at every step of ``run``."""
+    return _replay("controller", path, run, CONTROLLER_IN, CONTROLLER_OUT, start_values)
 
 
 def replay_plant(path, run):
@@ -113,24 +119,7 @@ def replay_plant(path, run):
 
     Returns its outputs after initialization and after each step, aligned with the rows of ``run``.
     """
-    comp = Component("plant", path)
-    try:
-        s = comp.slave
-        in_vrs, out_vrs = [comp.vr(n) for n in PLANT_IN], [comp.vr(n) for n in PLANT_OUT]
-        rows = [list(r) for r in zip(*(run[n] for n in PLANT_IN))]
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
-        s.setReal(in_vrs, [0.0] + rows[0][1:])  # the master's voltage before the controller's first output
-        s.exitInitializationMode()
-        out = {n: [v] for n, v in zip(PLANT_OUT, s.getReal(out_vrs))}
-        for k, row in enumerate(rows[:-1]):
-            s.setReal(in_vrs, row)
-            s.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
-            for n, value in zip(PLANT_OUT, s.getReal(out_vrs)):
-                out[n].append(value)
-        return out
-    finally:
-        comp.free()
+    return _replay("plant", path, run, PLANT_IN, PLANT_OUT, plant=True)
 
 
 def relative_error(a, b):
@@ -272,14 +261,6 @@ def test_fmu_state_round_trip_is_bit_identical_with_the_trim_the_drnn_planner_an
     check_round_trip_with_every_option(c_loop, serialized=serialized)
 
 
-@pytest.fixture
-def slaves():
-    made = []
-    yield made
-    for s in made:
-        s.free()
-
-
 # ------------------------------------------------------------------ discipline
 def test_controllers_with_different_parameters_share_one_library_and_keep_their_own_state(c_fmus, slaves):
     unzipdir = extract(str(c_fmus["GrindingController"]))
@@ -324,10 +305,8 @@ def cosim_inputs(case):
 
 @pytest.mark.parametrize("model", ["GrindingController", "PneumaticPlant"])
 def test_the_binaries_have_no_writable_globals_and_do_not_link_libpython(model, c_fmus, tmp_path):
-    with zipfile.ZipFile(c_fmus[model]) as z:
-        binary = tmp_path / f"{model}.so"
-        binary.write_bytes(z.read(f"binaries/linux64/{model}.so"))
-    assert "libpython" not in subprocess.run(["ldd", str(binary)], capture_output=True, text=True).stdout
+    binary, ldd = binary_in(c_fmus[model], model, tmp_path)
+    assert "libpython" not in ldd
     table = subprocess.run(["nm", "-f", "sysv", str(binary)], capture_output=True, text=True).stdout
     writable = {line.split("|")[0].strip() for line in table.splitlines()
                 if line.count("|") >= 6 and line.split("|")[-1].strip() in (".data", ".bss")}

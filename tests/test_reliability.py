@@ -22,14 +22,6 @@ CONTROLLER_IN = CONTROLLER.names("input")
 PLANT_IN, PLANT_OUT = PLANT.names("input"), PLANT.names("output")
 
 
-@pytest.fixture
-def slaves():
-    made = []
-    yield made
-    for s in made:
-        s.free()
-
-
 def make(slaves, path, name="test"):
     s = Slave(path, name=name)
     slaves.append(s)

@@ -6,11 +6,10 @@ import shlex
 import subprocess
 import sys
 import threading
-import zipfile
 from pathlib import Path
 
 import pytest
-from fmi_harness import ERROR, OK, H, Slave, unzip
+from fmi_harness import ERROR, OK, H, Slave, binary_in, unzip
 from fmpy import read_model_description
 
 from grindfmu.build_tools.cosim.master import cosimulate
@@ -327,10 +326,8 @@ def test_a_python_fmu_rebuilt_from_its_sources_with_the_documented_command_is_by
 
 @pytest.mark.parametrize("model", ["GrindingController", "PneumaticPlant"])
 def test_the_binary_links_no_libpython_exports_only_fmi2_and_needs_no_execution_tool(fmus, model, tmp_path):
-    with zipfile.ZipFile(fmus[model]) as z:
-        binary = tmp_path / f"{model}.so"
-        binary.write_bytes(z.read(f"binaries/linux64/{model}.so"))
-    assert "libpython" not in subprocess.run(["ldd", str(binary)], capture_output=True, text=True).stdout
+    binary, ldd = binary_in(fmus[model], model, tmp_path)
+    assert "libpython" not in ldd
     undefined = subprocess.run(["nm", "-D", "--undefined-only", str(binary)], capture_output=True, text=True).stdout
     assert not re.search(r"\bPy", undefined)  # every CPython function is looked up at run time
     exported = subprocess.run(["nm", "-D", "--defined-only", str(binary)], capture_output=True, text=True).stdout
