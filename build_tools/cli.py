@@ -415,7 +415,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="fmu: co-simulate the two FMUs with fmpy; python: the plain-Python closed loop")
     run.add_argument("--fmu-dir", metavar="DIR", help=FMU_DIR_HELP)
     run.add_argument("--out", default="out", help="folder for the CSV and the PNG, named "
-                     "CASE_TRACKER_PLANNER[_trim][_noise]")
+                     "CASE_TRACKER_PLANNER[_trim][_noise][_set-HASH]")
     run.add_argument("--planner", default=DEFAULT_PLANNER_CHOICE, metavar="{" + ",".join(PLANNERS) + ",FILE.json}",
                      help="drnn-pi: the identified model the FMU ships, the paper's planner; static: the line "
                           "p = (F + F_0)/A; or a model JSON from grindfmu identify")

@@ -125,3 +125,15 @@ def test_experiments_report_has_the_claims_table_the_ablation_the_trim_the_robus
     assert (tmp_path / "chirp_pd.csv").exists() and (tmp_path / "chirp_psmc_trim_noise.csv").exists()
 
 
+
+
+def test_runs_that_differ_in_planner_trim_noise_or_set_values_never_share_a_file(tmp_path, capsys):
+    base = ["run", "--engine", "python", "--case", "step", "--stop", "0.05", "--out", str(tmp_path), "--quiet"]
+    for extra in ([], ["--planner", "static"], ["--force-trim"], ["--sensor-noise"], ["--set", "kp=12"],
+                  ["--set", "kp=13"]):
+        assert main(base + extra) == 0
+    names = sorted(p.name for p in tmp_path.glob("*.csv"))
+    assert len(names) == 6, names
+    assert {"step_psmc_drnn-pi.csv", "step_psmc_static.csv", "step_psmc_drnn-pi_trim.csv",
+            "step_psmc_drnn-pi_noise.csv"} <= set(names)
+    assert "Case 1" in capsys.readouterr().out  # the printed title names the case, the tracker and the planner

@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 import sys
 import time
@@ -82,9 +84,15 @@ class RunResult:
 
     @property
     def label(self) -> str:
-        """What sets this run apart: ``<case>_<tracker>_<planner>[_trim][_noise]`` (file names)."""
+        """What sets this run apart, for file names: ``<case>_<tracker>_<planner>[_trim][_noise][_set-<hash>]``.
+
+        The last part is a digest of the other parameter values (``--set``, ``--plant-params``),
+        so that runs with different values never share a file; the JSON lists the values.
+        """
+        others = {k: v for k, v in self.parameters.items() if k != "plant.sensor_noise"}
+        digest = hashlib.sha256(json.dumps(others, sort_keys=True).encode()).hexdigest()[:6]
         return "_".join([self.case.name, self.tracker, self.planner] + ["trim"] * self.force_trim
-                        + ["noise"] * self.sensor_noise)
+                        + ["noise"] * self.sensor_noise + [f"set-{digest}"] * bool(others))
 
     @property
     def title(self) -> str:
@@ -186,7 +194,8 @@ def run_case(case: Case | str, tracker: str, settings: SimulationSettings | None
     controller = controller_model(values)  # checks the controller's values for both engines
     if settings.engine not in ("fmu", "python"):
         raise DataError(f"unknown engine {settings.engine!r}; choose fmu or python")
-    fmus = fmus_for(settings.fmu_dir, fmi_version=settings.fmi_version) if settings.engine == "fmu" else None
+    fmus = (fmus_for(settings.fmu_dir, runtime=None, fmi_version=settings.fmi_version)  # prebuilt: either runtime
+            if settings.engine == "fmu" else None)
     with tqdm(total=stop, desc=f"{case.name} {tracker}", unit="s", unit_scale=False, delay=2.0, file=sys.stderr,
               disable=not progress, bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}]") as bar:
         def signals(t: float):

@@ -69,12 +69,15 @@ def prebuilt_fmus(folder: str | Path, *, runtime: str | None = None, fmi_version
     return paths
 
 
-def fmus_for(fmu_dir: str | Path | None = None, *, runtime: str = "python", fmi_version: int = 2) -> dict[str, Path]:
-    """The FMUs to run: the prebuilt ones of ``fmu_dir`` (checked), or the cache's (built when needed)."""
-    if runtime not in RUNTIMES:
+def fmus_for(fmu_dir: str | Path | None = None, *, runtime: str | None = "python",
+             fmi_version: int = 2) -> dict[str, Path]:
+    """The FMUs to run: the prebuilt ones of ``fmu_dir`` (checked; of either runtime if ``runtime``
+    is None), or the cache's of ``runtime`` (built when needed; None means python)."""
+    if runtime is not None and runtime not in RUNTIMES:
         raise BuildError(f"unknown runtime {runtime!r}; choose python or c")
     if fmu_dir is not None:
         return prebuilt_fmus(fmu_dir, runtime=runtime, fmi_version=fmi_version)
+    runtime = runtime or "python"
     if runtime == "c":
         from grindfmu.build_tools.export.c_fmu import build_c_fmu as build
         from grindfmu.build_tools.export.c_fmu import plan_c_build as plan
