@@ -214,6 +214,10 @@ def assignments(texts: list[str]) -> tuple[dict, dict]:
     values: dict[str, dict] = {"controller": {}, "plant": {}}
     for text in texts:
         component, name, value = parse_assignment(text)
+        if component == "controller" and name in ("tracker", "planner_model"):
+            option = "--tracker" if name == "tracker" else "--planner"
+            raise DataError(f"--set {text}: choose the {name.split('_')[0]} with {option}, which also names the "
+                            "output files")
         values[component][name] = value
     return values["controller"], values["plant"]
 

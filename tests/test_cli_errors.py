@@ -39,6 +39,8 @@ BAD = [
     ("run --set m_l=2", "write controller.m_l or plant.m_l"),
     ("run --set T=2ms", "is in 'ms', but T is declared in 's'"),
     ("run --set tracker=fancy", "'fancy' is not one of psmc, pid, pd, classic_psmc"),
+    ("run --set tracker=pid", "choose the tracker with --tracker"),
+    ("run --set planner_model=x.json", "choose the planner with --planner"),
     ("run --set plant.sensor_noise=3", "is not one of"),
     ("run --planner nope", "unknown planner 'nope'"),
     ("run --planner {d}/notes.json", "notes.json"),

@@ -168,7 +168,7 @@ def run_case(case: Case | str, tracker: str, settings: SimulationSettings | None
     settings : SimulationSettings
         Stop time, step, engine and FMU cache.
     out_dir : path, optional
-        Where ``<case>_<tracker>.csv`` and ``.png`` go.
+        Where the CSV and the PNG go, named by :attr:`RunResult.label`.
     planner : str
         A key of :data:`PLANNERS` (``drnn-pi``, the default, or ``static``), or a model JSON
         file from ``grindfmu identify`` (see :func:`planner_choice`).
