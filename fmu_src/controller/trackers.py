@@ -106,8 +106,10 @@ class Tracker:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the history; the next :meth:`step` starts bumplessly."""
+        """Forget the history (every field of ``_state_fields`` to 0); the next :meth:`step` starts bumplessly."""
         self.started = False
+        for f in self._state_fields:
+            setattr(self, f, 0.0)
 
     def holding_voltage(self, p: float) -> float:
         """Voltage that holds pressure ``p`` in steady state [V]."""
@@ -221,9 +223,6 @@ class PSMC(Tracker):
     name = "psmc"
     _state_fields = ("e_prev", "a1", "a2", "p_prev", "r")
 
-    def reset(self) -> None:
-        super().reset()
-        self.e_prev = self.a1 = self.a2 = self.p_prev = self.r = 0.0
 
     def _start(self, p_ref: float, p: float) -> None:
         self.e_prev = self.a1 = self.a2 = 0.0
@@ -282,9 +281,6 @@ class ClassicPSMC(Tracker):
     name = "classic_psmc"
     _state_fields = ("e_prev", "a1", "a2")
 
-    def reset(self) -> None:
-        super().reset()
-        self.e_prev = self.a1 = self.a2 = 0.0
 
     def _start(self, p_ref: float, p: float) -> None:
         self.e_prev = p_ref - p
@@ -328,9 +324,6 @@ class PID(Tracker):
     name = "pid"
     _state_fields = ("e_prev", "integral", "offset")
 
-    def reset(self) -> None:
-        super().reset()
-        self.e_prev = self.integral = self.offset = 0.0
 
     def gains(self) -> tuple[float, float, float]:
         P = self.params
@@ -369,9 +362,6 @@ class PD(Tracker):
     name = "pd"
     _state_fields = ("e_prev",)
 
-    def reset(self) -> None:
-        super().reset()
-        self.e_prev = 0.0
 
     def _start(self, p_ref: float, p: float) -> None:
         self.e_prev = p_ref - p
