@@ -42,6 +42,9 @@ FIGURES = {"step": "fig8a_step.png", "disturbance": "fig8b_disturbance.png",
 WINDOWS = {"step": (0.0, 0.4), "disturbance": (0.8, 2.0), "chirp": (7.0, 10.0), "multisine": (0.5, 10.0)}
 TRIM_FIGURE, NOISE_FIGURE = "fig_trim_chirp.png", "fig_noise_chirp.png"
 SUMMARY = "summary.json"  #: every run's metrics, by "case/label" (the README's findings come from it)
+#: the key of Experiment 1's figures in the summary (Table 1, its robustness, the fit times), without identification
+#: absent; :func:`~build_tools.report.identification_report.experiment1_figures` gives its layout
+EXPERIMENT1 = "experiment1"
 TILT_FIGURE = "fig_tilt.png"  #: case 5, the paper's trackers and the PSMC without its angle compensation
 NO_ANGLE = {"angle_compensation": False}  #: the planner's angle compensation off: the ablation of case 5
 
@@ -229,7 +232,8 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
         kwargs = dict(kwargs)
         runs[key] = r = run_case(kwargs.pop("case"), kwargs.pop("tracker"), settings, **kwargs)
         write_csv(out_dir / f"{key[0]}_{key[1].replace(' + ', '_').replace(' ', '_')}.csv", r.series)
-    write_text(out_dir / SUMMARY, json.dumps(summary(runs), indent=1, sort_keys=True, allow_nan=False) + "\n")
+    metrics = summary(runs)
+    write_text(out_dir / SUMMARY, json.dumps(metrics, indent=1, sort_keys=True, allow_nan=False) + "\n")
     main = {k: runs[k] for k in ((c, t) for c in CASES for t in TRACKERS)}
     paper = {**main, **{("step", f"{t} + noise"): runs[("step", f"{t} + noise")] for t in PAPER_TRACKERS}}
     for case, figure in FIGURES.items():
@@ -294,7 +298,10 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
     lines.append(studies_section(out_dir, engine=settings.engine, fmu_dir=settings.fmu_dir, progress=progress))
     if identification:
         from grindfmu.build_tools.report.identification_report import identification_section
-        lines.append(identification_section(out_dir, progress=progress))
+        figures: dict = {}
+        lines.append(identification_section(out_dir, progress=progress, figures=figures))
+        write_text(out_dir / SUMMARY, json.dumps({**metrics, EXPERIMENT1: figures}, indent=1, sort_keys=True,
+                                                 allow_nan=False) + "\n")
     return write_text(out_dir / "report.md", "\n".join(lines))
 
 
@@ -452,7 +459,7 @@ def readme_findings(summary: dict[str, dict]) -> str:
                    f"is back within 1 N after {_ms(sag_on['force_recovery_time_s'])}")
     samples = {t: round((m("step", f"{t} + noise")["sim_time_s"] - DEFAULT_SKIP_S) * 1e3) for t in PAPER_TRACKERS}
     jitter = {t: m("step", f"{t} + noise")["voltage_total_variation_V"] / samples[t] for t in PAPER_TRACKERS}
-    variants = sorted({k.split("/")[1] for k in summary if k.split("/")[1].startswith("variant ")
+    variants = sorted({k.split("/")[1] for k in summary if "/" in k and k.split("/")[1].startswith("variant ")
                        and "trim" not in k})
     no_angle, tilt_on = m("tilt", "psmc no angle"), m("tilt", "psmc")
     out = "\n".join(lines) + "\n\n" + "\n".join([

@@ -208,13 +208,52 @@ def robustness(variants=VARIANTS, seeds=SEEDS, *, durations: dict | None = None,
     return {"runs": runs, "summary": summary, "checks": checks}
 
 
+def experiment1_figures(result: dict, robust: dict, train_samples: int) -> dict:
+    """The figures of Experiment 1 as ``summary.json`` holds them (key ``experiment1``; the README's come from it).
+
+    Parameters
+    ----------
+    result : dict
+        :func:`~build_tools.identification.table1.table1` on the design cylinder.
+    robust : dict
+        :func:`robustness`.
+    train_samples : int
+        Samples of the training record (the fit times are for that many).
+
+    Returns
+    -------
+    dict
+        ``table1``: ``rmse`` [bar], ``reduction_pct``, ``paper`` (same layout, the paper's), ``settings``
+        (the chosen ones), ``fit_time_s`` and ``train_samples``; ``robustness``: ``runs``, ``summary``
+        and ``checks`` of :func:`robustness`.
+    """
+    def plain(x):
+        if isinstance(x, dict):
+            return {str(k): plain(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [plain(v) for v in x]
+        if isinstance(x, (bool, np.bool_)):
+            return bool(x)
+        if isinstance(x, (int, np.integer)):
+            return int(x)
+        if isinstance(x, (float, np.floating)):
+            return float(x)
+        return x
+    return plain({"table1": {"rmse": result["rmse"], "reduction_pct": result["reduction_pct"],
+                             "paper": result["paper"], "settings": result["settings"],
+                             "fit_time_s": result["fit_time"], "train_samples": train_samples},
+                  "robustness": robust})
+
+
 def identification_section(out_dir: str | Path, *, seed: int = 0, variants=VARIANTS, seeds=SEEDS,
-                           durations: dict | None = None, progress: bool = True) -> str:
+                           durations: dict | None = None, progress: bool = True,
+                           figures: dict | None = None) -> str:
     """Fit, score and plot; returns the Markdown section (the figures go to ``out_dir``).
 
     ``variants`` and ``seeds`` set the robustness table (:func:`robustness`);
     ``durations`` (recorded time per signal [s], the defaults if omitted) sets
-    every record, Table 1's on the design cylinder too.
+    every record, Table 1's on the design cylinder too. A ``figures`` dict is filled
+    with :func:`experiment1_figures`.
     """
     out_dir = Path(out_dir)
     durations = dict(durations or {})
@@ -229,6 +268,9 @@ def identification_section(out_dir: str | Path, *, seed: int = 0, variants=VARIA
                  {k: evaluate(m, force) for k, m in models.items()},
                  title=f"{title}, held out (cf. the paper's Fig. {6 if case == 'case1' else 7})")
     robust = robustness(variants, seeds, durations=durations, progress=progress)
+    train_samples = round(durations.get("train", DURATIONS["train"]) * 1000) + 1
+    if figures is not None:
+        figures.update(experiment1_figures(result, robust, train_samples))
     r, paper = result["rmse"], result["paper"]
     drnn = result["settings"]["drnn-pi"]
     lines = [
@@ -299,7 +341,7 @@ def identification_section(out_dir: str | Path, *, seed: int = 0, variants=VARIA
               f"the dRNN-PI gains {rbf2:.1f} % there on average (largest ratio "
               f"{robust['summary']['case2']['vs_rbf-pi']['worst_ratio']:.3f}), far from the paper's 58 %.", "",
               "Fit times [s], search included: " + ", ".join(f"{LABELS[k]} {result['fit_time'][k]:.2f}" for k in KINDS)
-              + f" (training record of {round(durations.get('train', DURATIONS['train']) * 1000) + 1} samples). "
+              + f" (training record of {train_samples} samples). "
               "`grindfmu bench "
               "--fits` measures them against the number of samples.", "",
               "![bench loops](fig3_bench_loops.png)", "", "![case 1](fig6_case1.png)", "",
