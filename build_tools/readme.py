@@ -3,12 +3,16 @@
 A generated section sits between ``<!-- generated:NAME -->`` and ``<!-- end:NAME -->``.
 ``python -m grindfmu.build_tools.readme`` rewrites every section of README.md from :data:`SECTIONS`;
 ``tests/test_readme.py`` fails when one is stale, so the README cannot drift from the spec. The
-findings of Experiment 2 come from :data:`FINDINGS`, a copy of the ``summary.json`` that
-``grindfmu experiments`` writes.
+findings of Experiments 1 and 2 come from :data:`FINDINGS`, a copy of the ``summary.json`` that
+``grindfmu experiments`` writes; those of the shipped studies from :data:`STUDY_RESULTS`, their
+results tables; the sweep's speed from :data:`BENCH_SWEEP`, a recorded run of
+``grindfmu bench --sweep --json`` (speed is measured, never tested). ``build_tools/data/README.md``
+gives the commands that regenerate them.
 """
 from __future__ import annotations
 
 import json
+import math
 import re
 import sys
 from collections.abc import Callable
@@ -23,11 +27,177 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 #: the metrics of every run of ``grindfmu experiments`` (its ``summary.json``), from which the README's
 #: findings are written; tests/test_readme.py reruns the cases it cites and compares at the stated precision
 FINDINGS = Path(__file__).resolve().parent / "data" / "experiments_summary.json"
+#: the results tables of the shipped studies at full size (``grindfmu sweep FILE --workers 2 --format csv``, fmu
+#: engine): sweep file -> its ``results.csv``; the README's findings of the studies come from them
+STUDY_RESULTS = {name: Path(__file__).resolve().parent / "data" / f"{name.removesuffix('.toml')}_results.csv"
+                 for name in ("sweep_robustness.toml", "sweep_gain_map.toml")}
+#: the last line of ``grindfmu bench --sweep --json``, one recorded run: the README's sweep speeds come from it
+BENCH_SWEEP = Path(__file__).resolve().parent / "data" / "bench_sweep.json"
+
+
+def _load(path: Path) -> dict:
+    return json.loads(path.read_text(encoding="utf-8"))
 
 
 def _findings() -> str:
     from grindfmu.build_tools.report.experiments_report import readme_findings
-    return readme_findings(json.loads(FINDINGS.read_text(encoding="utf-8")))
+    return readme_findings(_load(FINDINGS))
+
+
+def identification_findings(summary: dict) -> str:
+    """The README's paragraph on Experiment 1, from the ``experiment1`` figures of a ``summary.json``.
+
+    Every figure is formatted at the precision the README states it (RMSE to 0.1 mbar, reductions to
+    0.1 %, ratios to 0.001, fit times to 0.1 s).
+    """
+    from grindfmu.build_tools.report.experiments_report import EXPERIMENT1
+    t1, robust = summary[EXPERIMENT1]["table1"], summary[EXPERIMENT1]["robustness"]
+    r, red, paper = t1["rmse"], t1["reduction_pct"], t1["paper"]["reduction_pct"]
+    s = robust["summary"]
+    n_variants = len({run["variant"] for run in robust["runs"]})
+    n_seeds = len({run["seed"] for run in robust["runs"]})
+    kinds = ("pi", "rbf-pi", "drnn-pi")
+
+    def rmse(case):
+        return " / ".join(f"{r[case][k]:.4f}" for k in kinds)
+
+    def pct(case, base, key):
+        return f"{s[case][f'vs_{base}'][key]:.1f} %"
+    fit = t1["fit_time_s"]
+    return (
+        "Measured (`grindfmu experiments`, Experiment 1), the cases never fitted on. On the design\n"
+        f"cylinder (RMSE in bar, PI / RBF-PI / dRNN-PI): Case 1 (chirp) {rmse('case1')},\n"
+        f"Case 2 (multisine) {rmse('case2')}, so the dRNN-PI is {red['case1']['vs_pi']:.1f} % and "
+        f"{red['case1']['vs_rbf-pi']:.1f} % below the\n"
+        f"PI and the RBF-PI on Case 1, {red['case2']['vs_pi']:.1f} % and {red['case2']['vs_rbf-pi']:.1f} % on "
+        f"Case 2. On {n_variants} generated cylinders × {n_seeds}\n"
+        f"training seeds it is below the RBF-PI by {pct('case1', 'rbf-pi', 'mean_pct')} on average on Case 1 "
+        f"(worst run {pct('case1', 'rbf-pi', 'worst_pct')}) and\n"
+        f"by {pct('case2', 'rbf-pi', 'mean_pct')} on Case 2 (worst run {pct('case2', 'rbf-pi', 'worst_pct')}, "
+        f"a ratio of {s['case2']['vs_rbf-pi']['worst_ratio']:.3f}), and below the PI by "
+        f"{pct('case1', 'pi', 'mean_pct')} and\n"
+        f"{pct('case2', 'pi', 'mean_pct')} on average (worst runs {pct('case1', 'pi', 'worst_pct')} and "
+        f"{pct('case2', 'pi', 'worst_pct')}). The paper's {paper['case2']['vs_rbf-pi']:.0f} % below the "
+        "RBF-PI on\n"
+        "Case 2 is not reached: Case 2 is slow motion, where the correction is held at zero. Let\n"
+        "loose there, it lowered Case 2 on the design cylinder but made it worse than the RBF-PI's on\n"
+        "other generated cylinders in development runs. The previous fitter, whose settings were tuned\n"
+        "on the design cylinder, was further below the PI and the RBF-PI there, with an RBF-PI that was\n"
+        "not searched and a correction driven by the input level at every speed; it lost to the RBF-PI\n"
+        "on other cylinders. In the same run the fits, their search included, took "
+        f"{fit['pi']:.1f} s (PI),\n"
+        f"{fit['rbf-pi']:.1f} s (RBF-PI) and {fit['drnn-pi']:.1f} s (dRNN-PI) on the {t1['train_samples']:,} "
+        "samples of the training\n"
+        "record (one run on a shared 2-core machine: a measurement, not a bound); `grindfmu bench --fits`\n"
+        "times them against the number of samples.\n")
+
+
+def _study_results() -> dict[str, list[dict]]:
+    from grindfmu.build_tools.sweep.run import read_results
+    return {name: read_results(path) for name, path in STUDY_RESULTS.items()}
+
+
+def _signed(x: float) -> str:
+    return f"{x:+.2f}".replace("-", "−")
+
+
+def studies_findings(results: dict[str, list[dict]]) -> str:
+    """The README's findings of the two shipped studies, from their results tables (``read_results`` rows).
+
+    The pass counts, extremes, medians and Spearman's rho are those ``summary.md`` reports
+    (:func:`build_tools.sweep.report.pass_rates`, :func:`~build_tools.sweep.report.rank_correlations`).
+    """
+    import numpy as np
+
+    from grindfmu.build_tools.sweep.file import read_sweep
+    from grindfmu.build_tools.sweep.report import EXAMPLES, pass_rates, rank_correlations
+
+    robust_sweep, gain_sweep = (read_sweep(EXAMPLES / name) for name in STUDY_RESULTS)
+    rows, grid = results["sweep_robustness.toml"], results["sweep_gain_map.toml"]
+    if not all(r["status"] == "ok" for r in rows + grid):
+        raise ValueError("a shipped study's table has failed samples")
+    n = len(rows)
+
+    def col(rs, name):
+        return np.array([float(r[name]) for r in rs])
+    passed = {m: k for m, _, k, _ in pass_rates(robust_sweep, rows)}
+    rho = rank_correlations(robust_sweep, rows)
+    p_over, ss = rho["pressure_overshoot_pct"], rho["steady_state_force_error_N"]
+    k_p, k_f = passed["pressure_overshoot_pct"], passed["steady_state_force_error_N"]
+    g_pass = {m: k for m, _, k, _ in pass_rates(gain_sweep, grid)}
+    default = [r for r in grid if math.isclose(r["controller.lambda"], 0.03) and math.isclose(r["controller.kp"], 15.0)]
+    if len(default) != 1:
+        raise ValueError("the gain map's table has no point at the defaults")
+    d = default[0]
+    fast = [r for r in grid if math.isclose(r["controller.lambda"], 0.02)]
+    slow = [r for r in grid if math.isclose(r["controller.lambda"], 0.1)]
+    chirp = col(grid, "chirp.max_abs_force_error_N")
+    over, rise = col(fast, "step.force_overshoot_pct"), col(slow, "step.rise_time_s") * 1e3
+    return "\n".join([
+        "**What the shipped studies find** (`grindfmu sweep examples/sweep_robustness.toml --workers 2 --format csv` "
+        "and",
+        "`grindfmu sweep examples/sweep_gain_map.toml --workers 2 --format csv`, fmu engine; their tables are",
+        "`build_tools/data/sweep_robustness_results.csv` and `build_tools/data/sweep_gain_map_results.csv`):",
+        f"- **Robustness, {n} cylinders.** The contact force of the default PSMC overshoots by at most",
+        f"  {col(rows, 'force_overshoot_pct').max():.2f} % on all {n}. The pressure stays within 0.5 % overshoot on "
+        f"{k_p} of {n} ({100 * k_p / n:.1f} %, at most",
+        f"  {col(rows, 'pressure_overshoot_pct').max():.1f} %): the valve's `c` and `a` decide it (Spearman's ρ "
+        f"{_signed(p_over['plant.c'])} and {_signed(p_over['plant.a'])}), that is the",
+        "  static valve gain `a/c`, which the PSMC's feedforward of the holding voltage assumes; a",
+        "  valve 10 % more sensitive than `valve_gain` gives 0.8 % pressure overshoot, 20 % gives",
+        "  1.6 %. The classic PSMC (`tracker = classic_psmc`) has no such feedforward and rises far more",
+        "  slowly (see the model section); the 2-DOF PSMC's median rise time over the cylinders is",
+        f"  {np.median(col(rows, 'rise_time_s')) * 1e3:.0f} ms. Only {k_f} of {n} ({100 * k_f / n:.1f} %) end the "
+        "step within ±5 N of 40 N. The static planner assumes the nominal",
+        "  piston area and preload; those two decide the force error (ρ "
+        f"{_signed(ss['plant.area'])} and {_signed(ss['plant.f_0'])}). On a",
+        "  cylinder whose area and preload are not known, the force must be fed back (the force trim).",
+        f"- **Gain map.** {g_pass['all limits']} of {len(grid)} points meet both limits (force overshoot ≤ 5 %, "
+        "chirp error ≤ 5 N,",
+        "  with the trim on). The defaults (`lambda` = 30 ms, `kp` = 15) give "
+        f"{d['step.force_overshoot_pct']:.1f} % force overshoot",
+        f"  (the trim's integral at the end of the rise), a {d['step.rise_time_s'] * 1e3:.0f} ms rise and "
+        f"{d['chirp.max_abs_force_error_N']:.1f} N on the chirp. With",
+        f"  `lambda` = 20 ms the step overshoots by {over.min():.1f} to {over.max():.1f} %; with 100 ms it rises "
+        f"in {rise.min():.0f} to {rise.max():.0f} ms.",
+        f"  The chirp's error is {chirp.min():.1f} to {chirp.max():.1f} N on every point: with the trim on, the",
+        "  force loop, not the pressure tracker's gains, sets it."]) + "\n"
+
+
+def sweep_benchmark_findings(result: dict) -> str:
+    """The README's table and paragraph on the sweep's speed, from one run of ``grindfmu bench --sweep --json``."""
+    runtimes = ("python", "c")
+    workers = result["workers"]
+    rows = [("bare run, fresh FMUs each time (what `grindfmu run` does)", "bare_fresh"),
+            ("bare run, one instance with `fmi2Reset` between samples", "bare_reset"),
+            ("sweep, synchronous scheduler", "sync")]
+    rows += [(f"sweep, LocalCluster, {w} worker{'s' if w > 1 else ''}", f"local{w}") for w in workers]
+
+    def cell(r, key):
+        text = f"{result[f'{r}_{key}_ms']:.1f}"
+        return text + (f" ({result[f'{r}_{key}_per_s']:.1f} samples/s)" if key == f"local{workers[-1]}" else "")
+    top = workers[-1]
+    startups = [result[f"{r}_local{top}_startup_s"] for r in runtimes]
+    speedup = [result[f"{r}_local1_ms"] / result[f"{r}_local{top}_ms"] for r in runtimes]
+    lines = [f"`grindfmu bench --sweep` measures the sweep against bare runs of the same {result['samples']} samples",
+             f"({result['stop_time_s']:g} s of the step each). The figures are one recorded run of "
+             "`grindfmu bench --sweep --json`",
+             "(`build_tools/data/bench_sweep.json`), not a test: speed depends on the machine.", "",
+             "| per sample | Python FMUs [ms] | C twins [ms] |", "|---|---|---|"]
+    lines += [f"| {label} | {cell('python', key)} | {cell('c', key)} |" for label, key in rows]
+    lines += ["",
+              "The sweep machinery (tasks, batches, rows, the incremental writes and each batch's FMU",
+              f"extraction) costs {result['python_overhead_local1_ms']:.1f} ms per sample over the reset loop on a "
+              "one-worker LocalCluster with",
+              f"the Python FMUs, and {result['c_overhead_local1_ms']:.1f} ms with the C twins. Starting a "
+              f"LocalCluster of {top} workers took {min(startups):.1f}",
+              f"to {max(startups):.1f} s, which is not in these figures. Each figure is the median of "
+              f"{result['repeats']} interleaved runs.",
+              f"The machine has {result['cores']} cores and was shared with other work during the run, so the "
+              f"{top}-worker speed-up",
+              f"({speedup[0]:.1f}× and {speedup[1]:.1f}×) says little about scaling; the overheads are the figures "
+              "to take from here."]
+    return "\n".join(lines) + "\n"
 
 
 def _ports(spec) -> Callable[[], str]:
@@ -45,6 +215,9 @@ SECTIONS: dict[str, Callable[[], str]] = {
     "plant-ports": _ports(PLANT),
     "plant-parameters": _parameters(PLANT),
     "findings": _findings,
+    "identification": lambda: identification_findings(_load(FINDINGS)),
+    "studies": lambda: studies_findings(_study_results()),
+    "sweep-bench": lambda: sweep_benchmark_findings(_load(BENCH_SWEEP)),
 }
 
 _PATTERN = re.compile(r"(<!-- generated:(?P<name>[a-z0-9-]+) -->\n)(?P<body>.*?)(<!-- end:(?P=name) -->)", re.S)

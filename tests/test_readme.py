@@ -45,3 +45,28 @@ def test_the_readme_findings_are_what_the_cases_give_now_at_the_precision_they_a
         for name, value in metrics.items():
             assert value == pytest.approx(shipped[key][name], rel=1e-9, abs=1e-12) if value is not None \
                 else shipped[key][name] is None, (key, name)
+
+
+def test_table1_is_what_the_fits_give_now_at_the_precision_the_readme_states_it():
+    """Refit Table 1 on the design cylinder and one run of its robustness table (variant 0, seed 0), and render
+    the README's paragraph with them: every figure must agree to its last digit. The fit times are a
+    measurement of the recorded run, not tested; the other 14 robustness runs are taken as shipped."""
+    import json
+
+    from grindfmu.build_tools.identification.table1 import table1
+    from grindfmu.build_tools.readme import FINDINGS, identification_findings
+    from grindfmu.build_tools.report.experiments_report import EXPERIMENT1
+    from grindfmu.build_tools.report.identification_report import robustness
+    shipped = json.loads(FINDINGS.read_text(encoding="utf-8"))
+    t1 = shipped[EXPERIMENT1]["table1"]
+    fresh = table1(seed=0, progress=False)
+    assert json.loads(json.dumps(fresh["settings"])) == t1["settings"]  # the search chose the same models
+    merged = {**shipped, EXPERIMENT1: {**shipped[EXPERIMENT1], "table1": {
+        **t1, "rmse": fresh["rmse"], "reduction_pct": fresh["reduction_pct"]}}}
+    assert identification_findings(merged) == identification_findings(shipped)
+    run = robustness([0], [0], progress=False)["runs"][0]
+    first = shipped[EXPERIMENT1]["robustness"]["runs"][0]
+    assert (first["variant"], first["seed"], first["correction_kept"]) == (0, 0, run["correction_kept"])
+    for case, rmse in run["rmse"].items():
+        for kind, value in rmse.items():
+            assert value == pytest.approx(first["rmse"][case][kind], abs=5e-5), (case, kind)  # the report's 0.0001

@@ -260,11 +260,11 @@ def identification_section(out_dir: str | Path, *, seed: int = 0, variants=VARIA
     result = table1(seed=seed, durations=durations, progress=progress)
     models = {kind: load_model(d) for kind, d in result["models"].items()}
     _fig3(out_dir / "fig3_bench_loops.png")
-    figures = {"case1": "fig6_case1.png", "case2": "fig7_case2.png"}
+    pngs = {"case1": "fig6_case1.png", "case2": "fig7_case2.png"}
     for case, (signal, title) in CASES.items():
         rec = record(signal, seed=seed, duration=durations.get(signal))
         force, pressure = np.array(rec["cylinder_force"]), np.array(rec["pressure"])
-        plot_fit(out_dir / figures[case], rec["time"], force, pressure,
+        plot_fit(out_dir / pngs[case], rec["time"], force, pressure,
                  {k: evaluate(m, force) for k, m in models.items()},
                  title=f"{title}, held out (cf. the paper's Fig. {6 if case == 'case1' else 7})")
     robust = robustness(variants, seeds, durations=durations, progress=progress)

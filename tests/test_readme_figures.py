@@ -1,0 +1,125 @@
+"""The README's figures outside its generated sections, each checked at the precision the README states it.
+
+Each test finds the sentence in README.md (whitespace folded, so line breaks do not matter), reads the
+figure from it and compares it with what the code, a short run or the shipped ``summary.json`` gives,
+formatted as the README formats it. The generated sections are tests/test_readme.py's.
+"""
+import json
+import math
+import re
+
+import pytest
+
+from grindfmu.build_tools.readme import FINDINGS, README
+
+TEXT = " ".join(README.read_text(encoding="utf-8").split())
+SHIPPED = json.loads(FINDINGS.read_text(encoding="utf-8"))
+
+
+def stated(pattern: str) -> tuple[str, ...]:
+    """The groups of the one place in the README that matches ``pattern`` (whitespace folded)."""
+    found = re.findall(pattern, TEXT)
+    assert len(found) == 1, f"{pattern!r} matches {len(found)} times in README.md"
+    return found[0] if isinstance(found[0], tuple) else (found[0],)
+
+
+def test_the_valve_figures_are_those_of_the_default_coefficients():
+    from grindfmu.fmu_src.plant.model import PlantParams
+    P = PlantParams()
+    w, zeta, gain, low, high = stated(r"\(ω_n = (\S+) rad/s, ζ = (\S+), gain (\S+) bar/V, (\S+)–(\S+) bar\)")
+    assert (float(w), float(zeta), float(gain)) == (math.sqrt(P.c), P.b / (2.0 * math.sqrt(P.c)), P.a / P.c)
+    assert (float(low), float(high)) == (P.p_min, P.p_supply)
+
+
+def test_the_stated_start_pressure_is_the_equilibrium_of_the_default_plant():
+    from grindfmu.fmu_src.plant.model import PlantParams, PneumaticPlantModel
+    P = PlantParams()
+    plant = PneumaticPlantModel()
+    plant.reset(angle=0.0)
+    (p0,) = stated(r"\(([\d.]+) bar at angle 0\)")
+    assert p0 == f"{plant.pressure:.3f}" == f"{(P.f_0 - (P.m0 + P.m_l) * P.g) / P.area / 1e5:.3f}"
+
+
+def test_the_classic_psmc_figures_are_the_shipped_runs():
+    rise_classic, rise_psmc, rms_classic, rms_psmc = stated(
+        r"its force rises \(10–90 %\) in (\d+) ms, against the 2-DOF PSMC's (\d+) ms, and on the chirp its RMS "
+        r"pressure error is ([\d.]+) bar, against ([\d.]+) bar")
+    assert rise_classic == f"{SHIPPED['step/classic_psmc']['rise_time_s'] * 1e3:.0f}"
+    assert rise_psmc == f"{SHIPPED['step/psmc']['rise_time_s'] * 1e3:.0f}"
+    assert rms_classic == f"{SHIPPED['chirp/classic_psmc']['rms_pressure_error_bar']:.3f}"
+    assert rms_psmc == f"{SHIPPED['chirp/psmc']['rms_pressure_error_bar']:.4f}"
+
+
+def test_the_chirp_errors_of_the_trim_paragraph_are_the_shipped_runs():
+    on, off, on_again = stated(r"\*\*The chirp's trim-on error\*\* \(([\d.]+) N\).*?\(([\d.]+) N without the trim, "
+                               r"([\d.]+) N with it\)")
+    assert on == on_again == f"{SHIPPED['chirp/psmc + trim']['max_abs_force_error_N']:.2f}"
+    assert off == f"{SHIPPED['chirp/psmc']['max_abs_force_error_N']:.2f}"
+
+
+@pytest.fixture(scope="module")
+def sensitive_valves():
+    """The 40 N step with the default PSMC on valves 10 and 20 % more sensitive than the controller assumes."""
+    from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
+    from grindfmu.fmu_src.plant.model import PlantParams
+    settings = SimulationSettings(engine="python")
+    return {k: run_case("step", "psmc", settings, plant_values={"a": PlantParams().a * (1.0 + k / 100)}).metrics
+            for k in (10, 20)}
+
+
+def test_a_more_sensitive_valve_overshoots_by_the_stated_figures(sensitive_valves):
+    p10, f10 = stated(r"a valve 10 % more sensitive than `valve_gain` makes the pressure overshoot by ([\d.]+) % "
+                      r"\(the force by ([\d.]+) %\)")
+    assert p10 == f"{sensitive_valves[10]['pressure_overshoot_pct']:.1f}"
+    assert f10 == f"{sensitive_valves[10]['force_overshoot_pct']:.2f}"
+    s10, s20 = stated(r"a valve 10 % more sensitive than `valve_gain` gives ([\d.]+) % pressure overshoot, "
+                      r"20 % gives ([\d.]+) %")
+    assert s10 == p10 and s20 == f"{sensitive_valves[20]['pressure_overshoot_pct']:.1f}"
+
+
+def test_the_references_of_the_smooth_cases_stay_below_the_stated_rate_well_inside_the_proxy_s_limit():
+    from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
+    from grindfmu.fmu_src.controller.trackers import TrackerParams
+    (bound,) = stated(r"\(at most (\d+) bar/s after their first 0\.5 s\) pass unchanged")
+    settings = SimulationSettings(engine="python")
+    fastest = 0.0
+    for case in ("chirp", "multisine", "tilt"):
+        s = run_case(case, "psmc", settings).series
+        t, p = s["time"], s["pressure_ref"]
+        fastest = max(fastest, max(abs(p[k + 1] - p[k]) / (t[k + 1] - t[k]) for k in range(len(t) - 1)
+                                   if t[k] >= 0.5))
+    assert float(bound) - 1.0 < fastest <= float(bound) < TrackerParams().rate_limit
+
+
+def test_the_counts_of_the_experiments_command_are_the_code_s():
+    import inspect
+
+    from grindfmu.build_tools.report.experiments_report import run_experiments
+    from grindfmu.build_tools.report.identification_report import SEEDS, VARIANTS
+    (variants,) = stated(r"N = (\d+) seeded plant variants")
+    assert int(variants) == inspect.signature(run_experiments).parameters["variants"].default
+    cylinders, seeds = stated(r"its robustness table over (\d+) generated cylinders × (\d+) training seeds")
+    assert (int(cylinders), int(seeds)) == (len(VARIANTS), len(SEEDS))
+    (fits,) = stated(r"Experiment 1 alone is (\d+) fits")
+    assert int(fits) == 3 * (1 + len(VARIANTS) * len(SEEDS))  # three models on the design cylinder and each run
+
+
+def test_the_shipped_studies_are_as_the_readme_describes_them():
+    from grindfmu.build_tools.sweep.file import read_sweep
+    from grindfmu.build_tools.sweep.report import EXAMPLES
+    robust = read_sweep(EXAMPLES / "sweep_robustness.toml")
+    words = {"twelve": 12}
+    (count,) = stated(r"with (\w+) plant parameters \(area")
+    (tolerance,) = stated(r"drawn uniformly within ±(\d+) % of their defaults")
+    assert len(robust.parameters) == words[count]
+    t = int(tolerance) / 100
+    for p in robust.parameters:  # the tolerance is resolved into the bounds start x (1 -+ t)
+        assert p.component == "plant" and p.distribution == "uniform", p.name
+        start = p.variable.start
+        assert (p.opts["low"], p.opts["high"]) == pytest.approx((start * (1 - t), start * (1 + t)), rel=1e-12), p.name
+    (samples,) = stated(r"\*\*Robustness, (\d+) cylinders\.\*\*")
+    assert robust.samples == int(samples)
+    gain = read_sweep(EXAMPLES / "sweep_gain_map.toml")
+    rows, cols = stated(r"`examples/sweep_gain_map.toml`: a (\d+) × (\d+) grid")
+    assert [p.name for p in gain.grid] == ["controller.lambda", "controller.kp"] and [len(p.values) for p in gain.grid] == [int(rows),
+                                                                                                      int(cols)]
