@@ -62,7 +62,7 @@ def identification_findings(summary: dict) -> str:
         return " / ".join(f"{r[case][k]:.4f}" for k in kinds)
 
     def pct(case, base, key):
-        return f"{s[case][f'vs_{base}'][key]:.1f} %"
+        return f"{s[case][f'vs_{base}'][key]:.1f} %".replace("-", "−")
     fit = t1["fit_time_s"]
     return (
         "Measured (`grindfmu experiments`, Experiment 1), the cases never fitted on. On the design\n"

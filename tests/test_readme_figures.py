@@ -100,6 +100,13 @@ def test_the_counts_of_the_experiments_command_are_the_code_s():
     assert int(variants) == inspect.signature(run_experiments).parameters["variants"].default
     cylinders, seeds = stated(r"its robustness table over (\d+) generated cylinders × (\d+) training seeds")
     assert (int(cylinders), int(seeds)) == (len(VARIANTS), len(SEEDS))
+    from grindfmu.build_tools.experiments.cases import CASES
+    from grindfmu.fmu_src.controller.trackers import TRACKERS
+    (cases,) = stated(r"the (\d+) cases with the four trackers")
+    assert int(cases) == len(CASES) == 5 and len(TRACKERS) == 4
+    # the FMI 3.0 and the C twins' comparisons run over every case (tests/test_fmi3.py, tests/test_c_twin.py)
+    assert stated(r"FMI 2\.0 twin \(`tests/test_fmi3.py`, all (\w+) cases") == ("five",)
+    assert stated(r"Over the (\w+) cases of Experiment 2, the C") == ("five",)
     (fits,) = stated(r"Experiment 1 alone is (\d+) fits")
     assert int(fits) == 3 * (1 + len(VARIANTS) * len(SEEDS))  # three models on the design cylinder and each run
 
@@ -121,5 +128,17 @@ def test_the_shipped_studies_are_as_the_readme_describes_them():
     assert robust.samples == int(samples)
     gain = read_sweep(EXAMPLES / "sweep_gain_map.toml")
     rows, cols = stated(r"`examples/sweep_gain_map.toml`: a (\d+) × (\d+) grid")
-    assert [p.name for p in gain.grid] == ["controller.lambda", "controller.kp"] and [len(p.values) for p in gain.grid] == [int(rows),
-                                                                                                      int(cols)]
+    assert [p.name for p in gain.grid] == ["controller.lambda", "controller.kp"]
+    assert [len(p.values) for p in gain.grid] == [int(rows), int(cols)]
+
+
+def test_every_gain_the_model_section_quotes_is_the_controller_s_default_or_the_force_trim_s():
+    """`name` = value [unit] in the model section: the FMU's start value, or ``--force-trim``'s setting."""
+    from grindfmu.build_tools.experiments.run import FORCE_TRIM
+    from grindfmu.fmu_src.controller.interface import CONTROLLER
+    text = TEXT[TEXT.index("## The model"):TEXT.index("## Layout")]
+    shipped = {**{v.name: v.start for v in CONTROLLER.variables if v.causality == "parameter"}, **FORCE_TRIM}
+    quoted = re.findall(r"`(\w+)` = (\d+(?:\.\d+)?)( ms)?", text)
+    assert len(quoted) >= 20  # the trackers' gains, the lead, the guide friction and the trim
+    for name, value, ms in quoted:
+        assert float(value) * (1e-3 if ms else 1.0) == pytest.approx(shipped[name], rel=1e-12), name
