@@ -1,5 +1,6 @@
 """The README's generated sections are current: the port and parameter tables from the spec, the findings
-from the experiments (rerun here)."""
+of Experiments 1 and 2 from the shipped summary.json (rerun here: the cited cases, Table 1 and one robustness
+run), the shipped studies' from their results tables and the sweep's speed from a recorded benchmark."""
 import pytest
 
 from grindfmu.build_tools.readme import README, SECTIONS, render, section_names
@@ -47,6 +48,7 @@ def test_the_readme_findings_are_what_the_cases_give_now_at_the_precision_they_a
                 else shipped[key][name] is None, (key, name)
 
 
+@pytest.mark.slow
 def test_table1_is_what_the_fits_give_now_at_the_precision_the_readme_states_it():
     """Refit Table 1 on the design cylinder and one run of its robustness table (variant 0, seed 0), and render
     the README's paragraph with them: every figure must agree to its last digit. The fit times are a
