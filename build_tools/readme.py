@@ -133,14 +133,17 @@ def studies_findings(results: dict[str, list[dict]]) -> str:
     slow = [r for r in grid if math.isclose(r["controller.lambda"], 0.1)]
     chirp = col(grid, "chirp.max_abs_force_error_N")
     over, rise = col(fast, "step.force_overshoot_pct"), col(slow, "step.rise_time_s") * 1e3
+    limits = robust_sweep.limits
+    p_max, f_band = limits["pressure_overshoot_pct"][1], limits["steady_state_force_error_N"][1]
+    g_over, g_chirp = (gain_sweep.limits[m][1] for m in ("step.force_overshoot_pct", "chirp.max_abs_force_error_N"))
     return "\n".join([
         "**What the shipped studies find** (`grindfmu sweep examples/sweep_robustness.toml --workers 2 --format csv` "
         "and",
         "`grindfmu sweep examples/sweep_gain_map.toml --workers 2 --format csv`, fmu engine; their tables are",
         "`build_tools/data/sweep_robustness_results.csv` and `build_tools/data/sweep_gain_map_results.csv`):",
         f"- **Robustness, {n} cylinders.** The contact force of the default PSMC overshoots by at most",
-        f"  {col(rows, 'force_overshoot_pct').max():.2f} % on all {n}. The pressure stays within 0.5 % overshoot on "
-        f"{k_p} of {n} ({100 * k_p / n:.1f} %, at most",
+        f"  {col(rows, 'force_overshoot_pct').max():.2f} % on all {n}. The pressure stays within {p_max:g} % "
+        f"overshoot on {k_p} of {n} ({100 * k_p / n:.1f} %, at most",
         f"  {col(rows, 'pressure_overshoot_pct').max():.1f} %): the valve's `c` and `a` decide it (Spearman's ρ "
         f"{_signed(p_over['plant.c'])} and {_signed(p_over['plant.a'])}), that is the",
         "  static valve gain `a/c`, which the PSMC's feedforward of the holding voltage assumes; a",
@@ -148,12 +151,12 @@ def studies_findings(results: dict[str, list[dict]]) -> str:
         "  1.6 %. The classic PSMC (`tracker = classic_psmc`) has no such feedforward and rises far more",
         "  slowly (see the model section); the 2-DOF PSMC's median rise time over the cylinders is",
         f"  {np.median(col(rows, 'rise_time_s')) * 1e3:.0f} ms. Only {k_f} of {n} ({100 * k_f / n:.1f} %) end the "
-        "step within ±5 N of 40 N. The static planner assumes the nominal",
+        f"step within ±{f_band:g} N of 40 N. The static planner assumes the nominal",
         "  piston area and preload; those two decide the force error (ρ "
         f"{_signed(ss['plant.area'])} and {_signed(ss['plant.f_0'])}). On a",
         "  cylinder whose area and preload are not known, the force must be fed back (the force trim).",
-        f"- **Gain map.** {g_pass['all limits']} of {len(grid)} points meet both limits (force overshoot ≤ 5 %, "
-        "chirp error ≤ 5 N,",
+        f"- **Gain map.** {g_pass['all limits']} of {len(grid)} points meet both limits (force overshoot ≤ "
+        f"{g_over:g} %, chirp error ≤ {g_chirp:g} N,",
         "  with the trim on). The defaults (`lambda` = 30 ms, `kp` = 15) give "
         f"{d['step.force_overshoot_pct']:.1f} % force overshoot",
         f"  (the trim's integral at the end of the rise), a {d['step.rise_time_s'] * 1e3:.0f} ms rise and "

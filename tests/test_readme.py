@@ -72,3 +72,31 @@ def test_table1_is_what_the_fits_give_now_at_the_precision_the_readme_states_it(
     for case, rmse in run["rmse"].items():
         for kind, value in rmse.items():
             assert value == pytest.approx(first["rmse"][case][kind], abs=5e-5), (case, kind)  # the report's 0.0001
+
+
+def test_the_shipped_studies_tables_are_what_the_sweeps_give_now(tmp_path):
+    """The first 8 samples of the robustness study, rerun in process on the plain-Python loop (bit for bit the
+    fmu engine's, and a sample does not depend on --samples), equal the shipped table's rows; the gain map's
+    point at the defaults is the experiments' PSMC with the trim on, run for run."""
+    import json
+
+    from grindfmu.build_tools.readme import FINDINGS, STUDY_RESULTS
+    from grindfmu.build_tools.sweep.file import read_sweep
+    from grindfmu.build_tools.sweep.report import EXAMPLES
+    from grindfmu.build_tools.sweep.run import read_results, run_sweep
+    shipped = read_results(STUDY_RESULTS["sweep_robustness.toml"])
+    sweep = read_sweep(EXAMPLES / "sweep_robustness.toml")
+    out = run_sweep(sweep.replace(samples=8), tmp_path, engine="python", scheduler="synchronous", progress=False,
+                    report=False, table_format="csv")
+    fresh = read_results(out.results)
+    assert [r["sample"] for r in fresh] == list(range(8))
+    for row in fresh:
+        for name in (*(p.name for p in sweep.parameters), *sweep.metrics):
+            assert row[name] == pytest.approx(shipped[row["sample"]][name], rel=1e-9, abs=1e-12, nan_ok=True), name
+    runs = json.loads(FINDINGS.read_text(encoding="utf-8"))
+    (default,) = [r for r in read_results(STUDY_RESULTS["sweep_gain_map.toml"])
+                  if r["controller.lambda"] == pytest.approx(0.03) and r["controller.kp"] == pytest.approx(15.0)]
+    for name, value in default.items():
+        if name.startswith(("step.", "chirp.")):
+            case, metric = name.split(".", 1)
+            assert value == pytest.approx(runs[f"{case}/psmc + trim"][metric], rel=1e-9), name
