@@ -142,3 +142,36 @@ def test_every_gain_the_model_section_quotes_is_the_controller_s_default_or_the_
     assert len(quoted) >= 20  # the trackers' gains, the lead, the guide friction and the trim
     for name, value, ms in quoted:
         assert float(value) * (1e-3 if ms else 1.0) == pytest.approx(shipped[name], rel=1e-12), name
+
+
+def test_the_design_facts_of_the_identification_and_the_runtime_are_the_code_s():
+    from pathlib import Path
+
+    import grindfmu.fmu_src.runtime
+    from grindfmu.build_tools.identification.recording import force_range
+    from grindfmu.build_tools.identification.search import HIDDEN_GRID
+    from grindfmu.build_tools.identification.training_record import VALIDATION
+    from grindfmu.fmu_src.plant.model import PlantParams
+    low, high = stated(r"from the design cylinder's force range, −(\d+) to (\d+) N, to this cylinder's")
+    assert force_range(PlantParams()) == pytest.approx((-float(low), float(high)), abs=1e-9)
+    assert stated(r"for the dRNN-PI: (\d+), (\d+) or (\d+) hidden units") == tuple(str(n) for n in HIDDEN_GRID)
+    first, last = stated(r"on the first (\d+) % of the training record, and scores it on the last (\d+) %")
+    assert (int(first), int(last)) == (round(100 * (1 - VALIDATION)), round(100 * VALIDATION))
+    (pool,) = stated(r"a fixed pool of (\d+) FMU states per instance")
+    header = (Path(grindfmu.fmu_src.runtime.__file__).parent / "framework.h").read_text(encoding="utf-8")
+    assert re.search(r"#define MAX_FMU_STATES (\d+)", header).group(1) == pool
+
+
+def test_the_batching_and_the_retries_of_a_sweep_are_as_stated():
+    import inspect
+
+    from grindfmu.build_tools.sweep.run import default_batch_size, run_sweep
+    per_worker, low, high = stated(r"in batches \(about (\w+) per worker, (\d+) to (\d+) samples each\)")
+    assert per_worker == "four"
+    for workers in (1, 2, 8):
+        for n in range(4 * workers, 400):
+            assert int(low) <= default_batch_size(n, workers) <= int(high)
+        for n in (16 * workers, 40 * workers, 64 * workers):
+            assert n / (default_batch_size(n, workers) * workers) == pytest.approx(4.0, rel=0.25)
+    (retries,) = stated(r"at most `--retries` \((\d+)\) more times")
+    assert inspect.signature(run_sweep).parameters["retries"].default == int(retries)
