@@ -175,3 +175,10 @@ def test_the_batching_and_the_retries_of_a_sweep_are_as_stated():
             assert n / (default_batch_size(n, workers) * workers) == pytest.approx(4.0, rel=0.25)
     (retries,) = stated(r"at most `--retries` \((\d+)\) more times")
     assert inspect.signature(run_sweep).parameters["retries"].default == int(retries)
+
+
+def test_the_step_tolerance_reliability_md_states_is_the_controller_s():
+    from grindfmu.fmu_src.controller.slave import STEP_TOLERANCE
+    text = " ".join((README.parent / "RELIABILITY.md").read_text(encoding="utf-8").split())
+    (tolerance,) = re.findall(r"not a multiple of `T` \(relative tolerance ([\de.-]+)\)", text)
+    assert float(tolerance) == STEP_TOLERANCE
