@@ -35,7 +35,8 @@ def test_the_readme_findings_are_what_the_cases_give_now_at_the_precision_they_a
     )
     shipped = json.loads(FINDINGS.read_text(encoding="utf-8"))
     cited = {"psmc", "pid", "pd", "psmc + trim", "psmc + noise", "psmc + trim + noise", "pid + noise", "pd + noise",
-             "psmc no angle", "variant 0", "variant 0 + trim"}  # the variants 1 to 7 are taken as shipped
+             "psmc no angle", "variant 0", "variant 0 + trim",  # the variants 1 to 7 are taken as shipped
+             "classic_psmc"}  # the model section's figures of the classic PSMC (tests/test_readme_figures.py)
     settings = SimulationSettings(engine="python")
     plants = [plant_variant(0, spread=ROBUST_SPREAD, properties=ROBUST_PROPERTIES)]
     runs = {key: run_case(kwargs.pop("case"), kwargs.pop("tracker"), settings, **kwargs)
