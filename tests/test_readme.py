@@ -1,5 +1,6 @@
 """The README's generated sections are current: the port and parameter tables from the spec, the findings
-from the experiments (rerun here)."""
+of Experiments 1 and 2 from the shipped summary.json (rerun here: the cited cases, Table 1 and one robustness
+run), the shipped studies' from their results tables and the sweep's speed from a recorded benchmark."""
 import pytest
 
 from grindfmu.build_tools.readme import README, SECTIONS, render, section_names
@@ -34,7 +35,8 @@ def test_the_readme_findings_are_what_the_cases_give_now_at_the_precision_they_a
     )
     shipped = json.loads(FINDINGS.read_text(encoding="utf-8"))
     cited = {"psmc", "pid", "pd", "psmc + trim", "psmc + noise", "psmc + trim + noise", "pid + noise", "pd + noise",
-             "psmc no angle", "variant 0", "variant 0 + trim"}  # the variants 1 to 7 are taken as shipped
+             "psmc no angle", "variant 0", "variant 0 + trim",  # the variants 1 to 7 are taken as shipped
+             "classic_psmc"}  # the model section's figures of the classic PSMC (tests/test_readme_figures.py)
     settings = SimulationSettings(engine="python")
     plants = [plant_variant(0, spread=ROBUST_SPREAD, properties=ROBUST_PROPERTIES)]
     runs = {key: run_case(kwargs.pop("case"), kwargs.pop("tracker"), settings, **kwargs)
@@ -45,3 +47,57 @@ def test_the_readme_findings_are_what_the_cases_give_now_at_the_precision_they_a
         for name, value in metrics.items():
             assert value == pytest.approx(shipped[key][name], rel=1e-9, abs=1e-12) if value is not None \
                 else shipped[key][name] is None, (key, name)
+
+
+@pytest.mark.slow
+def test_table1_is_what_the_fits_give_now_at_the_precision_the_readme_states_it():
+    """Refit Table 1 on the design cylinder and one run of its robustness table (variant 0, seed 0), and render
+    the README's paragraph with them: every figure must agree to its last digit. The fit times are a
+    measurement of the recorded run, not tested; the other 14 robustness runs are taken as shipped."""
+    import json
+
+    from grindfmu.build_tools.identification.table1 import table1
+    from grindfmu.build_tools.readme import FINDINGS, identification_findings
+    from grindfmu.build_tools.report.experiments_report import EXPERIMENT1
+    from grindfmu.build_tools.report.identification_report import robustness
+    shipped = json.loads(FINDINGS.read_text(encoding="utf-8"))
+    t1 = shipped[EXPERIMENT1]["table1"]
+    fresh = table1(seed=0, progress=False)
+    assert json.loads(json.dumps(fresh["settings"])) == t1["settings"]  # the search chose the same models
+    merged = {**shipped, EXPERIMENT1: {**shipped[EXPERIMENT1], "table1": {
+        **t1, "rmse": fresh["rmse"], "reduction_pct": fresh["reduction_pct"]}}}
+    assert identification_findings(merged) == identification_findings(shipped)
+    run = robustness([0], [0], progress=False)["runs"][0]
+    first = shipped[EXPERIMENT1]["robustness"]["runs"][0]
+    assert (first["variant"], first["seed"], first["correction_kept"]) == (0, 0, run["correction_kept"])
+    for case, rmse in run["rmse"].items():
+        for kind, value in rmse.items():
+            assert value == pytest.approx(first["rmse"][case][kind], abs=5e-5), (case, kind)  # the report's 0.0001
+
+
+def test_the_shipped_studies_tables_are_what_the_sweeps_give_now(tmp_path):
+    """The first 8 samples of the robustness study, rerun in process on the plain-Python loop (bit for bit the
+    fmu engine's, and a sample does not depend on --samples), equal the shipped table's rows; the gain map's
+    point at the defaults is the experiments' PSMC with the trim on, run for run."""
+    import json
+
+    from grindfmu.build_tools.readme import FINDINGS, STUDY_RESULTS
+    from grindfmu.build_tools.sweep.file import read_sweep
+    from grindfmu.build_tools.sweep.report import EXAMPLES
+    from grindfmu.build_tools.sweep.run import read_results, run_sweep
+    shipped = read_results(STUDY_RESULTS["sweep_robustness.toml"])
+    sweep = read_sweep(EXAMPLES / "sweep_robustness.toml")
+    out = run_sweep(sweep.replace(samples=8), tmp_path, engine="python", scheduler="synchronous", progress=False,
+                    report=False, table_format="csv")
+    fresh = read_results(out.results)
+    assert [r["sample"] for r in fresh] == list(range(8))
+    for row in fresh:
+        for name in (*(p.name for p in sweep.parameters), *sweep.metrics):
+            assert row[name] == pytest.approx(shipped[row["sample"]][name], rel=1e-9, abs=1e-12, nan_ok=True), name
+    runs = json.loads(FINDINGS.read_text(encoding="utf-8"))
+    (default,) = [r for r in read_results(STUDY_RESULTS["sweep_gain_map.toml"])
+                  if r["controller.lambda"] == pytest.approx(0.03) and r["controller.kp"] == pytest.approx(15.0)]
+    for name, value in default.items():
+        if name.startswith(("step.", "chirp.")):
+            case, metric = name.split(".", 1)
+            assert value == pytest.approx(runs[f"{case}/psmc + trim"][metric], rel=1e-9), name
