@@ -44,7 +44,7 @@ PLANT_TABLE = {
 
 #: defaults that depart from SYSTEM.md on purpose: field -> (SYSTEM.md's value, ours, why)
 DECIDED = {
-    "internal_step": (1e-4, 2.5e-4, "RK4 at 0.25 ms: the contact force within 1.3e-4 N of a 25 us reference "
+    "internal_step": (1e-4, 2.5e-4, "RK4 at 0.25 ms: the contact force within 1 mN of a 25 us reference "
                                     "at 2.5x less cost (tests/test_plant.py pins the accuracy)"),
 }
 

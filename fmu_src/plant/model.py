@@ -16,10 +16,9 @@ Decisions where SYSTEM.md is silent (also in the README's model section):
 * the valve bounds are enforced after every RK4 substep: ``p`` is clipped to
   ``[p_min, p_supply]`` and ``dp`` stops if it points outward;
 * the internal RK4 step is 0.25 ms (4 substeps per 1 ms), not SYSTEM.md's 0.1 ms:
-  against a 25 us reference, the contact force of the four tracking cases differs
-  by less than 1.3e-4 N (0.1 ms: 4.5e-5 N) and the load-cell forces of the chirp
-  bench by less than 6e-5 N, while the plant costs 2.5 times less per step, which
-  the real-time factor of the co-simulation needs (``tests/test_plant.py`` pins this);
+  against a 25 us reference, the contact force of the tracking cases differs by less
+  than 1 mN, with 2.5 times fewer substeps per step, which the real-time factor of
+  the co-simulation needs (``tests/test_plant.py`` pins the 1 mN);
 * optional sensor noise (``sensor_noise = gaussian``, off by default): the outputs
   ``pressure`` and ``force`` are what a sensor reads, the true value plus
   Gaussian noise of standard deviation ``pressure_noise`` and ``force_noise``,
