@@ -182,3 +182,30 @@ def test_the_step_tolerance_reliability_md_states_is_the_controller_s():
     text = " ".join((README.parent / "RELIABILITY.md").read_text(encoding="utf-8").split())
     (tolerance,) = re.findall(r"not a multiple of `T` \(relative tolerance ([\de.-]+)\)", text)
     assert float(tolerance) == STEP_TOLERANCE
+
+
+def test_the_metric_definitions_the_readme_states_are_the_code_s():
+    from grindfmu.build_tools.experiments import metrics as M
+    band, = stated(r"`settling_time_s` \(into ±(\S+) % of the reference's change")
+    kick, later = stated(r"from a sample of the step's first (\S+) ms to the sample (\S+) ms later")
+    skip, turn = stated(r"`voltage_reversals_per_s` \(after (\S+) s; a reversal is a turn by more than (\S+) V\)")
+    p_band, = stated(r"until \|p − p_ref\| stays within (\S+) bar\)")
+    f_band, = stated(r"`force_recovery_time_s` \(until \|F − F_ref\| stays within (\S+) N\)")
+    assert float(band) / 100 == M.SETTLING_BAND
+    assert float(kick) / 1e3 == float(later) / 1e3 == M.KICK_WINDOW_S
+    assert (float(skip), float(turn)) == (M.DEFAULT_SKIP_S, M.REVERSAL_THRESHOLD_V)
+    assert (float(p_band), float(f_band)) == (M.PRESSURE_RECOVERY_BAND_BAR, M.FORCE_RECOVERY_BAND_N)
+
+
+def test_the_psmc_tuning_rule_s_constraints_are_the_code_s():
+    from grindfmu.build_tools.experiments import tuning as T
+    L = T.PSMC_LIMITS
+    found = stated(r"pressure overshoot ≤ (\S+) % \(≤ (\S+) % on every corner\), force overshoot ≤ (\S+) %, a fall of "
+                   r"the force after its rise ≤ (\S+) % \(2 N\), voltage kick ≤ (\S+) V, force rise ≤ (\S+)× the PD's, "
+                   r"pressure recovery after the valve sag ≤ (\S+) s, and each corner's RMS pressure error within "
+                   r"(\S+)× the design plant's")
+    assert tuple(map(float, found)) == (L["pressure_overshoot_pct"], L["corner_overshoot_pct"],
+                                        L["force_overshoot_pct"], T.PSMC_FORCE_DIP_PCT, L["voltage_kick_V"],
+                                        L["rise_vs_pd"], L["pressure_recovery_time_s"], L["corner_rms_ratio"])
+    tv, tv_noise = stated(r"for at most (\S+)× \((\S+)× with noise\) the voltage's total variation")
+    assert (float(tv), float(tv_noise)) == (T.TRIM_TV_RATIO, T.TRIM_TV_RATIO_NOISE)

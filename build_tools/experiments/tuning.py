@@ -205,6 +205,10 @@ PSMC_GRID = {
 PSMC_START = {"lambda": 0.07, "F": 6.0, "kp": 6.0, "ki": 80.0, "kd": 0.02, "tau_lead": 0.04}
 #: how far the contact force may fall back after its rise on the step [% of the step]: 2 N of 40 N
 PSMC_FORCE_DIP_PCT = 5.0
+#: rule 3's constraints, with margin on the acceptance (the README's tuning rules state them)
+L = PSMC_LIMITS = {"pressure_overshoot_pct": 0.25, "force_overshoot_pct": 0.5, "voltage_kick_V": 0.5,
+               "rise_vs_pd": 0.9, "pressure_recovery_time_s": 0.2, "corner_overshoot_pct": 0.5,
+               "corner_rms_ratio": 1.6}
 
 
 @dataclass
@@ -246,10 +250,12 @@ def score_psmc(runner: Runner, gains: dict, pd_rise: float) -> Score:
     nominal = runner([job(c, "psmc", gains) for c in ("step", "disturbance", "chirp", "multisine")], "PSMC")
     step, dist, chirp, ms = nominal
     violations = _constraints(
-        pressure_overshoot=(step["pressure_overshoot_pct"], 0.25), force_overshoot=(step["force_overshoot_pct"], 0.5),
+        pressure_overshoot=(step["pressure_overshoot_pct"], L["pressure_overshoot_pct"]),
+        force_overshoot=(step["force_overshoot_pct"], L["force_overshoot_pct"]),
         force_dip=(step["force_dip_pct"], PSMC_FORCE_DIP_PCT),
-        kick=(max(step["voltage_kick_V"], 0.0), 0.5), rise=(step["rise_time_s"], 0.9 * pd_rise),
-        pressure_recovery=(dist["pressure_recovery_time_s"], 0.2))
+        kick=(max(step["voltage_kick_V"], 0.0), L["voltage_kick_V"]),
+        rise=(step["rise_time_s"], L["rise_vs_pd"] * pd_rise),
+        pressure_recovery=(dist["pressure_recovery_time_s"], L["pressure_recovery_time_s"]))
     details = {"nominal": {k: m for k, m in zip(("step", "disturbance", "chirp", "multisine"), nominal)}}
     if violations:  # no need to look at the other plants
         return Score(math.inf, violations, details)
@@ -262,7 +268,8 @@ def score_psmc(runner: Runner, gains: dict, pd_rise: float) -> Score:
         worst_ratio = max(worst_ratio, c["rms_pressure_error_bar"] / chirp["rms_pressure_error_bar"],
                           m["rms_pressure_error_bar"] / ms["rms_pressure_error_bar"])
         worst_rms = max(worst_rms, _combined_rms(c, m))
-    violations = _constraints(plant_overshoot=(worst_os, 0.5), plant_ratio=(worst_ratio, 1.6))
+    violations = _constraints(plant_overshoot=(worst_os, L["corner_overshoot_pct"]),
+                              plant_ratio=(worst_ratio, L["corner_rms_ratio"]))
     details.update(worst_overshoot_pct=worst_os, worst_ratio=worst_ratio)
     return Score(worst_rms, violations, details)
 
@@ -300,9 +307,10 @@ def screen_psmc(runner: Runner, pd_rise: float) -> dict:
     grid = [dict(zip(PSMC_SCREEN, values)) for values in itertools.product(*PSMC_SCREEN.values())]
     steps = runner([job("step", "psmc", g) for g in grid], "PSMC screen")
     ok = [(m["rise_time_s"], g) for g, m in zip(grid, steps)
-          if m["pressure_overshoot_pct"] <= 0.25 and m["force_overshoot_pct"] <= 0.5
-          and m["force_dip_pct"] <= PSMC_FORCE_DIP_PCT and m["voltage_kick_V"] <= 0.5
-          and m["rise_time_s"] <= 0.9 * pd_rise]
+          if m["pressure_overshoot_pct"] <= L["pressure_overshoot_pct"]
+          and m["force_overshoot_pct"] <= L["force_overshoot_pct"]
+          and m["force_dip_pct"] <= PSMC_FORCE_DIP_PCT and m["voltage_kick_V"] <= L["voltage_kick_V"]
+          and m["rise_time_s"] <= L["rise_vs_pd"] * pd_rise]
     if not ok:
         return dict(PSMC_START)
     ok.sort(key=lambda x: (x[0], sorted(x[1].values())))
