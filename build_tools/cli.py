@@ -366,7 +366,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.sweep:
         from grindfmu.build_tools.bench.sweep import format_sweep_benchmark, sweep_benchmark
-        result = sweep_benchmark(args.fmu_dir, samples=args.samples, stop_time=args.stop, repeats=args.repeats or 3)
+        result = sweep_benchmark(args.fmu_dir, samples=args.samples, stop_time=args.stop, repeats=args.repeats or 3,
+                                 progress=not args.quiet)
         print(format_sweep_benchmark(result))
         if args.json:
             print(json.dumps(result))
@@ -382,7 +383,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         return 0
     from grindfmu.build_tools.bench.loop import benchmark, format_benchmark
     repeats = args.repeats or 5
-    result = benchmark(args.fmu_dir, stop_time=args.stop, repeats=repeats)
+    result = benchmark(args.fmu_dir, stop_time=args.stop, repeats=repeats, progress=not args.quiet)
     print(f"40 N step, {args.stop:g} s at 1 ms, median of {repeats} interleaved runs")
     print(format_benchmark(result))
     if args.json:
@@ -527,6 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="instead: samples per second of grindfmu sweep, serially and on a LocalCluster of "
                             "1 .. cores workers, Python FMUs and C twins, and its per-sample overhead over a bare run")
     bench.add_argument("--samples", type=positive_int, default=32, help="samples per sweep of --sweep")
+    bench.add_argument("--quiet", action="store_true", help="no progress bar")
     bench.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     bench.set_defaults(func=cmd_bench)
 

@@ -24,6 +24,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from tqdm import tqdm
+
 from grindfmu.build_tools.cosim.master import ClosedLoop, Component
 from grindfmu.build_tools.cosim.native import compile_master, run_master, unzip_fmus
 from grindfmu.build_tools.cosim.system import CONTROLLER, PLANT
@@ -103,8 +105,8 @@ def _timed(fn: Callable) -> float:
 
 
 def benchmark(fmu_dir: str | Path | None = None, *, stop_time: float = 2.0, step: float = 1e-3,
-              repeats: int = 5) -> dict:
-    """Measure the per-step costs on the 40 N step.
+              repeats: int = 5, progress: bool = False) -> dict:
+    """Measure the per-step costs on the 40 N step (``progress``: a tqdm bar of the rounds on stderr).
 
     Returns
     -------
@@ -153,7 +155,7 @@ def benchmark(fmu_dir: str | Path | None = None, *, stop_time: float = 2.0, step
         master = compile_master(tmp)
         native_c = unzip_fmus(c_fmus, Path(tmp) / "c") if c_fmus is not None else None
         native_3 = unzip_fmus(fmi3["python"], Path(tmp) / "fmi3") if fmi3 is not None else None
-        for _ in range(repeats):
+        for _ in tqdm(range(repeats), desc="bench", unit="round", disable=not progress, leave=False):
             t_setup, t_loop = _timed_loop(loop_fmus, case.signals, stop_time, step)
             setup.append(t_setup)
             times["fmu_loop_us"].append(t_loop / n)

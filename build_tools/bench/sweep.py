@@ -26,6 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from tqdm import tqdm
+
 from grindfmu.build_tools.cosim.master import ClosedLoop, cosimulate
 from grindfmu.build_tools.cosim.system import COMPONENTS
 from grindfmu.build_tools.errors import BuildError
@@ -68,7 +70,7 @@ def _warm_up() -> None:
 
 
 def sweep_benchmark(fmu_dir: str | Path | None = None, *, samples: int = 32, stop_time: float = 2.0,
-                    max_workers: int | None = None, repeats: int = 3) -> dict:
+                    max_workers: int | None = None, repeats: int = 3, progress: bool = False) -> dict:
     """Measure the sweep against bare runs, for each runtime: the median of ``repeats`` interleaved runs.
 
     The LocalClusters of every size are started once per runtime (their start-up is
@@ -113,7 +115,8 @@ def sweep_benchmark(fmu_dir: str | Path | None = None, *, samples: int = 32, sto
                 out[f"{runtime}_local{w}_startup_s"] = time.perf_counter() - t0
             common = dict(engine="fmu", runtime=runtime, fmu_dir=built[next(iter(built))].parent, progress=False,
                           report=False)
-            for r in range(repeats):
+            for r in tqdm(range(repeats), desc=f"bench --sweep ({runtime})", unit="round", disable=not progress,
+                          leave=False):
                 times.setdefault("bare_fresh", []).append(_bare(paths, spec, drawn, case, stop_time, reuse=False))
                 times.setdefault("bare_reset", []).append(_bare(paths, spec, drawn, case, stop_time, reuse=True))
                 o = run_sweep(sweep, Path(tmp) / f"sync{r}", scheduler="synchronous", **common)
