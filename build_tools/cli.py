@@ -24,6 +24,7 @@ from grindfmu.build_tools.experiments.run import (
     run_case,
 )
 from grindfmu.build_tools.experiments.signals import case_from_csv
+from grindfmu.build_tools.export.cache import RUNTIMES
 from grindfmu.fmu_src.controller.trackers import TRACKERS
 
 #: metric key -> (label, format) for the printed table
@@ -67,8 +68,7 @@ class HelpFormatter(argparse.HelpFormatter):
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
-        if (action.default in (None, False, argparse.SUPPRESS) or "default" in text
-                or action.option_strings == [] or isinstance(action, argparse._VersionAction)):
+        if action.default in (None, False, argparse.SUPPRESS) or "default" in text or not action.option_strings:
             return text
         return text + " (default: %(default)s)"
 
@@ -466,7 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--planner", metavar="JSON", help="an identified hysteresis model (grindfmu identify) "
                        "to ship in the controller and select (default: the static line, with the default "
                        "dRNN-PI shipped as drnn_pi.json)")
-    build.add_argument("--runtime", choices=["python", "c"], default="python",
+    build.add_argument("--runtime", choices=RUNTIMES, default="python",
                        help="python: Python-backed FMUs on the embedded-Python runtime; "
                             "c: their C-source twins (both compiled with gcc)")
     build.add_argument("--fmi-version", type=int, choices=[2, 3], default=2, help="FMI version of the FMUs")
@@ -544,7 +544,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "(default: out/sweep_NAME); rerunning into it runs only the samples it lacks")
     sweep.add_argument("--engine", choices=["fmu", "python"], default="fmu",
                        help="fmu: co-simulate the two FMUs with fmpy; python: the plain-Python closed loop")
-    sweep.add_argument("--runtime", choices=["python", "c"], default="python",
+    sweep.add_argument("--runtime", choices=RUNTIMES, default="python",
                        help="python: the Python-backed FMUs; c: their C-source twins (fmu engine)")
     sweep.add_argument("--scheduler", default="local", metavar="{local,synchronous,tcp://HOST:PORT}",
                        help="local: a LocalCluster of worker processes; synchronous: in this process; "

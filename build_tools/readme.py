@@ -18,6 +18,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from grindfmu.build_tools.export.cache import RUNTIMES
 from grindfmu.build_tools.files import write_text
 from grindfmu.fmu_src.controller.interface import CONTROLLER
 from grindfmu.fmu_src.plant.interface import PLANT
@@ -169,7 +170,7 @@ def studies_findings(results: dict[str, list[dict]]) -> str:
 
 def sweep_benchmark_findings(result: dict) -> str:
     """The README's table and paragraph on the sweep's speed, from one run of ``grindfmu bench --sweep --json``."""
-    runtimes = ("python", "c")
+    runtimes = RUNTIMES
     workers = result["workers"]
     rows = [("bare run, fresh FMUs each time (what `grindfmu run` does)", "bare_fresh"),
             ("bare run, one instance with `fmi2Reset` between samples", "bare_reset"),

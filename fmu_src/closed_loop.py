@@ -57,8 +57,7 @@ def run_closed_loop(signals: Callable[[float], Mapping[str, float]], stop_time: 
         s = signals(t)
         u = [s.get(name, 0.0) for name in INPUTS]
         force, cylinder_force = plant.output_forces()
-        voltage = controller.step(u[0], plant.pressure, u[1], force)
-        for _ in range(samples - 1):
+        for _ in range(samples):
             voltage = controller.step(u[0], plant.pressure, u[1], force)
         row = (t, *u, controller.pressure_ref, controller.cylinder_force_ref, voltage,
                plant.pressure, force, plant.position, cylinder_force)

@@ -31,7 +31,7 @@ from grindfmu.build_tools.cosim.native import compile_master, run_master, unzip_
 from grindfmu.build_tools.cosim.system import CONTROLLER, PLANT
 from grindfmu.build_tools.errors import BuildError
 from grindfmu.build_tools.experiments.cases import get_case
-from grindfmu.build_tools.export.cache import fmus_for
+from grindfmu.build_tools.export.cache import RUNTIMES, fmus_for
 from grindfmu.fmu_src.closed_loop import run_closed_loop
 from grindfmu.fmu_src.controller.model import GrindingControllerModel
 from grindfmu.fmu_src.plant.model import PneumaticPlantModel
@@ -127,7 +127,7 @@ def benchmark(fmu_dir: str | Path | None = None, *, stop_time: float = 2.0, step
     fmus = fmus_for(fmu_dir)
     try:
         c_fmus, c_missing = fmus_for(runtime="c"), None
-        fmi3 = {runtime: fmus_for(runtime=runtime, fmi_version=3) for runtime in ("python", "c")}
+        fmi3 = {runtime: fmus_for(runtime=runtime, fmi_version=3) for runtime in RUNTIMES}
     except BuildError as exc:
         c_fmus, fmi3, c_missing = None, None, str(exc)
     case = get_case("step")

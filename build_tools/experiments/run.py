@@ -198,9 +198,10 @@ def run_case(case: Case | str, tracker: str, settings: SimulationSettings | None
             if settings.engine == "fmu" else None)
     with tqdm(total=stop, desc=f"{case.name} {tracker}", unit="s", unit_scale=False, delay=2.0, file=sys.stderr,
               disable=not progress, bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}]") as bar:
-        def signals(t: float):
+        def with_bar(t: float):
             bar.update(t - bar.n)
             return case.signals(t)
+        signals = with_bar if progress else case.signals  # no per-step call when the bar is off
         wall = time.perf_counter()
         if fmus is not None:
             series = cosimulate({CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},

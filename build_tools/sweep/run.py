@@ -64,7 +64,7 @@ from grindfmu.build_tools.experiments.cases import CASES
 from grindfmu.build_tools.experiments.metrics import tracking_metrics
 from grindfmu.build_tools.experiments.plant_variants import plant_params
 from grindfmu.build_tools.experiments.run import FORCE_TRIM, PLANNERS, controller_model
-from grindfmu.build_tools.export.cache import fmus_for
+from grindfmu.build_tools.export.cache import RUNTIMES, fmus_for
 from grindfmu.build_tools.files import atomic_path, write_text
 from grindfmu.build_tools.sweep.file import TABLE_FORMATS, Sweep
 from grindfmu.fmu_src.closed_loop import run_closed_loop
@@ -485,7 +485,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, engine: str = "fmu", runtime
     t_start = time.perf_counter()
     if engine not in ("fmu", "python"):
         raise ValueError(f"unknown engine {engine!r}; choose fmu or python")
-    if runtime not in ("python", "c"):
+    if runtime not in RUNTIMES:
         raise ValueError(f"unknown runtime {runtime!r}; choose python or c")
     if engine == "python" and runtime == "c":
         raise ValueError("--runtime c runs the C FMUs, so it needs --engine fmu")
