@@ -1,7 +1,9 @@
 """The ``grindfmu`` command line: a thin argparse layer over the library functions.
 
 Every error is one line on stderr and exit code 2 (``--debug`` shows the traceback);
-``validate`` exits 1 when the files it read have problems.
+``validate`` exits 1 when the files it read have problems. Each command imports the modules
+it runs when it runs (the plots, the fitters, Dask), so that ``--help`` and ``--version``
+answer at once; the CLI is the top of the layers, so none of these imports points up.
 """
 from __future__ import annotations
 
@@ -12,9 +14,10 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
+from grindfmu.build_tools.cosim.parameters import read_plant_params
+from grindfmu.build_tools.cosim.system import CONTROLLER, PLANT
 from grindfmu.build_tools.errors import DataError, GrindfmuError
 from grindfmu.build_tools.experiments.cases import CASES
-from grindfmu.build_tools.experiments.plant_variants import read_plant_params
 from grindfmu.build_tools.experiments.run import (
     DEFAULT_PLANNER_CHOICE,
     FORCE_TRIM,
@@ -24,8 +27,9 @@ from grindfmu.build_tools.experiments.run import (
     run_case,
 )
 from grindfmu.build_tools.experiments.signals import case_from_csv
-from grindfmu.build_tools.export.cache import RUNTIMES
+from grindfmu.build_tools.export.fmus import RUNTIMES
 from grindfmu.fmu_src.controller.trackers import TRACKERS
+from grindfmu.fmu_src.registry import MODELS
 
 #: metric key -> (label, format) for the printed table
 METRIC_LABELS = {
@@ -128,13 +132,12 @@ def _json_safe(obj: dict) -> dict:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    if args.runtime == "c":
-        from grindfmu.build_tools.export.c_fmu import build_all_c as build_all
-    else:
-        from grindfmu.build_tools.export.python_fmu import build_all
+    from grindfmu.build_tools.export.fmus import build_all
+    from grindfmu.fmu_src.controller.planner_files import given_planner
     from grindfmu.modeldescription import fmu_problems
+    options = {CONTROLLER: given_planner(args.planner)} if args.planner else {}
     bad = 0
-    for _name, path in build_all(args.out, planner=args.planner, fmi_version=args.fmi_version).items():
+    for path in build_all(args.out, runtime=args.runtime, fmi_version=args.fmi_version, options=options).values():
         problems = fmu_problems(path)
         bad += len(problems)
         print(f"wrote {path}" + (f" ({len(problems)} validation problems)" if problems else ""))
@@ -210,19 +213,20 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def assignments(texts: list[str]) -> tuple[dict, dict]:
     """The ``--set NAME=VALUE`` values, checked against the spec: (controller values, plant values)."""
-    from grindfmu.build_tools.fmu_parameters import parse_assignment
-    values: dict[str, dict] = {"controller": {}, "plant": {}}
+    from grindfmu.build_tools.cosim.parameters import parse_assignment
+    values: dict[str, dict] = {CONTROLLER: {}, PLANT: {}}
     for text in texts:
         component, name, value = parse_assignment(text)
-        if component == "controller" and name in ("tracker", "planner_model"):
+        if component == CONTROLLER and name in ("tracker", "planner_model"):
             option = "--tracker" if name == "tracker" else "--planner"
             raise DataError(f"--set {text}: choose the {name.split('_')[0]} with {option}, which also names the "
                             "output files")
         values[component][name] = value
-    return values["controller"], values["plant"]
+    return values[CONTROLLER], values[PLANT]
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from grindfmu.build_tools.report.runs import write_run
     settings = SimulationSettings(stop_time=args.stop, step=args.step, engine=args.engine,
                                   fmu_dir=Path(args.fmu_dir) if args.fmu_dir else None, fmi_version=args.fmi_version)
     controller_values, set_plant = assignments(args.set)
@@ -231,12 +235,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.sensor_noise:
         plant_values.update(SENSOR_NOISE)
     plant_values.update(set_plant)
-    result = run_case(case, args.tracker, settings, out_dir=args.out, planner=args.planner,
-                      force_trim=args.force_trim, controller_values=controller_values, plant_values=plant_values,
-                      progress=not args.quiet)
+    result = run_case(case, args.tracker, settings, planner=args.planner, force_trim=args.force_trim,
+                      controller_values=controller_values, plant_values=plant_values, progress=not args.quiet)
     print(f"{result.title} ({args.engine} engine, step {args.step:g} s)")
     print(format_metrics(result.metrics))
-    for path in result.files:
+    for path in write_run(result, args.out):
         print(f"wrote {path}")
     if args.json:
         print(json.dumps(_json_safe(result.summary())))
@@ -269,17 +272,16 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 def cmd_ssp(args: argparse.Namespace) -> int:
     from grindfmu.build_tools.cosim.ssp import write_ssp
-    from grindfmu.build_tools.cosim.system import CONTROLLER, PLANT
-    from grindfmu.build_tools.export.cache import fmus_for
-    fmus = fmus_for(args.fmu_dir, fmi_version=args.fmi_version)
-    path = write_ssp(args.out, {CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},
-                     step=args.step, stop_time=args.stop)
+    from grindfmu.build_tools.experiments.cases import get_case
+    from grindfmu.build_tools.export.fmus import fmus_for
+    step = get_case("step")
+    fmus = fmus_for(args.fmu_dir, fmi_version=None if args.fmu_dir else args.fmi_version)
+    path = write_ssp(args.out, fmus, name=step.name, signals=step.signals, step=args.step, stop_time=args.stop)
     print(f"wrote {path}")
     return 0
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from grindfmu.build_tools.experiments.plant_variants import read_plant_params
     from grindfmu.build_tools.identification.recording import record, write_bench_csv
     plant = read_plant_params(args.plant_params) if args.plant_params else None
     data = record(args.signal, seed=args.seed, duration=args.duration, plant=plant,
@@ -346,6 +348,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    from grindfmu.build_tools.report.sweep_report import write_report
     from grindfmu.build_tools.sweep.file import read_sweep
     from grindfmu.build_tools.sweep.run import run_sweep
     sweep = read_sweep(args.file).replace(samples=args.samples, seed=args.seed, stop=args.stop)
@@ -354,6 +357,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                         workers=args.workers, batch_size=args.batch_size, retries=args.retries,
                         fmu_dir=args.fmu_dir, table_format=args.format, retry_failed=args.retry_failed,
                         progress=not args.quiet)
+    write_report(sweep, outcome, out, engine=args.engine, runtime=args.runtime)
     print(f"{sweep.name}: {outcome.samples} samples, {outcome.ok} ok, {outcome.failed} failed; ran {outcome.ran} "
           f"in {outcome.run_time_s:.1f} s ({outcome.samples_per_s:.2f} samples/s)")
     for path in (outcome.results, outcome.summary, *outcome.plots):
@@ -461,7 +465,8 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--quiet", action="store_true", help="no progress bar")
     tune.set_defaults(func=cmd_tune)
 
-    build = sub.add_parser("build", help="build and validate GrindingController.fmu and PneumaticPlant.fmu")
+    build = sub.add_parser("build", help="build and validate "
+                           + " and ".join(f"{e.name}.fmu" for e in MODELS.values()))
     build.add_argument("--out", default="out/fmus", help="folder for the FMUs")
     build.add_argument("--planner", metavar="JSON", help="an identified hysteresis model (grindfmu identify) "
                        "to ship in the controller and select (default: the static line, with the default "

@@ -18,7 +18,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from grindfmu.build_tools.export.cache import RUNTIMES
+from grindfmu.build_tools.export.fmus import RUNTIMES
 from grindfmu.build_tools.files import write_text
 from grindfmu.fmu_src.controller.interface import CONTROLLER
 from grindfmu.fmu_src.plant.interface import PLANT
@@ -110,8 +110,8 @@ def studies_findings(results: dict[str, list[dict]]) -> str:
     """
     import numpy as np
 
+    from grindfmu.build_tools.report.sweep_report import EXAMPLES, pass_rates, rank_correlations
     from grindfmu.build_tools.sweep.file import read_sweep
-    from grindfmu.build_tools.sweep.report import EXAMPLES, pass_rates, rank_correlations
 
     robust_sweep, gain_sweep = (read_sweep(EXAMPLES / name) for name in STUDY_RESULTS)
     rows, grid = results["sweep_robustness.toml"], results["sweep_gain_map.toml"]

@@ -1,51 +1,23 @@
-"""Run the 40 N step with a minimal hand-written fmpy master: two FMU2Slave instances, controller then plant.
+"""Run the 40 N step with a minimal hand-written fmpy master: two FMU instances, controller then plant.
 
-This is the smallest loop that couples the two FMUs. It shows what
-``build_tools.cosim.master.cosimulate`` does in full (that one also records every output and
-checks every status). Value references are looked up by name in each FMU's model
-description, never hard-coded. At each step t_k the controller reads the plant's
-pressure and force at t_k and steps, then the plant reads the new voltage and steps to
-t_k+1 (Gauss-Seidel).
+This is the smallest loop that couples the two FMUs. Each FMU is an
+``FmuInstance`` (``build_tools/cosim/instance.py``), grindfmu's thin wrapper of fmpy's
+``FMU2Slave``/``FMU3Slave``: value references are looked up by name in each FMU's model
+description, never hard-coded, and every call returns its FMI status. At each step t_k
+the controller reads the plant's pressure and force at t_k and steps, then the plant
+reads the new voltage and steps to t_k+1 (Gauss-Seidel). ``build_tools.cosim.master``
+does the same in full (every output recorded, every status checked).
 
 Run it with ``python examples/run_fmpy_master.py``; it builds the FMUs on first use.
 """
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-
-from grindfmu.build_tools.export.cache import fmus_for
+from grindfmu.build_tools.cosim.instance import FmuInstance
+from grindfmu.build_tools.export.fmus import fmus_for
 
 STEP_FORCE = 40.0  # [N], from t > 0 on (0 N at t = 0, as in case 1)
-
-
-class Slave:
-    """One FMU instance whose variables are addressed by name."""
-
-    def __init__(self, fmu_path: Path, instance_name: str):
-        description = read_model_description(str(fmu_path))
-        self.vr = {v.name: v.valueReference for v in description.modelVariables}
-        self.unzipdir = extract(str(fmu_path))
-        self.fmu = FMU2Slave(guid=description.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=description.coSimulation.modelIdentifier,
-                             instanceName=instance_name)
-        self.fmu.instantiate()
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-
-    def set(self, **values: float) -> None:
-        self.fmu.setReal([self.vr[n] for n in values], list(values.values()))
-
-    def get(self, *names: str) -> list[float]:
-        return self.fmu.getReal([self.vr[n] for n in names])
-
-    def free(self) -> None:
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-        shutil.rmtree(self.unzipdir, ignore_errors=True)
 
 
 def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, stop_time: float = 2.0,
@@ -69,29 +41,30 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, stop_time
         ``pressure``, ``voltage`` lists, one row per step from t = 0).
     """
     fmus = fmus_for(fmu_dir)
-    controller = Slave(fmus["GrindingController"], "controller")
-    plant = Slave(fmus["PneumaticPlant"], "plant")
+    controller = FmuInstance(fmus["controller"], "controller")
+    plant = FmuInstance(fmus["plant"], "plant")
     try:
         # the plant's initial outputs depend on its parameters only; the controller starts from them
-        plant.fmu.exitInitializationMode()
-        pressure, force = plant.get("pressure", "force")
+        plant.check(plant.start(), "initialization")
+        pressure, force = plant.get_reals(["pressure", "force"])
+        controller.check(controller.enter_initialization(), "initialization")
         controller.set(force_ref=0.0, pressure=pressure, force=force)
-        controller.fmu.exitInitializationMode()
+        controller.check(controller.exit_initialization(), "exitInitializationMode")
 
         series = {"time": [], "force": [], "pressure": [], "voltage": []}
         n = int(round(stop_time / step))
         for k in range(n + 1):
             t = k * step
             controller.set(force_ref=STEP_FORCE if t > 0.0 else 0.0, pressure=pressure, force=force)
-            controller.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
-            (voltage,) = controller.get("voltage")
+            controller.check(controller.step(t, step), f"doStep at t = {t:g} s")
+            voltage = controller.get("voltage")
             for name, value in zip(series, (t, force, pressure, voltage)):
                 series[name].append(value)
             if k == n:
                 break
             plant.set(voltage=voltage)
-            plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
-            pressure, force = plant.get("pressure", "force")
+            plant.check(plant.step(t, step), f"doStep at t = {t:g} s")
+            pressure, force = plant.get_reals(["pressure", "force"])
     finally:
         controller.free()
         plant.free()

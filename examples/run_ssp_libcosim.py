@@ -16,8 +16,8 @@ import tempfile
 from pathlib import Path
 
 from grindfmu.build_tools.cosim.ssp import simulate_ssp_libcosim, write_ssp
-from grindfmu.build_tools.cosim.system import COMPONENTS
-from grindfmu.build_tools.export.cache import fmus_for
+from grindfmu.build_tools.experiments.cases import get_case
+from grindfmu.build_tools.export.fmus import fmus_for
 
 
 def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, ssp_path: str | Path | None = None,
@@ -42,11 +42,11 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, ssp_path:
         ``final_force_N``, ``max_pressure_bar``, ``samples`` and ``series`` (``time`` and
         ``component.output`` arrays, one sample per step after t = 0).
     """
-    built = fmus_for(fmu_dir)
-    fmus = {component: built[model] for component, model in COMPONENTS.items()}
+    fmus = fmus_for(fmu_dir)
+    case = get_case("step")
     with tempfile.TemporaryDirectory(prefix="grindfmu_ssp_") as tmp:
         target = Path(ssp_path) if ssp_path else Path(tmp) / "loop.ssp"
-        write_ssp(target, fmus, step=step, stop_time=stop_time, case="step")
+        write_ssp(target, fmus, name=case.name, signals=case.signals, step=step, stop_time=stop_time)
         series = simulate_ssp_libcosim(target, stop_time, step)
     result = {"final_force_N": float(series["plant.force"][-1]),
               "max_pressure_bar": float(series["plant.pressure"].max()),

@@ -23,7 +23,7 @@ import numpy as np
 from fmpy import read_model_description, simulate_fmu
 from fmpy.util import read_csv
 
-from grindfmu.build_tools.export.cache import fmus_for
+from grindfmu.build_tools.export.fmus import fmus_for
 from grindfmu.build_tools.files import write_text
 
 PERIOD = 1e-3  #: the controller's sampling period T [s]
@@ -76,7 +76,7 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None,
         ``voltage_min_V``, ``voltage_max_V``, ``voltage_mean_V``, ``voltage_final_V``,
         ``pressure_ref_final_bar``, ``samples`` and ``result`` (fmpy's structured array).
     """
-    controller = fmus_for(fmu_dir)["GrindingController"]
+    controller = fmus_for(fmu_dir)["controller"]
     with tempfile.TemporaryDirectory(prefix="grindfmu_csv_") as tmp:
         csv_file = Path(csv_path) if csv_path else write_example_csv(Path(tmp) / "measured_pressure.csv")
         signals = read_inputs(csv_file, controller)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from grindfmu.build_tools.cosim.master import ClosedLoop
 from grindfmu.build_tools.experiments.cases import get_case
-from grindfmu.build_tools.export.cache import fmus_for
+from grindfmu.build_tools.export.fmus import fmus_for
 
 WARM_UP_S = 10.0
 
@@ -62,7 +62,7 @@ def main(show_plot: bool = False, *, duration: float = 3600.0, fmu_dir: str | Pa
     def signals(t: float) -> dict:
         return base.signals(t % period)
 
-    loop = ClosedLoop({"controller": fmus["GrindingController"], "plant": fmus["PneumaticPlant"]}, step=step)
+    loop = ClosedLoop(fmus, step=step)
     n = int(round(duration / step))
     i_ref, i_force = loop.columns.index("force_ref"), loop.columns.index("force")
     nan_count, max_error, last_errors = 0, 0.0, []

@@ -17,7 +17,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-from .parameters import fmi_name
+from .parameters import ParameterError, fmi_name
 
 BAR = 1e5  #: Pa per bar: the one home of the factor (the models and UNITS use it)
 
@@ -97,6 +97,47 @@ class Variable:
     enum: tuple[str, ...] | None = None
     depends_on: tuple[str, ...] = ()
     initial_depends_on: tuple[str, ...] | None = None
+
+    def convert(self, value: Any) -> Any:
+        """``value`` in this variable's Python type: float, int, bool or str.
+
+        An Enumeration takes its value or an item's name; a Real takes any int or float;
+        nothing takes a bool but a Boolean. Bounds are not checked here
+        (:func:`fmu_src.parameters.check_bounds` checks them on the parameter dataclass).
+
+        Raises
+        ------
+        ParameterError
+            Naming the variable and the value.
+        """
+        kind = self.type
+        if kind == "Boolean":
+            if isinstance(value, bool):
+                return value
+            wanted = "true or false"
+        elif kind == "String":
+            if isinstance(value, str):
+                return value
+            wanted = "a string"
+        elif isinstance(value, bool):
+            wanted = {"Real": "a number", "Integer": "an integer"}.get(kind, "one of " + ", ".join(self.enum or ()))
+        elif kind == "Enumeration" and isinstance(value, str):
+            if value in self.enum:
+                return self.enum.index(value)
+            wanted = "one of " + ", ".join(self.enum)
+        elif kind == "Enumeration":  # its range is the parameter dataclass's to check, with the others
+            if isinstance(value, int):
+                return value
+            wanted = "one of " + ", ".join(f"{k} ({item})" for k, item in enumerate(self.enum))
+        elif kind == "Integer":
+            if isinstance(value, int):
+                return value
+            wanted = "an integer"
+        else:
+            if isinstance(value, (int, float)):
+                return float(value)
+            wanted = "a number"
+        raise ParameterError(f"{self.causality} {self.name} = {value!r} is not {wanted}")
 
 
 @dataclass(frozen=True)

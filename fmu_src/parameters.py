@@ -14,6 +14,16 @@ from typing import Any
 FMI_NAME_OF_FIELD = {"lambda_": "lambda"}
 
 
+class ParameterError(ValueError):
+    """A parameter value that is unknown, of the wrong type, out of its bounds or inconsistent.
+
+    The message names every parameter at fault. The FMUs' runtime logs it as it is
+    (no traceback): it is an error the model expects.
+    """
+
+    fmi_expected = True
+
+
 def param(default: Any, unit: str | None, description: str, *,
           min: float | None = None, max: float | None = None,
           tunable: bool = False, enum: tuple[str, ...] | None = None) -> Any:

@@ -12,33 +12,28 @@ def pytest_configure(config):
 
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
-    """The two default Python-backed FMUs, freshly built: model name -> path."""
-    from grindfmu.build_tools.export.python_fmu import build_all
+    """The two default Python-backed FMUs, freshly built: component name -> path."""
+    from grindfmu.build_tools.export.fmus import build_all
     return build_all(tmp_path_factory.mktemp("fmus"))
-
-
-def by_component(fmus):
-    """Model name -> path, keyed by component name instead, as the master takes them."""
-    return {"controller": fmus["GrindingController"], "plant": fmus["PneumaticPlant"]}
 
 
 @pytest.fixture(scope="session")
 def loop_fmus(fmus):
-    """The default FMUs keyed by component name, as the master takes them."""
-    return by_component(fmus)
+    """The default FMUs (component name -> path), as the master takes them."""
+    return fmus
 
 
 @pytest.fixture(scope="session")
 def c_fmus(tmp_path_factory):
-    """Both default C twins: model name -> path."""
-    from grindfmu.build_tools.export.c_fmu import build_all_c
-    return build_all_c(tmp_path_factory.mktemp("c_fmus"))
+    """Both default C twins: component name -> path."""
+    from grindfmu.build_tools.export.fmus import build_all
+    return build_all(tmp_path_factory.mktemp("c_fmus"), runtime="c")
 
 
 @pytest.fixture(scope="session")
 def c_loop(c_fmus):
-    """The C twins keyed by component name."""
-    return by_component(c_fmus)
+    """The C twins (component name -> path)."""
+    return c_fmus
 
 
 @pytest.fixture(params=["python", "c"])

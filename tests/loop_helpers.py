@@ -1,8 +1,8 @@
 """Helpers the FMU tests share: a small dRNN-PI planner and the state round trip of a closed loop."""
 from grindfmu.build_tools.cosim.master import ClosedLoop
 from grindfmu.build_tools.experiments.run import FORCE_TRIM, SENSOR_NOISE
-from grindfmu.build_tools.export.python_fmu import DEFAULT_PLANNER
 from grindfmu.fmu_src.controller.hysteresis import DRNNPIModel
+from grindfmu.fmu_src.controller.planner_files import SHIPPED as DEFAULT_PLANNER
 
 #: every option on: the shipped dRNN-PI planner, the force trim, the sensor noise
 EVERY_OPTION = {"controller": {"planner_model": DEFAULT_PLANNER.name, **FORCE_TRIM}, "plant": SENSOR_NOISE}

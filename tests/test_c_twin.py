@@ -14,17 +14,19 @@ from loop_helpers import check_round_trip_with_every_option, drnn_planner, state
 from lxml import etree
 
 from grindfmu.build_tools.cli import main
-from grindfmu.build_tools.cosim.master import Component, cosimulate
+from grindfmu.build_tools.cosim.instance import FmuInstance
+from grindfmu.build_tools.cosim.master import cosimulate
 from grindfmu.build_tools.cosim.native import compile_master, run_master
 from grindfmu.build_tools.experiments.cases import CASES, get_case
-from grindfmu.build_tools.export.c_fmu import build_c_fmu, gcc_command, shipped_planner
+from grindfmu.build_tools.export.c_fmu import build_c_fmu, gcc_command
 from grindfmu.build_tools.export.python_fmu import build_fmu
 from grindfmu.build_tools.export.sources import pack_fmu
 from grindfmu.fmu_src.controller.hysteresis import DRNNPIModel, PIModel, RBFPIModel
 from grindfmu.fmu_src.controller.model import GrindingControllerModel
 from grindfmu.fmu_src.controller.planner import PlannerParams
+from grindfmu.fmu_src.controller.planner_files import SHIPPED
 from grindfmu.fmu_src.controller.trackers import TrackerParams
-from grindfmu.fmu_src.registry import SPECS
+from grindfmu.fmu_src.registry import MODELS
 from grindfmu.modeldescription import fmu_problems
 
 pytestmark = pytest.mark.integration
@@ -41,9 +43,14 @@ PLANT_OUT = ("pressure", "force", "position", "cylinder_force")
 
 
 PLANNER = {"planner_model": "planner.json"}
-#: the dRNN-PI every controller FMU ships (build_tools/data), selected at run time in both twins
-SHIPPED_MODEL, SHIPPED_NAME = shipped_planner("GrindingController")
-PLANNERS = ["static", "drnn"] + (["shipped"] if SHIPPED_MODEL is not None else [])
+#: the dRNN-PI every controller FMU ships, selected at run time in both twins
+SHIPPED_NAME = SHIPPED.name
+PLANNERS = ["static", "drnn", "shipped"]
+
+
+def baked(model) -> dict:
+    """The build options of a controller C twin that bakes ``model`` and selects it."""
+    return {"start_values": PLANNER, "resources": {PLANNER["planner_model"]: json.dumps(model.to_dict()).encode()}}
 
 
 # ------------------------------------------------------------------ fixtures
@@ -51,10 +58,9 @@ PLANNERS = ["static", "drnn"] + (["shipped"] if SHIPPED_MODEL is not None else [
 def drnn_controllers(tmp_path_factory):
     """The dRNN-PI controller as a Python FMU and as a C FMU, both planning with it by default."""
     model = drnn_planner()
-    py = build_fmu("GrindingController", tmp_path_factory.mktemp("py_drnn"), start_values=PLANNER,
+    py = build_fmu("controller", tmp_path_factory.mktemp("py_drnn"), start_values=PLANNER,
                    resources={"planner.json": json.dumps(model.to_dict()).encode()})
-    c = build_c_fmu("GrindingController", tmp_path_factory.mktemp("c_drnn"), start_values=PLANNER,
-                    planner=model.to_dict())
+    c = build_c_fmu("controller", tmp_path_factory.mktemp("c_drnn"), **baked(model))
     return {"python": py, "c": c}
 
 
@@ -78,31 +84,27 @@ def python_runs(loop_fmus, drnn_controllers):
     runs = {("drnn", name): run for name, run in json.loads(drnn.stdout).items()}
     for name, case in CASES.items():
         runs["static", name] = cosimulate(loop_fmus, case.signals, case.stop_time)
-        if SHIPPED_MODEL is not None:
-            runs["shipped", name] = cosimulate(loop_fmus, case.signals, case.stop_time,
-                                               start_values={"controller": {"planner_model": SHIPPED_NAME}})
+        runs["shipped", name] = cosimulate(loop_fmus, case.signals, case.stop_time,
+                                           start_values={"controller": {"planner_model": SHIPPED_NAME}})
     return runs
 
 
 # ------------------------------------------------------------------ replay helpers
 def _replay(component, path, run, inputs, outputs, start_values=None, *, plant=False):
     """One C FMU alone, fed the inputs of every step of ``run`` (see replay_controller, replay_plant)."""
-    comp = Component(component, path)
+    comp = FmuInstance(path, component)
     try:
-        s = comp.slave
-        in_vrs, out_vrs = [comp.vr(n) for n in inputs], [comp.vr(n) for n in outputs]
+        io = comp.real_io(inputs, outputs)
         rows = [list(r) for r in zip(*(run[n] for n in inputs))]
-        s.setupExperiment(startTime=0.0)
-        comp.set(start_values or {})
-        s.enterInitializationMode()
+        comp.check(comp.enter_initialization(start_values), "initialization")
         # the plant sees the master's voltage before the controller's first output: 0 V
-        s.setReal(in_vrs, [0.0] + rows[0][1:] if plant else rows[0])
-        s.exitInitializationMode()
-        out = {n: [v] for n, v in zip(outputs, s.getReal(out_vrs))} if plant else {n: [] for n in outputs}
+        io.set([0.0] + rows[0][1:] if plant else rows[0])
+        comp.check(comp.exit_initialization(), "exitInitializationMode")
+        out = {n: [v] for n, v in zip(outputs, io.get())} if plant else {n: [] for n in outputs}
         for k, row in enumerate(rows[:-1] if plant else rows):
-            s.setReal(in_vrs, row)
-            s.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
-            for n, value in zip(outputs, s.getReal(out_vrs)):
+            io.set(row)
+            io.step(k * H, H)
+            for n, value in zip(outputs, io.get()):
                 out[n].append(value)
         return out
     finally:
@@ -131,7 +133,7 @@ def relative_error(a, b):
 @pytest.mark.parametrize("planner", PLANNERS)
 def test_c_controller_voltage_matches_the_python_controller_at_every_step_of_every_case(
         planner, c_fmus, drnn_controllers, python_runs):
-    path = drnn_controllers["c"] if planner == "drnn" else c_fmus["GrindingController"]
+    path = drnn_controllers["c"] if planner == "drnn" else c_fmus["controller"]
     start_values = {"planner_model": SHIPPED_NAME} if planner == "shipped" else None
     for name in CASES:
         run = python_runs[planner, name]
@@ -151,7 +153,7 @@ def test_c_controller_voltage_matches_the_python_controller_at_every_step_of_eve
 def test_c_plant_outputs_match_the_python_plant_at_every_step_of_every_case(planner, c_fmus, python_runs):
     for name in CASES:
         run = python_runs[planner, name]
-        got = replay_plant(c_fmus["PneumaticPlant"], run)
+        got = replay_plant(c_fmus["plant"], run)
         for n in PLANT_OUT:
             assert len(got[n]) == len(run[n])
             assert relative_error(got[n], run[n]) <= RELATIVE_TOLERANCE, (planner, name, n)
@@ -168,7 +170,7 @@ def test_the_all_c_closed_loop_reproduces_the_python_closed_loop_under_the_same_
 
 @pytest.mark.parametrize("tracker", ["psmc", "pid", "pd", "classic_psmc"])
 def test_the_c_loop_equals_the_python_loop_with_trim_sensor_noise_and_a_plant_variant(tracker, c_loop, loop_fmus):
-    from grindfmu.build_tools.experiments.plant_variants import plant_variant
+    from grindfmu.build_tools.cosim.variants import plant_variant
     from grindfmu.fmu_src.controller.trackers import tracker_index
     controller = {"tracker": tracker_index(tracker), "force_trim_kp": 0.5, "force_trim_gain": 20.0,
                   "planner_model": SHIPPED_NAME or ""}
@@ -191,7 +193,7 @@ def test_the_c_loop_equals_the_python_loop_with_trim_sensor_noise_and_a_plant_va
                            "V": [[0.001, -0.002, 0.0005], [0.0, 0.001, -0.001]]}),
 ], ids=["pi", "rbf-pi", "drnn-pi-with-rbf-part"])
 def test_baked_pi_rbf_pi_and_superset_drnn_pi_planners_plan_as_the_python_models(model, tmp_path, python_runs):
-    path = build_c_fmu("GrindingController", tmp_path, start_values=PLANNER, planner=model.to_dict())
+    path = build_c_fmu("controller", tmp_path, **baked(model))
     run = {n: v[:3000] for n, v in python_runs["static", "multisine"].items()}
     got = replay_controller(path, run)
     reference = GrindingControllerModel(inverse=type(model).from_dict(model.to_dict()))
@@ -200,19 +202,19 @@ def test_baked_pi_rbf_pi_and_superset_drnn_pi_planners_plan_as_the_python_models
 
 
 # ------------------------------------------------------------------ the model description
-@pytest.mark.parametrize("model", ["GrindingController", "PneumaticPlant"])
+@pytest.mark.parametrize("model", list(MODELS))
 def test_fmpy_validate_and_grindfmu_validate_pass_for_the_c_fmus(model, c_fmus, drnn_controllers, capsys):
-    paths = [c_fmus[model]] + ([drnn_controllers["c"]] if model == "GrindingController" else [])
+    paths = [c_fmus[model]] + ([drnn_controllers["c"]] if model == "controller" else [])
     for path in paths:
         result = subprocess.run([sys.executable, "-m", "fmpy.cli", "validate", str(path)],
                                 capture_output=True, text=True)
         assert result.returncode == 0 and "No problems found" in result.stdout, result.stdout + result.stderr
-        assert fmu_problems(path, spec=SPECS[model]) == []
+        assert fmu_problems(path, spec=MODELS[model].spec) == []
     assert main(["validate", *map(str, paths)]) == 0
     assert "no problems found" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("model", ["GrindingController", "PneumaticPlant"])
+@pytest.mark.parametrize("model", list(MODELS))
 def test_the_model_description_comes_from_the_same_spec_as_the_python_fmu(model, c_fmus, fmus):
     c_md, py_md = read_model_description(str(c_fmus[model])), read_model_description(str(fmus[model]))
 
@@ -220,7 +222,7 @@ def test_the_model_description_comes_from_the_same_spec_as_the_python_fmu(model,
         return [(v.name, v.valueReference, v.causality, v.variability, v.type, v.unit, v.start)
                 for v in md.modelVariables]
     assert as_tuples(c_md) == as_tuples(py_md)
-    assert [(v.name, i) for i, v in enumerate(SPECS[model].variables)] == [
+    assert [(v.name, i) for i, v in enumerate(MODELS[model].spec.variables)] == [
         (v.name, v.valueReference) for v in c_md.modelVariables]
     with zipfile.ZipFile(c_fmus[model]) as z:
         names = set(z.namelist())
@@ -231,9 +233,9 @@ def test_the_model_description_comes_from_the_same_spec_as_the_python_fmu(model,
     assert cs.get("canGetAndSetFMUstate") == cs.get("canSerializeFMUstate") == "true"
     sources = [f.get("name") for f in cs.findall("SourceFiles/File")]
     assert sources and all(f"sources/{s}" in names for s in sources)
-    assert f"binaries/linux64/{model}.so" in names and "sources/README.txt" in names
+    assert f"binaries/linux64/{MODELS[model].name}.so" in names and "sources/README.txt" in names
     # the value references in C are generated from the spec, not written by hand
-    for vr, v in enumerate(SPECS[model].variables):
+    for vr, v in enumerate(MODELS[model].spec.variables):
         assert f"#define VR_{v.name} {vr}u" in config
     assert f'#define MODEL_GUID "{root.get("guid")}"' in config
 
@@ -241,8 +243,8 @@ def test_the_model_description_comes_from_the_same_spec_as_the_python_fmu(model,
 def test_grindfmu_build_runtime_c_writes_the_same_bytes_as_build_c_fmu(c_fmus, tmp_path, capsys):
     assert main(["build", "--runtime", "c", "--out", str(tmp_path)]) == 0
     assert "validation problems" not in capsys.readouterr().out
-    for model, path in c_fmus.items():
-        assert (tmp_path / f"{model}.fmu").read_bytes() == Path(path).read_bytes()
+    for path in c_fmus.values():
+        assert (tmp_path / Path(path).name).read_bytes() == Path(path).read_bytes()
 
 
 # ------------------------------------------------------------------ FMU state
@@ -263,13 +265,13 @@ def test_fmu_state_round_trip_is_bit_identical_with_the_trim_the_drnn_planner_an
 
 # ------------------------------------------------------------------ discipline
 def test_controllers_with_different_parameters_share_one_library_and_keep_their_own_state(c_fmus, slaves):
-    unzipdir = extract(str(c_fmus["GrindingController"]))
+    unzipdir = extract(str(c_fmus["controller"]))
     setups = {"a": ({}, TrackerParams(), PlannerParams()),                                  # PSMC
               "b": ({"kp": 5.0, "tracker": 1}, TrackerParams(kp=5.0, tracker=1), PlannerParams()),  # PID
               "c": ({"tracker": 2, "force_trim_gain": 5.0}, TrackerParams(tracker=2),           # PD, trim
                     PlannerParams(force_trim_gain=5.0))}
     try:
-        made = {name: Slave(c_fmus["GrindingController"], unzipdir=unzipdir, name=name) for name in setups}
+        made = {name: Slave(c_fmus["controller"], unzipdir=unzipdir, name=name) for name in setups}
         slaves.extend(made.values())
         assert len({s.fmu.dll._handle for s in made.values()}) == 1  # one dlopen: global state would be shared
         for name, s in made.items():
@@ -303,9 +305,9 @@ def cosim_inputs(case):
     return _CLOSED_LOOP_CACHE[case.name]
 
 
-@pytest.mark.parametrize("model", ["GrindingController", "PneumaticPlant"])
+@pytest.mark.parametrize("model", list(MODELS))
 def test_the_binaries_have_no_writable_globals_and_do_not_link_libpython(model, c_fmus, tmp_path):
-    binary, ldd = binary_in(c_fmus[model], model, tmp_path)
+    binary, ldd = binary_in(c_fmus[model], MODELS[model].name, tmp_path)
     assert "libpython" not in ldd
     table = subprocess.run(["nm", "-f", "sysv", str(binary)], capture_output=True, text=True).stdout
     writable = {line.split("|")[0].strip() for line in table.splitlines()
@@ -317,7 +319,7 @@ def test_the_binaries_have_no_writable_globals_and_do_not_link_libpython(model, 
 
 
 def test_the_drnn_controller_takes_its_baked_planner_or_the_static_line(drnn_controllers, c_fmus, slaves):
-    static = Slave(c_fmus["GrindingController"], name="static")
+    static = Slave(c_fmus["controller"], name="static")
     drnn = Slave(drnn_controllers["c"], name="drnn")
     blank = Slave(drnn_controllers["c"], name="blank")
     slaves.extend([static, drnn, blank])
@@ -332,8 +334,8 @@ def test_the_drnn_controller_takes_its_baked_planner_or_the_static_line(drnn_con
 
 # ------------------------------------------------------------------ no Python needed
 def test_the_native_c_master_runs_the_step_without_python_and_matches_fmpy(c_fmus, c_loop, python_runs, tmp_path):
-    controller = unzip(c_fmus["GrindingController"], tmp_path / "GrindingController")
-    plant = unzip(c_fmus["PneumaticPlant"], tmp_path / "PneumaticPlant")
+    controller = unzip(c_fmus["controller"], tmp_path / "GrindingController")
+    plant = unzip(c_fmus["plant"], tmp_path / "PneumaticPlant")
     master = compile_master(tmp_path)
     for binary in (master, controller / "binaries/linux64/GrindingController.so",
                    plant / "binaries/linux64/PneumaticPlant.so"):
@@ -353,7 +355,7 @@ def test_an_fmu_rebuilt_from_its_sources_with_the_documented_command_runs_identi
         readme = (folder / "sources" / "README.txt").read_text()
         commands = [line.strip() for line in readme.splitlines() if line.strip().startswith("gcc ")]
         assert commands == [gcc_command(model)]  # one line, the one the builder ran
-        binary = folder / "binaries" / "linux64" / f"{model}.so"
+        binary = folder / "binaries" / "linux64" / f"{MODELS[model].name}.so"
         original = binary.read_bytes()
         binary.unlink()
         subprocess.run(shlex.split(commands[0]), cwd=folder, check=True)
@@ -361,5 +363,5 @@ def test_an_fmu_rebuilt_from_its_sources_with_the_documented_command_runs_identi
         entries = {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
         rebuilt[model] = pack_fmu(entries, tmp_path / "rebuilt" / f"{model}.fmu")
     signals = get_case("step").signals
-    again = cosimulate({"controller": rebuilt["GrindingController"], "plant": rebuilt["PneumaticPlant"]}, signals, 2.0)
+    again = cosimulate({"controller": rebuilt["controller"], "plant": rebuilt["plant"]}, signals, 2.0)
     assert again == cosimulate(c_loop, signals, 2.0)

@@ -24,7 +24,7 @@ def load(name: str):
 @pytest.fixture(scope="module")
 def fmu_dir(fmus):
     """The session's freshly built FMUs, run as prebuilt ones."""
-    return fmus["GrindingController"].parent
+    return fmus["controller"].parent
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)

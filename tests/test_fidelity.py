@@ -8,7 +8,7 @@ import functools
 
 import pytest
 
-from grindfmu.build_tools.experiments.plant_variants import plant_variant
+from grindfmu.build_tools.cosim.variants import plant_variant
 from grindfmu.build_tools.experiments.run import SENSOR_NOISE, SimulationSettings, run_case
 
 PYTHON = SimulationSettings(engine="python")

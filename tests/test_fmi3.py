@@ -18,10 +18,9 @@ from grindfmu.build_tools.cli import main
 from grindfmu.build_tools.cosim.master import cosimulate
 from grindfmu.build_tools.cosim.native import compile_master, run_master
 from grindfmu.build_tools.experiments.cases import CASES, get_case
-from grindfmu.build_tools.export.c_fmu import build_all_c
-from grindfmu.build_tools.export.python_fmu import build_all
+from grindfmu.build_tools.export.fmus import build_all
 from grindfmu.build_tools.export.sources import pack_fmu
-from grindfmu.fmu_src.registry import SPECS
+from grindfmu.fmu_src.registry import MODELS
 from grindfmu.modeldescription import fmu_problems
 
 pytestmark = pytest.mark.integration
@@ -33,7 +32,7 @@ OK, ERROR = 0, 3
 def fmi3(tmp_path_factory):
     """runtime -> model -> FMI 3.0 FMU, for the embedded-Python runtime and the C twins."""
     return {"python": build_all(tmp_path_factory.mktemp("py3"), fmi_version=3),
-            "c": build_all_c(tmp_path_factory.mktemp("c3"), fmi_version=3)}
+            "c": build_all(tmp_path_factory.mktemp("c3"), runtime="c", fmi_version=3)}
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +41,7 @@ def fmi2(fmus, c_fmus):
 
 
 def loop(fmus):
-    return {"controller": fmus["GrindingController"], "plant": fmus["PneumaticPlant"]}
+    return {"controller": fmus["controller"], "plant": fmus["plant"]}
 
 
 @pytest.mark.parametrize("runtime", ["python", "c"])
@@ -51,14 +50,14 @@ def test_fmpy_and_grindfmu_validate_the_fmi3_fmus_and_their_build_description(fm
         result = subprocess.run([sys.executable, "-m", "fmpy.cli", "validate", str(path)], capture_output=True,
                                 text=True)
         assert result.returncode == 0 and "No problems found" in result.stdout, result.stdout + result.stderr
-        assert fmu_problems(path, spec=SPECS[model]) == []
+        assert fmu_problems(path, spec=MODELS[model].spec) == []
         md = read_model_description(str(path))
         assert md.fmiVersion == "3.0" and md.coSimulation.needsExecutionTool is False
         units = {v.name: v.unit for v in md.modelVariables}
         assert units["pressure"] == "bar" and units["time"] == "s"
         with zipfile.ZipFile(path) as z:
             names = z.namelist()
-            assert f"binaries/x86_64-linux/{model}.so" in names and "sources/buildDescription.xml" in names
+            assert f"binaries/x86_64-linux/{MODELS[model].name}.so" in names and "sources/buildDescription.xml" in names
         sources = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
         assert sources[:2] == ["framework.c", "fmi3_functions.c"]
     assert main(["validate", *map(str, fmi3[runtime].values())]) == 0
@@ -66,7 +65,7 @@ def test_fmpy_and_grindfmu_validate_the_fmi3_fmus_and_their_build_description(fm
 
 
 def test_the_fmi3_description_declares_what_the_fmi2_one_does(fmi3, fmi2):
-    for model in SPECS:
+    for model in MODELS:
         three = read_model_description(str(fmi3["python"][model]))
         two = read_model_description(str(fmi2["python"][model]))
         spelled = {"Float64": "Real", "Enumeration": "Enumeration", "Boolean": "Boolean", "String": "String",
@@ -120,7 +119,7 @@ def test_ecos_runs_the_fmi3_fmus_as_their_fmi2_twins(fmi3, fmi2):
 @pytest.mark.parametrize("runtime", ["python", "c"])
 def test_the_native_master_runs_the_fmi3_fmus_without_python_as_fmpy(fmi3, fmi2, runtime, tmp_path):
     folders = {m: unzip(p, tmp_path / m) for m, p in fmi3[runtime].items()}
-    run = run_master(compile_master(tmp_path), folders["GrindingController"], folders["PneumaticPlant"])
+    run = run_master(compile_master(tmp_path), folders["controller"], folders["plant"])
     assert "FMI 3.0 and 3.0" in run.stdout and run.libpython_loaded == (runtime == "python")
     assert run.force == cosimulate(loop(fmi3[runtime]), get_case("step").signals, 2.0)["force"][-1]
 
@@ -133,17 +132,17 @@ def test_an_fmi3_fmu_rebuilt_from_its_sources_runs_identically(fmi3, runtime, tm
         folder = unzip(fmu, tmp_path / "gcc" / model)
         readme = (folder / "sources" / "README.txt").read_text()
         command = next(line.strip() for line in readme.splitlines() if line.strip().startswith("gcc "))
-        binary = folder / "binaries" / "x86_64-linux" / f"{model}.so"
+        binary = folder / "binaries" / "x86_64-linux" / f"{MODELS[model].name}.so"
         original = binary.read_bytes()
         binary.unlink()
         subprocess.run(shlex.split(command), cwd=folder, check=True)
         assert binary.read_bytes() == original  # the documented command is the one the builder ran
         tool = unzip(fmu, tmp_path / "fmpy" / model)  # and a tool that compiles from buildDescription.xml
-        (tool / "binaries" / "x86_64-linux" / f"{model}.so").unlink()
+        (tool / "binaries" / "x86_64-linux" / f"{MODELS[model].name}.so").unlink()
         (tmp_path / "cmake" / model).mkdir(parents=True)
         build_platform_binary(str(tool), build_dir=str(tmp_path / "cmake" / model))
         entries = {str(p.relative_to(tool)): p.read_bytes() for p in tool.rglob("*") if p.is_file()}
-        rebuilt[model] = pack_fmu(entries, tmp_path / "rebuilt" / f"{model}.fmu")
+        rebuilt[model] = pack_fmu(entries, tmp_path / "rebuilt" / Path(fmu).name)
     signals = get_case("step").signals
     assert cosimulate(loop(rebuilt), signals, 2.0) == cosimulate(loop(fmi3[runtime]), signals, 2.0)
 
@@ -260,7 +259,7 @@ def standard_functions():
 
 
 @pytest.mark.parametrize("runtime", ["python", "c"])
-@pytest.mark.parametrize("model", ["GrindingController", "PneumaticPlant"])
+@pytest.mark.parametrize("model", list(MODELS))
 def test_every_fmi3_function_returns_ok_or_an_error_with_a_message_and_never_aborts(fmi3, runtime, model):
     path = fmi3[runtime][model]
     md = read_model_description(str(path))
@@ -270,7 +269,8 @@ def test_every_fmi3_function_returns_ok_or_an_error_with_a_message_and_never_abo
     def record(env, status, category, message):
         messages.append((status, message.decode()))
     log = fmi3LogMessageCallback(record)
-    fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=model, instanceName="every")
+    fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
+                     instanceName="every")
     for name in ("fmi3InstantiateModelExchange", "fmi3InstantiateScheduledExecution"):
         function = fmu.dll[name]
         function.restype = ctypes.c_void_p

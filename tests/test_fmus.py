@@ -8,23 +8,24 @@ from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
-from fmpy.fmi1 import FMICallException
 from loop_helpers import check_round_trip_with_every_option, drnn_planner, state_round_trip
 
 from grindfmu.build_tools.cli import main
-from grindfmu.build_tools.cosim.master import Component, cosimulate
+from grindfmu.build_tools.cosim.instance import FmuInstance
+from grindfmu.build_tools.cosim.master import cosimulate
+from grindfmu.build_tools.errors import SimulationError
 from grindfmu.build_tools.experiments.cases import get_case
 from grindfmu.build_tools.export.python_fmu import build_fmu
 from grindfmu.fmu_src.closed_loop import run_closed_loop
 from grindfmu.fmu_src.controller.model import GrindingControllerModel
 from grindfmu.fmu_src.controller.trackers import TrackerParams
-from grindfmu.fmu_src.registry import SPECS
+from grindfmu.fmu_src.registry import MODELS
 
 pytestmark = pytest.mark.integration
 FMPY = [sys.executable, "-m", "fmpy.cli"]
 
 
-@pytest.mark.parametrize("model", ["GrindingController", "PneumaticPlant"])
+@pytest.mark.parametrize("model", list(MODELS))
 def test_fmpy_validate_reports_no_problems(fmus, model):
     result = subprocess.run(FMPY + ["validate", str(fmus[model])], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
@@ -32,9 +33,9 @@ def test_fmpy_validate_reports_no_problems(fmus, model):
 
 
 def test_grindfmu_validate_passes_and_fails_on_a_broken_fmu(fmus, tmp_path, capsys):
-    assert main(["validate", str(fmus["GrindingController"]), str(fmus["PneumaticPlant"])]) == 0
+    assert main(["validate", str(fmus["controller"]), str(fmus["plant"])]) == 0
     broken = tmp_path / "broken.fmu"
-    with zipfile.ZipFile(fmus["PneumaticPlant"]) as src, zipfile.ZipFile(broken, "w") as dst:
+    with zipfile.ZipFile(fmus["plant"]) as src, zipfile.ZipFile(broken, "w") as dst:
         for item in src.infolist():
             data = src.read(item)
             if item.filename == "modelDescription.xml":
@@ -45,12 +46,12 @@ def test_grindfmu_validate_passes_and_fails_on_a_broken_fmu(fmus, tmp_path, caps
 
 
 def test_units_appear_in_fmpy_info(fmus):
-    result = subprocess.run(FMPY + ["info", str(fmus["PneumaticPlant"])], capture_output=True, text=True)
+    result = subprocess.run(FMPY + ["info", str(fmus["plant"])], capture_output=True, text=True)
     lines = {line.split()[0]: line for line in result.stdout.splitlines() if line.strip()}
     assert " bar " in lines["pressure"] + " "
     assert " N " in lines["force"] + " "
     assert " rad " in lines["angle"] + " "
-    md = read_model_description(str(fmus["GrindingController"]))
+    md = read_model_description(str(fmus["controller"]))
     assert {v.name: v.unit for v in md.modelVariables}["voltage"] == "V"
     assert any(u.name == "rad" and [d.name for d in u.displayUnits] == ["deg"] for u in md.unitDefinitions)
 
@@ -59,37 +60,35 @@ def test_model_description_matches_the_spec_the_slave_registers(fmus):
     for model, path in fmus.items():
         md = read_model_description(str(path))
         assert [(v.name, v.valueReference, v.causality) for v in md.modelVariables] == [
-            (v.name, i, v.causality) for i, v in enumerate(SPECS[model].variables)]
+            (v.name, i, v.causality) for i, v in enumerate(MODELS[model].spec.variables)]
         assert md.defaultExperiment.stepSize == "0.001" or float(md.defaultExperiment.stepSize) == 0.001
 
 
 def test_builds_are_reproducible(fmus, tmp_path):
-    again = build_fmu("PneumaticPlant", tmp_path)
-    assert again.read_bytes() == Path(fmus["PneumaticPlant"]).read_bytes()
+    again = build_fmu("plant", tmp_path)
+    assert again.read_bytes() == Path(fmus["plant"]).read_bytes()
 
 
 def _drive(controllers, plant, steps):
     """Step one plant from the first controller; feed every controller the same inputs."""
     voltages = [[] for _ in controllers]
     for comp in controllers + [plant]:
-        comp.slave.setupExperiment(startTime=0.0)
-        comp.slave.enterInitializationMode()
-    plant.slave.exitInitializationMode()
-    p_vr, f_vr = plant.vr("pressure"), plant.vr("force")
+        comp.check(comp.enter_initialization(), "initialization")
+    plant.check(plant.exit_initialization(), "exitInitializationMode")
     for c in controllers:
-        c.slave.setReal([c.vr("force_ref"), c.vr("pressure")], [0.0, plant.slave.getReal([p_vr])[0]])
-        c.slave.exitInitializationMode()
+        c.set(force_ref=0.0, pressure=plant.get("pressure"))
+        c.check(c.exit_initialization(), "exitInitializationMode")
     inputs = []
     for k in range(steps):
-        p, f = plant.slave.getReal([p_vr, f_vr])
+        p, f = plant.get_reals(["pressure", "force"])
         force_ref = 40.0 if k > 0 else 0.0
         inputs.append((force_ref, p, 0.0, f))
         for c, vs in zip(controllers, voltages):
-            c.slave.setReal([c.vr("force_ref"), c.vr("pressure"), c.vr("angle"), c.vr("force")], list(inputs[-1]))
-            c.slave.doStep(currentCommunicationPoint=k * 1e-3, communicationStepSize=1e-3)
-            vs.append(c.slave.getReal([c.vr("voltage")])[0])
-        plant.slave.setReal([plant.vr("voltage")], [voltages[0][-1]])
-        plant.slave.doStep(currentCommunicationPoint=k * 1e-3, communicationStepSize=1e-3)
+            c.set(dict(zip(("force_ref", "pressure", "angle", "force"), inputs[-1])))
+            c.check(c.step(k * 1e-3, 1e-3), "doStep")
+            vs.append(c.get("voltage"))
+        plant.set(voltage=voltages[0][-1])
+        plant.check(plant.step(k * 1e-3, 1e-3), "doStep")
     return inputs, voltages
 
 
@@ -100,15 +99,14 @@ def _package_of(fmu):
 
 
 def test_two_controllers_and_a_plant_in_one_process_each_return_their_own_outputs(fmus, tmp_path):
-    other = build_fmu("GrindingController", tmp_path, start_values={"kp": 5.0})
-    comps = [Component("a", fmus["GrindingController"]), Component("b", other),
-             Component("plant", fmus["PneumaticPlant"])]
+    other = build_fmu("controller", tmp_path, start_values={"kp": 5.0})
+    comps = [FmuInstance(fmus["controller"], "a"), FmuInstance(other, "b"), FmuInstance(fmus["plant"], "plant")]
     try:
         inputs, (va, vb) = _drive(comps[:2], comps[2], 400)
     finally:
         for c in comps:
             c.free()
-    packages = {_package_of(fmus["GrindingController"]), _package_of(other)}
+    packages = {_package_of(fmus["controller"]), _package_of(other)}
     assert len(packages) == 2 and packages <= set(sys.modules)  # each controller FMU runs its own copy
     for gains, volts in ((TrackerParams(), va), (TrackerParams(kp=5.0), vb)):
         model = GrindingControllerModel(gains)
@@ -150,7 +148,7 @@ def _imports(source: str):
             yield (node.module or "").split(".")[0], node.level
 
 
-@pytest.mark.parametrize("model", ["GrindingController", "PneumaticPlant"])
+@pytest.mark.parametrize("model", list(MODELS))
 def test_bundled_python_imports_only_the_standard_library(fmus, model):
     with zipfile.ZipFile(fmus[model]) as z:
         files = {n: z.read(n).decode() for n in z.namelist() if n.endswith(".py")}
@@ -181,7 +179,7 @@ except Exception as e:
 
 
 def test_a_corrupt_bundled_module_is_reported_on_stderr_with_logging_off(fmus):
-    result = subprocess.run([sys.executable, "-c", CORRUPT, str(fmus["GrindingController"])],
+    result = subprocess.run([sys.executable, "-c", CORRUPT, str(fmus["controller"])],
                             capture_output=True, text=True)
     assert result.returncode == 0  # the host survives
     assert "refused" in result.stdout
@@ -201,8 +199,8 @@ except Exception as e:
 
 
 def test_a_bad_parameter_is_rejected_at_initialization_naming_it_and_the_host_survives(fmus):
-    result = subprocess.run([sys.executable, "-c", BAD_PARAMETER, str(fmus["GrindingController"]),
-                             str(fmus["PneumaticPlant"])], capture_output=True, text=True)
+    result = subprocess.run([sys.executable, "-c", BAD_PARAMETER, str(fmus["controller"]),
+                             str(fmus["plant"])], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr[-2000:]
     assert "refused" in result.stdout
     assert "initialization failed: parameter lambda = 0.0 is below its minimum" in result.stderr
@@ -211,9 +209,9 @@ def test_a_bad_parameter_is_rejected_at_initialization_naming_it_and_the_host_su
 def test_state_round_trip_covers_the_drnn_planner_inside_the_fmu(fmus, tmp_path):
     import json
     model = drnn_planner()
-    controller = build_fmu("GrindingController", tmp_path, start_values={"planner_model": "planner.json"},
+    controller = build_fmu("controller", tmp_path, start_values={"planner_model": "planner.json"},
                            resources={"planner.json": json.dumps(model.to_dict()).encode()})
-    prefix, first, second = state_round_trip({"controller": controller, "plant": fmus["PneumaticPlant"]},
+    prefix, first, second = state_round_trip({"controller": controller, "plant": fmus["plant"]},
                                              get_case("multisine"), 1.0)
     assert first == second
     # the FMU really planned with the dRNN-PI: same plan as the model fed the same forces
@@ -223,7 +221,7 @@ def test_state_round_trip_covers_the_drnn_planner_inside_the_fmu(fmus, tmp_path)
 
 
 def test_a_missing_planner_resource_is_reported_naming_the_parameter(loop_fmus, capfd):
-    with pytest.raises(FMICallException, match="ExitInitializationMode failed"):
+    with pytest.raises(SimulationError, match="exitInitializationMode was refused: .*planner_model = 'missing.json'"):
         cosimulate(loop_fmus, get_case("step").signals, 0.01,
                    start_values={"controller": {"planner_model": "missing.json"}})
     err = capfd.readouterr().err

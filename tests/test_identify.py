@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
+from grindfmu.build_tools.cosim.variants import plant_variant
 from grindfmu.build_tools.errors import DataError, GrindfmuError, IdentificationError
-from grindfmu.build_tools.experiments.plant_variants import plant_params, plant_variant
 from grindfmu.build_tools.identification.data import SKIP
 from grindfmu.build_tools.identification.evaluators import evaluate, input_rate, play_outputs, rmse
 from grindfmu.build_tools.identification.fitters import (
@@ -40,6 +40,7 @@ from grindfmu.build_tools.identification.search import (
 from grindfmu.build_tools.identification.training_record import _Record, default_thresholds
 from grindfmu.fmu_src.controller.hysteresis import DRNNPIModel, PIModel, RBFPIModel
 from grindfmu.fmu_src.plant.model import LOAD_CELL
+from grindfmu.fmu_src.registry import MODELS
 
 T = 1e-3  # s
 
@@ -379,8 +380,8 @@ def test_cylinder_force_follows_the_multisine_target_within_a_few_newtons():
 
 def test_another_cylinder_gets_the_signal_scaled_to_its_own_force_range():
     small = {**plant_variant(0, properties=()), "area": 2.5e-4, "f_0": 45.0}  # a smaller bore, less preload
-    params = plant_params({**small, "contact_mode": LOAD_CELL})
-    assert force_range(plant_params({"contact_mode": LOAD_CELL})) == pytest.approx((-60.0, 150.0))
+    (params,) = MODELS["plant"].params({**small, "contact_mode": LOAD_CELL})
+    assert force_range(MODELS["plant"].params({"contact_mode": LOAD_CELL})[0]) == pytest.approx((-60.0, 150.0))
     lo, hi = force_range(params)
     assert (lo, hi) == pytest.approx((-45.0, 2.5e-4 * 1e5 * 6.0 - 45.0))
     gain, offset = range_map(params)

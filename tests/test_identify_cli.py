@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from grindfmu.build_tools.cli import main
-from grindfmu.build_tools.experiments.plant_variants import plant_variant
-from grindfmu.build_tools.export.python_fmu import DEFAULT_PLANNER, PLANNER_RESOURCE
+from grindfmu.build_tools.cosim.variants import plant_variant
 from grindfmu.build_tools.identification.evaluators import rmse
 from grindfmu.build_tools.identification.recording import read_bench_csv
 from grindfmu.fmu_src.controller.hysteresis import load_model
+from grindfmu.fmu_src.controller.planner_files import GIVEN as PLANNER_RESOURCE
+from grindfmu.fmu_src.controller.planner_files import SHIPPED as DEFAULT_PLANNER
 
 #: the keys identify --json had before the search; they stay
 OLD_KEYS = {"model", "train_rmse_bar", "validate_rmse_bar", "fit_time_s"}
@@ -94,7 +95,7 @@ def test_record_plant_params_drives_another_cylinder_within_its_range(tmp_path, 
     bad.write_text('{"bore": 1.0}')
     assert main(["record", "--signal", "chirp", "--plant-params", str(bad), "--out", str(tmp_path / "x.csv")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "unknown plant parameters bore" in err[0]
+    assert len(err) == 1 and "PneumaticPlant has no parameter bore" in err[0]
     assert not (tmp_path / "x.csv").exists()
 
 

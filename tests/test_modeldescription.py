@@ -6,7 +6,7 @@ import pytest
 from fmpy import read_model_description
 from lxml import etree
 
-from grindfmu.fmu_src.registry import SPECS
+from grindfmu.fmu_src.registry import MODELS
 from grindfmu.modeldescription import (
     fmu_problems,
     model_description_xml,
@@ -15,7 +15,7 @@ from grindfmu.modeldescription import (
     spec_problems,
 )
 
-specs = pytest.mark.parametrize("spec", list(SPECS.values()), ids=list(SPECS))
+specs = pytest.mark.parametrize("spec", [e.spec for e in MODELS.values()], ids=[e.name for e in MODELS.values()])
 
 
 def _write_fmu(tmp_path, xml_bytes, name="model"):
@@ -157,14 +157,14 @@ def test_a_wrong_causality_is_named_against_the_spec(spec):
 
 
 def test_an_initial_dependency_on_an_output_breaks_the_fmi2_rule():
-    spec = SPECS["GrindingController"]
+    spec = MODELS["controller"].spec
     bad = _replace_variable(spec, "voltage", initial_depends_on=("pressure_ref",))
     problems = spec_problems(bad, model_description_xml(bad))
     assert any('"voltage"' in p and '"pressure_ref"' in p and "FMI 2.0" in p for p in problems), problems
 
 
 def test_a_unit_missing_from_units_is_refused_with_the_variable_name():
-    spec = _replace_variable(SPECS["PneumaticPlant"], "voltage", unit="mV")
+    spec = _replace_variable(MODELS["plant"].spec, "voltage", unit="mV")
     with pytest.raises(ValueError, match="'voltage'"):
         model_description_xml(spec)
 

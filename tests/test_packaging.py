@@ -32,11 +32,13 @@ def test_every_package_folder_is_listed_and_every_listed_one_exists():
     assert all((_folder(p) / "__init__.py").is_file() for p in listed)
 
 
-def test_package_data_covers_the_c_sources_the_planner_and_the_sweep_files():
+def test_package_data_covers_the_c_sources_the_shipped_resources_and_the_sweep_files():
+    from grindfmu.fmu_src.registry import MODELS
     data = CONFIG["package-data"]
-    needed = [p for p in ROOT.glob("fmu_src/**/*.[ch]")] + [ROOT / "build_tools/data/drnn_pi.json",
-                                                            ROOT / "build_tools/cosim/native_master.c",
-                                                            *ROOT.glob("examples/*.toml")]
+    resources = [ROOT / "fmu_src" / r for entry in MODELS.values() for r in entry.resources]
+    assert resources and all(path.is_file() for path in resources)
+    needed = [p for p in ROOT.glob("fmu_src/**/*.[ch]")] + resources + [ROOT / "build_tools/cosim/native_master.c",
+                                                                        *ROOT.glob("examples/*.toml")]
     for path in needed:
         package = next(p for p in sorted(CONFIG["packages"], key=len, reverse=True)
                        if path.is_relative_to(_folder(p)))

@@ -4,8 +4,8 @@ import math
 import pytest
 from fmi_harness import OK, Slave
 
+from grindfmu.build_tools.cosim.variants import plant_variant
 from grindfmu.build_tools.experiments.cases import TILT_MAX_RATE, TILT_WAYPOINTS, get_case, tilt_segments
-from grindfmu.build_tools.experiments.plant_variants import plant_variant
 from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
 from grindfmu.fmu_src.controller.planner import ForcePlanner, PlannerParams
 
@@ -50,7 +50,7 @@ def test_the_planned_cylinder_force_is_the_closed_form_at_every_angle_up_to_plus
 @pytest.mark.integration
 @pytest.mark.parametrize("compensation", [True, False])
 def test_both_fmu_twins_plan_the_closed_form_cylinder_force_at_every_angle(runtime_fmus, compensation):
-    s = Slave(runtime_fmus["GrindingController"])
+    s = Slave(runtime_fmus["controller"])
     try:
         assert s.start(pressure=1.0, angle_compensation=compensation, **BALANCE) == OK
         for angle in ANGLES:  # the plan follows the angle sample by sample (no memory in the balance)
@@ -159,8 +159,8 @@ def test_the_lead_is_the_reference_rate_times_lead_time_bounded_by_lead_limit():
 def test_a_restored_planner_with_the_trim_and_the_drnn_pi_plans_bit_for_bit_as_the_original():
     import json
 
-    from grindfmu.build_tools.export.python_fmu import DEFAULT_PLANNER
     from grindfmu.fmu_src.controller.hysteresis import load_model
+    from grindfmu.fmu_src.controller.planner_files import SHIPPED as DEFAULT_PLANNER
     planner = ForcePlanner(PlannerParams(force_trim_gain=25.0, force_trim_kp=0.4),
                            load_model(json.loads(DEFAULT_PLANNER.read_text())))
 

@@ -3,16 +3,16 @@ import json
 
 import pytest
 
+from grindfmu.build_tools.cosim.parameters import read_plant_params
+from grindfmu.build_tools.cosim.variants import PROPERTIES, plant_variant, plant_variants, scaled_plant
 from grindfmu.build_tools.errors import DataError
-from grindfmu.build_tools.experiments.plant_variants import (
-    PROPERTIES,
-    plant_params,
-    plant_variant,
-    plant_variants,
-    read_plant_params,
-    scaled_plant,
-)
 from grindfmu.fmu_src.plant.model import PlantParams
+from grindfmu.fmu_src.registry import MODELS
+
+
+def plant_params(values):
+    """The plant's parameters with ``values`` over its start values, checked (the registry's one path)."""
+    return MODELS["plant"].params(values)[0]
 
 
 def test_the_same_seed_gives_the_same_plant_and_another_seed_another():
@@ -59,7 +59,7 @@ def test_a_plant_params_file_is_checked_by_name_and_bounds(tmp_path):
     good = tmp_path / "good.json"
     good.write_text(json.dumps(plant_variant(2)))
     assert read_plant_params(good) == plant_variant(2)
-    for text, message in (('{"bore": 1.0}', "unknown plant parameters bore"),
+    for text, message in (('{"bore": 1.0}', "PneumaticPlant has no parameter bore"),
                           ('{"area": -1.0}', "area = -1.0 is below its minimum"),
                           ('{"area": "big"}', "is not a finite number"),
                           ('[1, 2]', "expected a JSON object"),

@@ -23,7 +23,7 @@ def test_the_readme_findings_are_what_the_cases_give_now_at_the_precision_they_a
     tests/test_runner.py) and render them as the README does: each figure must agree to its last digit."""
     import json
 
-    from grindfmu.build_tools.experiments.plant_variants import plant_variant
+    from grindfmu.build_tools.cosim.variants import plant_variant
     from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
     from grindfmu.build_tools.readme import FINDINGS
     from grindfmu.build_tools.report.experiments_report import (
@@ -82,13 +82,13 @@ def test_the_shipped_studies_tables_are_what_the_sweeps_give_now(tmp_path):
     import json
 
     from grindfmu.build_tools.readme import FINDINGS, STUDY_RESULTS
+    from grindfmu.build_tools.report.sweep_report import EXAMPLES
     from grindfmu.build_tools.sweep.file import read_sweep
-    from grindfmu.build_tools.sweep.report import EXAMPLES
     from grindfmu.build_tools.sweep.run import read_results, run_sweep
     shipped = read_results(STUDY_RESULTS["sweep_robustness.toml"])
     sweep = read_sweep(EXAMPLES / "sweep_robustness.toml")
     out = run_sweep(sweep.replace(samples=8), tmp_path, engine="python", scheduler="synchronous", progress=False,
-                    report=False, table_format="csv")
+                    table_format="csv")
     fresh = read_results(out.results)
     assert [r["sample"] for r in fresh] == list(range(8))
     for row in fresh:

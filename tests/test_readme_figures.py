@@ -112,8 +112,8 @@ def test_the_counts_of_the_experiments_command_are_the_code_s():
 
 
 def test_the_shipped_studies_are_as_the_readme_describes_them():
+    from grindfmu.build_tools.report.sweep_report import EXAMPLES
     from grindfmu.build_tools.sweep.file import read_sweep
-    from grindfmu.build_tools.sweep.report import EXAMPLES
     robust = read_sweep(EXAMPLES / "sweep_robustness.toml")
     words = {"twelve": 12}
     (count,) = stated(r"with (\w+) plant parameters \(area")

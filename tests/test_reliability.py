@@ -33,7 +33,7 @@ def make(slaves, path, name="test"):
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_a_non_finite_controller_input_is_an_error_naming_it_the_voltage_holds_and_the_next_step_continues(
         runtime_fmus, slaves, name, bad):
-    c = make(slaves, runtime_fmus["GrindingController"])
+    c = make(slaves, runtime_fmus["controller"])
     assert c.start(pressure=1.0) == OK
     for k in range(20):
         c.set(force_ref=40.0, pressure=1.0 + 0.01 * k)
@@ -49,7 +49,7 @@ def test_a_non_finite_controller_input_is_an_error_naming_it_the_voltage_holds_a
 
 
 def test_controller_refusals_and_clamps(runtime_fmus, slaves):
-    c = make(slaves, runtime_fmus["GrindingController"])
+    c = make(slaves, runtime_fmus["controller"])
     assert c.step() == ERROR  # before initialization
     assert any("doStep at t = 0.0 refused: exitInitializationMode was not called" in m for m in c.errors())
     assert c.start(pressure=1.0) == OK
@@ -69,14 +69,14 @@ def test_controller_refusals_and_clamps(runtime_fmus, slaves):
     assert any("force_ref = -5.0 N is negative" in w for w in warnings)
     assert any("pressure = 9.0 bar is outside the valve range [0.0, 6.5] bar" in w for w in warnings)
     clamped = c.get("voltage")
-    same = make(slaves, runtime_fmus["GrindingController"], "same")  # exactly what the clamped values give
+    same = make(slaves, runtime_fmus["controller"], "same")  # exactly what the clamped values give
     same.start(pressure=1.0)
     for k in range(5):
         same.set(force_ref=0.0, pressure=6.5)
         same.step(k * H)
     assert same.get("voltage") == clamped
     # a step of 2 T (with libcosim-style rounding) runs two samples
-    one, two = (make(slaves, runtime_fmus["GrindingController"], name) for name in ("one", "two"))
+    one, two = (make(slaves, runtime_fmus["controller"], name) for name in ("one", "two"))
     for s in (one, two):
         s.start(pressure=1.0)
         s.set(force_ref=40.0, pressure=1.0)
@@ -89,7 +89,7 @@ def test_controller_refusals_and_clamps(runtime_fmus, slaves):
     (math.pi, OK), (-math.pi, OK), (math.nextafter(math.pi, 0.0), OK), (3.1, OK), (-3.1, OK),
     (math.nextafter(math.pi, 4.0), ERROR), (math.nextafter(-math.pi, -4.0), ERROR), (3.2, ERROR)])
 def test_the_angle_guard_is_exactly_the_closed_interval_from_minus_pi_to_pi(runtime_fmus, slaves, angle, status):
-    c = make(slaves, runtime_fmus["GrindingController"])
+    c = make(slaves, runtime_fmus["controller"])
     c.start(pressure=1.0)
     c.set(force_ref=40.0, pressure=1.0, angle=angle)
     assert c.step() == status
@@ -97,7 +97,7 @@ def test_the_angle_guard_is_exactly_the_closed_interval_from_minus_pi_to_pi(runt
 
 
 def test_misuse_of_variables_is_an_error_naming_the_variable_and_is_ignored(runtime_fmus, slaves):
-    c = make(slaves, runtime_fmus["GrindingController"])
+    c = make(slaves, runtime_fmus["controller"])
     c.start()
     f = c.fmu
     assert c.call("setReal", [c.vr("voltage")], [99.0]) == ERROR          # an output
@@ -118,7 +118,7 @@ def test_misuse_of_variables_is_an_error_naming_the_variable_and_is_ignored(runt
 
 
 def test_a_tunable_parameter_takes_effect_at_the_next_step_and_a_bad_one_is_refused_until_fixed(runtime_fmus, slaves):
-    a, b = make(slaves, runtime_fmus["GrindingController"], "a"), make(slaves, runtime_fmus["GrindingController"], "b")
+    a, b = make(slaves, runtime_fmus["controller"], "a"), make(slaves, runtime_fmus["controller"], "b")
     for s in (a, b):
         s.start(pressure=1.0, tracker=1, pid_kp=6.0, pid_ki=60.0, pid_kd=0.0)  # gains that stay below 10 V here
         s.set(force_ref=40.0, pressure=1.0)
@@ -144,7 +144,7 @@ def test_a_tunable_parameter_takes_effect_at_the_next_step_and_a_bad_one_is_refu
 ])
 def test_a_bad_controller_parameter_is_an_error_at_initialization_naming_it(runtime_fmus, slaves, capfd, values,
                                                                             match):
-    c = make(slaves, runtime_fmus["GrindingController"])
+    c = make(slaves, runtime_fmus["controller"])
     assert c.start(pressure=1.0, **values) == ERROR
     assert any(m.startswith("initialization failed: ") and match in m for m in c.errors()), c.errors()
     assert match in capfd.readouterr().err  # also visible with logging off
@@ -155,7 +155,7 @@ def test_a_bad_controller_parameter_is_an_error_at_initialization_naming_it(runt
 # ------------------------------------------------------------------ the plant
 @pytest.mark.parametrize("name", PLANT_IN)
 def test_the_plant_refuses_a_non_finite_input_naming_it_and_keeps_its_outputs(runtime_fmus, slaves, name):
-    p = make(slaves, runtime_fmus["PneumaticPlant"])
+    p = make(slaves, runtime_fmus["plant"])
     assert p.start() == OK
     p.set(voltage=3.0)
     assert p.step() == OK
@@ -168,12 +168,12 @@ def test_the_plant_refuses_a_non_finite_input_naming_it_and_keeps_its_outputs(ru
 
 def test_the_plant_takes_any_positive_step_and_refuses_a_bad_parameter_naming_it(runtime_fmus, slaves):
     for h in (1e-5, 3.7e-4, 0.0123, 0.1):
-        p = make(slaves, runtime_fmus["PneumaticPlant"], f"h{h}")
+        p = make(slaves, runtime_fmus["plant"], f"h{h}")
         p.start()
         p.set(voltage=3.0)
         assert p.step(0.0, h) == OK
         assert all(math.isfinite(p.get(n)) for n in PLANT_OUT)
-    bad = make(slaves, runtime_fmus["PneumaticPlant"], "bad")
+    bad = make(slaves, runtime_fmus["plant"], "bad")
     assert bad.start(contact_mode=3, m_l=-1.0) == ERROR
     assert any("parameter m_l = -1.0 is below its minimum 0.0; parameter contact_mode = 3 is not 0" in m
                for m in bad.errors())
@@ -181,7 +181,7 @@ def test_the_plant_takes_any_positive_step_and_refuses_a_bad_parameter_naming_it
 
 
 def test_a_diverging_plant_step_is_refused_and_leaves_the_whole_state_as_it_was(runtime_fmus, slaves):
-    p = make(slaves, runtime_fmus["PneumaticPlant"])
+    p = make(slaves, runtime_fmus["plant"])
     p.start()
     p.set(surface_offset=0.001)
     assert p.step() == OK
@@ -196,7 +196,7 @@ def test_a_diverging_plant_step_is_refused_and_leaves_the_whole_state_as_it_was(
 # ------------------------------------------------------------------ both FMUs
 @pytest.mark.parametrize("h", [math.inf, math.nan])
 def test_a_non_finite_step_is_refused_and_the_instance_stays_usable(runtime_fmus, slaves, h):
-    c, p = make(slaves, runtime_fmus["GrindingController"], "c"), make(slaves, runtime_fmus["PneumaticPlant"], "p")
+    c, p = make(slaves, runtime_fmus["controller"], "c"), make(slaves, runtime_fmus["plant"], "p")
     c.start(pressure=1.0)
     p.start()
     assert c.step(0.0, h) == ERROR and p.step(0.0, h) == ERROR
@@ -205,7 +205,7 @@ def test_a_non_finite_step_is_refused_and_the_instance_stays_usable(runtime_fmus
 
 
 def test_a_corrupt_serialized_state_is_refused_and_the_current_state_kept(runtime_fmus, slaves):
-    c = make(slaves, runtime_fmus["GrindingController"])
+    c = make(slaves, runtime_fmus["controller"])
     c.start(pressure=1.0)
     for k in range(10):
         c.set(force_ref=40.0, pressure=1.0 + 0.01 * k)
@@ -225,7 +225,7 @@ def test_a_corrupt_serialized_state_is_refused_and_the_current_state_kept(runtim
 
 
 def test_null_and_foreign_arguments_are_errors_and_never_crash(runtime_fmus, slaves):
-    c = make(slaves, runtime_fmus["GrindingController"])
+    c = make(slaves, runtime_fmus["controller"])
     lib = ctypes.CDLL(str(Path(c.unzipdir) / "binaries" / "linux64" / "GrindingController.so"))
     lib.fmi2DoStep.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
     lib.fmi2GetReal.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p]
@@ -242,8 +242,8 @@ def test_null_and_foreign_arguments_are_errors_and_never_crash(runtime_fmus, sla
     assert "fmi2GetReal: argument vr is NULL" in c.errors()[-1]
     assert lib.fmi2Instantiate(b"x", 1, b"{not the guid}", b"", ctypes.byref(c.callbacks), 0, 0) is None
     assert "does not match the GUID" in c.messages[-1][1]
-    assert lib.fmi2Instantiate(b"x", 1, c.md.guid.encode(), b"", None, 0, 0) is None
-    assert lib.fmi2Instantiate(b"x", 0, c.md.guid.encode(), b"", ctypes.byref(c.callbacks), 0, 0) is None  # ME
+    assert lib.fmi2Instantiate(b"x", 1, c.description.guid.encode(), b"", None, 0, 0) is None
+    assert lib.fmi2Instantiate(b"x", 0, c.description.guid.encode(), b"", ctypes.byref(c.callbacks), 0, 0) is None  # ME
 
 
 # ------------------------------------------------------------------ fuzzing the FMUs
@@ -254,8 +254,8 @@ STEP = st.sampled_from([1e-3, 1e-3, 1e-3, 2e-3, 5e-4, 0.0, -1e-3, 1.7e-3, 0.05])
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(sequence=st.lists(st.tuples(st.lists(INPUT, min_size=9, max_size=9), STEP), min_size=1, max_size=30))
 def test_fuzzed_inputs_and_steps_never_crash_and_ok_outputs_stay_in_bounds(runtime_fmus, sequence):
-    slaves = {"c": Slave(runtime_fmus["GrindingController"], name="c", logging_on=False),
-              "p": Slave(runtime_fmus["PneumaticPlant"], name="p", logging_on=False)}
+    slaves = {"c": Slave(runtime_fmus["controller"], name="c", logging_on=False),
+              "p": Slave(runtime_fmus["plant"], name="p", logging_on=False)}
     try:
         for s in slaves.values():
             assert s.start() == OK

@@ -4,8 +4,9 @@ import json
 import pytest
 
 from grindfmu.build_tools.cli import main
+from grindfmu.build_tools.cosim.parameters import read_plant_params
+from grindfmu.build_tools.cosim.variants import plant_variant
 from grindfmu.build_tools.errors import DataError
-from grindfmu.build_tools.experiments.plant_variants import plant_variant, read_plant_params
 from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
 from grindfmu.build_tools.experiments.signals import case_from_csv
 from grindfmu.build_tools.report.experiments_report import (

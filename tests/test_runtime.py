@@ -14,9 +14,11 @@ from fmpy import read_model_description
 
 from grindfmu.build_tools.cosim.master import cosimulate
 from grindfmu.build_tools.cosim.native import compile_master, run_master
+from grindfmu.build_tools.errors import SimulationError
 from grindfmu.build_tools.experiments.cases import get_case
 from grindfmu.build_tools.export.python_fmu import build_fmu, gcc_command
 from grindfmu.build_tools.export.sources import pack_fmu
+from grindfmu.fmu_src.registry import MODELS
 
 pytestmark = pytest.mark.integration
 
@@ -80,7 +82,7 @@ class FaultyController(GrindingController):
 
 @pytest.fixture(scope="module")
 def faulty(tmp_path_factory):
-    return build_fmu("GrindingController", tmp_path_factory.mktemp("faulty"),
+    return build_fmu("controller", tmp_path_factory.mktemp("faulty"),
                      slave=("faulty", "FaultyController"), modules={"faulty.py": FAULTY})
 
 
@@ -113,7 +115,7 @@ def free_and_collect(slave):
 # ------------------------------------------------------------------ an exception in every entry point
 def test_an_exception_at_instantiation_returns_null_with_the_traceback_in_the_log(faulty, fault, capfd):
     fault("__init__")
-    with pytest.raises(Exception, match="Failed to instantiate"):
+    with pytest.raises(SimulationError, match="(?s)cannot instantiate .*injected fault in __init__"):
         Slave(faulty)
     gc.collect()
     err = capfd.readouterr().err
@@ -189,7 +191,7 @@ def test_an_exception_in_close_keeps_the_memory_and_the_host_survives_collection
 
 # ------------------------------------------------------------------ states, resources, isolation
 def test_garbage_and_truncated_serialized_states_are_errors_in_the_python_runtime(fmus):
-    s = running(fmus["GrindingController"])
+    s = running(fmus["controller"])
     blob = s.fmu.serializeFMUstate(s.fmu.getFMUstate())
     assert b"grindfmu-slave-state-1" in blob  # the slave's part rides inside
     for bad in (blob[:-9], blob[:200], os.urandom(len(blob)), b"GRINDFMU" + bytes(len(blob) - 8)):
@@ -199,7 +201,7 @@ def test_garbage_and_truncated_serialized_states_are_errors_in_the_python_runtim
 
 
 def test_a_missing_planner_file_is_an_error_at_initialization(fmus, capfd):
-    s = Slave(fmus["GrindingController"])
+    s = Slave(fmus["controller"])
     assert s.start(planner_model="missing.json") == ERROR
     err = capfd.readouterr().err
     assert "initialization failed: parameter planner_model = 'missing.json'" in err and "No such file" in err
@@ -207,14 +209,14 @@ def test_a_missing_planner_file_is_an_error_at_initialization(fmus, capfd):
 
 
 def test_instantiation_imports_the_model_code_once_per_process(fmus):
-    first = Slave(fmus["GrindingController"], name="first")
+    first = Slave(fmus["controller"], name="first")
     package = next(m for m in sys.modules if m.startswith("_grindfmu_GrindingController_") and "." not in m)
     module = sys.modules[f"{package}.controller.slave"]
-    second = Slave(fmus["GrindingController"], name="second")
+    second = Slave(fmus["controller"], name="second")
     assert sys.modules[f"{package}.controller.slave"] is module  # not executed again
     first.free()
     second.free()
-    third = Slave(fmus["GrindingController"], name="third")  # after the library was unloaded and loaded again
+    third = Slave(fmus["controller"], name="third")  # after the library was unloaded and loaded again
     assert sys.modules[f"{package}.controller.slave"] is module
     third.free()
 
@@ -247,7 +249,7 @@ print(before, rss_mb())
 
 
 def test_300_instantiate_and_free_cycles_grow_memory_by_less_than_10_MB(fmus):
-    result = subprocess.run([sys.executable, "-c", RSS_CYCLES, str(fmus["GrindingController"]),
+    result = subprocess.run([sys.executable, "-c", RSS_CYCLES, str(fmus["controller"]),
                              str(Path(__file__).parent)], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
     before, after = map(float, result.stdout.split())
@@ -288,7 +290,7 @@ def fmpy_force(loop_fmus):
 
 @pytest.mark.parametrize("thread", [False, True], ids=["main thread", "second thread"])
 def test_the_native_c_master_runs_the_python_fmus_without_any_python_setup(master, unzipped, fmpy_force, thread):
-    run = run_master(master, unzipped["GrindingController"], unzipped["PneumaticPlant"], thread=thread)
+    run = run_master(master, unzipped["controller"], unzipped["plant"], thread=thread)
     assert run.libpython_loaded  # by the FMUs' runtime, in a process that started without it
     assert "libpython" not in subprocess.run(["ldd", str(master)], capture_output=True, text=True).stdout
     assert abs(run.force - fmpy_force) <= 1e-9
@@ -305,7 +307,7 @@ def test_without_its_record_the_runtime_finds_a_system_libpython_by_name(master,
 
 def test_a_library_that_is_not_python_is_skipped(master, unzipped, fmpy_force):
     env = {"PATH": "/usr/bin:/bin", "GRINDFMU_PYTHON_LIBRARY": "libm.so.6"}  # it falls back to the recorded one
-    run = run_master(master, unzipped["GrindingController"], unzipped["PneumaticPlant"], env=env)
+    run = run_master(master, unzipped["controller"], unzipped["plant"], env=env)
     assert abs(run.force - fmpy_force) <= 1e-9
 
 
@@ -315,18 +317,18 @@ def test_a_python_fmu_rebuilt_from_its_sources_with_the_documented_command_is_by
         readme = (folder / "sources" / "README.txt").read_text()
         commands = [line.strip() for line in readme.splitlines() if line.strip().startswith("gcc ")]
         assert commands == [gcc_command(model)]
-        binary = folder / "binaries" / "linux64" / f"{model}.so"
+        binary = folder / "binaries" / "linux64" / f"{MODELS[model].name}.so"
         original = binary.read_bytes()
         binary.unlink()
         subprocess.run(shlex.split(commands[0]), cwd=folder, check=True)
         assert binary.read_bytes() == original
         entries = {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
-        assert pack_fmu(entries, tmp_path / "rebuilt" / f"{model}.fmu").read_bytes() == Path(fmu).read_bytes()
+        assert pack_fmu(entries, tmp_path / "rebuilt" / Path(fmu).name).read_bytes() == Path(fmu).read_bytes()
 
 
-@pytest.mark.parametrize("model", ["GrindingController", "PneumaticPlant"])
+@pytest.mark.parametrize("model", list(MODELS))
 def test_the_binary_links_no_libpython_exports_only_fmi2_and_needs_no_execution_tool(fmus, model, tmp_path):
-    binary, ldd = binary_in(fmus[model], model, tmp_path)
+    binary, ldd = binary_in(fmus[model], MODELS[model].name, tmp_path)
     assert "libpython" not in ldd
     undefined = subprocess.run(["nm", "-D", "--undefined-only", str(binary)], capture_output=True, text=True).stdout
     assert not re.search(r"\bPy", undefined)  # every CPython function is looked up at run time

@@ -23,10 +23,17 @@ pytestmark = pytest.mark.integration
 STOP, STEP = 2.0, 1e-3
 
 
+def experiment(name: str = "step") -> dict:
+    """The ``name`` and ``signals`` of write_ssp for one case."""
+    case = get_case(name)
+    return {"name": case.name, "signals": case.signals}
+
+
 @pytest.fixture(scope="module")
 def ssp(loop_fmus, tmp_path_factory):
     """The step-case package of the default FMUs."""
-    return write_ssp(tmp_path_factory.mktemp("ssp") / "loop.ssp", loop_fmus, step=STEP, stop_time=STOP)
+    return write_ssp(tmp_path_factory.mktemp("ssp") / "loop.ssp", loop_fmus, step=STEP, stop_time=STOP,
+                     **experiment())
 
 
 #: how close another master's final contact force must come to ours [N]: the force settles where the seal
@@ -57,7 +64,7 @@ def test_the_package_is_a_zip_with_the_ssd_and_both_fmus_unchanged(ssp, loop_fmu
 
 
 def test_writing_twice_gives_the_same_bytes(ssp, loop_fmus, tmp_path):
-    again = write_ssp(tmp_path / "again.ssp", loop_fmus, step=STEP, stop_time=STOP)
+    again = write_ssp(tmp_path / "again.ssp", loop_fmus, step=STEP, stop_time=STOP, **experiment())
     assert again.read_bytes() == ssp.read_bytes()
 
 
@@ -125,9 +132,9 @@ def test_libcosim_reproduces_the_step_of_the_fmpy_master(ssp, master_force, mast
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"case": "chirp"}, "force_ref changes"),
-    ({"case": "disturbance"}, "valve_disturbance changes"),
-    ({"step": 1.5e-3}, "not a multiple"),
+    (experiment("chirp"), "force_ref changes"),
+    (experiment("disturbance"), "valve_disturbance changes"),
+    ({"step": 1.5e-3, **experiment()}, "not a multiple"),
 ])
 def test_what_an_ssp_cannot_carry_is_refused_and_nothing_is_written(loop_fmus, tmp_path, kwargs, message):
     target = tmp_path / "bad.ssp"
@@ -138,8 +145,9 @@ def test_what_an_ssp_cannot_carry_is_refused_and_nothing_is_written(loop_fmus, t
 
 def test_swapped_or_missing_fmus_and_a_wrong_suffix_are_refused(loop_fmus, tmp_path):
     with pytest.raises(BuildError, match="expected GrindingController"):
-        write_ssp(tmp_path / "x.ssp", {"controller": loop_fmus["plant"], "plant": loop_fmus["controller"]})
+        write_ssp(tmp_path / "x.ssp", {"controller": loop_fmus["plant"], "plant": loop_fmus["controller"]},
+                  **experiment())
     with pytest.raises(BuildError, match="no FMU given for plant"):
-        write_ssp(tmp_path / "x.ssp", {"controller": loop_fmus["controller"]})
+        write_ssp(tmp_path / "x.ssp", {"controller": loop_fmus["controller"]}, **experiment())
     with pytest.raises(BuildError, match="must end in .ssp"):
-        write_ssp(tmp_path / "x.zip", loop_fmus)
+        write_ssp(tmp_path / "x.zip", loop_fmus, **experiment())

@@ -17,8 +17,8 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from scipy.stats import truncnorm
 
 from grindfmu.build_tools.cli import main
+from grindfmu.build_tools.report.sweep_report import pass_rates, studies_section, write_report
 from grindfmu.build_tools.sweep.file import parse_sweep, read_sweep, tomllib
-from grindfmu.build_tools.sweep.report import pass_rates, studies_section
 from grindfmu.build_tools.sweep.run import BatchRunner, read_results, run_spec, run_sweep
 
 pytestmark = pytest.mark.integration
@@ -341,8 +341,7 @@ def test_a_failing_sample_is_a_row_with_its_error_and_the_next_sample_gets_fresh
 def test_the_c_twins_and_the_python_engine_give_the_metrics_of_the_python_fmus(fmu_dir, tmp_path):
     sweep = read_sweep(ROBUSTNESS).replace(samples=3, stop=0.3)
     tables = [run_sweep(sweep, tmp_path / f"{engine}-{runtime}", engine=engine, runtime=runtime,
-                        scheduler="synchronous", fmu_dir=fmu_dir if runtime == "python" else None, progress=False,
-                        report=False).rows
+                        scheduler="synchronous", fmu_dir=fmu_dir if runtime == "python" else None, progress=False).rows
               for engine, runtime in (("fmu", "python"), ("fmu", "c"), ("python", "python"))]
     assert tables[0][0]["rise_time_s"] > 0
     for other in tables[1:]:
@@ -368,32 +367,33 @@ def test_reset_between_samples_of_a_batch_gives_the_results_of_fresh_instances(f
 def test_resume_runs_only_the_missing_samples_and_refuses_another_sweep_in_the_folder(tmp_path):
     sweep = read_sweep(ROBUSTNESS).replace(stop=0.2)
     first = run_sweep(sweep.replace(samples=4), tmp_path, engine="python", scheduler="synchronous",
-                      progress=False, report=False)
+                      progress=False)
     second = run_sweep(sweep.replace(samples=8), tmp_path, engine="python", scheduler="synchronous",
-                       progress=False, report=False)
+                       progress=False)
     assert (first.ran, second.ran, second.samples) == (4, 4, 8)
     assert json.dumps(second.rows[:4]) == json.dumps(first.rows)  # the first four did not run again (same wall times)
     other_seed = run_sweep(sweep.replace(samples=2, seed=99), tmp_path, engine="python", scheduler="synchronous",
-                           progress=False, report=False)
+                           progress=False)
     assert other_seed.ran == 2 and {r["seed"] for r in other_seed.rows} == {99}  # keyed by index and seed
     with pytest.raises(ValueError, match="holds results of another sweep"):
         run_sweep(sweep.replace(samples=2, stop=0.3), tmp_path, engine="python", scheduler="synchronous",
-                  progress=False, report=False)
+                  progress=False)
 
 
 def test_without_pyarrow_the_table_is_csv_with_the_same_rows(tmp_path, monkeypatch):
     sweep = read_sweep(ROBUSTNESS).replace(samples=3, stop=0.2)
-    parquet = run_sweep(sweep, tmp_path / "p", engine="python", scheduler="synchronous", progress=False,
-                        report=False)
+    parquet = run_sweep(sweep, tmp_path / "p", engine="python", scheduler="synchronous", progress=False)
     monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)  # import pyarrow.parquet now fails
-    csv = run_sweep(sweep, tmp_path / "c", engine="python", scheduler="synchronous", progress=False, report=False)
+    csv = run_sweep(sweep, tmp_path / "c", engine="python", scheduler="synchronous", progress=False)
     assert csv.results.name == "results.csv" and csv.results.read_text().startswith("sample,seed,plant.area,")
     assert_same_columns(read_results(csv.results), parquet.rows)
 
 
 def test_the_summary_counts_the_table_against_the_limits(tmp_path):
     sweep = read_sweep(ROBUSTNESS).replace(samples=12, stop=0.5)
-    outcome = run_sweep(sweep, tmp_path, engine="python", scheduler="synchronous", progress=False)
+    outcome = write_report(sweep, run_sweep(sweep, tmp_path, engine="python", scheduler="synchronous",
+                                            progress=False), tmp_path, engine="python", runtime="python")
+    assert outcome.summary == tmp_path / "summary.md" and outcome.plots
     rows = outcome.rows
     lo, hi = sweep.limits["steady_state_force_error_N"]
     within = sum(lo <= r["steady_state_force_error_N"] <= hi for r in rows)

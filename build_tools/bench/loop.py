@@ -1,20 +1,19 @@
 """Benchmark: per-step costs of the FMUs, their loops and the plain models, measured side by side.
 
-Each configuration runs the 40 N step ``repeats`` times, interleaved with the
-others, and the median wall time is reported; ratios are taken between medians of
-the same run, so a shared, noisy machine shifts them far less than absolute times.
-Nothing here is a test: it prints numbers.
+Each configuration (a :class:`Row`) runs the 40 N step ``repeats`` times, interleaved
+with the others, and the median wall time is reported; ratios are taken between
+medians of the same run, so a shared, noisy machine shifts them far less than absolute
+times. Nothing here is a test: it prints numbers.
 
-The rows, all in microseconds per communication step:
+The rows, all in microseconds per communication step, for each set of FMUs of
+:data:`FMU_SETS` (the Python-backed FMUs and the C twins, FMI 2.0 and 3.0):
 
-* the Python-backed FMUs (the embedded-Python runtime) under the fmpy master
-  (:class:`build_tools.cosim.master.ClosedLoop`, raw FMI calls with arrays made once), as a
-  closed loop and each FMU alone (set inputs, doStep, get outputs);
-* the same FMUs in the native C master (:mod:`build_tools.cosim.native`), a host with no
-  Python of its own: the loop, and the controller's calls alone;
-* the models themselves in plain Python, and the plain-Python closed loop;
-* the C twins under fmpy and in the native master (when gcc can build them);
-* the FMI 3.0 builds of both runtimes, the loop under fmpy and in the native master.
+* the closed loop under the fmpy master (:class:`build_tools.cosim.engines.FmuEngine`,
+  raw FMI calls with arrays made once), and each FMU alone (set inputs, doStep, get outputs);
+* the closed loop in the native C master (:mod:`build_tools.cosim.native`), a host with
+  no Python of its own, and the controller's calls alone there;
+* the models themselves in plain Python, and the plain-Python closed loop
+  (:class:`build_tools.cosim.engines.PythonEngine`).
 """
 from __future__ import annotations
 
@@ -22,206 +21,191 @@ import statistics
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from tqdm import tqdm
 
-from grindfmu.build_tools.cosim.master import ClosedLoop, Component
+from grindfmu.build_tools.cosim.engines import FmuEngine, PythonEngine
+from grindfmu.build_tools.cosim.instance import FmuInstance
 from grindfmu.build_tools.cosim.native import compile_master, run_master, unzip_fmus
-from grindfmu.build_tools.cosim.system import CONTROLLER, PLANT
+from grindfmu.build_tools.cosim.system import CONNECTIONS, CONTROLLER, EXPERIMENT_INPUTS, PLANT
 from grindfmu.build_tools.errors import BuildError
 from grindfmu.build_tools.experiments.cases import get_case
-from grindfmu.build_tools.export.cache import RUNTIMES, fmus_for
-from grindfmu.fmu_src.closed_loop import run_closed_loop
-from grindfmu.fmu_src.controller.model import GrindingControllerModel
-from grindfmu.fmu_src.plant.model import PneumaticPlantModel
+from grindfmu.build_tools.export.fmus import fmus_for
+from grindfmu.fmu_src.registry import MODELS
 
-CONTROLLER_IN, CONTROLLER_OUT = ("force_ref", "pressure", "angle", "force"), ("voltage", "pressure_ref",
-                                                                             "cylinder_force_ref")
-PLANT_IN, PLANT_OUT = ("voltage",), ("pressure", "force", "position", "cylinder_force")
-
-LABELS = {
-    "fmu_loop_us": "FMU closed loop (fmpy master, both Python FMUs)",
-    "python_loop_us": "plain-Python closed loop (no FMU)",
-    "controller_fmu_us": "controller FMU alone (fmpy)",
-    "plant_fmu_us": "plant FMU alone (fmpy)",
-    "controller_model_us": "controller model, plain Python",
-    "plant_model_us": "plant model, plain Python",
-    "native_loop_us": "FMU closed loop in the native C master",
-    "native_controller_fmu_us": "controller FMU alone in the native C master",
-}
-#: rows of the C-source twins (present when gcc could build them)
-C_LABELS = {
-    "c_fmu_loop_us": "C FMU closed loop (fmpy master)",
-    "c_controller_fmu_us": "C controller FMU alone (fmpy)",
-    "c_plant_fmu_us": "C plant FMU alone (fmpy)",
-    "c_native_loop_us": "C FMU closed loop in the native C master",
-}
-#: the same FMUs as FMI 3.0 (present with the C twins)
-FMI3_LABELS = {
-    "fmi3_fmu_loop_us": "FMI 3.0: FMU closed loop (fmpy master, Python FMUs)",
-    "fmi3_native_loop_us": "FMI 3.0: FMU closed loop in the native C master",
-    "fmi3_c_fmu_loop_us": "FMI 3.0: C FMU closed loop (fmpy master)",
-}
+#: key prefix -> (runtime, FMI version, label) of each set of FMUs measured
+FMU_SETS = {"": ("python", 2, "Python FMUs"), "c_": ("c", 2, "C twins"),
+            "fmi3_": ("python", 3, "FMI 3.0, Python FMUs"), "fmi3_c_": ("c", 3, "FMI 3.0, C twins")}
 
 
-def _timed_alone(path: Path, name: str, inputs: dict[str, list[float]], outputs: tuple[str, ...],
-                 step: float) -> float:
-    """Wall time of stepping one FMU through recorded inputs (set-up excluded) [s]."""
-    comp = Component(name, path)
-    try:
-        comp.enter_initialization(0.0)
-        io = comp.real_io([comp.vr(n) for n in inputs], [comp.vr(n) for n in outputs])
-        rows = [list(r) for r in zip(*inputs.values())]
-        io.set(rows[0])
-        comp.slave.exitInitializationMode()
+@dataclass(frozen=True)
+class Row:
+    """One configuration: its result key, its label, the FMU set it needs ("" for none) and what it times.
+
+    ``measure(bench)`` returns the wall time of one run in seconds per communication step.
+    """
+
+    key: str
+    label: str
+    fmu_set: str | None
+    measure: Callable[[_Bench], float]
+
+
+class _Bench:
+    """What the rows share in one benchmark: the case, the recorded inputs, the FMUs, the native master."""
+
+    def __init__(self, fmus: dict, folder: Path, stop_time: float, step: float):
+        self.case, self.stop_time, self.step = get_case("step"), stop_time, step
+        self.reference = PythonEngine(step=step).simulate(self.case.signals, stop_time)
+        self.n = len(self.reference["time"])
+        self.fmus = fmus
+        self.master = compile_master(folder)
+        self.native = {prefix: unzip_fmus(paths, folder / (prefix or "python")) for prefix, paths in fmus.items()}
+
+    def inputs_of(self, component: str) -> dict[str, list[float]]:
+        """The recorded inputs of one component (from the plain loop), by input name."""
+        fed = {c.target_variable: c.source_variable for c in CONNECTIONS if c.target == component}
+        own = {var: signal for signal, targets in EXPERIMENT_INPUTS.items() for c, var in targets if c == component}
+        return {name: self.reference[fed.get(name) or own[name]] for name in MODELS[component].spec.names("input")}
+
+    def loop(self, prefix: str) -> float:
+        with FmuEngine(self.fmus[prefix], step=self.step) as engine:
+            engine.simulate(self.case.signals, self.stop_time)
+            return engine.stepping_s / self.n
+
+    def alone(self, prefix: str, component: str) -> float:
+        inputs = self.inputs_of(component)
+        inst = FmuInstance(self.fmus[prefix][component], component)
+        try:
+            rows = [list(r) for r in zip(*inputs.values())]
+            io = inst.real_io(list(inputs), inst.outputs)
+            inst.check(inst.enter_initialization(), "initialization")
+            io.set(rows[0])
+            inst.check(inst.exit_initialization(), "exitInitializationMode")
+            t0 = time.perf_counter()
+            for k, row in enumerate(rows):
+                io.set(row)
+                io.step(k * self.step, self.step)
+                io.get()
+            return (time.perf_counter() - t0) / self.n
+        finally:
+            inst.free()
+
+    def model(self, component: str) -> float:
+        inputs = list(zip(*self.inputs_of(component).values()))
+        model = MODELS[component].model()
         t0 = time.perf_counter()
-        for k, row in enumerate(rows):
-            io.set(row)
-            io.step(k * step, step)
-            io.get()
-        return time.perf_counter() - t0
-    finally:
-        comp.free()
+        if component == PLANT:
+            model.reset(0.0, 0.0)
+            for row in inputs:
+                model.step(self.step, *row)
+        else:
+            for row in inputs:
+                model.step(*row)
+        return (time.perf_counter() - t0) / self.n
+
+    def python_loop(self) -> float:
+        engine = PythonEngine(step=self.step)
+        engine.simulate(self.case.signals, self.stop_time)
+        return engine.stepping_s / self.n
+
+    def native_run(self, prefix: str, what: str) -> float:
+        dirs = self.native[prefix]
+        run = run_master(self.master, dirs[CONTROLLER], dirs[PLANT], stop_time=self.stop_time, step=self.step)
+        return (run.loop_us if what == "loop" else run.controller_us) * 1e-6
 
 
-def _timed_loop(fmus, signals, stop_time: float, step: float) -> tuple[float, float]:
-    """Set-up time and stepping time of the FMU closed loop [s]."""
-    t0 = time.perf_counter()
-    loop = ClosedLoop(fmus, step=step)
-    try:
-        loop.initialize(signals(0.0))
-        t1 = time.perf_counter()
-        loop.run(signals, 0, stop_time, {})
-        return t1 - t0, time.perf_counter() - t1
-    finally:
-        loop.free()
+def _rows() -> list[Row]:
+    rows = [Row("python_loop_us", "plain-Python closed loop (no FMU)", None, _Bench.python_loop)]
+    rows += [Row(f"{c}_model_us", f"{c} model, plain Python", None, lambda b, c=c: b.model(c)) for c in MODELS]
+    for prefix, (_, _, label) in FMU_SETS.items():
+        rows.append(Row(f"{prefix}fmu_loop_us", f"{label}: closed loop (fmpy master)", prefix,
+                        lambda b, p=prefix: b.loop(p)))
+        if not prefix.startswith("fmi3"):
+            rows += [Row(f"{prefix}{c}_fmu_us", f"{label}: {c} FMU alone (fmpy)", prefix,
+                         lambda b, p=prefix, c=c: b.alone(p, c)) for c in MODELS]
+        if prefix != "fmi3_c_":
+            rows.append(Row(f"{prefix}native_loop_us", f"{label}: closed loop in the native C master", prefix,
+                            lambda b, p=prefix: b.native_run(p, "loop")))
+    rows.append(Row("native_controller_fmu_us", "Python FMUs: controller FMU alone in the native C master", "",
+                    lambda b: b.native_run("", "controller")))
+    return rows
 
 
-def _timed(fn: Callable) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
+#: every configuration, in the order of the table
+ROWS = _rows()
+#: key -> label of every row
+LABELS = {row.key: row.label for row in ROWS}
 
 
 def benchmark(fmu_dir: str | Path | None = None, *, stop_time: float = 2.0, step: float = 1e-3,
               repeats: int = 5, progress: bool = False) -> dict:
     """Measure the per-step costs on the 40 N step (``progress``: a tqdm bar of the rounds on stderr).
 
+    Parameters
+    ----------
+    fmu_dir : path, optional
+        Prebuilt Python-backed FMUs to time (never rebuilt); the other sets come from the cache.
+
     Returns
     -------
     dict
-        The rows of :data:`LABELS` and :data:`C_LABELS` [us per step]; the ratios
+        The medians of every row of :data:`ROWS` [us per step]; the ratios
         ``fmi_overhead_ratio`` (FMU loop under fmpy / plain-Python loop),
         ``native_overhead_ratio`` (the controller FMU in the native master / the
         controller model in plain Python) and the Python / C cost ratios
         ``controller_fmu_ratio``, ``plant_fmu_ratio``, ``fmu_loop_ratio``; the real-time
         factors ``real_time_factor`` (FMU loop under fmpy), ``native_real_time_factor``
-        and ``c_real_time_factor``; ``setup_ms`` (extracting, instantiating and
-        initializing both FMUs). Without gcc for the C twins, ``c_twin_missing`` holds
-        the reason instead of their rows.
+        and ``c_real_time_factor``; ``repeats``. Without a compiler for the other sets,
+        ``missing`` holds the reason instead of their rows.
     """
     if not (stop_time > 0.0 and step > 0.0 and repeats >= 1):
         raise ValueError(f"stop time {stop_time}, step {step} and repeats {repeats} must be positive")
-
-    fmus = fmus_for(fmu_dir)
+    fmus = {"": fmus_for(fmu_dir)}
+    missing = None
     try:
-        c_fmus, c_missing = fmus_for(runtime="c"), None
-        fmi3 = {runtime: fmus_for(runtime=runtime, fmi_version=3) for runtime in RUNTIMES}
+        for prefix, (runtime, version, _) in FMU_SETS.items():
+            if prefix:
+                fmus[prefix] = fmus_for(runtime=runtime, fmi_version=version)
     except BuildError as exc:
-        c_fmus, fmi3, c_missing = None, None, str(exc)
-    case = get_case("step")
-    loop_fmus = {CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]}
-    reference = run_closed_loop(case.signals, stop_time, step=step)
-    n = len(reference["time"])
-    controller_inputs = {k: reference[k] for k in CONTROLLER_IN}
-    plant_inputs = {k: reference[k] for k in PLANT_IN}
-
-    def controller_model():
-        m = GrindingControllerModel()
-        for row in zip(*controller_inputs.values()):
-            m.step(*row)
-
-    def plant_model():
-        p = PneumaticPlantModel()
-        for u in reference["voltage"]:
-            p.step(step, u)
-
-    keys = list(LABELS) + (list(C_LABELS) + list(FMI3_LABELS) if c_fmus is not None else [])
-    times: dict[str, list[float]] = {k: [] for k in keys}
-    setup = []
+        fmus, missing = {"": fmus[""]}, str(exc)
+    rows = [row for row in ROWS if row.fmu_set is None or row.fmu_set in fmus]
+    times: dict[str, list[float]] = {row.key: [] for row in rows}
     with tempfile.TemporaryDirectory(prefix="grindfmu_bench_") as tmp:
-        native = unzip_fmus(fmus, Path(tmp) / "python")
-        master = compile_master(tmp)
-        native_c = unzip_fmus(c_fmus, Path(tmp) / "c") if c_fmus is not None else None
-        native_3 = unzip_fmus(fmi3["python"], Path(tmp) / "fmi3") if fmi3 is not None else None
+        bench = _Bench(fmus, Path(tmp), stop_time, step)
         for _ in tqdm(range(repeats), desc="bench", unit="round", disable=not progress, leave=False):
-            t_setup, t_loop = _timed_loop(loop_fmus, case.signals, stop_time, step)
-            setup.append(t_setup)
-            times["fmu_loop_us"].append(t_loop / n)
-            times["python_loop_us"].append(_timed(lambda: run_closed_loop(case.signals, stop_time, step=step)) / n)
-            times["controller_fmu_us"].append(_timed_alone(fmus["GrindingController"], CONTROLLER,
-                                                           controller_inputs, CONTROLLER_OUT, step) / n)
-            times["plant_fmu_us"].append(_timed_alone(fmus["PneumaticPlant"], PLANT, plant_inputs, PLANT_OUT,
-                                                      step) / n)
-            times["controller_model_us"].append(_timed(controller_model) / n)
-            times["plant_model_us"].append(_timed(plant_model) / n)
-            run = run_master(master, native["GrindingController"], native["PneumaticPlant"], stop_time=stop_time,
-                             step=step)
-            times["native_loop_us"].append(run.loop_us * 1e-6)
-            times["native_controller_fmu_us"].append(run.controller_us * 1e-6)
-            if c_fmus is not None:
-                c_loop = {CONTROLLER: c_fmus["GrindingController"], PLANT: c_fmus["PneumaticPlant"]}
-                times["c_fmu_loop_us"].append(_timed_loop(c_loop, case.signals, stop_time, step)[1] / n)
-                times["c_controller_fmu_us"].append(_timed_alone(c_fmus["GrindingController"], CONTROLLER,
-                                                                 controller_inputs, CONTROLLER_OUT, step) / n)
-                times["c_plant_fmu_us"].append(_timed_alone(c_fmus["PneumaticPlant"], PLANT, plant_inputs,
-                                                            PLANT_OUT, step) / n)
-                times["c_native_loop_us"].append(run_master(master, native_c["GrindingController"],
-                                                            native_c["PneumaticPlant"], stop_time=stop_time,
-                                                            step=step).loop_us * 1e-6)
-                for key, three in (("fmi3_fmu_loop_us", fmi3["python"]), ("fmi3_c_fmu_loop_us", fmi3["c"])):
-                    three_loop = {CONTROLLER: three["GrindingController"], PLANT: three["PneumaticPlant"]}
-                    times[key].append(_timed_loop(three_loop, case.signals, stop_time, step)[1] / n)
-                times["fmi3_native_loop_us"].append(run_master(master, native_3["GrindingController"],
-                                                               native_3["PneumaticPlant"], stop_time=stop_time,
-                                                               step=step).loop_us * 1e-6)
-    result: dict = {name: statistics.median(v) * 1e6 for name, v in times.items()}
+            for row in rows:
+                times[row.key].append(row.measure(bench))
+    result: dict = {key: statistics.median(v) * 1e6 for key, v in times.items()}
+    result["repeats"] = repeats
     result["fmi_overhead_ratio"] = result["fmu_loop_us"] / result["python_loop_us"]
-    result["native_overhead_ratio"] = result["native_controller_fmu_us"] / result["controller_model_us"]
+    result["native_overhead_ratio"] = result["native_controller_fmu_us"] / result[f"{CONTROLLER}_model_us"]
     result["real_time_factor"] = step * 1e6 / result["fmu_loop_us"]
     result["native_real_time_factor"] = step * 1e6 / result["native_loop_us"]
-    result["setup_ms"] = statistics.median(setup) * 1e3
-    if c_fmus is not None:
+    if missing is None:
         result["c_real_time_factor"] = step * 1e6 / result["c_fmu_loop_us"]
-        result["controller_fmu_ratio"] = result["controller_fmu_us"] / result["c_controller_fmu_us"]
-        result["plant_fmu_ratio"] = result["plant_fmu_us"] / result["c_plant_fmu_us"]
+        for c in MODELS:
+            result[f"{c}_fmu_ratio"] = result[f"{c}_fmu_us"] / result[f"c_{c}_fmu_us"]
         result["fmu_loop_ratio"] = result["fmu_loop_us"] / result["c_fmu_loop_us"]
     else:
-        result["c_twin_missing"] = c_missing
+        result["missing"] = missing
     return result
 
 
 def format_benchmark(result: dict) -> str:
     """The benchmark as a table."""
-    lines = [f"  {'per communication step':<52} {'us':>8}"]
-    lines += [f"  {label:<52} {result[key]:>8.2f}" for key, label in LABELS.items()]
-    rows = (("FMI overhead (FMU loop under fmpy / plain loop)", "fmi_overhead_ratio", "x"),
-            ("native controller FMU / controller model", "native_overhead_ratio", "x"),
-            ("real-time factor of the FMU loop (fmpy)", "real_time_factor", ""),
-            ("real-time factor of the FMU loop (native master)", "native_real_time_factor", ""),
-            ("set-up of both FMUs (once per run) [ms]", "setup_ms", ""))
-    lines += [f"  {label:<52} {result[key]:>8.2f}{unit}" for label, key, unit in rows]
-    if "c_fmu_loop_us" in result:
-        lines.append("  C-source twins")
-        lines += [f"  {label:<52} {result[key]:>8.2f}" for key, label in C_LABELS.items()]
-        for label, key in (("Python / C cost, controller FMU alone", "controller_fmu_ratio"),
-                           ("Python / C cost, plant FMU alone", "plant_fmu_ratio"),
-                           ("Python / C cost, closed loop", "fmu_loop_ratio")):
-            lines.append(f"  {label:<52} {result[key]:>8.2f}x")
-        lines.append(f"  {'real-time factor of the all-C loop (fmpy)':<52} {result['c_real_time_factor']:>8.1f}")
-        lines.append("  FMI 3.0 (the same FMUs, the other front end)")
-        lines += [f"  {label:<52} {result[key]:>8.2f}" for key, label in FMI3_LABELS.items()]
-    elif "c_twin_missing" in result:
-        lines.append(f"  C-source twins not measured: {result['c_twin_missing']}")
+    lines = [f"  {'per communication step (median of ' + str(result['repeats']) + ' runs)':<60} {'us':>8}"]
+    lines += [f"  {label:<60} {result[key]:>8.2f}" for key, label in LABELS.items() if key in result]
+    ratios = (("FMI overhead (FMU loop under fmpy / plain loop)", "fmi_overhead_ratio", "x"),
+              ("native controller FMU / controller model", "native_overhead_ratio", "x"),
+              *((f"Python / C cost, {c} FMU alone", f"{c}_fmu_ratio", "x") for c in MODELS),
+              ("Python / C cost, closed loop", "fmu_loop_ratio", "x"),
+              ("real-time factor of the FMU loop (fmpy)", "real_time_factor", ""),
+              ("real-time factor of the FMU loop (native master)", "native_real_time_factor", ""),
+              ("real-time factor of the all-C loop (fmpy)", "c_real_time_factor", ""))
+    lines += [f"  {label:<60} {result[key]:>8.2f}{unit}" for label, key, unit in ratios if key in result]
+    if "missing" in result:
+        lines.append(f"  C twins and FMI 3.0 not measured: {result['missing']}")
     return "\n".join(lines)

@@ -4,10 +4,11 @@ The samples are those of the shipped robustness study (``examples/sweep_robustne
 the 40 N step over +-20 % plant tolerances). For the Python-backed FMUs and for the
 C twins it measures, per sample:
 
-* **bare, fresh FMUs**: one ``cosimulate`` per sample, extracting and instantiating
-  both FMUs each time, and its metrics: what ``grindfmu run`` does without the files;
-* **bare, reset**: one :class:`~build_tools.cosim.master.ClosedLoop` for all samples,
-  ``fmi2Reset`` between them: the simulation cost a sweep cannot avoid;
+* **bare, fresh FMUs**: a new :class:`~build_tools.cosim.engines.FmuEngine` per sample,
+  extracting and instantiating both FMUs each time, and its metrics: what ``grindfmu run``
+  does without the files;
+* **bare, reset**: one FMU engine for all samples, ``fmi2Reset`` between them: the
+  simulation cost a sweep cannot avoid;
 * **sweep, synchronous** and **sweep, LocalCluster** with 1 .. cores workers: the run
   phase of :func:`build_tools.sweep.run.run_sweep` (cluster start-up reported apart).
 
@@ -28,14 +29,13 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from grindfmu.build_tools.cosim.master import ClosedLoop, cosimulate
-from grindfmu.build_tools.cosim.system import COMPONENTS
+from grindfmu.build_tools.cosim.engines import FmuEngine
 from grindfmu.build_tools.errors import BuildError
 from grindfmu.build_tools.experiments.cases import CASES
 from grindfmu.build_tools.experiments.metrics import tracking_metrics
-from grindfmu.build_tools.export.cache import fmus_for
+from grindfmu.build_tools.export.fmus import fmus_for
+from grindfmu.build_tools.report.sweep_report import EXAMPLES
 from grindfmu.build_tools.sweep.file import read_sweep
-from grindfmu.build_tools.sweep.report import EXAMPLES
 from grindfmu.build_tools.sweep.run import dask_client, run_spec, run_sweep, start_values
 
 RUNTIMES = {"python": "Python FMUs", "c": "C twins"}
@@ -44,24 +44,15 @@ RUNTIMES = {"python": "Python FMUs", "c": "C twins"}
 def _bare(paths, spec, samples, case, stop, *, reuse: bool) -> float:
     """Wall time of running ``samples`` one after another without the sweep machinery [s]."""
     t0 = time.perf_counter()
-    loop = ClosedLoop(paths, step=spec.step) if reuse else None
+    engine = FmuEngine(paths, step=spec.step)
     try:
-        for k, (_, values) in enumerate(samples):
-            start = start_values(spec, values)
-            if loop is None:
-                series = cosimulate(paths, case.signals, stop, step=spec.step, start_values=start)
-            else:
-                if k == 0:
-                    loop.start_values = start
-                    loop.initialize(case.signals(0.0))
-                else:
-                    loop.reset(case.signals(0.0), start)
-                series = {}
-                loop.run(case.signals, 0, stop, series)
+        for _, values in samples:
+            series = engine.simulate(case.signals, stop, start_values(spec, values))
             tracking_metrics(series, is_step=case.is_step, disturbances=case.disturbances)
+            if not reuse:
+                engine.close()  # the next sample extracts and instantiates the FMUs again
     finally:
-        if loop is not None:
-            loop.free()
+        engine.close()
     return time.perf_counter() - t0
 
 
@@ -102,7 +93,7 @@ def sweep_benchmark(fmu_dir: str | Path | None = None, *, samples: int = 32, sto
         except BuildError as exc:
             out[f"{runtime}_missing"] = str(exc)
             continue
-        paths = {c: built[m] for c, m in COMPONENTS.items()}
+        paths = built
         _bare(paths, spec, drawn[:1], case, stop_time, reuse=False)  # warm up: imports, first loads
         times: dict[str, list[float]] = {}
         with contextlib.ExitStack() as stack, tempfile.TemporaryDirectory(prefix="grindfmu_bench_sweep_") as tmp:
@@ -113,8 +104,7 @@ def sweep_benchmark(fmu_dir: str | Path | None = None, *, samples: int = 32, sto
                 clients[w].wait_for_workers(w)
                 clients[w].run(_warm_up)  # imports on the workers, as a long sweep amortises them
                 out[f"{runtime}_local{w}_startup_s"] = time.perf_counter() - t0
-            common = dict(engine="fmu", runtime=runtime, fmu_dir=built[next(iter(built))].parent, progress=False,
-                          report=False)
+            common = dict(engine="fmu", runtime=runtime, fmu_dir=built[next(iter(built))].parent, progress=False)
             for r in tqdm(range(repeats), desc=f"bench --sweep ({runtime})", unit="round", disable=not progress,
                           leave=False):
                 times.setdefault("bare_fresh", []).append(_bare(paths, spec, drawn, case, stop_time, reuse=False))

@@ -36,18 +36,21 @@ from __future__ import annotations
 
 import math
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
 from fmpy import read_model_description
 from fmpy.model_description import ModelDescription
+from fmpy.ssp.simulation import simulate_ssp
+from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 from lxml import etree
 
 from grindfmu.build_tools.cosim.system import COMPONENTS, CONNECTIONS, CONTROLLER, EXPERIMENT_INPUTS
 from grindfmu.build_tools.errors import BuildError, SimulationError
-from grindfmu.build_tools.experiments.cases import Case, get_case
 from grindfmu.build_tools.files import write_zip
+
+Signals = Callable[[float], Mapping[str, float]]
 
 #: XML namespaces of SSP 1.0, plus the OSP annotation that libcosim reads
 NS = {
@@ -98,15 +101,15 @@ def connector_variables(component: str, description: ModelDescription) -> list:
             if v.causality == "output" or (v.causality == "input" and v.name in fed)]
 
 
-def experiment_start_values(case: Case, step: float, stop_time: float) -> dict[str, dict[str, float]]:
-    """The case's experiment inputs as start values: component -> {variable: value}.
+def experiment_start_values(name: str, signals: Signals, step: float, stop_time: float) -> dict[str, dict[str, float]]:
+    """An experiment's inputs as start values: component -> {variable: value}.
 
-    The values are those at the first communication point after 0. A case whose inputs
-    change later cannot be expressed by an SSP, and raises BuildError.
+    The values are those at the first communication point after 0. An experiment whose
+    inputs change later cannot be expressed by an SSP, and raises BuildError naming it.
     """
     def inputs(t: float) -> dict[str, float]:
-        signals = case.signals(t)
-        return {name: float(signals.get(name, 0.0)) for name in EXPERIMENT_INPUTS}  # as the master reads them
+        at = signals(t)
+        return {key: float(at.get(key, 0.0)) for key in EXPERIMENT_INPUTS}  # as the master reads them
 
     first = inputs(step)
     n = int(round(stop_time / step))
@@ -114,7 +117,7 @@ def experiment_start_values(case: Case, step: float, stop_time: float) -> dict[s
         now = inputs(k * step)
         changed = [name for name in EXPERIMENT_INPUTS if now[name] != first[name]]
         if changed:
-            raise BuildError(f"case {case.name!r}: {', '.join(changed)} changes at t = {k * step:g} s; "
+            raise BuildError(f"experiment {name!r}: {', '.join(changed)} changes at t = {k * step:g} s; "
                              "an SSP carries only constant experiment inputs")
     values: dict[str, dict[str, float]] = {}
     for signal, targets in EXPERIMENT_INPUTS.items():
@@ -237,8 +240,8 @@ def _check_step(description: ModelDescription, step: float) -> None:
                          "which the controller refuses")
 
 
-def write_ssp(path: str | Path, fmus: Mapping[str, str | Path], *, step: float = 1e-3,
-              stop_time: float = 2.0, case: str | Case | None = None) -> Path:
+def write_ssp(path: str | Path, fmus: Mapping[str, str | Path], *, name: str, signals: Signals,
+              step: float = 1e-3, stop_time: float = 2.0) -> Path:
     """Write the closed loop as an SSP 1.0 package (a zip), atomically.
 
     Parameters
@@ -253,9 +256,12 @@ def write_ssp(path: str | Path, fmus: Mapping[str, str | Path], *, step: float =
         controller period ``T``.
     stop_time : float
         Stop time [s] of the default experiment.
-    case : str or Case, optional
-        The experiment whose inputs become the components' start values. The default is the
-        step case, ``force_ref = 40 N``. Its inputs must be constant after t = 0.
+    name : str
+        The experiment's name (the parameter sets' name).
+    signals : callable
+        ``signals(t)``: the experiment's inputs (:data:`build_tools.cosim.system.EXPERIMENT_INPUTS`),
+        which become the components' start values. They must be constant after t = 0 (``grindfmu ssp``
+        gives the step case's: ``force_ref = 40 N``).
 
     Returns
     -------
@@ -272,14 +278,13 @@ def write_ssp(path: str | Path, fmus: Mapping[str, str | Path], *, step: float =
         raise BuildError(f"{path.name}: an SSP package must end in .ssp")
     if not (step > 0.0 and stop_time > 0.0):
         raise BuildError(f"step {step} and stop time {stop_time} must be positive")
-    case = get_case(case or "step") if not isinstance(case, Case) else case
     descriptions = _read_descriptions(fmus)
     _check_step(descriptions[CONTROLLER], step)
-    bound = experiment_start_values(case, step, stop_time)
+    bound = experiment_start_values(name, signals, step, stop_time)
     entries = {SSD_NAME: ssd_xml(descriptions, step=step, stop_time=stop_time, bound=bound)}
     for component, values in bound.items():
         units = {v.name: _unit_of(v) for v in descriptions[component].modelVariables}
-        entries[parameter_source(component)] = ssv_xml(case.name, values, units)
+        entries[parameter_source(component)] = ssv_xml(name, values, units)
     stored = {fmu_source(component) for component in COMPONENTS}  # an FMU is compressed already
     entries.update({fmu_source(component): Path(fmus[component]).read_bytes() for component in COMPONENTS})
     return write_zip(path, entries, stored=stored)
@@ -316,7 +321,6 @@ def read_parameter_set(ssp_path: str | Path):
     ``fmpy.ssp.simulation.simulate_ssp(parameter_set=...)`` takes this form and applies it
     before initialization. It ignores the bindings in the SSD itself.
     """
-    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 
     ssd = read_ssd(str(ssp_path))
     merged = ParameterSet(name="bindings")
@@ -358,7 +362,6 @@ def simulate_ssp_fmpy(ssp_path: str | Path, stop_time: float | None = None,
         step after t = 0. fmpy labels the values after the step from t with t; here they
         carry t + step, the time they belong to.
     """
-    from fmpy.ssp.simulation import simulate_ssp
 
     stop_time, step = _experiment(ssp_path, stop_time, step)
     n = int(round(stop_time / step))

@@ -1,17 +1,20 @@
-"""The closed loop as one system description: components, connections and experiment inputs.
+"""The closed loop as one system description, derived from the registry: components, connections, experiment inputs.
 
-The fmpy master connects the FMUs from this description; the SSP's
+Each model's registry entry (:data:`fmu_src.registry.MODELS`) names its component and
+wires its inputs; an input that no entry wires is an experiment input, fed by name. The
+fmpy master connects the FMUs from this description and the SSP's
 ``SystemStructure.ssd`` is written from it. There is no second list.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-CONTROLLER = "controller"
-PLANT = "plant"
+from grindfmu.fmu_src.registry import MODELS
 
 #: component name -> FMU model name
-COMPONENTS = {CONTROLLER: "GrindingController", PLANT: "PneumaticPlant"}
+COMPONENTS = {component: entry.name for component, entry in MODELS.items()}
+#: the component names, as the experiments and the CLI qualify parameters with them
+CONTROLLER, PLANT = COMPONENTS
 
 
 @dataclass(frozen=True)
@@ -24,21 +27,22 @@ class Connection:
     target_variable: str
 
 
-#: FMU-to-FMU connections (SYSTEM.md section 7)
-CONNECTIONS = (
-    Connection(CONTROLLER, "voltage", PLANT, "voltage"),
-    Connection(PLANT, "pressure", CONTROLLER, "pressure"),
-    Connection(PLANT, "force", CONTROLLER, "force"),
-)
+#: FMU-to-FMU connections, in the components' order
+CONNECTIONS = tuple(Connection(source, output, target, name) for target, entry in MODELS.items()
+                    for name, (source, output) in entry.wiring.items())
+
+
+def _experiment_inputs() -> dict[str, tuple[tuple[str, str], ...]]:
+    out: dict[str, list[tuple[str, str]]] = {}
+    for component, entry in MODELS.items():
+        for name in entry.spec.names("input"):
+            if name not in entry.wiring:
+                out.setdefault(name, []).append((component, name))
+    return {name: tuple(targets) for name, targets in out.items()}
+
 
 #: experiment input -> the component inputs it feeds
-EXPERIMENT_INPUTS = {
-    "force_ref": ((CONTROLLER, "force_ref"),),
-    "angle": ((CONTROLLER, "angle"), (PLANT, "angle")),
-    "surface_offset": ((PLANT, "surface_offset"),),
-    "disturbance_force": ((PLANT, "disturbance_force"),),
-    "valve_disturbance": ((PLANT, "valve_disturbance"),),
-}
+EXPERIMENT_INPUTS = _experiment_inputs()
 
-#: Gauss-Seidel order: the controller steps first, then the plant with the new voltage
-STEP_ORDER = (CONTROLLER, PLANT)
+#: Gauss-Seidel order: the registry's, the controller stepping first, then the plant with the new voltage
+STEP_ORDER = tuple(MODELS)

@@ -1,7 +1,6 @@
 """Run the tracking cases and collect their metrics, with or without FMUs."""
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import math
@@ -12,24 +11,17 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from grindfmu.build_tools.cosim.master import cosimulate
+from grindfmu.build_tools.cosim.engines import Engine, open_engine
 from grindfmu.build_tools.cosim.system import CONTROLLER, PLANT
 from grindfmu.build_tools.errors import DataError
 from grindfmu.build_tools.experiments.cases import Case, get_case
 from grindfmu.build_tools.experiments.metrics import tracking_metrics
-from grindfmu.build_tools.experiments.plant_variants import plant_params
-from grindfmu.build_tools.export.cache import fmus_for
-from grindfmu.build_tools.export.python_fmu import DATA_DIR, DEFAULT_PLANNER, read_planner
-from grindfmu.build_tools.files import write_csv
-from grindfmu.build_tools.report.plots import plot_tracking
-from grindfmu.fmu_src.closed_loop import INPUTS, OUTPUTS, run_closed_loop
-from grindfmu.fmu_src.controller.hysteresis import load_model
-from grindfmu.fmu_src.controller.model import GrindingControllerModel
-from grindfmu.fmu_src.controller.planner import PlannerParams
-from grindfmu.fmu_src.controller.slave import STEP_TOLERANCE
-from grindfmu.fmu_src.controller.trackers import TrackerParams, tracker_index
-from grindfmu.fmu_src.parameters import fmi_name
-from grindfmu.fmu_src.plant.model import NOISE_GAUSSIAN, PneumaticPlantModel
+from grindfmu.build_tools.export.fmus import fmus_for
+from grindfmu.fmu_src.controller.model import STEP_TOLERANCE
+from grindfmu.fmu_src.controller.planner_files import SHIPPED, read_planner
+from grindfmu.fmu_src.controller.trackers import tracker_index
+from grindfmu.fmu_src.plant.model import NOISE_GAUSSIAN
+from grindfmu.fmu_src.registry import MODELS
 
 
 @dataclass(frozen=True)
@@ -47,10 +39,11 @@ class SimulationSettings:
         ``fmu`` co-simulates the two FMUs with fmpy; ``python`` runs the
         plain-Python closed loop (same models, no FMU).
     fmu_dir : path or None
-        Prebuilt FMUs for the ``fmu`` engine, run as they are (never rebuilt); None
-        takes them from grindfmu's cache (:mod:`build_tools.export.cache`).
+        Prebuilt FMUs for the ``fmu`` engine, run as they are (never rebuilt, of either
+        runtime and of the FMI version they are); None takes them from grindfmu's cache
+        (:mod:`build_tools.export.fmus`).
     fmi_version : int
-        FMI version of the FMUs the ``fmu`` engine builds and runs (2 or 3).
+        FMI version of the FMUs the ``fmu`` engine builds and runs from the cache (2 or 3).
     """
 
     stop_time: float | None = None
@@ -58,6 +51,13 @@ class SimulationSettings:
     engine: str = "fmu"
     fmu_dir: Path | None = None
     fmi_version: int = 2
+
+    def open(self) -> Engine:
+        """The engine these settings ask for (the FMUs of ``fmu_dir`` or of the cache for ``fmu``)."""
+        if self.engine == "fmu":
+            fmus = fmus_for(self.fmu_dir, runtime=None, fmi_version=None if self.fmu_dir else self.fmi_version)
+            return open_engine("fmu", step=self.step, fmus=fmus)
+        return open_engine(self.engine, step=self.step)
 
 
 @dataclass
@@ -68,7 +68,6 @@ class RunResult:
     tracker: str
     series: dict[str, list[float]]
     metrics: dict[str, float] = field(default_factory=dict)
-    files: list[Path] = field(default_factory=list)
     planner: str = "drnn-pi"
     force_trim: bool = False
 
@@ -101,7 +100,7 @@ class RunResult:
                 f"{'on' if self.force_trim else 'off'}" + (", sensor noise" if self.sensor_noise else ""))
 
 
-PLANNERS = {"static": "", "drnn-pi": DEFAULT_PLANNER.name}  #: --planner choice -> planner_model
+PLANNERS = {"static": "", "drnn-pi": SHIPPED.name}  #: --planner choice -> planner_model
 DEFAULT_PLANNER_CHOICE = "drnn-pi"  #: the paper's planner, the default of run and experiments
 #: the force trim that ``--force-trim`` and the reports switch on (an option of the planner, off by
 #: default): the output of ``grindfmu tune`` (build_tools/experiments/tuning.py)
@@ -109,16 +108,13 @@ FORCE_TRIM = {"force_trim_kp": 0.4, "force_trim_gain": 25.0, "force_trim_band": 
 #: the plant's sensor noise that ``--sensor-noise`` switches on (SYSTEM.md section 8: 0.3 N, 0.005 bar)
 SENSOR_NOISE = {"sensor_noise": NOISE_GAUSSIAN}
 
-
-#: the column order of every run's series and CSV, whichever engine ran it
-COLUMNS = ("time",) + INPUTS + OUTPUTS
 MIN_PERIODS = 10  #: the shortest run, in controller periods
 
 
 def planner_choice(planner: str) -> tuple[str, str]:
     """(label, ``planner_model`` value) of a ``--planner``: a key of :data:`PLANNERS` or a model JSON file.
 
-    A file is checked (:func:`~build_tools.export.python_fmu.read_planner`) and passed by its absolute
+    A file is checked (:func:`~fmu_src.controller.planner_files.read_planner`) and passed by its absolute
     path, which the controller FMU reads as it reads its own resources.
     """
     if planner in PLANNERS:
@@ -127,7 +123,7 @@ def planner_choice(planner: str) -> tuple[str, str]:
     if path.suffix.lower() != ".json" and not path.exists():
         raise DataError(f"unknown planner {planner!r}; choose {' or '.join(PLANNERS)}, or give a model JSON "
                         "file from grindfmu identify")
-    read_planner(path)  # BuildError naming the file if it does not load
+    read_planner(path)  # ParameterError naming the file if it does not load
     return path.stem, str(path.resolve())
 
 
@@ -154,10 +150,10 @@ def check_timing(step: float, stop: float, period: float) -> int:
 
 
 def run_case(case: Case | str, tracker: str, settings: SimulationSettings | None = None, *,
-             out_dir: str | Path | None = None, planner: str = DEFAULT_PLANNER_CHOICE, force_trim: bool = False,
-             controller_values: dict[str, object] | None = None,
-             plant_values: dict[str, object] | None = None, progress: bool = False) -> RunResult:
-    """Simulate one case with one tracker; write CSV and PNG to ``out_dir`` if given.
+             planner: str = DEFAULT_PLANNER_CHOICE, force_trim: bool = False,
+             controller_values: dict[str, object] | None = None, plant_values: dict[str, object] | None = None,
+             progress: bool = False, engine: Engine | None = None) -> RunResult:
+    """Simulate one case with one tracker; its series and metrics (the caller writes or plots them).
 
     Parameters
     ----------
@@ -167,8 +163,6 @@ def run_case(case: Case | str, tracker: str, settings: SimulationSettings | None
         One of :data:`fmu_src.controller.trackers.TRACKERS`.
     settings : SimulationSettings
         Stop time, step, engine and FMU cache.
-    out_dir : path, optional
-        Where the CSV and the PNG go, named by :attr:`RunResult.label`.
     planner : str
         A key of :data:`PLANNERS` (``drnn-pi``, the default, or ``static``), or a model JSON
         file from ``grindfmu identify`` (see :func:`planner_choice`).
@@ -177,9 +171,12 @@ def run_case(case: Case | str, tracker: str, settings: SimulationSettings | None
     controller_values : dict, optional
         Further controller parameters by FMI name (e.g. ``{"kp": 4.0}``); they win over the above.
     plant_values : dict, optional
-        Plant parameters by FMI name (a plant variant, the sensor noise); both engines set them.
+        Plant parameters by FMI name (a plant variant, the sensor noise).
     progress : bool
         Show a tqdm bar of the simulated time on stderr if the run takes more than 2 s.
+    engine : Engine, optional
+        Run on this engine (its step must be ``settings.step``), e.g. one FMU engine for many
+        runs; by default one is opened for this run (:meth:`SimulationSettings.open`) and closed.
     """
     settings = settings or SimulationSettings()
     case = get_case(case) if isinstance(case, str) else case
@@ -188,58 +185,26 @@ def run_case(case: Case | str, tracker: str, settings: SimulationSettings | None
     stop = case.stop_time if settings.stop_time is None else settings.stop_time
     values = {"tracker": index, "planner_model": planner_model,
               **(FORCE_TRIM if force_trim else {}), **(controller_values or {})}
-    check_timing(settings.step, stop, float(values.get("T", TrackerParams.T)))
     plant_values = dict(plant_values or {})
-    plant = PneumaticPlantModel(plant_params(plant_values))  # checks the values for both engines
-    controller = controller_model(values)  # checks the controller's values for both engines
-    if settings.engine not in ("fmu", "python"):
-        raise DataError(f"unknown engine {settings.engine!r}; choose fmu or python")
-    fmus = (fmus_for(settings.fmu_dir, runtime=None, fmi_version=settings.fmi_version)  # prebuilt: either runtime
-            if settings.engine == "fmu" else None)
-    with tqdm(total=stop, desc=f"{case.name} {tracker}", unit="s", unit_scale=False, delay=2.0, file=sys.stderr,
-              disable=not progress, bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}]") as bar:
-        def with_bar(t: float):
-            bar.update(t - bar.n)
-            return case.signals(t)
-        signals = with_bar if progress else case.signals  # no per-step call when the bar is off
-        wall = time.perf_counter()
-        if fmus is not None:
-            series = cosimulate({CONTROLLER: fmus["GrindingController"], PLANT: fmus["PneumaticPlant"]},
-                                signals, stop, step=settings.step,
-                                start_values={CONTROLLER: values, PLANT: plant_values})
-        else:
-            series = run_closed_loop(signals, stop, step=settings.step, controller=controller, plant=plant)
-        wall = time.perf_counter() - wall
-    series = {**{k: series[k] for k in COLUMNS}, **series}
+    check_timing(settings.step, stop, float(values.get("T", MODELS[CONTROLLER].start_values()["T"])))
+    start_values = {CONTROLLER: values, PLANT: plant_values}
+    own = engine is None
+    engine = settings.open() if own else engine
+    try:
+        with tqdm(total=stop, desc=f"{case.name} {tracker}", unit="s", unit_scale=False, delay=2.0,
+                  file=sys.stderr, disable=not progress,
+                  bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}]") as bar:
+            def with_bar(t: float):
+                bar.update(t - bar.n)
+                return case.signals(t)
+            wall = time.perf_counter()
+            series = engine.simulate(with_bar if progress else case.signals, stop, start_values)
+            wall = time.perf_counter() - wall
+    finally:
+        if own:
+            engine.close()
     metrics = tracking_metrics(series, is_step=case.is_step, disturbances=case.disturbances)
     metrics.update(sim_time_s=stop, wall_time_s=wall)
-    result = RunResult(case, tracker, series, metrics, planner=label, force_trim=force_trim,
-                       sensor_noise=bool(plant_values.get("sensor_noise")), step=settings.step,
-                       parameters={**(controller_values or {}), **{f"plant.{k}": v for k, v in plant_values.items()}})
-    if out_dir is not None:
-        stem = Path(out_dir) / result.label
-        result.files.append(write_csv(stem.with_suffix(".csv"), series))
-        result.files.append(plot_tracking({tracker.upper(): series}, stem.with_suffix(".png"), result.title))
-    return result
-
-
-def controller_model(values: dict[str, object]) -> GrindingControllerModel:
-    """The plain-Python controller with parameters given by FMI name, as the FMU takes them.
-
-    ``planner_model`` names a resource the controller FMU ships (the files of
-    ``build_tools/data``), or a model file by its absolute path, as in the FMU.
-    """
-    values = dict(values)
-    resource = values.pop("planner_model", "")
-    inverse = load_model(DATA_DIR / resource) if resource else None
-    known = {fmi_name(f.name): (cls, f.name) for cls in (TrackerParams, PlannerParams)
-             for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - set(known))
-    if unknown:
-        raise DataError(f"unknown controller parameter {', '.join(unknown)}")
-    kwargs = {TrackerParams: {}, PlannerParams: {}}
-    for name, value in values.items():
-        cls, field = known[name]
-        kwargs[cls][field] = value
-    return GrindingControllerModel(TrackerParams(**kwargs[TrackerParams]), PlannerParams(**kwargs[PlannerParams]),
-                                   inverse)
+    return RunResult(case, tracker, series, metrics, planner=label, force_trim=force_trim,
+                     sensor_noise=bool(plant_values.get("sensor_noise")), step=settings.step,
+                     parameters={**(controller_values or {}), **{f"plant.{k}": v for k, v in plant_values.items()}})

@@ -66,8 +66,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from grindfmu.build_tools.experiments.plant_variants import scaled_plant
-from grindfmu.build_tools.experiments.run import SENSOR_NOISE, SimulationSettings, run_case
+from grindfmu.build_tools.cosim.variants import scaled_plant
+from grindfmu.build_tools.experiments.run import FORCE_TRIM, SENSOR_NOISE, SimulationSettings, run_case
 from grindfmu.fmu_src.controller.planner import PlannerParams
 from grindfmu.fmu_src.controller.trackers import TrackerParams
 
@@ -412,7 +412,6 @@ def tune_all(*, workers: int = 1, progress: bool = True, passes: int = 2,
 
 def defaults() -> dict:
     """The values the code ships, in the layout of :func:`tune_all`'s result (for comparison)."""
-    from grindfmu.build_tools.experiments.run import FORCE_TRIM
     t, p = TrackerParams(), PlannerParams()
     return {"pd": {"pd_kp": t.pd_kp, "pd_kd": t.pd_kd},
             "pid": {"pid_kp": t.pid_kp, "pid_ki": t.pid_ki, "pid_kd": t.pid_kd},

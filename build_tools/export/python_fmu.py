@@ -7,8 +7,8 @@ Each FMU holds
 * ``resources/python_runtime.txt``: the libpython and prefix of the interpreter that built
   it, the runtime's second choice after ``$GRINDFMU_PYTHON_LIBRARY`` (see
   ``fmu_src/runtime/backend_python.c``);
-* ``resources/drnn_pi.json`` (controller): the shipped dRNN-PI planner, and any planner given
-  with ``grindfmu build --planner``;
+* the resources the model's registry entry ships (the controller: ``drnn_pi.json``, the
+  shipped dRNN-PI planner), and any given to the build (``grindfmu build --planner``);
 * ``sources/``: the C framework, the Python back end and the headers generated from the
   spec, with the one-line gcc command in ``README.txt``;
 * ``binaries/linux64/<model>.so``, compiled here with exactly that command;
@@ -21,24 +21,16 @@ bytes (fixed zip timestamps, a content-derived GUID, no build date).
 from __future__ import annotations
 
 import hashlib
-import json
 import sys
 import sysconfig
 from collections.abc import Mapping
 from pathlib import Path
 
-from grindfmu.build_tools.errors import BuildError
 from grindfmu.build_tools.export import sources as fmu_build
 from grindfmu.build_tools.export.sources import FMU_SRC_DIR as SOURCE_DIR
-from grindfmu.build_tools.export.sources import RUNTIME_DIR, BuildPlan, with_start_values
+from grindfmu.build_tools.export.sources import RUNTIME_DIR, BuildPlan, model_entry, with_start_values
 from grindfmu.fmu_src.interface import ModelSpec
-from grindfmu.fmu_src.registry import MODELS, SPECS
 
-DATA_DIR = Path(__file__).parents[1] / "data"
-#: the dRNN-PI identified on the default plant, shipped in every controller FMU (see data/README.md)
-DEFAULT_PLANNER = DATA_DIR / "drnn_pi.json"
-#: resource name of a planner given with ``grindfmu build --planner``
-PLANNER_RESOURCE = "planner.json"
 #: the C files of the runtime, in fmu_src/runtime
 RUNTIME_SOURCES = ("backend_python.c",)
 RUNTIME_HEADERS = ("backend_python.h",)
@@ -52,10 +44,10 @@ def source_files() -> list[Path]:
     return sorted(p for p in SOURCE_DIR.rglob("*.py") if "__pycache__" not in p.parts)
 
 
-def gcc_command(model_name: str, fmi_version: int = 2) -> str:
+def gcc_command(component: str, fmi_version: int = 2) -> str:
     """The gcc command that builds a Python-backed FMU's binary from its ``sources/``."""
-    return fmu_build.gcc_command(model_name, fmi_version, fmu_build.framework_sources(fmi_version, RUNTIME_SOURCES),
-                                 RUNTIME_LIBRARIES)
+    return fmu_build.gcc_command(model_entry(component).name, fmi_version,
+                                 fmu_build.framework_sources(fmi_version, RUNTIME_SOURCES), RUNTIME_LIBRARIES)
 
 
 def content_hash(spec: ModelSpec, resources: Mapping[str, bytes]) -> str:
@@ -110,23 +102,22 @@ Files:
 """
 
 
-def plan_build(model_name: str, *, start_values: Mapping[str, object] | None = None,
+def plan_build(component: str, *, start_values: Mapping[str, object] | None = None,
                resources: Mapping[str, bytes] | None = None, slave: tuple[str, str] | None = None,
                modules: Mapping[str, bytes] | None = None, fmi_version: int = 2) -> BuildPlan:
     """Resolve the spec, resources and content digest of one FMU, and collect its files.
 
     ``slave`` and ``modules`` (see :func:`build_fmu`) replace the slave class and add modules.
     """
-    if model_name not in SPECS:
-        raise BuildError(f"unknown FMU {model_name!r}; choose one of {', '.join(SPECS)}")
-    spec = with_start_values(SPECS[model_name], dict(start_values or {}))
-    resources = {**shipped_resources(model_name), **(resources or {})}
+    entry = model_entry(component)
+    spec = with_start_values(entry, dict(start_values or {}))
+    resources = {**entry.shipped_resources(), **(resources or {})}
     modules = dict(modules or {})
-    module, cls = slave or MODELS[model_name].slave
+    module, cls = slave or entry.slave
     fmu_build.check_fmi_version(fmi_version)
     digest = content_hash(spec, {**resources, **{f"module:{k}": v for k, v in modules.items()},
                                  "slave": f"{module}:{cls}".encode(), "fmi": f"{fmi_version}".encode()})
-    package = f"_grindfmu_{model_name}_{digest}"
+    package = f"_grindfmu_{entry.name}_{digest}"
     defines = {"PY_PACKAGE": package, "PY_SLAVE_MODULE": module, "PY_SLAVE_CLASS": cls}
     build = fmu_build.source_build(spec, fmi_version=fmi_version, digest=digest, back_end=RUNTIME_SOURCES,
                                    headers=RUNTIME_HEADERS, libraries=RUNTIME_LIBRARIES,
@@ -143,53 +134,25 @@ def plan_build(model_name: str, *, start_values: Mapping[str, object] | None = N
     return BuildPlan(spec, files, digest, build.command, fmi_version)
 
 
-def shipped_resources(model_name: str) -> dict[str, bytes]:
-    """Resources every build of an FMU carries: the default dRNN-PI planner for the controller.
-
-    It is shipped, not selected: ``planner_model`` stays ``""`` (the static line)
-    unless a master sets it to ``drnn_pi.json``.
-    """
-    if model_name == "GrindingController" and DEFAULT_PLANNER.exists():
-        return {DEFAULT_PLANNER.name: DEFAULT_PLANNER.read_bytes()}
-    return {}
-
-
-def read_planner(planner_file: str | Path):
-    """The bytes of a hysteresis-model JSON and the model they load as (BuildError if they do not)."""
-    from grindfmu.fmu_src.controller.hysteresis import load_model
-    path = Path(planner_file)
-    try:
-        data = path.read_bytes()
-        return data, load_model(json.loads(data))
-    except (OSError, ValueError) as exc:
-        raise BuildError(f"planner {path}: {exc}") from None
-
-
-def planner_options(planner_file: str | Path) -> tuple[dict, dict]:
-    """Start values and resources that ship ``planner_file`` and select it (``grindfmu build --planner``)."""
-    data, _ = read_planner(planner_file)
-    return {"planner_model": PLANNER_RESOURCE}, {PLANNER_RESOURCE: data}
-
-
-def build_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str, object] | None = None,
+def build_fmu(component: str, out_dir: str | Path, *, start_values: Mapping[str, object] | None = None,
               resources: Mapping[str, bytes] | None = None, slave: tuple[str, str] | None = None,
               modules: Mapping[str, bytes] | None = None, fmi_version: int = 2) -> Path:
     """Build one Python-backed FMU.
 
     Parameters
     ----------
-    model_name : str
-        ``GrindingController`` or ``PneumaticPlant``.
+    component : str
+        The model, by its component name in :data:`fmu_src.registry.MODELS` (``controller``, ``plant``).
     out_dir : path
-        Folder for ``<model_name>.fmu`` (written atomically).
+        Folder for ``<model name>.fmu`` (written atomically).
     start_values : mapping, optional
-        Start values to change, by variable name; they go into the XML and into the
-        runtime's generated start values.
+        Parameter start values to change, by FMI name, checked as the FMU checks them; they go
+        into the XML and into the runtime's generated start values.
     resources : mapping, optional
-        Extra resource files, name -> bytes (e.g. an identified planner model).
+        Resource files besides those the model ships, name -> bytes (e.g. an identified planner).
     slave : (str, str), optional
         The slave class as (module inside the bundled package, class name); the model's own
-        slave (:data:`fmu_src.registry.MODELS`) if omitted. It must serve the same interface spec.
+        slave if omitted. It must serve the same interface spec.
     modules : mapping, optional
         More modules for the bundled package, path inside it -> source bytes (e.g. a
         slave subclass).
@@ -204,25 +167,9 @@ def build_fmu(model_name: str, out_dir: str | Path, *, start_values: Mapping[str
     Raises
     ------
     BuildError
-        On an unknown FMU or variable, or a failed compilation (gcc is needed).
+        On an unknown component or parameter, a bad value, or a failed compilation (gcc is needed).
     """
-    plan = plan_build(model_name, start_values=start_values, resources=resources, slave=slave, modules=modules,
+    plan = plan_build(component, start_values=start_values, resources=resources, slave=slave, modules=modules,
                       fmi_version=fmi_version)
-    return fmu_build.compile_and_pack(plan.files, model_name, plan.command, Path(out_dir) / f"{model_name}.fmu",
-                                     fmi_version)
-
-
-def build_all(out_dir: str | Path, *, planner: str | Path | None = None, fmi_version: int = 2) -> dict[str, Path]:
-    """Build both FMUs into ``out_dir``; returns model name -> path.
-
-    Parameters
-    ----------
-    planner : path, optional
-        A hysteresis-model JSON (``grindfmu identify``) to ship in the controller and select.
-    """
-    start_values, resources = planner_options(planner) if planner is not None else ({}, {})
-    return {
-        "GrindingController": build_fmu("GrindingController", out_dir, start_values=start_values,
-                                        resources=resources, fmi_version=fmi_version),
-        "PneumaticPlant": build_fmu("PneumaticPlant", out_dir, fmi_version=fmi_version),
-    }
+    name = plan.spec.model_name
+    return fmu_build.compile_and_pack(plan.files, name, plan.command, Path(out_dir) / f"{name}.fmu", fmi_version)

@@ -26,12 +26,14 @@ import fmpy
 from grindfmu import fmu_src
 from grindfmu.build_tools.errors import BuildError
 from grindfmu.build_tools.files import write_zip
-from grindfmu.fmu_src.controller.slave import STEP_TOLERANCE
+from grindfmu.fmu_src.interface import BAR, ModelSpec, Variable
 from grindfmu.fmu_src.interface import STORE_OF_TYPE as _STORE
-from grindfmu.fmu_src.interface import ModelSpec, Variable
 from grindfmu.fmu_src.parameters import fmi_name
-from grindfmu.fmu_src.plant import model as plant_module
-from grindfmu.fmu_src.registry import MODELS, SPECS
+from grindfmu.fmu_src.registry import MODELS, ModelEntry, entry_of
+from grindfmu.fmu_src.runtime.c_literals import c_double, c_string
+from grindfmu.modeldescription import model_description_xml
+from grindfmu.modeldescription.fmi3 import build_description_xml
+from grindfmu.modeldescription.fmi3 import model_description_xml as model_description3_xml
 
 FMU_SRC_DIR = Path(fmu_src.__file__).parent
 #: the C framework and its back ends
@@ -39,6 +41,14 @@ RUNTIME_DIR = FMU_SRC_DIR / "runtime"
 #: every hand-written C file by its name in an FMU's flat ``sources/``: the runtime's, then each model's
 C_FILES = {**{p.name: p for p in sorted(RUNTIME_DIR.glob("*.[ch]"))},
            **{Path(f).name: FMU_SRC_DIR / f for entry in MODELS.values() for f in entry.c_sources}}
+
+
+def model_entry(component: str) -> ModelEntry:
+    """The registry entry of a component (BuildError naming the components otherwise)."""
+    try:
+        return MODELS[component]
+    except (KeyError, TypeError):
+        raise BuildError(f"unknown component {component!r}; choose one of {', '.join(MODELS)}") from None
 FMI_HEADER_DIR = Path(fmpy.__file__).parent / "c-code"
 #: the FMI headers (from fmpy) each version's sources need; the core speaks in the FMI 2.0 types
 FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
@@ -96,43 +106,39 @@ def gcc_command(model_name: str, fmi_version: int, sources: tuple[str, ...], lib
                      *(f"sources/{name}" for name in sources), *libraries))
 
 
-def with_start_values(spec: ModelSpec, start_values: Mapping[str, object]) -> ModelSpec:
-    """The spec with some start values replaced (unknown names raise BuildError)."""
-    names = {v.name for v in spec.variables}
-    unknown = sorted(set(start_values) - names)
-    if unknown:
-        raise BuildError(f"{spec.model_name} has no variable {', '.join(unknown)}")
-    variables = tuple(dataclasses.replace(v, start=type(v.start)(start_values[v.name]))
-                      if v.name in start_values else v for v in spec.variables)
-    return dataclasses.replace(spec, variables=variables)
+def with_start_values(entry: ModelEntry, start_values: Mapping[str, object]) -> ModelSpec:
+    """The entry's spec with some parameters' start values replaced, checked as the FMU would check them.
+
+    Raises
+    ------
+    BuildError
+        Naming an unknown parameter, a value of the wrong type, or one the model would refuse.
+    """
+    try:
+        entry.params(start_values)  # the FMU would refuse these at initialization: refuse them at the build
+        values = entry.convert(start_values)
+    except ValueError as exc:
+        raise BuildError(f"{entry.name}: {exc}") from None
+    variables = tuple(dataclasses.replace(v, start=values[v.name]) if v.name in values else v
+                      for v in entry.spec.variables)
+    return dataclasses.replace(entry.spec, variables=variables)
 
 
 # --------------------------------------------------------------------------- C literals
 
 
 def _c_double(value: float) -> str:
-    """A C double literal that reads back exactly (Python's repr is the shortest round-trip form)."""
-    value = float(value)
-    if value != value or value in (float("inf"), float("-inf")):
-        raise BuildError(f"{value!r} has no C literal here (values must be finite)")
-    text = repr(value)
-    return text if any(c in text for c in ".en") else text + ".0"
+    try:
+        return c_double(value)
+    except ValueError as exc:
+        raise BuildError(str(exc)) from None
 
 
 def _c_string(text: str) -> str:
-    if not text.isascii() or any(ord(c) < 32 for c in text):
-        raise BuildError(f"string {text!r} must be printable ASCII to be a C literal")
-    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
-
-
-def _c_array(values) -> str:
-    values = list(values) or [0.0]
-    return "{" + ", ".join(_c_double(v) for v in values) + "}"
-
-
-def _c_matrix(rows, cols: int) -> str:
-    rows = [list(r) for r in rows] or [[0.0] * max(cols, 1)]
-    return "{" + ", ".join(_c_array(r if r else [0.0]) for r in rows) + "}"
+    try:
+        return c_string(text)
+    except ValueError as exc:
+        raise BuildError(str(exc)) from None
 
 
 def _identifier(spec: ModelSpec, v: Variable) -> str:
@@ -202,14 +208,15 @@ def config_header(spec: ModelSpec, guid: str, digest: str, *, model_header: str,
             lines.append(f"#define ENUM_COUNT_{v.name} {len(v.enum)}")
             choices = ", ".join(f"{k} ({item})" for k, item in enumerate(v.enum))
             lines.append(f"#define ENUM_CHOICES_{v.name} {_c_string(choices)}")
-    groups = MODELS[spec.model_name].parameter_groups
+    entry = entry_of(spec.model_name)
+    groups = entry.parameter_groups
     lines += ["", "/* parameter groups: the parameter dataclasses, checked in this order */", "enum {"]
     lines += [f"    GROUP_{cls.__name__} = {k}," for k, cls in enumerate(groups)]
     lines += ["};", f"#define N_PARAMETER_GROUPS {len(groups)}", "",
               "/* constants of the Python model */",
-              f"#define BAR {_c_double(plant_module.BAR)}  /* Pa per bar */",
-              f"#define STEP_TOLERANCE {_c_double(STEP_TOLERANCE)}  /* step = n T, relative to the step */",
-              "", "#endif", ""]
+              f"#define BAR {_c_double(BAR)}  /* Pa per bar */"]
+    lines += [f"#define {name} {_c_double(value)}" for name, value in entry.c_constants.items()]
+    lines += ["", "#endif", ""]
     return "\n".join(lines)
 
 
@@ -252,7 +259,7 @@ def variables_header(spec: ModelSpec) -> str:
     lines.append("static const unsigned INPUT_VRS[N_INPUTS_ALLOC] = {"
                  + (", ".join(f"VR_{v.name}" for v in inputs) or "0") + "};")
     lines.append("")
-    groups = MODELS[spec.model_name].parameter_groups
+    groups = entry_of(spec.model_name).parameter_groups
     for cls in groups:
         lines.append(f"static const ParameterBound {cls.__name__}_BOUNDS[] = {{")
         for f in dataclasses.fields(cls):
@@ -322,9 +329,6 @@ def source_build(spec: ModelSpec, *, fmi_version: int, digest: str, back_end: tu
     model_header, defines
         As :func:`config_header` takes them.
     """
-    from grindfmu.modeldescription import model_description_xml
-    from grindfmu.modeldescription.fmi3 import build_description_xml
-    from grindfmu.modeldescription.fmi3 import model_description_xml as model_description3_xml
     check_fmi_version(fmi_version)
     sources = framework_sources(fmi_version, back_end)
     if fmi_version == 2:
@@ -400,12 +404,13 @@ def built_digest(fmu_path: str | Path) -> str | None:
 
 def ensure_built(cache_dir: str | Path, digest: Callable[[str], str],
                  build: Callable[[str, Path], Path]) -> dict[str, Path]:
-    """``cache_dir/<model>.fmu`` for every FMU, calling ``build(model, cache_dir)`` where it is missing or
-    stale: where the digest it carries differs from ``digest(model)``, the digest a build would have now."""
+    """``cache_dir/<model>.fmu`` for every model, component name -> path, calling ``build(component,
+    cache_dir)`` where it is missing or stale: where the digest it carries differs from ``digest(component)``,
+    the digest a build would have now."""
     paths = {}
-    for model_name in SPECS:
-        path = Path(cache_dir) / f"{model_name}.fmu"
-        if built_digest(path) != digest(model_name):
-            build(model_name, Path(cache_dir))
-        paths[model_name] = path
+    for component, entry in MODELS.items():
+        path = Path(cache_dir) / f"{entry.name}.fmu"
+        if built_digest(path) != digest(component):
+            build(component, Path(cache_dir))
+        paths[component] = path
     return paths

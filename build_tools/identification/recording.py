@@ -78,10 +78,10 @@ from pathlib import Path
 
 import numpy as np
 
-from grindfmu.build_tools.experiments.plant_variants import plant_params
 from grindfmu.build_tools.files import write_csv
 from grindfmu.build_tools.tables import read_table
 from grindfmu.fmu_src.plant.model import LOAD_CELL, PlantParams, PneumaticPlantModel
+from grindfmu.fmu_src.registry import MODELS
 
 #: recorded columns, in order
 COLUMNS = ("time", "voltage", "pressure", "force", "cylinder_force")
@@ -347,7 +347,7 @@ def record(signal: str, *, seed: int = 0, duration: float | None = None,
         raise ValueError(f"duration = {duration} must be positive")
     if not (math.isfinite(step) and step > 0.0):
         raise ValueError(f"step = {step} must be positive")
-    params = plant_params({**(plant or {}), "contact_mode": LOAD_CELL})
+    (params,) = MODELS["plant"].params({**(plant or {}), "contact_mode": LOAD_CELL})
     gain, offset = range_map(params) if scale else (1.0, 0.0)
     model = PneumaticPlantModel(params)
     n_rec = int(round(duration / step)) + 1

@@ -13,9 +13,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from grindfmu.build_tools.experiments.cases import CASES
+from grindfmu.build_tools.cosim.variants import plant_variant
+from grindfmu.build_tools.experiments.cases import CASES, TILT_WAYPOINTS
 from grindfmu.build_tools.experiments.metrics import DEFAULT_SKIP_S, RECOVERY_KEYS
-from grindfmu.build_tools.experiments.plant_variants import plant_variant
 from grindfmu.build_tools.experiments.run import (
     FORCE_TRIM,
     SENSOR_NOISE,
@@ -25,10 +25,16 @@ from grindfmu.build_tools.experiments.run import (
     run_case,
 )
 from grindfmu.build_tools.files import write_csv, write_text
+from grindfmu.build_tools.report.identification_report import identification_section
+from grindfmu.build_tools.report.lag_budget import lag_budget
 from grindfmu.build_tools.report.plots import plot_tracking
+from grindfmu.build_tools.report.sweep_report import studies_section
+from grindfmu.fmu_src.controller.planner import PlannerParams
 from grindfmu.fmu_src.controller.trackers import TRACKERS, TrackerParams
+from grindfmu.fmu_src.interface import BAR
+from grindfmu.fmu_src.plant.model import PlantParams
 
-AREA_BAR = 3.5e-4 * 1e5  #: piston area times 1e5: newtons per bar
+AREA_BAR = PlantParams().area * BAR  #: the design plant's piston area: newtons per bar
 PAPER_TRACKERS = ("psmc", "pid", "pd")  #: the three trackers of the paper's Fig. 8
 LABELS = {"psmc": "PSMC", "pid": "PID", "pd": "PD", "classic_psmc": "classic PSMC"}
 #: the properties the robustness rows move, each within +-20 % (seeded variants 0, 1, ...)
@@ -228,10 +234,11 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
     plants = [plant_variant(k, spread=ROBUST_SPREAD, properties=ROBUST_PROPERTIES) for k in range(variants)]
     jobs = experiment_jobs(plants)
     runs: dict[tuple[str, str], RunResult] = {}
-    for key, kwargs in tqdm(jobs, desc="experiments", unit="run", disable=not progress):
-        kwargs = dict(kwargs)
-        runs[key] = r = run_case(kwargs.pop("case"), kwargs.pop("tracker"), settings, **kwargs)
-        write_csv(out_dir / f"{key[0]}_{key[1].replace(' + ', '_').replace(' ', '_')}.csv", r.series)
+    with settings.open() as engine:  # one engine for every run: the FMUs instantiated once, reset between runs
+        for key, kwargs in tqdm(jobs, desc="experiments", unit="run", disable=not progress):
+            kwargs = dict(kwargs)
+            runs[key] = r = run_case(kwargs.pop("case"), kwargs.pop("tracker"), settings, engine=engine, **kwargs)
+            write_csv(out_dir / f"{key[0]}_{key[1].replace(' + ', '_').replace(' ', '_')}.csv", r.series)
     metrics = summary(runs)
     write_text(out_dir / SUMMARY, json.dumps(metrics, indent=1, sort_keys=True, allow_nan=False) + "\n")
     main = {k: runs[k] for k in ((c, t) for c in CASES for t in TRACKERS)}
@@ -259,7 +266,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
         "## The paper's claims (Fig. 8)", "", claims_table(claims(paper)), "",
         "## Metrics", "",
         "Each tracker with the dRNN-PI planner; `classic PSMC` is the PSMC without feedforward, with "
-        "SYSTEM.md's first gains (not in the paper's figures).", "",
+        "the design's first gains (not in the paper's figures).", "",
         metrics_table({(c, LABELS[t]): r for (c, t), r in main.items()}), "",
         "## Figures (the paper's Fig. 8 a–d)", "",
         "The step's first 0.4 s, the disturbances, the chirp's last 3 s (its fastest part) and the "
@@ -294,10 +301,8 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
     if variants:
         lines += [robustness_section(runs, plants), ""]
     lines.append(lag_section(runs))
-    from grindfmu.build_tools.sweep.report import studies_section
     lines.append(studies_section(out_dir, engine=settings.engine, fmu_dir=settings.fmu_dir, progress=progress))
     if identification:
-        from grindfmu.build_tools.report.identification_report import identification_section
         figures: dict = {}
         lines.append(identification_section(out_dir, progress=progress, figures=figures))
         write_text(out_dir / SUMMARY, json.dumps({**metrics, EXPERIMENT1: figures}, indent=1, sort_keys=True,
@@ -318,8 +323,6 @@ def summary(runs: dict[tuple[str, str], RunResult]) -> dict[str, dict]:
 
 def tilt_plan_error() -> float:
     """The largest error of a plan without the angle over case 5's waypoints: m g (1 - cos(angle)) [N]."""
-    from grindfmu.build_tools.experiments.cases import TILT_WAYPOINTS
-    from grindfmu.fmu_src.controller.planner import PlannerParams
     P = PlannerParams()
     return max(P.mass * P.g * (1.0 - math.cos(a)) for a in TILT_WAYPOINTS)
 
@@ -369,7 +372,6 @@ def robustness_section(runs: dict, plants: list[dict]) -> str:
              "| variant | valve ω | τ_fill | τ_exh | seal friction | tool mass | p overshoot [%] | "
              "RMS p ratio, chirp | RMS p ratio, multisine | chirp max abs F error, trim off / on [N] |",
              "|---|---|---|---|---|---|---|---|---|---|"]
-    from grindfmu.fmu_src.plant.model import PlantParams
     base = PlantParams()
     for k, plant in enumerate(plants):
         def f(name, default, plant=plant):
@@ -387,7 +389,6 @@ def robustness_section(runs: dict, plants: list[dict]) -> str:
 
 def lag_section(runs: dict) -> str:
     """Where the open-loop delay of cases 3-4 comes from (trim off), for the PSMC with either planner."""
-    from grindfmu.build_tools.report.lag_budget import lag_budget
     lines = ["## Lag budget (trim off)", "",
              "`build_tools/report/lag_budget.py`: the delay that maximizes the cross-correlation of two signals. "
              "A delay τ on a reference that changes at up to r N/s costs about τ·r.", "",

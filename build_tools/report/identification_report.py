@@ -13,20 +13,18 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from tqdm import tqdm
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from grindfmu.build_tools.identification.data import SKIP  # noqa: E402
-from grindfmu.build_tools.identification.evaluators import evaluate  # noqa: E402
-from grindfmu.build_tools.identification.fitters import KINDS  # noqa: E402
-from grindfmu.build_tools.identification.recording import DURATIONS, record  # noqa: E402
-from grindfmu.build_tools.identification.table1 import GOALS, table1  # noqa: E402
-from grindfmu.build_tools.report.plots import _save  # noqa: E402
-from grindfmu.fmu_src.controller.hysteresis import load_model  # noqa: E402
-from grindfmu.fmu_src.plant.model import LOAD_CELL, PlantParams, PneumaticPlantModel  # noqa: E402
+from grindfmu.build_tools.cosim.variants import plant_variant
+from grindfmu.build_tools.identification.data import SKIP
+from grindfmu.build_tools.identification.evaluators import evaluate
+from grindfmu.build_tools.identification.fitters import KINDS
+from grindfmu.build_tools.identification.recording import DURATIONS, record
+from grindfmu.build_tools.identification.table1 import GOALS, table1
+from grindfmu.build_tools.report.plots import save_png, subplots
+from grindfmu.fmu_src.controller.hysteresis import load_model
+from grindfmu.fmu_src.plant.model import LOAD_CELL, PlantParams, PneumaticPlantModel
 
 LABELS = {"drnn-pi": "dRNN-PI", "rbf-pi": "RBF-PI", "pi": "PI"}
 CASES = {"case1": ("chirp", "Case 1: chirp 2–5 Hz"), "case2": ("multisine", "Case 2: multisine")}
@@ -57,7 +55,7 @@ def bench_loops(frequencies=LOOP_FREQUENCIES, *, cycles: int = 2, settle: float 
 
 
 def _fig3(path: Path) -> Path:
-    fig, ax = plt.subplots(figsize=(6, 5))
+    fig, ax = subplots(figsize=(6, 5))
     for f, (p, force) in bench_loops().items():
         ax.plot(force, p, lw=1.2, label=f"{f:g} Hz")
     ax.set_xlabel("cylinder force [N]")
@@ -66,7 +64,7 @@ def _fig3(path: Path) -> Path:
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def plot_fit(path: str | Path, time, force, pressure, predictions: dict, *, title: str = "",
@@ -89,7 +87,7 @@ def plot_fit(path: str | Path, time, force, pressure, predictions: dict, *, titl
     """
     time, force, pressure = (np.asarray(x, dtype=float) for x in (time, force, pressure))
     scored = time >= time[0] + skip
-    fig, ((ax1, ax3), (ax2, ax4)) = plt.subplots(2, 2, figsize=(13, 8),
+    fig, ((ax1, ax3), (ax2, ax4)) = subplots(2, 2, figsize=(13, 8),
                                                  gridspec_kw={"width_ratios": [1.6, 1]})
     ax1.plot(time, pressure, color="0.3", lw=2.5, label="measured")
     ax3.plot(force, pressure, color="0.6", lw=2.0, label="measured")
@@ -123,7 +121,7 @@ def plot_fit(path: str | Path, time, force, pressure, predictions: dict, *, titl
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 #: the generated cylinders and training seeds of the robustness table (build_tools.experiments.plant_variants)
@@ -172,9 +170,6 @@ def robustness(variants=VARIANTS, seeds=SEEDS, *, durations: dict | None = None,
         the reductions of the dRNN-PI's RMSE (worst: the least) and its largest RMSE ratio;
         ``checks``: the acceptance of issue 12, ``{name: bool}``.
     """
-    from tqdm import tqdm
-
-    from grindfmu.build_tools.experiments.plant_variants import plant_variant
 
     durations = dict(durations or {})
     runs = []
@@ -312,7 +307,7 @@ def identification_section(out_dir: str | Path, *, seed: int = 0, variants=VARIA
               "variant's "
               "force range. The same commands with `--plant-params variant.json` on each `record` reproduce a "
               "run, after `python -c \"import json; "
-              "from grindfmu.build_tools.experiments.plant_variants import plant_variant; "
+              "from grindfmu.build_tools.cosim.variants import plant_variant; "
               "print(json.dumps(plant_variant(0)))\" > variant.json`." + (
                   f" Records: {', '.join(f'{k} {v:g} s' for k, v in durations.items())}." if durations else ""), "",
               "| dRNN-PI RMSE below | mean | worst run | largest ratio |", "|---|---|---|---|"]

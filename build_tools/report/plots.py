@@ -1,6 +1,9 @@
-"""PNG plots of tracking runs with matplotlib (Agg backend, no screen needed).
+"""PNG plots of tracking runs with matplotlib, and the figure helpers of every report.
 
-Legends sit in a column to the right of the axes, so that they never cover data.
+Figures are made with matplotlib's object-oriented API (:func:`figure`, a
+``matplotlib.figure.Figure`` not registered with pyplot): no screen and no backend
+choice are needed, and a program that uses pyplot itself is left alone. Legends sit in
+a column to the right of the axes, so that they never cover data.
 """
 from __future__ import annotations
 
@@ -8,21 +11,24 @@ import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from grindfmu.build_tools.files import atomic_path  # noqa: E402
+from grindfmu.build_tools.files import atomic_path
 
 LEGEND_WIDTH = 0.19  #: share of the figure's width kept free for the legend
 
 
-def _save(fig, path: str | os.PathLike) -> Path:
+def subplots(*args, figsize: tuple[float, float], **kwargs):
+    """``(figure, axes)`` as ``pyplot.subplots`` gives them, on a figure of its own (no pyplot state)."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*args, **kwargs)
+
+
+def save_png(fig, path: str | os.PathLike) -> Path:
+    """Write a figure as a PNG, atomically."""
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
     return Path(path)
 
 
@@ -56,7 +62,7 @@ def plot_tracking(runs: Mapping[str, Mapping[str, Sequence[float]]], path: str |
         Time span to show [s]; the whole run if omitted.
     """
     ratios = (2, 3, 2, 3, 2) if show_angle else (3, 2, 3, 2)
-    fig, axes = plt.subplots(len(ratios), 1, figsize=(9.5, 9.5 + 1.5 * show_angle), sharex=True,
+    fig, axes = subplots(len(ratios), 1, figsize=(9.5, 9.5 + 1.5 * show_angle), sharex=True,
                              gridspec_kw={"height_ratios": ratios})
     first = next(iter(runs.values()))
 
@@ -95,4 +101,4 @@ def plot_tracking(runs: Mapping[str, Mapping[str, Sequence[float]]], path: str |
         fig.suptitle(title)
     fig.tight_layout(rect=(0.0, 0.0, 1.0 - LEGEND_WIDTH, 1.0))
     _legend_outside(fig, axes)
-    return _save(fig, path)
+    return save_png(fig, path)

@@ -76,11 +76,11 @@ from typing import Any
 
 import numpy as np
 
+from grindfmu.build_tools.cosim.parameters import convert, fail, finite_number, in_bounds, parameters, resolve_name
 from grindfmu.build_tools.errors import DataError
 from grindfmu.build_tools.experiments.cases import CASES
 from grindfmu.build_tools.experiments.metrics import tracking_metrics
 from grindfmu.build_tools.experiments.run import PLANNERS
-from grindfmu.build_tools.fmu_parameters import convert, fail, finite_number, in_bounds, parameters, resolve_name
 from grindfmu.fmu_src.closed_loop import run_closed_loop
 from grindfmu.fmu_src.controller.trackers import TRACKERS
 from grindfmu.fmu_src.interface import Variable

@@ -38,9 +38,11 @@ batch whose task itself raises is retried ``retries`` times as well.
 from __future__ import annotations
 
 import contextlib
+import csv
 import functools
 import hashlib
 import importlib
+import io
 import json
 import logging
 import math
@@ -55,22 +57,22 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import dask
+from distributed import Client, LocalCluster, as_completed, get_worker
 from distributed.diagnostics.plugin import WorkerPlugin
+from tqdm import tqdm
 
-from grindfmu.build_tools.cosim.master import ClosedLoop
+from grindfmu.build_tools.cosim.engines import ENGINES, Engine, open_engine
 from grindfmu.build_tools.cosim.system import COMPONENTS, CONTROLLER, PLANT
 from grindfmu.build_tools.errors import DataError, SimulationError
 from grindfmu.build_tools.experiments.cases import CASES
 from grindfmu.build_tools.experiments.metrics import tracking_metrics
-from grindfmu.build_tools.experiments.plant_variants import plant_params
-from grindfmu.build_tools.experiments.run import FORCE_TRIM, PLANNERS, controller_model
-from grindfmu.build_tools.export.cache import RUNTIMES, fmus_for
+from grindfmu.build_tools.experiments.run import FORCE_TRIM, PLANNERS
+from grindfmu.build_tools.export.fmus import check_runtime, fmus_for
+from grindfmu.build_tools.export.python_fmu import plan_build
 from grindfmu.build_tools.files import atomic_path, write_text
 from grindfmu.build_tools.sweep.file import TABLE_FORMATS, Sweep
-from grindfmu.fmu_src.closed_loop import run_closed_loop
 from grindfmu.fmu_src.controller.trackers import tracker_index
-from grindfmu.fmu_src.parameters import check_bounds
-from grindfmu.fmu_src.plant.model import PneumaticPlantModel
 
 MANIFEST = "sweep.json"
 PARTS = "parts"
@@ -125,24 +127,6 @@ def start_values(spec: RunSpec, values: Mapping[str, Any]) -> dict[str, dict[str
     return out
 
 
-def checked_models(start: Mapping[str, Mapping[str, Any]]):
-    """The plain-Python controller and plant parameters of a sample's start values.
-
-    Raises
-    ------
-    DataError, ValueError
-        Naming every value that is out of bounds or inconsistent (``u_min >= u_max``, ...),
-        as the FMU would refuse it at initialization.
-    """
-    plant = plant_params(start.get(PLANT, {}))
-    controller = controller_model(start[CONTROLLER])
-    problems = (check_bounds(controller.tracker.params) + check_bounds(controller.planner.params)
-                + controller.planner.params.problems())
-    if problems:
-        raise DataError("; ".join(problems))
-    return controller, plant
-
-
 def one_line(exc: BaseException) -> str:
     """An exception as one line: its type and its message with the whitespace collapsed."""
     text = " ".join(str(exc).split())
@@ -150,62 +134,41 @@ def one_line(exc: BaseException) -> str:
 
 
 class BatchRunner:
-    """Runs the samples of one batch, with the FMUs extracted and instantiated once.
+    """Runs the samples of one batch on one engine, the FMUs extracted and instantiated once.
 
     Parameters
     ----------
     spec : RunSpec
         The run settings.
     fmus : mapping, optional
-        Model name -> FMU bytes, for the ``fmu`` engine.
+        Component name -> FMU bytes, for the ``fmu`` engine.
     """
 
     def __init__(self, spec: RunSpec, fmus: Mapping[str, bytes] | None = None):
         self.spec = spec
         self.fmus = fmus
-        self.loop: ClosedLoop | None = None
+        self.engine: Engine | None = None
         self.tmp: Path | None = None
-        self.paths: dict[str, Path] = {}
 
     def __enter__(self) -> BatchRunner:
+        paths = None
         if self.spec.engine == "fmu":
             if not self.fmus:
                 raise SimulationError("the fmu engine needs the FMUs")
             self.tmp = Path(tempfile.mkdtemp(prefix="grindfmu_sweep_"))
+            paths = {}
             for component, model in COMPONENTS.items():
-                path = self.paths[component] = self.tmp / f"{model}.fmu"
-                path.write_bytes(self.fmus[model])
+                paths[component] = self.tmp / f"{model}.fmu"
+                paths[component].write_bytes(self.fmus[component])
+        self.engine = open_engine(self.spec.engine, step=self.spec.step, fmus=paths)
         return self
 
     def __exit__(self, *exc) -> None:
-        self._drop()
+        if self.engine is not None:
+            with contextlib.suppress(Exception):
+                self.engine.close()
         if self.tmp is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
-
-    def _drop(self) -> None:
-        loop, self.loop = self.loop, None
-        if loop is not None:
-            with contextlib.suppress(Exception):
-                loop.free()
-
-    def _simulate(self, case, stop: float, start) -> dict[str, list[float]]:
-        if self.spec.engine == "python":
-            controller, plant = checked_models(start)
-            return run_closed_loop(case.signals, stop, step=self.spec.step, controller=controller,
-                                   plant=PneumaticPlantModel(plant))
-        checked_models(start)  # the FMU would refuse the same values; say why here
-        try:
-            if self.loop is None:
-                self.loop = ClosedLoop(self.paths, step=self.spec.step, start_values=start)
-                self.loop.initialize(case.signals(0.0))
-            else:
-                self.loop.reset(case.signals(0.0), start)
-            out: dict[str, list[float]] = {}
-            self.loop.run(case.signals, 0, stop, out)
-            return out
-        except Exception:
-            self._drop()  # the next sample gets fresh instances
-            raise
 
     def run(self, values: Mapping[str, Any]) -> dict[str, float]:
         """The metrics of one sample: every case run with the sample's parameter values."""
@@ -214,7 +177,7 @@ class BatchRunner:
         for name in self.spec.cases:
             case = CASES[name]
             stop = case.stop_time if self.spec.stop is None else self.spec.stop
-            series = self._simulate(case, stop, start)
+            series = self.engine.simulate(case.signals, stop, start)
             metrics = tracking_metrics(series, is_step=case.is_step, disturbances=case.disturbances)
             out.update({self.spec.column(name, k): v for k, v in metrics.items()})
         return {m: out[m] for m in self.spec.metrics}
@@ -223,7 +186,6 @@ class BatchRunner:
 def worker_name() -> str:
     """The Dask worker's address, or ``local:<pid>`` outside a worker."""
     try:
-        from distributed import get_worker
         return get_worker().address
     except (ImportError, ValueError):
         return f"local:{os.getpid()}"
@@ -233,11 +195,10 @@ def run_batch(spec: RunSpec, fmus: Mapping[str, bytes] | str | None, batch: Sequ
               seed: int) -> list[dict]:
     """Run a batch of samples on one worker; one row per sample (the Dask task).
 
-    ``fmus`` is model name -> FMU bytes, or the name of the :class:`FMUFiles` plugin
+    ``fmus`` is component name -> FMU bytes, or the name of the :class:`FMUFiles` plugin
     that holds them on the worker.
     """
     if isinstance(fmus, str):
-        from distributed import get_worker
         fmus = get_worker().plugins[fmus].fmus
     worker = worker_name()
     rows = []
@@ -266,14 +227,13 @@ def model_digests(fmus: dict[str, bytes] | None) -> dict[str, str]:
     """What decides the results besides the sweep: each FMU's bytes (deterministic zips), or, for
     the plain-Python engine, the models' sources (the digest of a Python FMU build of them)."""
     if fmus is not None:
-        return {m: hashlib.sha256(data).hexdigest()[:16] for m, data in sorted(fmus.items())}
-    from grindfmu.build_tools.export.python_fmu import plan_build
-    return {m: plan_build(m).digest for m in COMPONENTS.values()}
+        return {c: hashlib.sha256(data).hexdigest()[:16] for c, data in sorted(fmus.items())}
+    return {c: plan_build(c).digest for c in COMPONENTS}
 
 
 def fmu_bytes(runtime: str, fmu_dir: str | Path | None) -> dict[str, bytes]:
     """The FMUs as bytes to send to the workers: the prebuilt ones of ``fmu_dir``, or the cache's."""
-    return {model: Path(path).read_bytes() for model, path in fmus_for(fmu_dir, runtime=runtime).items()}
+    return {c: Path(path).read_bytes() for c, path in fmus_for(fmu_dir, runtime=runtime).items()}
 
 
 class ResultStore:
@@ -353,8 +313,6 @@ def write_table(rows: list[dict], cols: Sequence[str], out_dir: Path, table_form
         with atomic_path(path) as tmp:
             pq.write_table(table, tmp)
         return path
-    import csv
-    import io
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(cols), lineterminator="\n", extrasaction="ignore")
     writer.writeheader()
@@ -368,7 +326,6 @@ def read_results(path: str | Path) -> list[dict]:
     if path.suffix == ".parquet":
         import pyarrow.parquet as pq
         return pq.read_table(path).to_pylist()
-    import csv
     with open(path, newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
 
@@ -392,8 +349,6 @@ def default_batch_size(n: int, workers: int) -> int:
 @contextlib.contextmanager
 def dask_client(scheduler: str, workers: int, retries: int) -> Iterator:
     """A distributed Client: a LocalCluster of ``workers`` processes with one thread each, or one at an address."""
-    import dask
-    from distributed import Client, LocalCluster
     if scheduler == "local":
         # a worker holds only the batch it runs, so a dying worker takes no queued batch with it
         with dask.config.set({"distributed.scheduler.allowed-failures": retries,
@@ -425,7 +380,7 @@ class SweepOutcome:
     wall_time_s: float
     run_time_s: float
     results: Path
-    summary: Path
+    summary: Path | None = None  #: ``summary.md``, once the report has written it
     plots: list[Path] = field(default_factory=list)
     rows: list[dict] = field(default_factory=list, repr=False)
 
@@ -437,16 +392,19 @@ class SweepOutcome:
     def to_json(self) -> dict:
         return {"samples": self.samples, "ok": self.ok, "failed": self.failed, "ran": self.ran,
                 "wall_time_s": self.wall_time_s, "run_time_s": self.run_time_s,
-                "samples_per_s": self.samples_per_s, "results": str(self.results), "summary": str(self.summary),
+                "samples_per_s": self.samples_per_s, "results": str(self.results),
+                "summary": str(self.summary) if self.summary else None,
                 "plots": [str(p) for p in self.plots]}
 
 
 def run_sweep(sweep: Sweep, out_dir: str | Path, *, engine: str = "fmu", runtime: str = "python",
               scheduler: str = "local", workers: int | None = None, batch_size: int | None = None,
               retries: int = 2, fmu_dir: str | Path | None = None, table_format: str = "auto",
-              retry_failed: bool = False, progress: bool = True, report: bool = True,
+              retry_failed: bool = False, progress: bool = True,
               client=None) -> SweepOutcome:
-    """Run the samples of ``sweep`` that ``out_dir`` has no row for, then write the table and summary.
+    """Run the samples of ``sweep`` that ``out_dir`` has no row for, then write the table.
+
+    :func:`build_tools.report.sweep_report.write_report` writes its ``summary.md`` and plots.
 
     Parameters
     ----------
@@ -475,18 +433,13 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, engine: str = "fmu", runtime
         Also run the samples whose row says failed.
     progress : bool
         Show a tqdm bar (samples, samples per second) on stderr.
-    report : bool
-        Write ``summary.md`` and the plots.
     client : distributed.Client, optional
         Use this client instead of starting or connecting one (the benchmark does).
     """
-    from tqdm import tqdm
-
     t_start = time.perf_counter()
-    if engine not in ("fmu", "python"):
-        raise ValueError(f"unknown engine {engine!r}; choose fmu or python")
-    if runtime not in RUNTIMES:
-        raise ValueError(f"unknown runtime {runtime!r}; choose python or c")
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}; choose {' or '.join(ENGINES)}")
+    check_runtime(runtime)
     if engine == "python" and runtime == "c":
         raise ValueError("--runtime c runs the C FMUs, so it needs --engine fmu")
     if not (isinstance(retries, int) and retries >= 0):
@@ -518,19 +471,14 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, engine: str = "fmu", runtime
                 run_time = _distribute(c, spec, fmus, batches, sweep, store, bar, retries)
     rows = store.table(sweep)
     results = write_table(rows, columns(sweep), out_dir, table_format)
-    summary, plots = out_dir / "summary.md", []
-    if report:
-        from grindfmu.build_tools.sweep.report import write_report
-        summary, plots = write_report(sweep, rows, out_dir, results=results, engine=engine, runtime=runtime)
     ok = sum(r["status"] == "ok" for r in rows)
     return SweepOutcome(samples=len(rows), ok=ok, failed=len(rows) - ok, ran=len(todo),
                         wall_time_s=time.perf_counter() - t_start, run_time_s=run_time, results=results,
-                        summary=summary, plots=plots, rows=rows)
+                        rows=rows)
 
 
 def _run_synchronous(spec: RunSpec, fmus, batches, sweep: Sweep, store: ResultStore, bar) -> float:
     """Run every batch in this process with Dask's synchronous scheduler; returns the run time [s]."""
-    import dask
     t_run = time.perf_counter()
     with bar() as progress:
         for batch in batches:
@@ -561,7 +509,6 @@ def _distribute(client, spec: RunSpec, fmus, batches, sweep: Sweep, store: Resul
     whose result is lost before this process collects it (its worker died) is
     submitted again, at most ``retries`` times.
     """
-    from distributed import as_completed
     t_run = time.perf_counter()
     token = uuid.uuid4().hex[:8]
     plugin = f"grindfmu-fmus-{token}" if fmus else None

@@ -7,6 +7,22 @@ from __future__ import annotations
 from .planner import ForcePlanner, PlannerParams
 from .trackers import Tracker, TrackerParams, make_tracker
 
+#: tolerance on "the step is a multiple of the controller period", relative to the step
+STEP_TOLERANCE = 1e-6
+#: longest communication step, in controller periods (a longer one would hang the host)
+MAX_SAMPLES_PER_STEP = 1e15
+
+
+def samples_per_step(step: float, period: float) -> int:
+    """Controller samples in a communication step: ``n`` if ``step = n period`` (within
+    :data:`STEP_TOLERANCE` of the step, at most :data:`MAX_SAMPLES_PER_STEP`), else 0."""
+    if not 0.0 < step < float("inf"):
+        return 0
+    n = round(step / period)
+    if n < 1 or abs(step - n * period) > STEP_TOLERANCE * step or n > MAX_SAMPLES_PER_STEP:
+        return 0
+    return n
+
 
 class GrindingControllerModel:
     """Planner (force balance + inverse hysteresis) followed by a pressure tracker.

@@ -1,23 +1,13 @@
 """GrindingController FMU: the planner and the pressure tracker behind the spec's ports."""
 from __future__ import annotations
 
-import json
 import math
-import os
 
-from ..runtime.slave import ERROR, OK, ModelError, SpecSlave
-from .hysteresis import load_model
-from .interface import CONTROLLER
-from .model import GrindingControllerModel
-from .planner import PlannerParams
-from .trackers import TrackerParams
+from ..registry import MODELS
+from ..runtime.slave import ERROR, OK, SpecSlave
+from .model import MAX_SAMPLES_PER_STEP, STEP_TOLERANCE, GrindingControllerModel, samples_per_step
 
-#: tolerance on "the step is a multiple of the controller period", relative to the step
-STEP_TOLERANCE = 1e-6
-#: longest communication step, in controller periods (a longer one would hang the host)
-MAX_SAMPLES_PER_STEP = 1e15
-
-_SLOTS = CONTROLLER.slots()
+_SLOTS = MODELS["controller"].spec.slots()
 _FORCE_REF, _PRESSURE, _ANGLE, _FORCE = (_SLOTS[n][1] for n in ("force_ref", "pressure", "angle", "force"))
 _VOLTAGE, _PRESSURE_REF, _CYLINDER_FORCE_REF = (_SLOTS[n][1] for n in ("voltage", "pressure_ref", "cylinder_force_ref"))
 
@@ -39,31 +29,11 @@ class GrindingController(SpecSlave):
     After a failed initialization the voltage is 0 V (the valve vents) and every step is refused.
     """
 
-    spec = CONTROLLER
-
-    def __init__(self, *args):
-        super().__init__(*args)
-        self._planner_files: dict[str, dict] = {}
-
-    def _inverse(self):
-        """A fresh inverse model from the ``planner_model`` resource (parsed once per instance), or None."""
-        name = self.value("planner_model")
-        if not name:
-            return None
-        if name not in self._planner_files:
-            path = os.path.join(self.resources, name)
-            try:
-                with open(path, encoding="utf-8") as f:
-                    data = json.load(f)
-                load_model(data)  # checks it
-            except (OSError, ValueError) as exc:
-                raise ModelError(f"parameter planner_model = {name!r}: {exc}") from None
-            self._planner_files[name] = data
-        return load_model(self._planner_files[name])
+    entry = MODELS["controller"]
+    spec = entry.spec
 
     def build(self) -> GrindingControllerModel:
-        inverse = self._inverse()
-        return GrindingControllerModel(self.params_of(TrackerParams), self.params_of(PlannerParams), inverse)
+        return self.entry.model(self.parameters(), self.open_resource)
 
     def initial_outputs(self) -> None:
         """Outputs before the first step: the plan for the current inputs and the holding voltage."""
@@ -76,7 +46,7 @@ class GrindingController(SpecSlave):
         r[_VOLTAGE] = min(max(m.tracker.holding_voltage(r[_PRESSURE]), p.u_min), p.u_max)
 
     def apply_params(self) -> None:
-        tracker, planner = self.params_of(TrackerParams), self.params_of(PlannerParams)  # both or neither
+        tracker, planner = self.entry.params(self.parameters())  # both or neither
         self.model.tracker.params, self.model.planner.params = tracker, planner
         self.bind()
 
@@ -89,22 +59,11 @@ class GrindingController(SpecSlave):
         """Voltage at the declared minimum of ``voltage`` (0 V): the valve vents, the tool backs off."""
         self.r[_VOLTAGE] = self.spec.variable("voltage").min
 
-    def samples(self, h: float) -> int:
-        """Controller samples in a communication step ``h``: ``n`` if ``h = n T`` (within
-        :data:`STEP_TOLERANCE`, at most :data:`MAX_SAMPLES_PER_STEP`), else 0."""
-        period = self._period
-        if not 0.0 < h < math.inf:
-            return 0
-        n = round(h / period)
-        if n < 1 or abs(h - n * period) > STEP_TOLERANCE * h or n > MAX_SAMPLES_PER_STEP:
-            return 0
-        return n
-
     def do_step(self) -> int:
         t, h = self.call
         r = self.r
         force_ref, pressure, angle, force = r[_FORCE_REF], r[_PRESSURE], r[_ANGLE], r[_FORCE]
-        n = 1 if h == self._period else self.samples(h)
+        n = 1 if h == self._period else samples_per_step(h, self._period)
         if n == 0 or not (force_ref - force_ref == 0.0 and pressure - pressure == 0.0 and angle - angle == 0.0
                           and force - force == 0.0 and -math.pi <= angle <= math.pi):
             self.log(ERROR, f"doStep at t = {t!r} refused: {self._why_refused(h, angle)}; "

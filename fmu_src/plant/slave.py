@@ -1,11 +1,11 @@
 """PneumaticPlant FMU: valve, line, cylinder and load end behind the spec's ports."""
 from __future__ import annotations
 
+from ..registry import MODELS
 from ..runtime.slave import ERROR, OK, SpecSlave
-from .interface import PLANT
-from .model import PlantParams, PneumaticPlantModel
+from .model import PneumaticPlantModel
 
-_SLOTS = PLANT.slots()
+_SLOTS = MODELS["plant"].spec.slots()
 _VOLTAGE, _ANGLE, _SURFACE_OFFSET, _DISTURBANCE_FORCE, _VALVE_DISTURBANCE = (
     _SLOTS[n][1] for n in ("voltage", "angle", "surface_offset", "disturbance_force", "valve_disturbance"))
 _PRESSURE, _FORCE, _POSITION, _CYLINDER_FORCE = (_SLOTS[n][1] for n in ("pressure", "force", "position",
@@ -22,17 +22,18 @@ class PneumaticPlant(SpecSlave):
     (only its cosine enters), and a voltage outside ``[u_min, u_max]`` saturates as the valve does.
     """
 
-    spec = PLANT
+    entry = MODELS["plant"]
+    spec = entry.spec
 
     def build(self) -> PneumaticPlantModel:
-        return PneumaticPlantModel(self.params_of(PlantParams))
+        return self.entry.model(self.parameters())
 
     def initial_outputs(self) -> None:
         self.model.reset(self.value("angle"), self.value("surface_offset"))
         self._outputs()
 
     def apply_params(self) -> None:
-        self.model.params = self.params_of(PlantParams)
+        (self.model.params,) = self.entry.params(self.parameters())
 
     def _outputs(self) -> None:
         m, r = self.model, self.r

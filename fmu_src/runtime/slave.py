@@ -32,11 +32,10 @@ so a value is found by name without any table kept here.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
+import os
 
 from ..interface import ModelSpec
-from ..parameters import check_bounds, fmi_name
 
 #: FMI 2.0 statuses (fmi2Status)
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
@@ -67,7 +66,7 @@ class SpecSlave:
         The instance name the master gave.
     """
 
-    spec: ModelSpec
+    spec: ModelSpec  #: the model's interface spec (``entry.spec`` of its :mod:`fmu_src.registry` entry)
 
     def __init__(self, reals, integers, booleans, strings, call, resources: str, instance_name: str):
         self.messages: list[tuple[int, str]] = []
@@ -83,6 +82,8 @@ class SpecSlave:
             if len(view) < size:
                 raise ModelError(f"the runtime's {name} store has {len(view)} slots, the spec needs {size}")
         self._input_slots = tuple((name, self.slots[name][1]) for name in self.spec.names("input"))
+        self._parameter_names = self.spec.names("parameter")
+        self._resources: dict[str, bytes] = {}
         self.model = None
         self._warned: set[str] = set()
 
@@ -99,23 +100,25 @@ class SpecSlave:
         raw = bytes(self.s[k * STRING_LENGTH:(k + 1) * STRING_LENGTH])
         return raw.split(b"\0", 1)[0].decode("utf-8", "replace")
 
-    def set_output(self, name: str, value: float) -> None:
-        """Write a Real output."""
-        self.r[self.slots[name][1]] = value
+    def parameters(self) -> dict:
+        """Every parameter's current value by FMI name (for ``entry.params`` and ``entry.model``)."""
+        return {name: self.value(name) for name in self._parameter_names}
 
-    def params_of(self, params_class):
-        """A parameter dataclass filled from the current values, checked.
+    def open_resource(self, name: str) -> bytes:
+        """A resource file of the FMU by name (or by its absolute path), read once per instance.
 
         Raises
         ------
         ModelError
-            Naming every parameter that is out of its bounds or inconsistent.
+            If the file cannot be read.
         """
-        params = params_class(**{f.name: self.value(fmi_name(f.name)) for f in dataclasses.fields(params_class)})
-        problems = check_bounds(params) + params.problems()
-        if problems:
-            raise ModelError("; ".join(problems))
-        return params
+        if name not in self._resources:
+            try:
+                with open(os.path.join(self.resources, name), "rb") as f:
+                    self._resources[name] = f.read()
+            except OSError as exc:
+                raise ModelError(f"resource {name!r}: {exc.strerror or exc}") from None
+        return self._resources[name]
 
     # ------------------------------------------------------------ logging
     def log(self, status: int, text: str) -> None:

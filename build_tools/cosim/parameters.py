@@ -1,20 +1,24 @@
-"""FMU parameters by FMI name: resolve a name against the registry, convert and check a value.
+"""FMU parameters by FMI name: qualified names, one value checked, and plant-parameter files.
 
 Sweep files (:mod:`build_tools.sweep.file`) and ``grindfmu run --set NAME=VALUE`` both
 name parameters the same way: ``component.name`` with a component of
-:data:`build_tools.cosim.system.COMPONENTS` (``controller``, ``plant``), or the bare FMI
-name where only one FMU has it. Every value is checked against the interface spec: its
-type, its enumeration items, its declared ``min``/``max`` and, for ``--set``, its unit.
+:data:`fmu_src.registry.MODELS` (``controller``, ``plant``), or the bare FMI name where
+only one FMU has it. Each value is checked against the interface spec on its own: its
+type (:meth:`fmu_src.interface.Variable.convert`), its enumeration items, its declared
+``min``/``max`` and, for ``--set``, its unit. A whole set of values is checked together,
+with the relations between them, by the registry's one parameter path
+(:meth:`fmu_src.registry.ModelEntry.params`) when it runs.
 """
 from __future__ import annotations
 
+import json
 import math
+import os
 from typing import Any
 
-from grindfmu.build_tools.cosim.system import COMPONENTS
 from grindfmu.build_tools.errors import DataError
 from grindfmu.fmu_src.interface import Variable
-from grindfmu.fmu_src.registry import SPECS
+from grindfmu.fmu_src.registry import MODELS
 
 
 def fail(where: str, message: str):
@@ -24,12 +28,8 @@ def fail(where: str, message: str):
 
 def parameters() -> dict[str, tuple[str, Variable]]:
     """Every settable FMU parameter: ``component.name`` -> (component, variable)."""
-    out = {}
-    for component, model in COMPONENTS.items():
-        for v in SPECS[model].variables:
-            if v.causality == "parameter":
-                out[f"{component}.{v.name}"] = (component, v)
-    return out
+    return {f"{component}.{v.name}": (component, v) for component, entry in MODELS.items()
+            for v in entry.spec.variables if v.causality == "parameter"}
 
 
 def resolve_name(name: str, where: str) -> str:
@@ -43,7 +43,7 @@ def resolve_name(name: str, where: str) -> str:
     if matches:
         fail(where, f"{name} is a parameter of both FMUs; write {' or '.join(sorted(matches))}")
     fail(where, f"unknown parameter {name!r}: not a parameter of "
-                + " or ".join(f"{m} ({c})" for c, m in COMPONENTS.items()) + " (see grindfmu info FMU)")
+                + " or ".join(f"{e.name} ({c})" for c, e in MODELS.items()) + " (see grindfmu info FMU)")
 
 
 def finite_number(value, where: str, key: str) -> float:
@@ -63,28 +63,18 @@ def in_bounds(x: float, v: Variable, where: str, key: str) -> None:
 
 def convert(value, v: Variable, where: str, key: str = "value") -> Any:
     """A value (TOML/JSON-typed) converted to the variable's type and checked against its bounds."""
-    if v.type == "String":
-        if not isinstance(value, str):
-            fail(where, f"{key} = {value!r} is not a string")
-        return value
-    if v.type == "Boolean":
-        if not isinstance(value, bool):
-            fail(where, f"{key} = {value!r} is not true or false")
-        return value
-    if v.type == "Enumeration" and isinstance(value, str):
-        if value not in v.enum:
-            fail(where, f"{key} = {value!r} is not one of {', '.join(v.enum)}")
-        return v.enum.index(value)
-    if v.type in ("Integer", "Enumeration"):
-        if isinstance(value, bool) or not isinstance(value, int):
-            fail(where, f"{key} = {value!r} is not an integer")
-        if v.enum and not 0 <= value < len(v.enum):
-            fail(where, f"{key} = {value} is not one of 0..{len(v.enum) - 1} ({', '.join(v.enum)})")
-        if v.min is not None or v.max is not None:
-            in_bounds(value, v, where, key)
-        return value
-    x = finite_number(value, where, key)
-    in_bounds(x, v, where, key)
+    try:
+        x = v.convert(value)
+    except ValueError:
+        wanted = {"String": "a string", "Boolean": "true or false", "Integer": "an integer",
+                  "Real": "a finite number"}.get(v.type, "one of " + ", ".join(v.enum or ()))
+        fail(where, f"{key} = {value!r} is not {wanted}")
+    if v.type == "Real" and not math.isfinite(x):
+        fail(where, f"{key} = {value!r} is not a finite number")
+    if v.type == "Enumeration" and not 0 <= x < len(v.enum):
+        fail(where, f"{key} = {value!r} is not one of " + ", ".join(f"{k} ({item})" for k, item in enumerate(v.enum)))
+    if v.type in ("Real", "Integer"):
+        in_bounds(x, v, where, key)
     return x
 
 
@@ -129,3 +119,31 @@ def parse_assignment(text: str) -> tuple[str, str, Any]:
     qualified = resolve_name(name, where)
     component, v = parameters()[qualified]
     return component, v.name, convert(_typed(value, v, where), v, where, v.name)
+
+
+def read_plant_params(path: str | os.PathLike) -> dict[str, float]:
+    """Plant parameters from a JSON object file (``--plant-params``), checked as the plant FMU checks them.
+
+    Raises
+    ------
+    DataError
+        If the file is missing, is not a JSON object of numbers, or names an unknown
+        or out-of-bounds parameter.
+    """
+    try:
+        with open(path, encoding="utf-8") as f:
+            values = json.load(f)
+    except OSError as exc:
+        raise DataError(f"plant parameters {path}: {exc.strerror or exc}") from None
+    except ValueError as exc:
+        raise DataError(f"plant parameters {path}: not JSON ({exc})") from None
+    if not isinstance(values, dict):
+        raise DataError(f"plant parameters {path}: expected a JSON object of name: value")
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise DataError(f"plant parameters {path}: {name} = {value!r} is not a finite number")
+    try:
+        MODELS["plant"].params(values)
+    except ValueError as exc:
+        raise DataError(f"plant parameters {path}: {exc}") from None
+    return values

@@ -1,4 +1,4 @@
-"""A family of cylinders: seeded plant variants and plant-parameter files.
+"""A family of cylinders: seeded variants of the plant's parameters.
 
 Our users identify and control their own cylinders, so defaults and fitter
 settings are tested on plants they were not tuned on. A variant scales the
@@ -21,19 +21,16 @@ property           parameters it moves
 =================  ==========================================================
 
 A variant is a plain dict of plant parameters by FMI name, the form a
-``--plant-params`` JSON file has and that a master sets on the plant FMU.
+``--plant-params`` JSON file has and that a master sets on the plant FMU
+(:func:`build_tools.cosim.parameters.read_plant_params` reads one).
 """
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
-import os
 import random
 from collections.abc import Iterable, Mapping
 
-from grindfmu.build_tools.errors import DataError
-from grindfmu.fmu_src.parameters import check_bounds, fmi_name
+from grindfmu.fmu_src.parameters import fmi_name
 from grindfmu.fmu_src.plant.model import PlantParams
 
 #: the properties a variant moves, in the order their factors are drawn
@@ -114,51 +111,3 @@ def plant_variants(n: int, *, seed: int = 0, spread: float = 0.3,
     """``n`` seeded variants: :func:`plant_variant` with the seeds ``seed``, ``seed + 1``, ..."""
     properties = tuple(properties)
     return [plant_variant(seed + k, spread=spread, properties=properties) for k in range(n)]
-
-
-def plant_params(overrides: Mapping[str, object] | None = None, base: PlantParams | None = None) -> PlantParams:
-    """A checked :class:`PlantParams` with ``overrides`` (by FMI name) applied to ``base``.
-
-    Raises
-    ------
-    DataError
-        Naming an unknown parameter, or each value that is out of its bounds.
-    """
-    overrides = dict(overrides or {})
-    unknown = sorted(set(overrides) - set(_FIELDS))
-    if unknown:
-        raise DataError(f"unknown plant parameters {', '.join(unknown)}")
-    params = dataclasses.replace(base if base is not None else PlantParams(),
-                                 **{_FIELDS[k]: v for k, v in overrides.items()})
-    problems = check_bounds(params) + params.problems()
-    if problems:
-        raise DataError("; ".join(problems))
-    return params
-
-
-def read_plant_params(path: str | os.PathLike) -> dict[str, float]:
-    """Plant parameters from a JSON object file (``--plant-params``), checked against PlantParams.
-
-    Raises
-    ------
-    DataError
-        If the file is missing, is not a JSON object of numbers, or names an unknown
-        or out-of-bounds parameter.
-    """
-    try:
-        with open(path, encoding="utf-8") as f:
-            values = json.load(f)
-    except OSError as exc:
-        raise DataError(f"plant parameters {path}: {exc.strerror or exc}") from None
-    except ValueError as exc:
-        raise DataError(f"plant parameters {path}: not JSON ({exc})") from None
-    if not isinstance(values, dict):
-        raise DataError(f"plant parameters {path}: expected a JSON object of name: value")
-    for name, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise DataError(f"plant parameters {path}: {name} = {value!r} is not a finite number")
-    try:
-        plant_params(values)
-    except DataError as exc:
-        raise DataError(f"plant parameters {path}: {exc}") from None
-    return values

@@ -26,14 +26,16 @@ import numpy as np
 from matplotlib.ticker import MaxNLocator
 from scipy.stats import spearmanr
 
-import grindfmu.examples
-from grindfmu.build_tools.report.plots import _save as save_png
-from grindfmu.build_tools.report.plots import plt
+from grindfmu.build_tools.files import write_text
+from grindfmu.build_tools.report.plots import save_png, subplots
 from grindfmu.build_tools.sweep.file import Sweep, read_sweep
+from grindfmu.build_tools.sweep.run import SweepOutcome, run_sweep
 
 PERCENTILES = (5, 50, 95)
 WORST = 3  #: worst samples listed per metric
-EXAMPLES = Path(grindfmu.examples.__file__).parent  #: the shipped sweep files (installed with the package)
+#: the shipped sweep files: the folder ``examples`` beside ``build_tools``, in the source tree and installed
+#: (as ``grindfmu.examples``)
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 #: the shipped studies of the experiments report: title -> (sweep file, samples in the report)
 STUDIES = {"Robustness of the default PSMC over ±20 % plant tolerances": ("sweep_robustness.toml", 16),
            "Gain map of λ × kp: step force overshoot and chirp error": ("sweep_gain_map.toml", None)}
@@ -188,7 +190,7 @@ def failed_lines(rows: Sequence[dict], limit: int = 10) -> list[str]:
 def _grid_axes(n: int, width: float = 4.2, height: float = 3.2):
     cols = min(3, n)
     nrows = math.ceil(n / cols)
-    fig, axes = plt.subplots(nrows, cols, figsize=(width * cols, height * nrows), squeeze=False)
+    fig, axes = subplots(nrows, cols, figsize=(width * cols, height * nrows), squeeze=False)
     for ax in axes.flat[n:]:
         ax.set_visible(False)
     return fig, list(axes.flat[:n])
@@ -346,10 +348,11 @@ def _parameter_lines(sweep: Sweep) -> list[str]:
     return lines
 
 
-def write_report(sweep: Sweep, rows: Sequence[dict], out_dir: str | Path, *, results: Path,
-                 engine: str, runtime: str) -> tuple[Path, list[Path]]:
-    """Write ``summary.md`` and the plots of a sweep; returns (summary path, plot paths)."""
-    from grindfmu.build_tools.files import write_text
+def write_report(sweep: Sweep, outcome: SweepOutcome, out_dir: str | Path, *, engine: str,
+                 runtime: str) -> SweepOutcome:
+    """Write ``summary.md`` and the plots of a sweep :func:`~build_tools.sweep.run.run_sweep` ran into
+    ``out_dir``; returns the outcome with their paths."""
+    rows, results = outcome.rows, outcome.results
     out_dir = Path(out_dir)
     rho = rank_correlations(sweep, rows)
     plots = write_plots(sweep, rows, out_dir, rho)
@@ -377,7 +380,8 @@ def write_report(sweep: Sweep, rows: Sequence[dict], out_dir: str | Path, *, res
     ]
     if plots:
         lines += ["## Plots", "", *[f"![{p.stem}]({p.name})" for p in plots], ""]
-    return write_text(out_dir / "summary.md", "\n".join(lines)), plots
+    outcome.summary, outcome.plots = write_text(out_dir / "summary.md", "\n".join(lines)), plots
+    return outcome
 
 
 def studies_section(report_dir: str | Path, *, folder: str = "sweeps", engine: str = "fmu",
@@ -389,7 +393,6 @@ def studies_section(report_dir: str | Path, *, folder: str = "sweeps", engine: s
     (Dask's synchronous scheduler): with so few samples a cluster would cost more to
     start than it saves, and the table is the same under every scheduler.
     """
-    from grindfmu.build_tools.sweep.run import run_sweep
     lines = ["## Parameter studies (grindfmu sweep)", "",
              "The two studies shipped in `examples/`, run with a small N; `grindfmu sweep FILE` runs them in "
              "full on a Dask cluster. Each folder has the table, `summary.md` and the plots.", ""]
@@ -397,8 +400,9 @@ def studies_section(report_dir: str | Path, *, folder: str = "sweeps", engine: s
         sweep = read_sweep(EXAMPLES / name).replace(samples=samples, stop=stop)
         rel = f"{folder}/{sweep.name}"
         shutil.rmtree(Path(report_dir) / rel, ignore_errors=True)  # the report's figures come from this run
-        outcome = run_sweep(sweep, Path(report_dir) / rel, engine=engine, scheduler="synchronous", fmu_dir=fmu_dir,
-                            progress=progress)
+        outcome = write_report(sweep, run_sweep(sweep, Path(report_dir) / rel, engine=engine,
+                                                scheduler="synchronous", fmu_dir=fmu_dir, progress=progress),
+                               Path(report_dir) / rel, engine=engine, runtime="python")
         rho = rank_correlations(sweep, outcome.rows)
         lines += [f"### {title}", "", f"`examples/{name}`: {outcome.samples} samples ({outcome.ok} ok); "
                   f"table, summary and plots in `{rel}/`.", ""]
