@@ -48,7 +48,6 @@ METRIC_LABELS = {
     "disturbance_peak_deviation_N": ("disturbance peak |F - F_ref| [N]", ".2f"),
     "pressure_recovery_time_s": ("pressure recovery time (0.02 bar) [s]", ".3f"),
     "force_recovery_time_s": ("force recovery time (1 N) [s]", ".3f"),
-    "disturbance_recovery_time_s": ("disturbance recovery time (1 N) [s]", ".3f"),
     "sim_time_s": ("simulated time [s]", ".3f"),
     "wall_time_s": ("wall time [s]", ".3f"),
 }

@@ -14,7 +14,6 @@ from grindfmu.fmu_src.controller import hysteresis
 from grindfmu.fmu_src.controller.hysteresis import (
     DRNNPIModel,
     PIModel,
-    PlayOperator,
     RBFPIModel,
     load_model,
     play,
@@ -61,52 +60,53 @@ MODELS = {"pi": make_pi, "rbf-pi": make_rbf, "drnn-pi": make_drnn}
 
 # --------------------------------------------------------------------------- play operator
 
+def backlash_of_triangle(r: float, top: float, dv: float = 0.25) -> tuple[list[float], list[float]]:
+    """A triangle 0 -> top -> 0 and the backlash of threshold r in closed form, starting at rest at 0.
+
+    Rising from rest at 0 the output holds 0 until v = r, then follows v - r to top - r; after the
+    reversal it holds top - r until v = top - 2r, then follows v + r.
+    """
+    n = int(round(top / dv))
+    v = [k * dv for k in range(n + 1)] + [top - k * dv for k in range(1, n + 1)]
+    y = [max(0.0, x - r) for x in v[:n + 1]] + [min(top - r, x + r) for x in v[n + 1:]]
+    return v, y
+
+
+def played(signal, r: float) -> list[float]:
+    """``play`` over a signal, starting at rest at its first value."""
+    y, out = signal[0], []
+    for v in signal:
+        y = play(v, y, r)
+        out.append(y)
+    return out
+
+
+@pytest.mark.parametrize("r", [0.0, 1.0, 2.5])
+def test_play_is_the_closed_form_backlash_of_a_triangle(r):
+    v, expected = backlash_of_triangle(r, 10.0)
+    assert played(v, r) == pytest.approx(expected, abs=1e-12)
+
+
 def test_play_output_stays_within_band_around_input():
     rng = random.Random(1)
-    r = 3.0
-    op = PlayOperator(r)
-    v = 0.0
+    r, v, y = 3.0, 0.0, 0.0
     for _ in range(2000):
         v += rng.gauss(0.0, 2.0)
-        y = op.step(v)
+        y = play(v, y, r)
         assert v - r <= y <= v + r
-
-
-def test_play_output_holds_while_input_reverses_inside_band():
-    r = 2.0
-    up = [float(k) for k in range(11)]            # 0 .. 10
-    back = [10.0 - 0.25 * k for k in range(1, 16)]  # down to 6.25: a reversal of 3.75 < 2r
-    out = PlayOperator(r).evaluate(up + back)
-    held = out[len(up) - 1]
-    assert held == pytest.approx(10.0 - r)
-    assert all(y == held for y in out[len(up):])
-    # beyond 2r the output follows the input again, at v + r
-    op = PlayOperator(r)
-    op.evaluate(up)
-    assert op.step(5.0) == pytest.approx(5.0 + r)
-
-
-def test_play_function_and_operator_agree_sample_by_sample():
-    signal = force_signal()
-    y = signal[0]
-    expected = []
-    for v in signal:
-        y = play(v, y, 4.0)
-        expected.append(y)
-    assert PlayOperator(4.0).evaluate(signal) == expected
 
 
 def test_play_with_zero_threshold_is_identity():
     signal = force_signal()
-    assert PlayOperator(0.0).evaluate(signal) == signal
+    assert played(signal, 0.0) == signal
 
 
 # --------------------------------------------------------------------------- PI
 
 def test_one_operator_pi_with_unit_weight_is_backlash():
-    signal = force_signal()
-    pi = PIModel(w0=0.0, weights=[1.0], thresholds=[6.0], bias=0.0)
-    assert pi.evaluate(signal) == pytest.approx(PlayOperator(6.0).evaluate(signal), abs=1e-12)
+    v, expected = backlash_of_triangle(3.0, 20.0)
+    pi = PIModel(w0=0.0, weights=[1.0], thresholds=[3.0], bias=0.0)
+    assert pi.evaluate(v) == pytest.approx(expected, abs=1e-12)
 
 
 def test_pi_without_operators_is_static_line():
@@ -248,16 +248,6 @@ def test_state_round_trip_reproduces_outputs_bit_identically(kind):
     assert again == first
 
 
-def test_play_operator_state_round_trip():
-    signal = force_signal()
-    op = PlayOperator(3.0)
-    op.evaluate(signal[:300])
-    state = json.loads(json.dumps(op.get_state()))
-    first = [op.step(v) for v in signal[300:500]]
-    op.set_state(state)
-    assert [op.step(v) for v in signal[300:500]] == first
-
-
 def test_drnn_state_contains_hidden_state():
     model = make_drnn()
     model.evaluate(force_signal())
@@ -365,7 +355,6 @@ def test_load_model_rejects_a_file_that_is_not_json(tmp_path):
     (lambda: DRNNPIModel(0.0, [1.0], [[0.1, 0.2]], [0.5], [0.0], [[0.0], [0.0]], [0.0], 0.0, T), "W"),
     (lambda: DRNNPIModel(0.0, [1.0], [[0.1, 0.2]], [0.5], [0.0], [[0.0]], [0.0], 0.0, T,
                          rate_scale=-1.0), "rate_scale"),
-    (lambda: PlayOperator(-0.5), "r"),
     (lambda: static_inverse(0.0, 60.0), "area_m2"),
 ])
 def test_bad_parameters_raise_value_error_naming_the_parameter(build, name):
@@ -432,13 +421,12 @@ def test_a_drnn_pi_whose_correction_is_zero_is_its_rbf_pi_bit_for_bit():
     assert make_superset().evaluate(signal) != make_rbf().evaluate(signal)
 
 
-def test_a_drnn_pi_file_without_the_rbf_part_loads_and_runs_as_before():
-    old = make_drnn().to_dict()
+def test_a_drnn_pi_file_without_its_rbf_keys_is_refused_naming_them():
+    partial = make_drnn().to_dict()
     for key in ("centers", "width", "V"):
-        del old[key]
-    model = load_model(old)
-    assert model.centers == () and model.V == ((),) * 4
-    assert model.evaluate(force_signal(500)) == make_drnn().evaluate(force_signal(500))
+        del partial[key]
+    with pytest.raises(ValueError, match="missing key 'centers', 'width', 'V'"):
+        load_model(partial)
 
 
 @pytest.mark.parametrize("change, match", [

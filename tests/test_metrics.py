@@ -96,7 +96,6 @@ def test_disturbance_metrics_judge_force_and_pressure_against_their_references()
     assert one["disturbance_peak_deviation_N"] == pytest.approx(4.0)
     two = disturbance_metrics(series, [(1.0, 1.2), (1.5, 1.54)])
     assert two["force_recovery_time_s"] is None  # still 4 N off when the burr comes
-    assert two["disturbance_recovery_time_s"] is None
 
 
 def test_tracking_errors_of_a_sine_and_the_skipped_start_up():

@@ -23,7 +23,7 @@ JSON_KEYS = {"case", "tracker", "planner", "force_trim", "sensor_noise", "step_s
              "rise_time_s", "settling_time_s", "voltage_kick_V", "steady_state_force_error_N",
              "max_abs_force_error_N", "rms_force_error_N", "rms_pressure_error_bar", "control_energy_V2s",
              "voltage_total_variation_V", "voltage_reversals_per_s", "sim_time_s", "wall_time_s"}
-DISTURBANCE_KEYS = {"disturbance_peak_deviation_N", "disturbance_recovery_time_s", "pressure_recovery_time_s",
+DISTURBANCE_KEYS = {"disturbance_peak_deviation_N", "pressure_recovery_time_s",
                     "force_recovery_time_s"}
 
 

@@ -49,7 +49,7 @@ KICK_WINDOW_S = 0.005
 REVERSAL_THRESHOLD_V = 0.1
 DEFAULT_SKIP_S = 0.5
 #: metric keys that are ``None`` when a disturbance was never recovered from
-RECOVERY_KEYS = ("pressure_recovery_time_s", "force_recovery_time_s", "disturbance_recovery_time_s")
+RECOVERY_KEYS = ("pressure_recovery_time_s", "force_recovery_time_s")
 
 
 def final_value(y: Sequence[float]) -> float:
@@ -183,7 +183,7 @@ def disturbance_metrics(series: Mapping[str, Sequence[float]],
         f_rec.append(recovery_time(t, f_err, start, end, until, FORCE_RECOVERY_BAND_N))
     worst = lambda values: None if any(v is None for v in values) else max(values)  # noqa: E731
     return {"disturbance_peak_deviation_N": max(peaks), "pressure_recovery_time_s": worst(p_rec),
-            "force_recovery_time_s": worst(f_rec), "disturbance_recovery_time_s": worst(f_rec)}
+            "force_recovery_time_s": worst(f_rec)}
 
 
 def tracking_metrics(series: Mapping[str, Sequence[float]], *, is_step: bool,

@@ -194,51 +194,6 @@ class _Sampled:
         return [step(v) for v in values]
 
 
-@dataclass
-class PlayOperator(_Sampled):
-    r"""Play (backlash) operator with explicit state, see :func:`play`.
-
-    .. math:: y_k = \max\left(v_k - r,\ \min(v_k + r,\ y_{k-1})\right)
-
-    Parameters
-    ----------
-    r : float
-        Threshold ``>= 0`` [N].
-    """
-
-    r: float
-
-    def __post_init__(self) -> None:
-        self.r = _number("r", self.r)
-        if self.r < 0.0:
-            raise ValueError(f"parameter r = {self.r} must be >= 0")
-        self.y = 0.0
-        self.started = False
-
-    def reset(self, v0: float) -> None:
-        """Rest at ``v0`` forever: the output is ``v0`` [N]."""
-        self.y = _number("v0", v0, "input")
-        self.started = True
-
-    def step(self, v: float) -> float:
-        """One sample; returns the operator output [N]."""
-        v = float(v)
-        if not self.started:
-            self.reset(v)
-        self.y = y = play(v, self.y, self.r)
-        return y
-
-    def get_state(self) -> dict:
-        """The complete internal state as a plain dict."""
-        return {"y": self.y, "started": self.started}
-
-    def set_state(self, state: Mapping) -> None:
-        """Restore a state exported by :meth:`get_state`."""
-        y = _number("y", _state_item(state, "y"), "state key")
-        self.started = bool(_state_item(state, "started"))
-        self.y = y
-
-
 def _state_item(state: Mapping, key: str) -> Any:
     if not isinstance(state, Mapping):
         raise ValueError(f"a hysteresis state must be a dict, got {type(state).__name__}")
@@ -643,13 +598,6 @@ class DRNNPIModel(HysteresisModel):
         self._phi = [0.0] * J
         self._units = tuple(zip([row[0] for row in self.w_hx], [row[1] for row in self.w_hx],
                                 self.alpha, self.beta))
-
-    @classmethod
-    def from_dict(cls, d: Mapping):
-        """As :meth:`HysteresisModel.from_dict`; ``centers``, ``width`` and ``V`` may be absent (no RBF part)."""
-        if isinstance(d, Mapping) and "centers" not in d and "V" not in d:
-            d = {**d, "centers": [], "V": None, "width": d.get("width", 1.0)}
-        return super().from_dict(d)
 
     def rest_hidden(self, v0: float) -> list[float]:
         r"""Hidden state after the input rested at ``v0`` forever.
