@@ -10,9 +10,9 @@
  * and steps, then the plant reads the new voltage and steps to t_k+1. So it gives the
  * same numbers as `grindfmu run --case step` with the same FMUs.
  *
- * Build (the FMI 2.0 and 3.0 headers are in the sources/ folder of any FMI 3.0 FMU of grindfmu):
+ * Build (the FMI 2.0 and 3.0 headers ship with fmpy, in its folder c-code/):
  *
- *     gcc -std=c99 -O2 -Wall -Wextra -I GrindingController/sources -o master native_master.c -ldl -lm -lpthread
+ *     gcc -std=c99 -O2 -Wall -Wextra -I FMPY/c-code -o master native_master.c -ldl -lm -lpthread
  *
  * Run, with the FMUs unzipped into folders:
  *

@@ -40,10 +40,9 @@ RUNTIME_DIR = FMU_SRC_DIR / "runtime"
 C_FILES = {**{p.name: p for p in sorted(RUNTIME_DIR.glob("*.[ch]"))},
            **{Path(f).name: FMU_SRC_DIR / f for entry in MODELS.values() for f in entry.c_sources}}
 FMI_HEADER_DIR = Path(fmpy.__file__).parent / "c-code"
-#: the FMI headers (from fmpy) each version's sources need; the core speaks in the FMI 2.0 types
+#: the FMI headers (from fmpy) each version's front end needs; the core needs none
 FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
-               3: ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h", "fmi3Functions.h", "fmi3FunctionTypes.h",
-                   "fmi3PlatformTypes.h")}
+               3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
 #: the framework's front end of each FMI version
 FRONT_ENDS = {2: "fmi2_functions.c", 3: "fmi3_functions.c"}
 #: the folder of the 64-bit Linux binary, as each version names it
@@ -240,12 +239,12 @@ def variables_header(spec: ModelSpec) -> str:
     for v in strings:
         if len(str(v.start)) >= MAX_STRING_LENGTH:
             raise BuildError(f"start value of {v.name} is longer than {MAX_STRING_LENGTH - 1} characters")
-    lines.append("static const fmi2Real REAL_START[N_REALS_ALLOC] = {"
+    lines.append("static const double REAL_START[N_REALS_ALLOC] = {"
                  + (", ".join(_c_double(v.start) for v in reals) or "0.0") + "};")
-    lines.append("static const fmi2Integer INTEGER_START[N_INTEGERS_ALLOC] = {"
+    lines.append("static const int INTEGER_START[N_INTEGERS_ALLOC] = {"
                  + (", ".join(str(int(v.start)) for v in integers) or "0") + "};")
-    lines.append("static const fmi2Boolean BOOLEAN_START[N_BOOLEANS_ALLOC] = {"
-                 + (", ".join("fmi2True" if v.start else "fmi2False" for v in booleans) or "fmi2False") + "};")
+    lines.append("static const int BOOLEAN_START[N_BOOLEANS_ALLOC] = {"
+                 + (", ".join("1" if v.start else "0" for v in booleans) or "0") + "};")
     lines.append("static const char *const STRING_START[N_STRINGS_ALLOC] = {"
                  + (", ".join(_c_string(str(v.start)) for v in strings) or '""') + "};")
     inputs = [v for v in spec.variables if v.causality == "input"]

@@ -388,7 +388,7 @@ FW_INTERNAL void model_safe_outputs(ModelInstance *comp) {
     VALUE_R(comp, voltage) = MIN_voltage;  /* the valve vents, the tool backs off */
 }
 
-FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, double step_size) {
+FW_INTERNAL FwStatus model_do_step(ModelInstance *comp, double current_time, double step_size) {
     ModelData *m = &comp->d.model;
     char why[MESSAGE_LENGTH] = "", t[REPR_LENGTH], a[REPR_LENGTH], b[REPR_LENGTH], c[REPR_LENGTH];
     double period = PARAM_R(comp, T), n, k, force_ref, pressure, angle, force, voltage = 0.0;
@@ -411,9 +411,9 @@ FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, d
         refused = 1;
     }
     if (refused) {
-        fw_log(comp, fmi2Error, "doStep at t = %s refused: %s; voltage held at %s V", fw_repr(current_time, t), why,
+        fw_log(comp, FW_ERROR, "doStep at t = %s refused: %s; voltage held at %s V", fw_repr(current_time, t), why,
                fw_repr(VALUE_R(comp, voltage), a));
-        return fmi2Error;
+        return FW_ERROR;
     }
     /* _plausible: force_ref and pressure clamped, with a warning per episode */
     force_ref = VALUE_R(comp, force_ref);
@@ -440,7 +440,7 @@ FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, d
             char message[MESSAGE_LENGTH];
             snprintf(message, sizeof message, "doStep at t = %s failed: ValueError: %s", fw_repr(current_time, t), why);
             fw_fail(comp, message);
-            return fmi2Error;
+            return FW_ERROR;
         }
         voltage = tracker_step(comp, m->pressure_ref, pressure);
         m->voltage = voltage;
@@ -448,5 +448,5 @@ FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, d
     VALUE_R(comp, voltage) = voltage;
     VALUE_R(comp, pressure_ref) = m->pressure_ref;
     VALUE_R(comp, cylinder_force_ref) = m->cylinder_force_ref;
-    return fmi2OK;
+    return FW_OK;
 }

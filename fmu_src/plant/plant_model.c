@@ -264,7 +264,7 @@ FW_INTERNAL void model_safe_outputs(ModelInstance *comp) {
     (void)comp;  /* the plant has no safe state of its own; its outputs keep their last values */
 }
 
-FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, double step_size) {
+FW_INTERNAL FwStatus model_do_step(ModelInstance *comp, double current_time, double step_size) {
     ModelData *m = &comp->d.model;
     char why[MESSAGE_LENGTH] = "", t[REPR_LENGTH], a[REPR_LENGTH];
     double u, drive, f_ext, s[6], n, saved_surface, saved_surface_rate;
@@ -272,8 +272,8 @@ FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, d
     int attempt;
     Rhs f;
     if (fw_refuse_step(comp, step_size, why, sizeof why)) {
-        fw_log(comp, fmi2Error, "doStep at t = %s refused: %s", fw_repr(current_time, t), why);
-        return fmi2Error;
+        fw_log(comp, FW_ERROR, "doStep at t = %s refused: %s", fw_repr(current_time, t), why);
+        return FW_ERROR;
     }
     /* step(h, voltage, angle, surface_offset, disturbance_force, valve_disturbance) */
     u = py_min(py_max(VALUE_R(comp, voltage), PARAM_R(comp, u_min)), PARAM_R(comp, u_max));
@@ -286,12 +286,12 @@ FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, d
         snprintf(message, sizeof message, "doStep at t = %s failed: the plant state is not finite "
                  "(was an input not finite at initialization?)", fw_repr(current_time, t));
         fw_fail(comp, message);
-        return fmi2Error;
+        return FW_ERROR;
     }
     if (!(n <= MAX_SUBSTEPS)) {
-        fw_log(comp, fmi2Error, "doStep at t = %s refused: communication step %s s needs more than 1e9 RK4 "
+        fw_log(comp, FW_ERROR, "doStep at t = %s refused: communication step %s s needs more than 1e9 RK4 "
                "substeps; the outputs hold their last values", fw_repr(current_time, t), fw_repr(step_size, a));
-        return fmi2Error;
+        return FW_ERROR;
     }
     saved_surface = m->surface;
     saved_surface_rate = m->surface_rate;
@@ -307,14 +307,14 @@ FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, d
     if (attempt == 3) {
         m->surface = saved_surface;  /* the state is left as it was */
         m->surface_rate = saved_surface_rate;
-        fw_log(comp, fmi2Error, "doStep at t = %s refused: the plant state diverged in a %s s step even with %lld "
+        fw_log(comp, FW_ERROR, "doStep at t = %s refused: the plant state diverged in a %s s step even with %lld "
                "substeps; the inputs are beyond the model's range; the outputs hold their last values",
                fw_repr(current_time, t), fw_repr(step_size, a), substep_count / 16);
-        return fmi2Error;
+        return FW_ERROR;
     }
     m->p = s[0]; m->dp = s[1]; m->pc = s[2]; m->x = s[3]; m->v = s[4]; m->z = s[5];
     m->time += step_size;
     draw_sensor_noise(comp);
     plant_outputs(comp);
-    return fmi2OK;
+    return FW_OK;
 }

@@ -19,9 +19,9 @@ FW_INTERNAL int model_free(ModelInstance *comp) {
     return 0;
 }
 
-FW_INTERNAL fmi2Status model_reset(ModelInstance *comp) {
+FW_INTERNAL FwStatus model_reset(ModelInstance *comp) {
     (void)comp;
-    return fmi2OK;
+    return FW_OK;
 }
 
 FW_INTERNAL int model_state_save(ModelInstance *comp, int slot) {
@@ -52,7 +52,7 @@ FW_INTERNAL int model_state_load(ModelInstance *comp, int slot, const unsigned c
     (void)slot;
     (void)data;
     if (size != 0) {
-        fw_log(comp, fmi2Error, "a native FMU state carries no back-end bytes, this one has %lu",
+        fw_log(comp, FW_ERROR, "a native FMU state carries no back-end bytes, this one has %lu",
                (unsigned long)size);
         return 1;
     }

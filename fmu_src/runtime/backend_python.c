@@ -406,13 +406,13 @@ static void drain(ModelInstance *comp, Backend *b, int to_stderr) {
         PyObject *item = py.PyList_GetItem(b->messages, k);
         long status = item != NULL ? py.PyLong_AsLong(py.PyTuple_GetItem(item, 0)) : -1;
         const char *text = item != NULL ? py.PyUnicode_AsUTF8AndSize(py.PyTuple_GetItem(item, 1), NULL) : NULL;
-        if (status < fmi2OK || status > fmi2Fatal || text == NULL) {
+        if (status < FW_OK || status > FW_FATAL || text == NULL) {
             py.PyErr_Clear();
-            fw_log(comp, fmi2Error, "the Python slave logged a message that is not (status, text)");
-        } else if (to_stderr && status >= fmi2Error) {
+            fw_log(comp, FW_ERROR, "the Python slave logged a message that is not (status, text)");
+        } else if (to_stderr && status >= FW_ERROR) {
             fw_report_error(comp, "%s", text);
         } else {
-            fw_log(comp, (fmi2Status)status, "%s", text);
+            fw_log(comp, (FwStatus)status, "%s", text);
         }
     }
     py.PyList_SetSlice(b->messages, 0, n, NULL);
@@ -525,7 +525,7 @@ FW_INTERNAL int model_free(ModelInstance *comp) {
     comp->backend = NULL;
     free(b);
     if (result != NULL) return 0;
-    fw_log(comp, fmi2Error, "freeing the instance: %s; the instance's memory is kept, not freed, because Python "
+    fw_log(comp, FW_ERROR, "freeing the instance: %s; the instance's memory is kept, not freed, because Python "
            "may still refer to it", why);
     return 1;
 }
@@ -553,17 +553,17 @@ FW_INTERNAL int model_apply_params(ModelInstance *comp, char *why, size_t size) 
 
 FW_INTERNAL void model_safe_outputs(ModelInstance *comp) {
     char why[MESSAGE_LENGTH];
-    if (run(comp, "safe_outputs", why, sizeof why, 0) != 0) fw_log(comp, fmi2Error, "safe outputs: %s", why);
+    if (run(comp, "safe_outputs", why, sizeof why, 0) != 0) fw_log(comp, FW_ERROR, "safe outputs: %s", why);
 }
 
-FW_INTERNAL fmi2Status model_reset(ModelInstance *comp) {
+FW_INTERNAL FwStatus model_reset(ModelInstance *comp) {
     char why[MESSAGE_LENGTH];
-    if (run(comp, "reset", why, sizeof why, 0) == 0) return fmi2OK;
-    fw_log(comp, fmi2Error, "reset: %s", why);
-    return fmi2Error;
+    if (run(comp, "reset", why, sizeof why, 0) == 0) return FW_OK;
+    fw_log(comp, FW_ERROR, "reset: %s", why);
+    return FW_ERROR;
 }
 
-FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, double step_size) {
+FW_INTERNAL FwStatus model_do_step(ModelInstance *comp, double current_time, double step_size) {
     Backend *b = (Backend *)comp->backend;
     char why[MESSAGE_LENGTH], t[REPR_LENGTH], message[MESSAGE_LENGTH + 64];
     PyObject *result;
@@ -579,7 +579,7 @@ FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, d
     } else {
         status = py.PyLong_AsLong(result);
         decref(result);
-        if (status < fmi2OK || status > fmi2Error) {
+        if (status < FW_OK || status > FW_ERROR) {
             py.PyErr_Clear();
             snprintf(why, sizeof why, "do_step returned %ld, not a status 0 (OK) to 3 (Error)", status);
             status = -1;
@@ -589,10 +589,10 @@ FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, d
     if (status < 0) {
         snprintf(message, sizeof message, "doStep at t = %s failed: %s", fw_repr(current_time, t), why);
         fw_fail(comp, message);  /* safe outputs; refused until reset or setFMUstate */
-        status = fmi2Error;
+        status = FW_ERROR;
     }
     leave(&g);
-    return (fmi2Status)status;
+    return (FwStatus)status;
 }
 
 /* ======================================================================= FMU states */
@@ -615,7 +615,7 @@ FW_INTERNAL int model_state_save(ModelInstance *comp, int slot) {
     decref(b->states[slot]);
     b->states[slot] = state;
     leave(&g);
-    if (state == NULL) fw_log(comp, fmi2Error, "saving the FMU state: %s", why);
+    if (state == NULL) fw_log(comp, FW_ERROR, "saving the FMU state: %s", why);
     return state == NULL;
 }
 
@@ -637,7 +637,7 @@ FW_INTERNAL int model_state_restore(ModelInstance *comp, int slot) {
     decref(result);
     decref(args);
     leave(&g);
-    if (result == NULL) fw_log(comp, fmi2Error, "the state cannot be restored: %s", why);
+    if (result == NULL) fw_log(comp, FW_ERROR, "the state cannot be restored: %s", why);
     return result == NULL;
 }
 
@@ -688,6 +688,6 @@ FW_INTERNAL int model_state_load(ModelInstance *comp, int slot, const unsigned c
     decref(result);
     decref(args);
     leave(&g);
-    if (result == NULL) fw_log(comp, fmi2Error, "the model state in the serialized state is refused: %s", why);
+    if (result == NULL) fw_log(comp, FW_ERROR, "the model state in the serialized state is refused: %s", why);
     return result == NULL;
 }

@@ -1,7 +1,9 @@
 /* fmi2_functions.c: the FMI 2.0 front end of the framework (co-simulation).
  *
- * Each function of the standard checks its instance, converts its arguments and
- * calls the core (framework.c). The messages name the FMI 2.0 function.
+ * Each function of the standard finds its instance (fw_instance), converts its arguments
+ * and calls the core (framework.c), which checks the call; the messages name the FMI 2.0
+ * function. What is FMI 2.0's own: the logger's printf-style message, the resources
+ * folder as a file URI, fmuType, and the status getters.
  */
 #include <math.h>
 #include <stdio.h>
@@ -21,11 +23,20 @@ static void escape(const char *text, char *out, size_t size) {
     out[j] = '\0';
 }
 
-static void sink(ModelInstance *comp, fmi2Status status, const char *category, const char *message) {
-    fmi2CallbackLogger logger = (fmi2CallbackLogger)comp->host_logger;
-    escape(message, comp->escaped, sizeof comp->escaped);
-    logger(comp->environment, comp->instance_name, status, category, comp->escaped);
+/* FwStatus numbers its statuses as fmi2Status does */
+static fmi2Status status2(FwStatus status) { return (fmi2Status)status; }
+
+static void sink(const FwHost *host, const char *instance_name, FwStatus status, const char *category,
+                 const char *message) {
+    char escaped[2 * MESSAGE_LENGTH];
+    fmi2CallbackLogger logger = (fmi2CallbackLogger)host->logger;
+    escape(message, escaped, sizeof escaped);
+    logger(host->environment, instance_name, status2(status), category, escaped);
 }
+
+static const FwFrontEnd FMI2 = {
+    2, sink, "fmuGUID", "GUID", "vr", "value", {"Real", "Integer", "Enumeration", "Boolean", "String"},
+};
 
 /* file:///a%20b/c, file://localhost/a, file:/a -> /a b/c; 0 if it is not a local file URI */
 static int uri_to_path(const char *uri, char *out, size_t size) {
@@ -53,238 +64,210 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    const char *problem = NULL;
     char resources[4096];
+    FwInstantiation request;
     (void)visible;
     if (functions == NULL) {
         fprintf(stderr, "[%s] fmi2Instantiate: argument functions is NULL\n", MODEL_NAME);
         return NULL;
     }
-    if (instanceName == NULL || instanceName[0] == '\0') problem = "argument instanceName is NULL or empty";
-    else if (fmuType != fmi2CoSimulation) problem = "this FMU supports co-simulation only (fmuType is not fmi2CoSimulation)";
-    else if (fmuGUID == NULL || strcmp(fmuGUID, MODEL_GUID) != 0) problem = "argument fmuGUID does not match the GUID of this FMU " MODEL_GUID;
-    if (problem != NULL) {
-        char text[512], escaped[1024];
-        snprintf(text, sizeof text, "%s cannot be instantiated: fmi2Instantiate: %s",
-                 instanceName ? instanceName : "?", problem);
-        escape(text, escaped, sizeof escaped);
-        if (functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName ? instanceName : "?", fmi2Error,
-                              "logStatusError", escaped);
-        fprintf(stderr, "[%s] %s\n", MODEL_NAME, text);
-        return NULL;
-    }
-    return fw_instantiate(instanceName, 2, sink, (void (*)(void))functions->logger, functions->componentEnvironment,
-                          functions->allocateMemory, functions->freeMemory, loggingOn,
-                          uri_to_path(fmuResourceLocation, resources, sizeof resources) ? resources : NULL);
+    request.front = &FMI2;
+    request.host.logger = (void (*)(void))functions->logger;
+    request.host.environment = functions->componentEnvironment;
+    request.function = "fmi2Instantiate";
+    request.instance_name = instanceName;
+    request.token = fmuGUID;
+    request.kind_problem = fmuType != fmi2CoSimulation
+                           ? "this FMU supports co-simulation only (fmuType is not fmi2CoSimulation)" : NULL;
+    request.option_problem = NULL;
+    request.allocate = functions->allocateMemory;
+    request.release = functions->freeMemory;
+    request.logging_on = loggingOn;
+    request.resources = uri_to_path(fmuResourceLocation, resources, sizeof resources) ? resources : NULL;
+    return fw_instantiate(&request);
 }
 
 void fmi2FreeInstance(fmi2Component c) {
-    ModelInstance *comp = (ModelInstance *)c;
-    if (comp == NULL || comp->magic != INSTANCE_MAGIC) return;
-    fw_free_instance(comp);
+    ModelInstance *comp = fw_instance(c);
+    if (comp != NULL) fw_free_instance(comp);
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    CHECK_COMPONENT(c);
-    return fw_set_debug_logging(comp, "fmi2SetDebugLogging", loggingOn, nCategories, categories);
+    ModelInstance *comp = fw_instance(c);
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_set_debug_logging(comp, "fmi2SetDebugLogging", loggingOn, nCategories, categories));
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    CHECK_COMPONENT(c);
+    ModelInstance *comp = fw_instance(c);
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    if (!fw_allowed(comp, "fmi2SetupExperiment", FW_INSTANTIATED)) return fmi2Error;
-    if (!(startTime - startTime == 0.0)) {
-        fw_log(comp, fmi2Error, "fmi2SetupExperiment: startTime is not finite");
-        return fmi2Error;
-    }
-    comp->d.time = startTime;
-    return fmi2OK;
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_setup_experiment(comp, "fmi2SetupExperiment", startTime));
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    CHECK_COMPONENT(c);
-    return fw_enter_initialization(comp, "fmi2EnterInitializationMode", comp->d.time);
+    ModelInstance *comp = fw_instance(c);
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_enter_initialization(comp, "fmi2EnterInitializationMode", comp->d.time));
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    CHECK_COMPONENT(c);
-    return fw_exit_initialization(comp, "fmi2ExitInitializationMode");
+    ModelInstance *comp = fw_instance(c);
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_exit_initialization(comp, "fmi2ExitInitializationMode"));
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    CHECK_COMPONENT(c);
-    return fw_terminate(comp, "fmi2Terminate");
+    ModelInstance *comp = fw_instance(c);
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_terminate(comp, "fmi2Terminate"));
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
-    CHECK_COMPONENT(c);
-    return fw_reset(comp);
+    ModelInstance *comp = fw_instance(c);
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_reset(comp, "fmi2Reset"));
 }
 
 /* ======================================================================= get and set */
 
-/* the checks every getter and setter starts with; on failure, return the status */
-#define BEGIN_ACCESS(function, states, vr, nvr, value) \
-    CHECK_COMPONENT(c); \
-    if (!fw_allowed(comp, function, states)) return fmi2Error; \
-    if (nvr == 0) return fmi2OK; \
-    if (!fw_not_null(comp, function, vr, "vr") || !fw_not_null(comp, function, value, "value")) return fmi2Error
-
-/* STORE(name, T, store, stored) defines name(comp, function, v, x), a `set` of SETTER for numbers: stored (an
- * expression of x) into v's slot of the store comp->d.values.<store>, then fw_value_set; fmi2OK */
-#define STORE(name, T, store, stored) \
-    static fmi2Status name(ModelInstance *comp, const char *function, const VariableInfo *v, T x) { \
-        (void)function; \
-        comp->d.values.store[v->index] = stored; \
-        fw_value_set(comp, v); \
-        return fmi2OK; \
-    }
-STORE(set_real, fmi2Real, r, x)
-STORE(set_integer, fmi2Integer, i, x)
-STORE(set_boolean, fmi2Boolean, b, x ? fmi2True : fmi2False)
-
-/* GETTER(Name, T, types, fallback, store) defines fmi2Get<Name>: value[k] is the slot comp->d.values.<store> of
- * the variable behind vr[k] if its type is in types (a TYPE_BIT mask); else fallback, logged, and the status is
- * fmi2Error */
-#define GETTER(Name, T, types, fallback, store) \
-    fmi2Status fmi2Get##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) { \
-        size_t k; \
-        fmi2Status status = fmi2OK; \
-        BEGIN_ACCESS("fmi2Get" #Name, GET_STATES, vr, nvr, value); \
-        for (k = 0; k < nvr; k++) { \
-            const VariableInfo *v = fw_variable(comp, "fmi2Get" #Name, vr[k], types, #Name); \
-            if (v == NULL) { value[k] = fallback; status = fmi2Error; continue; } \
-            value[k] = comp->d.values.store[v->index]; \
-        } \
-        return status; \
-    }
-
-/* SETTER(Name, T, types, set) defines fmi2Set<Name>: set(comp, function, v, value[k]) puts the value into the
- * variable v behind vr[k] (fmi2OK, or fmi2Error logged) if its type is in types and it may be set now; every
- * refusal is logged and makes the status fmi2Error */
-#define SETTER(Name, T, types, set) \
-    fmi2Status fmi2Set##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const T value[]) { \
-        size_t k; \
-        fmi2Status status = fmi2OK; \
-        BEGIN_ACCESS("fmi2Set" #Name, SET_STATES, vr, nvr, value); \
-        for (k = 0; k < nvr; k++) { \
-            const VariableInfo *v = fw_variable(comp, "fmi2Set" #Name, vr[k], types, #Name); \
-            if (v == NULL || !fw_settable(comp, "fmi2Set" #Name, v, vr[k]) \
-                || set(comp, "fmi2Set" #Name, v, value[k]) != fmi2OK) \
-                status = fmi2Error; \
-        } \
-        return status; \
-    }
-
 #define INTEGERS (TYPE_BIT(TYPE_INTEGER) | TYPE_BIT(TYPE_ENUMERATION))  /* an FMI 2.0 Integer or Enumeration */
-GETTER(Real, fmi2Real, TYPE_BIT(TYPE_REAL), NAN, r)
-GETTER(Integer, fmi2Integer, INTEGERS, 0, i)
-GETTER(Boolean, fmi2Boolean, TYPE_BIT(TYPE_BOOLEAN), fmi2False, b)
-GETTER(String, fmi2String, TYPE_BIT(TYPE_STRING), "", s)
-SETTER(Real, fmi2Real, TYPE_BIT(TYPE_REAL), set_real)
-SETTER(Integer, fmi2Integer, INTEGERS, set_integer)
-SETTER(Boolean, fmi2Boolean, TYPE_BIT(TYPE_BOOLEAN), set_boolean)
-SETTER(String, fmi2String, TYPE_BIT(TYPE_STRING), fw_set_string)
+
+/* ACCESSOR(Verb, Name, fn, values_parameter, element) defines fmi2<Verb><Name>: fw_begin_access (row fn of the
+ * table of allowed states), then for each k the call `element` of the core on vr[k] and value[k]; fmi2Error if
+ * any of them failed */
+#define ACCESSOR(Verb, Name, fn, values_parameter, element) \
+    fmi2Status fmi2##Verb##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, values_parameter) { \
+        const char *function = "fmi2" #Verb #Name; \
+        FwStatus status = FW_OK; \
+        size_t k; \
+        ModelInstance *comp = fw_instance(c); \
+        if (comp == NULL) return fmi2Error; \
+        if (!fw_begin_access(comp, fn, function, vr, nvr, value, nvr)) return fmi2Error; \
+        for (k = 0; k < nvr; k++) \
+            if (element != FW_OK) status = FW_ERROR; \
+        return status2(status); \
+    }
+
+ACCESSOR(Get, Real, FW_GET, fmi2Real value[], fw_get_real(comp, function, vr[k], &value[k]))
+ACCESSOR(Get, Integer, FW_GET, fmi2Integer value[], fw_get_integer(comp, function, vr[k], INTEGERS, "Integer",
+                                                                   &value[k]))
+ACCESSOR(Get, Boolean, FW_GET, fmi2Boolean value[], fw_get_boolean(comp, function, vr[k], &value[k]))
+ACCESSOR(Get, String, FW_GET, fmi2String value[], fw_get_string(comp, function, vr[k], &value[k]))
+ACCESSOR(Set, Real, FW_SET, const fmi2Real value[], fw_set_real(comp, function, vr[k], value[k]))
+ACCESSOR(Set, Integer, FW_SET, const fmi2Integer value[], fw_set_integer(comp, function, vr[k], INTEGERS, "Integer",
+                                                                         value[k]))
+ACCESSOR(Set, Boolean, FW_SET, const fmi2Boolean value[], fw_set_boolean(comp, function, vr[k], value[k]))
+ACCESSOR(Set, String, FW_SET, const fmi2String value[], fw_set_string(comp, function, vr[k], value[k]))
 
 /* ======================================================================= FMU states */
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    CHECK_COMPONENT(c);
-    return fw_get_state(comp, "fmi2GetFMUstate", FMUstate);
+    ModelInstance *comp = fw_instance(c);
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_get_state(comp, "fmi2GetFMUstate", FMUstate));
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    CHECK_COMPONENT(c);
-    return fw_set_state(comp, "fmi2SetFMUstate", FMUstate);
+    ModelInstance *comp = fw_instance(c);
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_set_state(comp, "fmi2SetFMUstate", FMUstate));
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    CHECK_COMPONENT(c);
-    return fw_free_state(comp, "fmi2FreeFMUstate", FMUstate);
+    ModelInstance *comp = fw_instance(c);
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_free_state(comp, "fmi2FreeFMUstate", FMUstate));
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
-    CHECK_COMPONENT(c);
-    return fw_serialized_size(comp, "fmi2SerializedFMUstateSize", FMUstate, size);
+    ModelInstance *comp = fw_instance(c);
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_serialized_size(comp, "fmi2SerializedFMUstateSize", FMUstate, size));
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
-    CHECK_COMPONENT(c);
-    return fw_serialize(comp, "fmi2SerializeFMUstate", FMUstate, (unsigned char *)serializedState, size);
+    ModelInstance *comp = fw_instance(c);
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_serialize(comp, "fmi2SerializeFMUstate", FMUstate, (unsigned char *)serializedState, size));
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
-    CHECK_COMPONENT(c);
-    return fw_deserialize(comp, "fmi2DeSerializeFMUstate", (const unsigned char *)serializedState, size, FMUstate);
+    ModelInstance *comp = fw_instance(c);
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_deserialize(comp, "fmi2DeSerializeFMUstate", (const unsigned char *)serializedState, size,
+                                  FMUstate));
+}
+
+/* a function this FMU does not provide: fmi2Error, with why in the log */
+static fmi2Status not_provided(fmi2Component c, const char *function, const char *why) {
+    ModelInstance *comp = fw_instance(c);
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_not_provided(comp, function, why));
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    CHECK_COMPONENT(c);
     (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    return fw_not_provided(comp, "fmi2GetDirectionalDerivative", "not provided (providesDirectionalDerivative is false)");
+    return not_provided(c, "fmi2GetDirectionalDerivative", "not provided (providesDirectionalDerivative is false)");
 }
 
 /* ======================================================================= co-simulation */
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
-    CHECK_COMPONENT(c);
     (void)vr; (void)nvr; (void)order; (void)value;
-    return fw_not_provided(comp, "fmi2SetRealInputDerivatives", "not supported (canInterpolateInputs is false)");
+    return not_provided(c, "fmi2SetRealInputDerivatives", "not supported (canInterpolateInputs is false)");
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[]) {
-    CHECK_COMPONENT(c);
     (void)vr; (void)nvr; (void)order; (void)value;
-    return fw_not_provided(comp, "fmi2GetRealOutputDerivatives", "not supported (maxOutputDerivativeOrder is 0)");
+    return not_provided(c, "fmi2GetRealOutputDerivatives", "not supported (maxOutputDerivativeOrder is 0)");
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    CHECK_COMPONENT(c);
+    ModelInstance *comp = fw_instance(c);
     (void)noSetFMUStatePriorToCurrentPoint;
-    return fw_do_step(comp, "fmi2DoStep", currentCommunicationPoint, communicationStepSize);
+    if (comp == NULL) return fmi2Error;
+    return status2(fw_do_step(comp, "fmi2DoStep", currentCommunicationPoint, communicationStepSize));
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
-    CHECK_COMPONENT(c);
-    return fw_not_provided(comp, "fmi2CancelStep",
-                           "fmi2DoStep never returns fmi2Pending, so there is no step to cancel");
+    return not_provided(c, "fmi2CancelStep", "fmi2DoStep never returns fmi2Pending, so there is no step to cancel");
 }
 
-/* the end of every status getter: fmi2Error if value is NULL, else fmi2Discard with why in the log */
+/* The status getters. fmi2DoStep is synchronous, so only two statuses exist: fmi2LastSuccessfulTime
+ * (the FMU's time) and fmi2Terminated (never). Any other: fmi2Error if value is NULL, else fmi2Discard,
+ * with why in the log. */
 static fmi2Status no_status(ModelInstance *comp, const char *function, const void *value, const char *why) {
     if (!fw_not_null(comp, function, value, "value")) return fmi2Error;
-    fw_log(comp, fmi2Discard, "%s: %s", function, why);
+    fw_log(comp, FW_DISCARD, "%s: %s", function, why);
     return fmi2Discard;
 }
 
-/* NO_STATUS(Kind, T, why) defines fmi2Get<Kind>Status, which has no status of any kind: no_status */
-#define NO_STATUS(Kind, T, why) \
+/* STATUS(Kind, T, kind, known, why) defines fmi2Get<Kind>Status: *value = known and fmi2OK for the status kind
+ * `kind` (none: -1), no_status with why for the others */
+#define STATUS(Kind, T, kind, known, why) \
     fmi2Status fmi2Get##Kind##Status(fmi2Component c, const fmi2StatusKind s, T *value) { \
-        CHECK_COMPONENT(c); \
-        (void)s; \
-        return no_status(comp, "fmi2Get" #Kind "Status", value, why); \
+        const char *function = "fmi2Get" #Kind "Status"; \
+        ModelInstance *comp = fw_instance(c); \
+        if (comp == NULL) return fmi2Error; \
+        if (!fw_allowed(comp, FW_GET_STATUS, function)) return fmi2Error; \
+        if (value != NULL && (int)s == (kind)) { \
+            *value = known; \
+            return fmi2OK; \
+        } \
+        return no_status(comp, function, value, why); \
     }
 
-/* ONE_STATUS(Kind, T, kind, known) defines fmi2Get<Kind>Status, which has the status kind only: *value = known
- * and fmi2OK for it, no_status for the others */
-#define ONE_STATUS(Kind, T, kind, known) \
-    fmi2Status fmi2Get##Kind##Status(fmi2Component c, const fmi2StatusKind s, T *value) { \
-        CHECK_COMPONENT(c); \
-        if (value != NULL && s == kind) { *value = known; return fmi2OK; } \
-        return no_status(comp, "fmi2Get" #Kind "Status", value, "only " #kind " is available"); \
-    }
-
-NO_STATUS(, fmi2Status, "no status of this kind (fmi2DoStep is synchronous)")
-ONE_STATUS(Real, fmi2Real, fmi2LastSuccessfulTime, comp->d.time)
-NO_STATUS(Integer, fmi2Integer, "no Integer status is available")
-ONE_STATUS(Boolean, fmi2Boolean, fmi2Terminated, fmi2False)
-NO_STATUS(String, fmi2String, "no String status is available")
+STATUS(, fmi2Status, -1, fmi2OK, "no status of this kind (fmi2DoStep is synchronous)")
+STATUS(Real, fmi2Real, fmi2LastSuccessfulTime, comp->d.time, "only fmi2LastSuccessfulTime is available")
+STATUS(Integer, fmi2Integer, -1, 0, "no Integer status is available")
+STATUS(Boolean, fmi2Boolean, fmi2Terminated, fmi2False, "only fmi2Terminated is available")
+STATUS(String, fmi2String, -1, "", "no String status is available")

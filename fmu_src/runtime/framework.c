@@ -1,10 +1,12 @@
 /* framework.c: the version-neutral core of the FMI framework: instance, state machine, checks, states, logging.
  *
  * The front ends (fmi2_functions.c, fmi3_functions.c) call it; it calls the back end.
+ * The checks both versions share are here, once: the table of allowed states (ALLOWED),
+ * the instantiation's arguments, and the getters' and setters' arguments and variables.
  * The rules for values (RELIABILITY.md): inputs may be set at any time;
  * parameters before the end of initialization, tunable ones also later (taken
  * over at the next step); outputs never. A refused call is logged with a message
- * naming the variable and returns fmi2Error. A refused call changes nothing, and
+ * naming the variable and returns FW_ERROR. A refused call changes nothing, and
  * the instance stays usable: the next good call continues. The back end (see
  * framework.h) only computes: it never sees an FMI call it should refuse.
  */
@@ -32,35 +34,64 @@ static const char *const CATEGORIES[] = {
 #define ALL_CATEGORIES ((1u << N_CATEGORIES) - 1u)
 #define CATEGORY_ALL 4
 
-/* the names of the variable types in each FMI version's terms */
-static const char *const TYPE_NAMES_2[] = {"Real", "Integer", "Enumeration", "Boolean", "String"};
-static const char *const TYPE_NAMES_3[] = {"Float64", "Int32", "Enumeration", "Boolean", "String"};
 static const char *const CAUSALITY_NAMES[] = {"parameter", "input", "output", "local"};
 static const char *const VARIABILITY_NAMES[] = {"fixed", "tunable", "discrete", "continuous"};
 
+/* ======================================================================= the table of allowed states */
+
+#define ANY_STATE (FW_INSTANTIATED | FW_CONFIGURATION | FW_INITIALIZATION | FW_STEP_COMPLETE | FW_TERMINATED)
+#define HAS_STATE (FW_INSTANTIATED | FW_INITIALIZATION | FW_STEP_COMPLETE | FW_TERMINATED)
+
+/* The states each function of the core may be called in, for each FMI version (as Reference-FMUs'
+ * MASK_ tables; 0: not a function of that version). Both front ends check here, and nowhere else. */
+static const unsigned ALLOWED[FW_N_FUNCTIONS][2] = {
+    /* function                   FMI 2.0                                              FMI 3.0 */
+    [FW_SET_DEBUG_LOGGING]    = {ANY_STATE,                                          ANY_STATE},
+    [FW_SETUP_EXPERIMENT]     = {FW_INSTANTIATED,                                    0},
+    [FW_ENTER_CONFIGURATION]  = {0,                                                  FW_INSTANTIATED},
+    [FW_EXIT_CONFIGURATION]   = {0,                                                  FW_CONFIGURATION},
+    [FW_ENTER_INITIALIZATION] = {FW_INSTANTIATED,                                    FW_INSTANTIATED},
+    [FW_EXIT_INITIALIZATION]  = {FW_INITIALIZATION,                                  FW_INITIALIZATION},
+    [FW_TERMINATE]            = {FW_STEP_COMPLETE,                                   FW_STEP_COMPLETE},
+    [FW_RESET]                = {ANY_STATE,                                          ANY_STATE},
+    [FW_GET]                  = {FW_INITIALIZATION | FW_STEP_COMPLETE | FW_TERMINATED, ANY_STATE},
+    [FW_SET]                  = {FW_INSTANTIATED | FW_INITIALIZATION | FW_STEP_COMPLETE,
+                                 FW_INSTANTIATED | FW_INITIALIZATION | FW_STEP_COMPLETE},
+    [FW_DO_STEP]              = {FW_STEP_COMPLETE,                                   FW_STEP_COMPLETE},
+    [FW_GET_STATE]            = {HAS_STATE,                                          HAS_STATE},
+    [FW_SET_STATE]            = {HAS_STATE,                                          HAS_STATE},
+    [FW_FREE_STATE]           = {ANY_STATE,                                          ANY_STATE},
+    [FW_SERIALIZED_SIZE]      = {ANY_STATE,                                          ANY_STATE},
+    [FW_SERIALIZE]            = {ANY_STATE,                                          ANY_STATE},
+    [FW_DESERIALIZE]          = {HAS_STATE,                                          HAS_STATE},
+    [FW_GET_STATUS]           = {ANY_STATE,                                          0},
+};
+/* A parameter that is not tunable may be set in these states only (a tunable one whenever FW_SET allows). */
+#define FIXED_PARAMETER_STATES (FW_INSTANTIATED | FW_INITIALIZATION | FW_CONFIGURATION)
+
 /* ======================================================================= services */
 
-static int category_of(fmi2Status status) {
+static int category_of(FwStatus status) {
     switch (status) {
-    case fmi2Warning: return 0;
-    case fmi2Discard: return 1;
-    case fmi2Error: return 2;
-    case fmi2Fatal: return 3;
+    case FW_WARNING: return 0;
+    case FW_DISCARD: return 1;
+    case FW_ERROR: return 2;
+    case FW_FATAL: return 3;
     default: return CATEGORY_ALL;
     }
 }
 
-static void emit(ModelInstance *comp, fmi2Status status) {
+static void emit(ModelInstance *comp, FwStatus status) {
     int category = category_of(status);
-    if (comp->host_logger == NULL) return;
-    if (status < fmi2Error) {
+    if (comp->host.logger == NULL) return;
+    if (status < FW_ERROR) {
         if (!comp->logging_on) return;
         if (!(comp->categories & (1u << category)) && !(comp->categories & (1u << CATEGORY_ALL))) return;
     }
-    comp->sink(comp, status, CATEGORIES[category], comp->message);
+    comp->front->sink(&comp->host, comp->instance_name, status, CATEGORIES[category], comp->message);
 }
 
-FW_INTERNAL void fw_log(ModelInstance *comp, fmi2Status status, const char *format, ...) {
+FW_INTERNAL void fw_log(ModelInstance *comp, FwStatus status, const char *format, ...) {
     va_list args;
     va_start(args, format);
     vsnprintf(comp->message, sizeof comp->message, format, args);
@@ -73,7 +104,7 @@ FW_INTERNAL void fw_report_error(ModelInstance *comp, const char *format, ...) {
     va_start(args, format);
     vsnprintf(comp->message, sizeof comp->message, format, args);
     va_end(args);
-    emit(comp, fmi2Error);
+    emit(comp, FW_ERROR);
     fprintf(stderr, "[%s] %s\n", MODEL_NAME, comp->message);
     fflush(stderr);
 }
@@ -203,7 +234,7 @@ FW_INTERNAL void fw_warn_once(ModelInstance *comp, unsigned key, const char *for
     va_start(args, format);
     vsnprintf(comp->message, sizeof comp->message, format, args);
     va_end(args);
-    emit(comp, fmi2Warning);
+    emit(comp, FW_WARNING);
 }
 
 FW_INTERNAL void fw_clear_warning(ModelInstance *comp, unsigned key) {
@@ -215,7 +246,7 @@ FW_INTERNAL void fw_fail(ModelInstance *comp, const char *message) {
     comp->d.started = 0;
     snprintf(comp->d.failure, sizeof comp->d.failure, "%s", message);
     model_safe_outputs(comp);
-    fw_log(comp, fmi2Error, "%s", message);
+    fw_log(comp, FW_ERROR, "%s", message);
 }
 
 /* ======================================================================= instance */
@@ -241,21 +272,26 @@ static const char *state_name(FmiState state) {
     return "unknown";
 }
 
-FW_INTERNAL int fw_allowed(ModelInstance *comp, const char *function, unsigned states) {
-    if (comp->state & states) return 1;
-    fw_log(comp, fmi2Error, "%s is not allowed in state %s", function, state_name(comp->state));
+FW_INTERNAL ModelInstance *fw_instance(void *handle) {
+    ModelInstance *comp = (ModelInstance *)handle;
+    return comp != NULL && comp->magic == INSTANCE_MAGIC ? comp : NULL;
+}
+
+FW_INTERNAL int fw_allowed(ModelInstance *comp, FwFunction fn, const char *function) {
+    if (comp->state & ALLOWED[fn][comp->front->version == 3]) return 1;
+    fw_log(comp, FW_ERROR, "%s is not allowed in state %s", function, state_name(comp->state));
     return 0;
 }
 
 FW_INTERNAL int fw_not_null(ModelInstance *comp, const char *function, const void *pointer, const char *argument) {
     if (pointer != NULL) return 1;
-    fw_log(comp, fmi2Error, "%s: argument %s is NULL", function, argument);
+    fw_log(comp, FW_ERROR, "%s: argument %s is NULL", function, argument);
     return 0;
 }
 
-FW_INTERNAL fmi2Status fw_not_provided(ModelInstance *comp, const char *function, const char *why) {
-    fw_log(comp, fmi2Error, "%s: %s", function, why);
-    return fmi2Error;
+FW_INTERNAL FwStatus fw_not_provided(ModelInstance *comp, const char *function, const char *why) {
+    fw_log(comp, FW_ERROR, "%s: %s", function, why);
+    return FW_ERROR;
 }
 
 static void release(ModelInstance *comp) {
@@ -265,31 +301,55 @@ static void release(ModelInstance *comp) {
     else free(comp);
 }
 
-FW_INTERNAL ModelInstance *fw_instantiate(const char *instance_name, int fmi_version, FwSink sink,
-                                          void (*host_logger)(void), void *environment,
-                                          void *(*allocate)(size_t, size_t), void (*release_memory)(void *),
-                                          int logging_on, const char *resources) {
+FW_INTERNAL void fw_refuse_instantiation(const FwFrontEnd *front, const FwHost *host, const char *function,
+                                         const char *instance_name, const char *problem) {
+    char text[512];
+    const char *name = instance_name != NULL ? instance_name : "?";
+    snprintf(text, sizeof text, "%s cannot be instantiated: %s: %s", name, function, problem);
+    if (host->logger != NULL) front->sink(host, name, FW_ERROR, "logStatusError", text);
+    fprintf(stderr, "[%s] %s\n", MODEL_NAME, text);
+}
+
+/* why the request cannot be instantiated, or NULL; in the order: name, kind, token, options */
+static const char *instantiation_problem(const FwInstantiation *request, char *out, size_t size) {
+    if (request->instance_name == NULL || request->instance_name[0] == '\0')
+        return "argument instanceName is NULL or empty";
+    if (request->kind_problem != NULL) return request->kind_problem;
+    if (request->token == NULL || strcmp(request->token, MODEL_GUID) != 0) {
+        snprintf(out, size, "argument %s does not match the %s of this FMU %s", request->front->token_argument,
+                 request->front->token_name, MODEL_GUID);
+        return out;
+    }
+    return request->option_problem;
+}
+
+FW_INTERNAL ModelInstance *fw_instantiate(const FwInstantiation *request) {
+    char text[256];
+    const char *problem = instantiation_problem(request, text, sizeof text);
+    int own_memory = request->allocate != NULL && request->release != NULL;
+    ModelInstance *comp;
+    if (problem != NULL) {
+        fw_refuse_instantiation(request->front, &request->host, request->function, request->instance_name, problem);
+        return NULL;
+    }
     /* the one allocation of the instance: everything below lives inside it */
-    ModelInstance *comp = allocate != NULL && release_memory != NULL
-                          ? (ModelInstance *)allocate(1, sizeof(ModelInstance))
-                          : (ModelInstance *)calloc(1, sizeof(ModelInstance));
+    comp = own_memory ? (ModelInstance *)request->allocate(1, sizeof(ModelInstance))
+                      : (ModelInstance *)calloc(1, sizeof(ModelInstance));
     if (comp == NULL) {
-        fprintf(stderr, "[%s] %s cannot be instantiated: out of memory\n", MODEL_NAME, instance_name);
+        fprintf(stderr, "[%s] %s cannot be instantiated: out of memory\n", MODEL_NAME, request->instance_name);
         return NULL;
     }
     memset(comp, 0, sizeof *comp);
     comp->magic = INSTANCE_MAGIC;
-    comp->fmi_version = fmi_version;
-    snprintf(comp->instance_name, sizeof comp->instance_name, "%s", instance_name);
-    comp->sink = sink;
-    comp->host_logger = host_logger;
-    comp->environment = environment;
-    comp->free_memory = allocate != NULL && release_memory != NULL ? release_memory : NULL;
-    comp->logging_on = logging_on;
+    comp->front = request->front;
+    snprintf(comp->instance_name, sizeof comp->instance_name, "%s", request->instance_name);
+    comp->host = request->host;
+    comp->free_memory = own_memory ? request->release : NULL;
+    comp->logging_on = request->logging_on;
     comp->categories = ALL_CATEGORIES;
     comp->state = FW_INSTANTIATED;
     set_start_values(comp);
-    if (model_instantiate(comp, resources) != 0) {
+    if (model_instantiate(comp, request->resources) != 0) {
         release(comp);
         return NULL;
     }
@@ -301,41 +361,67 @@ FW_INTERNAL void fw_free_instance(ModelInstance *comp) {
     else comp->magic = 0;  /* kept, but no longer an instance */
 }
 
-FW_INTERNAL fmi2Status fw_set_debug_logging(ModelInstance *comp, const char *function, int logging_on,
-                                            size_t n_categories, const char *const categories[]) {
+FW_INTERNAL FwStatus fw_set_debug_logging(ModelInstance *comp, const char *function, int logging_on,
+                                          size_t n_categories, const char *const categories[]) {
     size_t k;
     int j;
     unsigned mask = 0;
-    if (n_categories > 0 && !fw_not_null(comp, function, categories, "categories")) return fmi2Error;
+    if (!fw_allowed(comp, FW_SET_DEBUG_LOGGING, function)) return FW_ERROR;
+    if (n_categories > 0 && !fw_not_null(comp, function, categories, "categories")) return FW_ERROR;
     for (k = 0; k < n_categories; k++) {
         int found = 0;
         for (j = 0; j < N_CATEGORIES; j++)
             if (categories[k] != NULL && strcmp(categories[k], CATEGORIES[j]) == 0) { mask |= 1u << j; found = 1; }
         if (!found) {
-            fw_log(comp, fmi2Error, "%s: %s is not a log category of %s; logging unchanged", function,
+            fw_log(comp, FW_ERROR, "%s: %s is not a log category of %s; logging unchanged", function,
                    categories[k] ? categories[k] : "NULL", MODEL_NAME);
-            return fmi2Error;
+            return FW_ERROR;
         }
     }
     comp->logging_on = logging_on;
     comp->categories = n_categories == 0 ? ALL_CATEGORIES : mask;
-    return fmi2OK;
+    return FW_OK;
 }
 
-FW_INTERNAL fmi2Status fw_enter_initialization(ModelInstance *comp, const char *function, double start_time) {
-    if (!fw_allowed(comp, function, FW_INSTANTIATED)) return fmi2Error;
-    if (!(start_time - start_time == 0.0)) {
-        fw_log(comp, fmi2Error, "%s: startTime is not finite", function);
-        return fmi2Error;
-    }
+/* the start time of an experiment, if it is finite (else logged) */
+static int finite_start(ModelInstance *comp, const char *function, double start_time) {
+    if (start_time - start_time == 0.0) return 1;
+    fw_log(comp, FW_ERROR, "%s: startTime is not finite", function);
+    return 0;
+}
+
+FW_INTERNAL FwStatus fw_setup_experiment(ModelInstance *comp, const char *function, double start_time) {
+    if (!fw_allowed(comp, FW_SETUP_EXPERIMENT, function)) return FW_ERROR;
+    if (!finite_start(comp, function, start_time)) return FW_ERROR;
+    comp->d.time = start_time;
+    return FW_OK;
+}
+
+FW_INTERNAL FwStatus fw_enter_configuration(ModelInstance *comp, const char *function) {
+    if (comp->state == FW_STEP_COMPLETE)
+        return fw_not_provided(comp, function, "this FMU has no tunable structural parameters to reconfigure");
+    if (!fw_allowed(comp, FW_ENTER_CONFIGURATION, function)) return FW_ERROR;
+    comp->state = FW_CONFIGURATION;
+    return FW_OK;
+}
+
+FW_INTERNAL FwStatus fw_exit_configuration(ModelInstance *comp, const char *function) {
+    if (!fw_allowed(comp, FW_EXIT_CONFIGURATION, function)) return FW_ERROR;
+    comp->state = FW_INSTANTIATED;
+    return FW_OK;
+}
+
+FW_INTERNAL FwStatus fw_enter_initialization(ModelInstance *comp, const char *function, double start_time) {
+    if (!fw_allowed(comp, FW_ENTER_INITIALIZATION, function)) return FW_ERROR;
+    if (!finite_start(comp, function, start_time)) return FW_ERROR;
     comp->d.time = start_time;
     comp->state = FW_INITIALIZATION;
-    return fmi2OK;
+    return FW_OK;
 }
 
-FW_INTERNAL fmi2Status fw_exit_initialization(ModelInstance *comp, const char *function) {
+FW_INTERNAL FwStatus fw_exit_initialization(ModelInstance *comp, const char *function) {
     char why[MESSAGE_LENGTH] = "";
-    if (!fw_allowed(comp, function, FW_INITIALIZATION)) return fmi2Error;
+    if (!fw_allowed(comp, FW_EXIT_INITIALIZATION, function)) return FW_ERROR;
     comp->state = FW_STEP_COMPLETE;
     comp->d.params_changed = 0;
     comp->d.failed = 0;
@@ -346,66 +432,83 @@ FW_INTERNAL fmi2Status fw_exit_initialization(ModelInstance *comp, const char *f
         snprintf(comp->d.failure, sizeof comp->d.failure, "initialization failed: %s", why);
         model_safe_outputs(comp);
         fw_report_error(comp, "initialization failed: %s", why);
-        return fmi2Error;
+        return FW_ERROR;
     }
     comp->d.started = 1;
-    return fmi2OK;
+    return FW_OK;
 }
 
-FW_INTERNAL fmi2Status fw_terminate(ModelInstance *comp, const char *function) {
-    if (!fw_allowed(comp, function, FW_STEP_COMPLETE)) return fmi2Error;
+FW_INTERNAL FwStatus fw_terminate(ModelInstance *comp, const char *function) {
+    if (!fw_allowed(comp, FW_TERMINATE, function)) return FW_ERROR;
     comp->state = FW_TERMINATED;
-    return fmi2OK;
+    return FW_OK;
 }
 
-FW_INTERNAL fmi2Status fw_reset(ModelInstance *comp) {
+FW_INTERNAL FwStatus fw_reset(ModelInstance *comp, const char *function) {
+    if (!fw_allowed(comp, FW_RESET, function)) return FW_ERROR;
     comp->state = FW_INSTANTIATED;
     comp->warned = 0;
     set_start_values(comp);
     return model_reset(comp);
 }
 
-FW_INTERNAL fmi2Status fw_do_step(ModelInstance *comp, const char *function, double current_time, double step_size) {
+FW_INTERNAL FwStatus fw_do_step(ModelInstance *comp, const char *function, double current_time, double step_size) {
     char t[REPR_LENGTH], why[MESSAGE_LENGTH] = "";
-    fmi2Status status;
+    FwStatus status;
     if (comp->state & (FW_INSTANTIATED | FW_INITIALIZATION)) {
-        fw_log(comp, fmi2Error, "doStep at t = %s refused: exitInitializationMode was not called",
+        fw_log(comp, FW_ERROR, "doStep at t = %s refused: exitInitializationMode was not called",
                fw_repr(current_time, t));
-        return fmi2Error;
+        return FW_ERROR;
     }
-    if (!fw_allowed(comp, function, FW_STEP_COMPLETE)) return fmi2Error;
+    if (!fw_allowed(comp, FW_DO_STEP, function)) return FW_ERROR;
     if (comp->d.failed || !comp->d.started) {
-        fw_log(comp, fmi2Error, "doStep at t = %s refused: %s", fw_repr(current_time, t),
+        fw_log(comp, FW_ERROR, "doStep at t = %s refused: %s", fw_repr(current_time, t),
                comp->d.failed ? comp->d.failure : "exitInitializationMode was not called");
-        return fmi2Error;
+        return FW_ERROR;
     }
     if (comp->d.params_changed) {
         if (model_apply_params(comp, why, sizeof why) != 0) {  /* refused until the value is fixed */
-            fw_log(comp, fmi2Error, "doStep at t = %s: %s", fw_repr(current_time, t), why);
-            return fmi2Error;
+            fw_log(comp, FW_ERROR, "doStep at t = %s: %s", fw_repr(current_time, t), why);
+            return FW_ERROR;
         }
         comp->d.params_changed = 0;
     }
     status = model_do_step(comp, current_time, step_size);
-    if (status == fmi2OK) comp->d.time = current_time + step_size;
+    if (status == FW_OK) comp->d.time = current_time + step_size;
     return status;
 }
 
 /* ======================================================================= get and set */
 
-FW_INTERNAL const VariableInfo *fw_variable(ModelInstance *comp, const char *function, unsigned vr,
-                                            unsigned types, const char *wanted) {
-    const char *const *names = comp->fmi_version == 3 ? TYPE_NAMES_3 : TYPE_NAMES_2;
+FW_INTERNAL int fw_begin_access(ModelInstance *comp, FwFunction fn, const char *function, const void *vr,
+                                size_t n_vr, const void *values, size_t n_values) {
+    if (!fw_allowed(comp, fn, function)) return 0;
+    if (n_vr == 0) return 1;
+    if (!fw_not_null(comp, function, vr, comp->front->vr_argument)
+        || !fw_not_null(comp, function, values, comp->front->values_argument))
+        return 0;
+    if (n_values != n_vr) {
+        fw_log(comp, FW_ERROR, "%s: nValues = %lu but nValueReferences = %lu; this FMU has no arrays",
+               function, (unsigned long)n_values, (unsigned long)n_vr);
+        return 0;
+    }
+    return 1;
+}
+
+/* the variable behind vr if its type is in types (TYPE_BIT masks), else NULL after logging that it is
+ * not a `wanted` variable */
+static const VariableInfo *variable(ModelInstance *comp, const char *function, unsigned vr, unsigned types,
+                                    const char *wanted) {
     const VariableInfo *v;
     const char *have;
     if (vr >= NUMBER_OF_VARIABLES) {
-        fw_log(comp, fmi2Error, "%s: value reference %u is not a variable of %s", function, vr, MODEL_NAME);
+        fw_log(comp, FW_ERROR, "%s: value reference %u is not a variable of %s", function, vr, MODEL_NAME);
         return NULL;
     }
     v = &VARIABLES[vr];
     if (!(types & TYPE_BIT(v->type))) {
-        have = names[v->type];
-        fw_log(comp, fmi2Error, "%s: variable %s (value reference %u) is a%s %s, not a%s %s variable",
+        have = comp->front->type_names[v->type];
+        fw_log(comp, FW_ERROR, "%s: variable %s (value reference %u) is a%s %s, not a%s %s variable",
                function, v->name, vr, strchr("AEIO", have[0]) ? "n" : "", have,
                strchr("AEIO", wanted[0]) ? "n" : "", wanted);
         return NULL;
@@ -413,39 +516,100 @@ FW_INTERNAL const VariableInfo *fw_variable(ModelInstance *comp, const char *fun
     return v;
 }
 
-FW_INTERNAL int fw_settable(ModelInstance *comp, const char *function, const VariableInfo *v, unsigned vr) {
-    if (v->causality == CAUSALITY_INPUT) return 1;
+FW_INTERNAL void fw_no_variable(ModelInstance *comp, const char *function, unsigned vr, const char *wanted) {
+    variable(comp, function, vr, 0u, wanted);
+}
+
+/* the variable behind vr if it is of a type in types and may be set now, else NULL (logged why) */
+static const VariableInfo *settable(ModelInstance *comp, const char *function, unsigned vr, unsigned types,
+                                    const char *wanted) {
+    const VariableInfo *v = variable(comp, function, vr, types, wanted);
+    if (v == NULL || v->causality == CAUSALITY_INPUT) return v;
     if (v->causality != CAUSALITY_PARAMETER) {
-        fw_log(comp, fmi2Error, "%s: %s %s (value reference %u) cannot be set; ignored", function,
+        fw_log(comp, FW_ERROR, "%s: %s %s (value reference %u) cannot be set; ignored", function,
                CAUSALITY_NAMES[v->causality], v->name, vr);
-        return 0;
+        return NULL;
     }
-    if (v->variability != VARIABILITY_TUNABLE && !(comp->state & (FW_INSTANTIATED | FW_INITIALIZATION | FW_CONFIGURATION))) {
-        fw_log(comp, fmi2Error, "%s: %s parameter %s (value reference %u) cannot be set after initialization; ignored",
+    if (v->variability != VARIABILITY_TUNABLE && !(comp->state & FIXED_PARAMETER_STATES)) {
+        fw_log(comp, FW_ERROR, "%s: %s parameter %s (value reference %u) cannot be set after initialization; ignored",
                function, VARIABILITY_NAMES[v->variability], v->name, vr);
-        return 0;
+        return NULL;
     }
-    return 1;
+    return v;
 }
 
-FW_INTERNAL void fw_value_set(ModelInstance *comp, const VariableInfo *v) {
+/* after a value was set: a parameter set after initialization is taken over at the next step */
+static FwStatus value_set(ModelInstance *comp, const VariableInfo *v) {
     if (v->causality == CAUSALITY_PARAMETER && comp->d.started) comp->d.params_changed = 1;
+    return FW_OK;
 }
 
-FW_INTERNAL fmi2Status fw_set_string(ModelInstance *comp, const char *function, const VariableInfo *v,
-                                     const char *value) {
+FW_INTERNAL FwStatus fw_get_real(ModelInstance *comp, const char *function, unsigned vr, double *value) {
+    const VariableInfo *v = variable(comp, function, vr, TYPE_BIT(TYPE_REAL), comp->front->type_names[TYPE_REAL]);
+    *value = v != NULL ? comp->d.values.r[v->index] : NAN;
+    return v != NULL ? FW_OK : FW_ERROR;
+}
+
+FW_INTERNAL FwStatus fw_get_integer(ModelInstance *comp, const char *function, unsigned vr, unsigned types,
+                                    const char *wanted, int *value) {
+    const VariableInfo *v = variable(comp, function, vr, types, wanted);
+    *value = v != NULL ? comp->d.values.i[v->index] : 0;
+    return v != NULL ? FW_OK : FW_ERROR;
+}
+
+FW_INTERNAL FwStatus fw_get_boolean(ModelInstance *comp, const char *function, unsigned vr, int *value) {
+    const VariableInfo *v = variable(comp, function, vr, TYPE_BIT(TYPE_BOOLEAN),
+                                     comp->front->type_names[TYPE_BOOLEAN]);
+    *value = v != NULL ? comp->d.values.b[v->index] : 0;
+    return v != NULL ? FW_OK : FW_ERROR;
+}
+
+FW_INTERNAL FwStatus fw_get_string(ModelInstance *comp, const char *function, unsigned vr, const char **value) {
+    const VariableInfo *v = variable(comp, function, vr, TYPE_BIT(TYPE_STRING), comp->front->type_names[TYPE_STRING]);
+    *value = v != NULL ? comp->d.values.s[v->index] : "";
+    return v != NULL ? FW_OK : FW_ERROR;
+}
+
+FW_INTERNAL FwStatus fw_set_real(ModelInstance *comp, const char *function, unsigned vr, double value) {
+    const VariableInfo *v = settable(comp, function, vr, TYPE_BIT(TYPE_REAL), comp->front->type_names[TYPE_REAL]);
+    if (v == NULL) return FW_ERROR;
+    comp->d.values.r[v->index] = value;
+    return value_set(comp, v);
+}
+
+FW_INTERNAL FwStatus fw_set_integer(ModelInstance *comp, const char *function, unsigned vr, unsigned types,
+                                    const char *wanted, long long value) {
+    const VariableInfo *v = settable(comp, function, vr, types, wanted);
+    if (v == NULL) return FW_ERROR;
+    if (value < -2147483647LL - 1 || value > 2147483647LL) {
+        fw_log(comp, FW_ERROR, "%s: %lld is out of range for %s; ignored", function, value, v->name);
+        return FW_ERROR;
+    }
+    comp->d.values.i[v->index] = (int)value;
+    return value_set(comp, v);
+}
+
+FW_INTERNAL FwStatus fw_set_boolean(ModelInstance *comp, const char *function, unsigned vr, int value) {
+    const VariableInfo *v = settable(comp, function, vr, TYPE_BIT(TYPE_BOOLEAN), comp->front->type_names[TYPE_BOOLEAN]);
+    if (v == NULL) return FW_ERROR;
+    comp->d.values.b[v->index] = value ? 1 : 0;
+    return value_set(comp, v);
+}
+
+FW_INTERNAL FwStatus fw_set_string(ModelInstance *comp, const char *function, unsigned vr, const char *value) {
+    const VariableInfo *v = settable(comp, function, vr, TYPE_BIT(TYPE_STRING), comp->front->type_names[TYPE_STRING]);
+    if (v == NULL) return FW_ERROR;
     if (value == NULL) {
-        fw_log(comp, fmi2Error, "%s: the value of %s is NULL; ignored", function, v->name);
-        return fmi2Error;
+        fw_log(comp, FW_ERROR, "%s: the value of %s is NULL; ignored", function, v->name);
+        return FW_ERROR;
     }
     if (strlen(value) >= MAX_STRING_LENGTH) {
-        fw_log(comp, fmi2Error, "%s: the value of %s is longer than %d characters; ignored", function, v->name,
+        fw_log(comp, FW_ERROR, "%s: the value of %s is longer than %d characters; ignored", function, v->name,
                MAX_STRING_LENGTH - 1);
-        return fmi2Error;
+        return FW_ERROR;
     }
     snprintf(comp->d.values.s[v->index], MAX_STRING_LENGTH, "%s", value);
-    fw_value_set(comp, v);
-    return fmi2OK;
+    return value_set(comp, v);
 }
 
 /* ======================================================================= FMU states */
@@ -463,7 +627,7 @@ static int slot_of(const ModelInstance *comp, const void *state) {
 /* index of the state FMUstate of this instance's pool, or -1 after logging that it is not one */
 static int slot_of_argument(ModelInstance *comp, const char *function, const void *FMUstate) {
     int k = slot_of(comp, FMUstate);
-    if (k < 0) fw_log(comp, fmi2Error, "%s: argument FMUstate is not a state of this instance", function);
+    if (k < 0) fw_log(comp, FW_ERROR, "%s: argument FMUstate is not a state of this instance", function);
     return k;
 }
 
@@ -473,57 +637,58 @@ static int slot_for(ModelInstance *comp, const char *function, void **state) {
     if (k >= 0) return k;
     for (k = 0; k < MAX_FMU_STATES; k++)
         if (!comp->pool_used[k]) return k;
-    fw_log(comp, fmi2Error, "%s: all %d FMU states of this instance are in use; free some with fmi2FreeFMUstate",
+    fw_log(comp, FW_ERROR, "%s: all %d FMU states of this instance are in use; free some with fmi2FreeFMUstate",
            function, MAX_FMU_STATES);
     return -1;
 }
 
-FW_INTERNAL fmi2Status fw_get_state(ModelInstance *comp, const char *function, void **FMUstate) {
+FW_INTERNAL FwStatus fw_get_state(ModelInstance *comp, const char *function, void **FMUstate) {
     int k;
-    if (!fw_allowed(comp, function, STATE_STATES)) return fmi2Error;
-    if (!fw_not_null(comp, function, FMUstate, "FMUstate")) return fmi2Error;
+    if (!fw_allowed(comp, FW_GET_STATE, function)) return FW_ERROR;
+    if (!fw_not_null(comp, function, FMUstate, "FMUstate")) return FW_ERROR;
     k = slot_for(comp, function, FMUstate);
-    if (k < 0) return fmi2Error;
+    if (k < 0) return FW_ERROR;
     if (comp->pool_used[k]) {  /* the master overwrites one of its states */
         model_state_free(comp, k);
         comp->pool_used[k] = 0;
     }
     memcpy(&comp->pool[k], &comp->d, sizeof(Snapshot));
-    if (model_state_save(comp, k) != 0) return fmi2Error;
+    if (model_state_save(comp, k) != 0) return FW_ERROR;
     comp->pool_used[k] = 1;
     *FMUstate = &comp->pool[k];
-    return fmi2OK;
+    return FW_OK;
 }
 
-FW_INTERNAL fmi2Status fw_set_state(ModelInstance *comp, const char *function, void *FMUstate) {
+FW_INTERNAL FwStatus fw_set_state(ModelInstance *comp, const char *function, void *FMUstate) {
     int k;
-    if (!fw_allowed(comp, function, STATE_STATES)) return fmi2Error;
+    if (!fw_allowed(comp, FW_SET_STATE, function)) return FW_ERROR;
     k = slot_of(comp, FMUstate);
     if (k < 0) {
-        fw_log(comp, fmi2Error, "%s: argument FMUstate is not a state of this instance; "
+        fw_log(comp, FW_ERROR, "%s: argument FMUstate is not a state of this instance; "
                "the instance keeps its current state", function);
-        return fmi2Error;
+        return FW_ERROR;
     }
     memcpy(&comp->pool_check, &comp->d, sizeof(Snapshot));  /* to undo a restore the back end refuses */
     memcpy(&comp->d, &comp->pool[k], sizeof(Snapshot));
     if (model_state_restore(comp, k) != 0) {
         memcpy(&comp->d, &comp->pool_check, sizeof(Snapshot));
-        fw_log(comp, fmi2Error, "%s: the instance keeps its current state", function);
-        return fmi2Error;
+        fw_log(comp, FW_ERROR, "%s: the instance keeps its current state", function);
+        return FW_ERROR;
     }
-    return fmi2OK;
+    return FW_OK;
 }
 
-FW_INTERNAL fmi2Status fw_free_state(ModelInstance *comp, const char *function, void **FMUstate) {
+FW_INTERNAL FwStatus fw_free_state(ModelInstance *comp, const char *function, void **FMUstate) {
     int k;
-    if (!fw_not_null(comp, function, FMUstate, "FMUstate")) return fmi2Error;
-    if (*FMUstate == NULL) return fmi2OK;
+    if (!fw_allowed(comp, FW_FREE_STATE, function)) return FW_ERROR;
+    if (!fw_not_null(comp, function, FMUstate, "FMUstate")) return FW_ERROR;
+    if (*FMUstate == NULL) return FW_OK;
     k = slot_of_argument(comp, function, *FMUstate);
-    if (k < 0) return fmi2Error;
+    if (k < 0) return FW_ERROR;
     model_state_free(comp, k);
     comp->pool_used[k] = 0;
     *FMUstate = NULL;
-    return fmi2OK;
+    return FW_OK;
 }
 
 static size_t serialized_size(ModelInstance *comp, int k) {
@@ -533,13 +698,14 @@ static size_t serialized_size(ModelInstance *comp, int k) {
     return SERIAL_FIXED + extra;
 }
 
-FW_INTERNAL fmi2Status fw_serialized_size(ModelInstance *comp, const char *function, void *FMUstate, size_t *size) {
+FW_INTERNAL FwStatus fw_serialized_size(ModelInstance *comp, const char *function, void *FMUstate, size_t *size) {
     int k;
-    if (!fw_not_null(comp, function, size, "size")) return fmi2Error;
+    if (!fw_allowed(comp, FW_SERIALIZED_SIZE, function)) return FW_ERROR;
+    if (!fw_not_null(comp, function, size, "size")) return FW_ERROR;
     k = slot_of_argument(comp, function, FMUstate);
-    if (k < 0) return fmi2Error;
+    if (k < 0) return FW_ERROR;
     *size = serialized_size(comp, k);
-    return fmi2OK;
+    return FW_OK;
 }
 
 static unsigned long long fnv1a(const unsigned char *data, size_t size) {
@@ -561,21 +727,22 @@ static void write_header(unsigned char *out) {
     memcpy(out + 16 + GUID_FIELD, digest, DIGEST_FIELD);
 }
 
-FW_INTERNAL fmi2Status fw_serialize(ModelInstance *comp, const char *function, void *FMUstate, unsigned char *out,
+FW_INTERNAL FwStatus fw_serialize(ModelInstance *comp, const char *function, void *FMUstate, unsigned char *out,
                                     size_t size) {
     const unsigned char *extra;
     unsigned long long checksum, extra_size;
     size_t n, total;
     int k;
-    if (!fw_not_null(comp, function, out, "serializedState")) return fmi2Error;
+    if (!fw_allowed(comp, FW_SERIALIZE, function)) return FW_ERROR;
+    if (!fw_not_null(comp, function, out, "serializedState")) return FW_ERROR;
     k = slot_of_argument(comp, function, FMUstate);
-    if (k < 0) return fmi2Error;
+    if (k < 0) return FW_ERROR;
     model_state_bytes(comp, k, &extra, &n);
     total = SERIAL_FIXED + n;
     if (size < total) {
-        fw_log(comp, fmi2Error, "%s: argument size = %lu is below the %lu bytes the size function gives",
+        fw_log(comp, FW_ERROR, "%s: argument size = %lu is below the %lu bytes the size function gives",
                function, (unsigned long)size, (unsigned long)total);
-        return fmi2Error;
+        return FW_ERROR;
     }
     write_header(out);
     memcpy(out + HEADER_SIZE, &comp->pool[k], sizeof(Snapshot));
@@ -584,7 +751,7 @@ FW_INTERNAL fmi2Status fw_serialize(ModelInstance *comp, const char *function, v
     if (n > 0) memcpy(out + HEADER_SIZE + sizeof(Snapshot) + 8, extra, n);
     checksum = fnv1a(out, total - 8);
     memcpy(out + total - 8, &checksum, 8);
-    return fmi2OK;
+    return FW_OK;
 }
 
 static int terminated_within(const char *text, size_t size) {
@@ -604,15 +771,15 @@ static const char *snapshot_problem(const Snapshot *s) {
     return NULL;
 }
 
-FW_INTERNAL fmi2Status fw_deserialize(ModelInstance *comp, const char *function, const unsigned char *in,
+FW_INTERNAL FwStatus fw_deserialize(ModelInstance *comp, const char *function, const unsigned char *in,
                                       size_t size, void **FMUstate) {
     unsigned char header[HEADER_SIZE];
     unsigned long long checksum, extra_size = 0;
     const char *problem = NULL;
     int k;
-    if (!fw_allowed(comp, function, STATE_STATES)) return fmi2Error;
+    if (!fw_allowed(comp, FW_DESERIALIZE, function)) return FW_ERROR;
     if (!fw_not_null(comp, function, in, "serializedState") || !fw_not_null(comp, function, FMUstate, "FMUstate"))
-        return fmi2Error;
+        return FW_ERROR;
     write_header(header);
     if (size < SERIAL_FIXED) problem = "it is shorter than a serialized state of this FMU";
     else if (memcmp(in, header, 8) != 0) problem = "it is not a serialized grindfmu state";
@@ -633,24 +800,24 @@ FW_INTERNAL fmi2Status fw_deserialize(ModelInstance *comp, const char *function,
         problem = snapshot_problem(&comp->pool_check);
     }
     if (problem != NULL) {
-        fw_log(comp, fmi2Error, "%s: the serialized state is refused: %s; the instance keeps its current state",
+        fw_log(comp, FW_ERROR, "%s: the serialized state is refused: %s; the instance keeps its current state",
                function, problem);
-        return fmi2Error;
+        return FW_ERROR;
     }
     k = slot_for(comp, function, FMUstate);
-    if (k < 0) return fmi2Error;
+    if (k < 0) return FW_ERROR;
     if (comp->pool_used[k]) {
         model_state_free(comp, k);
         comp->pool_used[k] = 0;
     }
     if (model_state_load(comp, k, in + HEADER_SIZE + sizeof(Snapshot) + 8, (size_t)extra_size) != 0) {
-        fw_log(comp, fmi2Error, "%s: the serialized state is refused; the instance keeps its current state",
+        fw_log(comp, FW_ERROR, "%s: the serialized state is refused; the instance keeps its current state",
                function);
-        return fmi2Error;
+        return FW_ERROR;
     }
     memcpy(&comp->pool[k], &comp->pool_check, sizeof(Snapshot));
     comp->pool_used[k] = 1;
     *FMUstate = &comp->pool[k];
-    return fmi2OK;
+    return FW_OK;
 }
 

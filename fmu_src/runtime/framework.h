@@ -8,8 +8,12 @@
  *   - the native back end (backend_native.c with controller_model.c or plant_model.c):
  *     the C twins, plain C99 models;
  *   - the Python back end (backend_python.c): the models of fmu_src/, run by an
- *     embedded CPython through the slave classes of fmu_src/slaves/.
- * No back end knows which FMI version called it.
+ *     embedded CPython through the slave classes of fmu_src/<model>/slave.py.
+ * The core speaks its own types (FwStatus, double, int). What differs between the
+ * versions is data: the front end's FwFrontEnd (the names of types and arguments, the
+ * logger's signature) and the table of allowed states in framework.c. No back end
+ * knows which FMI version called it. README.md beside this file says where a new FMI
+ * function goes.
  *
  * config.h, generated from the interface spec (fmu_src/interface.py), gives the
  * value references, the store sizes and MODEL_HEADER, the header of the model's
@@ -26,9 +30,6 @@
 
 #include <stddef.h>
 
-/* The core and the back ends speak in the FMI 2.0 types (fmi2Status, fmi2Real, ...), which the
- * front ends convert; FMI 3.0 numbers its statuses the same way. */
-#include "fmi2FunctionTypes.h"
 #include "config.h"
 
 /* Functions shared between the framework and the model files are hidden, so that
@@ -48,11 +49,16 @@
 #define INSTANCE_NAME_LENGTH 128    /* longer instance names are truncated */
 #define REPR_LENGTH 40              /* buffer for fw_repr */
 
+/* The statuses of the core, numbered as both FMI 2.0 and FMI 3.0 number theirs. */
+typedef enum { FW_OK = 0, FW_WARNING = 1, FW_DISCARD = 2, FW_ERROR = 3, FW_FATAL = 4 } FwStatus;
+
 #include MODEL_HEADER               /* ModelData: the model's own state */
 
 typedef enum { TYPE_REAL, TYPE_INTEGER, TYPE_ENUMERATION, TYPE_BOOLEAN, TYPE_STRING } VariableType;
+#define N_VARIABLE_TYPES 5
 typedef enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_LOCAL } Causality;
 typedef enum { VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY_DISCRETE, VARIABILITY_CONTINUOUS } Variability;
+#define TYPE_BIT(t) (1u << (t))
 
 /* One FMI variable, as the interface spec declares it (generated table VARIABLES). */
 typedef struct {
@@ -78,11 +84,12 @@ typedef struct {
     int count;
 } ParameterGroup;
 
-/* The values of every variable, by type. */
+/* The values of every variable, by type: Real as double, Integer and Enumeration as int,
+ * Boolean as int (0 or 1), String as NUL-terminated bytes. */
 typedef struct {
-    fmi2Real r[N_REALS_ALLOC];
-    fmi2Integer i[N_INTEGERS_ALLOC];
-    fmi2Boolean b[N_BOOLEANS_ALLOC];
+    double r[N_REALS_ALLOC];
+    int i[N_INTEGERS_ALLOC];
+    int b[N_BOOLEANS_ALLOC];
     char s[N_STRINGS_ALLOC][MAX_STRING_LENGTH];
 } Values;
 
@@ -103,17 +110,42 @@ typedef enum {
     FW_CONFIGURATION = 16   /* FMI 3.0 only */
 } FmiState;
 
-struct ModelInstance;
+/* The functions of the core that a front end calls, one row each in the table of allowed
+ * states (ALLOWED in framework.c). A function the FMU does not provide has no row: it
+ * fails in every state (fw_not_provided). */
+typedef enum {
+    FW_SET_DEBUG_LOGGING, FW_SETUP_EXPERIMENT, FW_ENTER_CONFIGURATION, FW_EXIT_CONFIGURATION,
+    FW_ENTER_INITIALIZATION, FW_EXIT_INITIALIZATION, FW_TERMINATE, FW_RESET, FW_GET, FW_SET, FW_DO_STEP,
+    FW_GET_STATE, FW_SET_STATE, FW_FREE_STATE, FW_SERIALIZED_SIZE, FW_SERIALIZE, FW_DESERIALIZE, FW_GET_STATUS,
+    FW_N_FUNCTIONS
+} FwFunction;
+
+/* The host's logger, as a front end got it: called only by that front end's sink, with its own signature. */
+typedef struct {
+    void (*logger)(void);   /* NULL: the host gave none */
+    void *environment;      /* the host's environment pointer, passed back to it */
+} FwHost;
+
 /* A front end's bridge to the host's logger: one finished message, not a format. */
-typedef void (*FwSink)(struct ModelInstance *comp, fmi2Status status, const char *category, const char *message);
+typedef void (*FwSink)(const FwHost *host, const char *instance_name, FwStatus status, const char *category,
+                       const char *message);
+
+/* What the core needs to know of an FMI version: the front end describes itself once. */
+typedef struct {
+    int version;                                /* 2 or 3: the column of the table of allowed states */
+    FwSink sink;
+    const char *token_argument;                 /* the instantiation's argument: fmuGUID, instantiationToken */
+    const char *token_name;                     /* what the model description calls it: GUID, instantiationToken */
+    const char *vr_argument;                    /* the getters' and setters' arguments */
+    const char *values_argument;
+    const char *type_names[N_VARIABLE_TYPES];   /* VariableType in this version's terms */
+} FwFrontEnd;
 
 typedef struct ModelInstance {
     unsigned magic;
-    int fmi_version;                        /* 2 or 3: the front end that made the instance */
+    const FwFrontEnd *front;                /* the front end that made the instance */
     char instance_name[INSTANCE_NAME_LENGTH];
-    FwSink sink;
-    void (*host_logger)(void);              /* the host's logger, called by sink with its own signature */
-    void *environment;                      /* the host's environment pointer, passed back to it */
+    FwHost host;
     void (*free_memory)(void *);            /* NULL: allocated with calloc */
     int logging_on;
     unsigned categories;                    /* one bit per log category */
@@ -124,7 +156,6 @@ typedef struct ModelInstance {
     unsigned char pool_used[MAX_FMU_STATES];
     Snapshot pool_check;                    /* a deserialized state, checked before it is taken */
     char message[MESSAGE_LENGTH];
-    char escaped[2 * MESSAGE_LENGTH];       /* scratch of the sink */
     void *backend;                          /* the back end's own data (NULL in the native back end) */
 } ModelInstance;
 
@@ -141,7 +172,7 @@ typedef struct ModelInstance {
 
 /* Log a printf-style message. Errors always reach the host's logger; warnings and
  * information only with logging on and their category enabled. Never writes a file. */
-FW_INTERNAL void fw_log(ModelInstance *comp, fmi2Status status, const char *format, ...);
+FW_INTERNAL void fw_log(ModelInstance *comp, FwStatus status, const char *format, ...);
 
 /* fw_log for an error outside fmi2DoStep: also on stderr, so that it is visible with logging off. */
 FW_INTERNAL void fw_report_error(ModelInstance *comp, const char *format, ...);
@@ -173,57 +204,83 @@ FW_INTERNAL void fw_fail(ModelInstance *comp, const char *message);
 
 /* ------------------------------------------------------------------ the core, for the front ends */
 
-/* NULL or not an instance of this FMU: nothing to log to */
-#define CHECK_COMPONENT(c) \
-    if ((c) == NULL || ((ModelInstance *)(c))->magic != INSTANCE_MAGIC) return fmi2Error; \
-    ModelInstance *comp = (ModelInstance *)(c)
 #define INSTANCE_MAGIC 0x47524e44u  /* "GRND" */
 
-#define GET_STATES (FW_INITIALIZATION | FW_STEP_COMPLETE | FW_TERMINATED)
-#define SET_STATES (FW_INSTANTIATED | FW_INITIALIZATION | FW_STEP_COMPLETE)
-#define STATE_STATES (FW_INSTANTIATED | FW_INITIALIZATION | FW_STEP_COMPLETE | FW_TERMINATED)
-#define TYPE_BIT(t) (1u << (t))
+/* The instance behind a host's handle, or NULL if it is none (NULL, freed, or not of this FMU):
+ * every FMI function but the instantiation starts with it, and returns an error on NULL. */
+FW_INTERNAL ModelInstance *fw_instance(void *handle);
 
-/* A new instance with the start values, its back end instantiated; NULL after logging why.
- * allocate/release: the host's memory functions, or NULL for calloc/free. resources: the
- * FMU's resources folder (a path), or NULL. */
-FW_INTERNAL ModelInstance *fw_instantiate(const char *instance_name, int fmi_version, FwSink sink,
-                                          void (*host_logger)(void), void *environment,
-                                          void *(*allocate)(size_t, size_t), void (*release)(void *),
-                                          int logging_on, const char *resources);
+/* An instantiation, as a front end received it. */
+typedef struct {
+    const FwFrontEnd *front;
+    FwHost host;
+    const char *function;           /* the FMI function, for the messages */
+    const char *instance_name;
+    const char *token;              /* the GUID or instantiationToken the host passed */
+    const char *kind_problem;       /* why this FMU is not the kind of instance asked for, or NULL */
+    const char *option_problem;     /* an option this FMU does not have that was asked for, or NULL */
+    void *(*allocate)(size_t, size_t);  /* the host's memory functions, or NULL for calloc/free */
+    void (*release)(void *);
+    int logging_on;
+    const char *resources;          /* the FMU's resources folder (a path), or NULL */
+} FwInstantiation;
+
+/* A new instance with the start values, its back end instantiated; NULL after logging why
+ * (the name, the kind, the token and the options are checked, in this order). */
+FW_INTERNAL ModelInstance *fw_instantiate(const FwInstantiation *request);
+/* Refuse an instantiation before any instance exists: log "<name> cannot be instantiated:
+ * <function>: <problem>" to the host's logger (if any) and to stderr. */
+FW_INTERNAL void fw_refuse_instantiation(const FwFrontEnd *front, const FwHost *host, const char *function,
+                                         const char *instance_name, const char *problem);
 FW_INTERNAL void fw_free_instance(ModelInstance *comp);
-/* log "function is not allowed in state ..." unless the instance is in one of states */
-FW_INTERNAL int fw_allowed(ModelInstance *comp, const char *function, unsigned states);
+/* 1 if the table of allowed states lets `function` (row fn) run in the instance's state; else 0,
+ * after logging "function is not allowed in state ..." */
+FW_INTERNAL int fw_allowed(ModelInstance *comp, FwFunction fn, const char *function);
 FW_INTERNAL int fw_not_null(ModelInstance *comp, const char *function, const void *pointer, const char *argument);
-FW_INTERNAL fmi2Status fw_set_debug_logging(ModelInstance *comp, const char *function, int logging_on,
-                                            size_t n_categories, const char *const categories[]);
-FW_INTERNAL fmi2Status fw_enter_initialization(ModelInstance *comp, const char *function, double start_time);
-FW_INTERNAL fmi2Status fw_exit_initialization(ModelInstance *comp, const char *function);
-FW_INTERNAL fmi2Status fw_terminate(ModelInstance *comp, const char *function);
-FW_INTERNAL fmi2Status fw_reset(ModelInstance *comp);
-FW_INTERNAL fmi2Status fw_do_step(ModelInstance *comp, const char *function, double current_time, double step_size);
-/* the variable behind vr if its type is in types (TYPE_BIT masks), else NULL after logging that it
- * is not a `wanted` variable */
-FW_INTERNAL const VariableInfo *fw_variable(ModelInstance *comp, const char *function, unsigned vr,
-                                            unsigned types, const char *wanted);
-/* whether v may be set now (logs why not) */
-FW_INTERNAL int fw_settable(ModelInstance *comp, const char *function, const VariableInfo *v, unsigned vr);
-/* after a value was set: a parameter set after initialization is taken over at the next step */
-FW_INTERNAL void fw_value_set(ModelInstance *comp, const VariableInfo *v);
-/* set a String variable, checking its length; fmi2OK or fmi2Error (logged) */
-FW_INTERNAL fmi2Status fw_set_string(ModelInstance *comp, const char *function, const VariableInfo *v,
-                                     const char *value);
+FW_INTERNAL FwStatus fw_set_debug_logging(ModelInstance *comp, const char *function, int logging_on,
+                                          size_t n_categories, const char *const categories[]);
+FW_INTERNAL FwStatus fw_setup_experiment(ModelInstance *comp, const char *function, double start_time);
+FW_INTERNAL FwStatus fw_enter_configuration(ModelInstance *comp, const char *function);
+FW_INTERNAL FwStatus fw_exit_configuration(ModelInstance *comp, const char *function);
+FW_INTERNAL FwStatus fw_enter_initialization(ModelInstance *comp, const char *function, double start_time);
+FW_INTERNAL FwStatus fw_exit_initialization(ModelInstance *comp, const char *function);
+FW_INTERNAL FwStatus fw_terminate(ModelInstance *comp, const char *function);
+FW_INTERNAL FwStatus fw_reset(ModelInstance *comp, const char *function);
+FW_INTERNAL FwStatus fw_do_step(ModelInstance *comp, const char *function, double current_time, double step_size);
+
+/* Getters and setters. fw_begin_access is their common start (fn: FW_GET or FW_SET): 1 if the
+ * function may go on to its n_vr elements, 0 after logging why not (state, NULL arrays,
+ * n_values != n_vr). Then each element is one call below: the variable behind vr must be of the
+ * type asked for (types: TYPE_BIT mask, wanted: its name) and, for a setter, settable now; else
+ * FW_ERROR, logged (a getter then gives NaN, 0, false or ""). */
+FW_INTERNAL int fw_begin_access(ModelInstance *comp, FwFunction fn, const char *function, const void *vr,
+                                size_t n_vr, const void *values, size_t n_values);
+FW_INTERNAL FwStatus fw_get_real(ModelInstance *comp, const char *function, unsigned vr, double *value);
+FW_INTERNAL FwStatus fw_get_integer(ModelInstance *comp, const char *function, unsigned vr, unsigned types,
+                                    const char *wanted, int *value);
+FW_INTERNAL FwStatus fw_get_boolean(ModelInstance *comp, const char *function, unsigned vr, int *value);
+FW_INTERNAL FwStatus fw_get_string(ModelInstance *comp, const char *function, unsigned vr, const char **value);
+FW_INTERNAL FwStatus fw_set_real(ModelInstance *comp, const char *function, unsigned vr, double value);
+/* a value outside the int store's range is refused */
+FW_INTERNAL FwStatus fw_set_integer(ModelInstance *comp, const char *function, unsigned vr, unsigned types,
+                                    const char *wanted, long long value);
+FW_INTERNAL FwStatus fw_set_boolean(ModelInstance *comp, const char *function, unsigned vr, int value);
+/* a NULL value or one longer than MAX_STRING_LENGTH - 1 is refused */
+FW_INTERNAL FwStatus fw_set_string(ModelInstance *comp, const char *function, unsigned vr, const char *value);
+/* log what the variable behind vr is, for a type this FMU has no variables of (FMI 3.0's Float32, ...) */
+FW_INTERNAL void fw_no_variable(ModelInstance *comp, const char *function, unsigned vr, const char *wanted);
+
 /* FMU states: the pool of the instance */
-FW_INTERNAL fmi2Status fw_get_state(ModelInstance *comp, const char *function, void **state);
-FW_INTERNAL fmi2Status fw_set_state(ModelInstance *comp, const char *function, void *state);
-FW_INTERNAL fmi2Status fw_free_state(ModelInstance *comp, const char *function, void **state);
-FW_INTERNAL fmi2Status fw_serialized_size(ModelInstance *comp, const char *function, void *state, size_t *size);
-FW_INTERNAL fmi2Status fw_serialize(ModelInstance *comp, const char *function, void *state, unsigned char *out,
-                                    size_t size);
-FW_INTERNAL fmi2Status fw_deserialize(ModelInstance *comp, const char *function, const unsigned char *in,
-                                      size_t size, void **state);
-/* log that function is not provided, with why, and return fmi2Error */
-FW_INTERNAL fmi2Status fw_not_provided(ModelInstance *comp, const char *function, const char *why);
+FW_INTERNAL FwStatus fw_get_state(ModelInstance *comp, const char *function, void **state);
+FW_INTERNAL FwStatus fw_set_state(ModelInstance *comp, const char *function, void *state);
+FW_INTERNAL FwStatus fw_free_state(ModelInstance *comp, const char *function, void **state);
+FW_INTERNAL FwStatus fw_serialized_size(ModelInstance *comp, const char *function, void *state, size_t *size);
+FW_INTERNAL FwStatus fw_serialize(ModelInstance *comp, const char *function, void *state, unsigned char *out,
+                                  size_t size);
+FW_INTERNAL FwStatus fw_deserialize(ModelInstance *comp, const char *function, const unsigned char *in,
+                                    size_t size, void **state);
+/* log that function is not provided, with why, and return FW_ERROR */
+FW_INTERNAL FwStatus fw_not_provided(ModelInstance *comp, const char *function, const char *why);
 
 /* ------------------------------------------------------------------ back-end hooks */
 
@@ -235,8 +292,8 @@ FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resources);
  * (leaked) because the back end could not make sure that nothing refers to it any more. */
 FW_INTERNAL int model_free(ModelInstance *comp);
 
-/* Reset, after the framework has set the start values: fmi2OK, or fmi2Error after logging why. */
-FW_INTERNAL fmi2Status model_reset(ModelInstance *comp);
+/* Reset, after the framework has set the start values: FW_OK, or FW_ERROR after logging why. */
+FW_INTERNAL FwStatus model_reset(ModelInstance *comp);
 
 /* FMU states. The framework copies comp->d (a Snapshot) into pool[slot] and back; a back end
  * whose model state lives outside the Snapshot keeps it beside the slot with these hooks.
@@ -257,7 +314,7 @@ FW_INTERNAL int model_start(ModelInstance *comp, char *why, size_t size);
 FW_INTERNAL int model_apply_params(ModelInstance *comp, char *why, size_t size);
 
 /* One communication step of the model, after the framework's checks. */
-FW_INTERNAL fmi2Status model_do_step(ModelInstance *comp, double current_time, double step_size);
+FW_INTERNAL FwStatus model_do_step(ModelInstance *comp, double current_time, double step_size);
 
 /* Put the outputs in their safe state (after a failure). */
 FW_INTERNAL void model_safe_outputs(ModelInstance *comp);
