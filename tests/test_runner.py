@@ -107,6 +107,7 @@ def test_the_command_line_reports_bad_input_in_one_line_with_exit_code_2(tmp_pat
         read_table(tmp_path / "missing.csv")
 
 
+@pytest.mark.slow
 def test_experiments_report_has_the_claims_table_the_ablation_the_trim_the_robustness_and_the_figures(tmp_path):
     report = run_experiments(tmp_path, settings=SimulationSettings(engine="python"), progress=False,
                              identification=False, variants=1)

@@ -156,6 +156,7 @@ def worker_pids(address) -> dict:
         return client.run(os.getpid)
 
 
+@pytest.mark.slow
 def test_two_dask_workers_on_127_0_0_1_give_the_same_metric_columns(cluster, local_run, fmu_dir, tmp_path):
     address, _ = cluster
     done = grindfmu("sweep", ROBUSTNESS, "--samples", 16, "--scheduler", address, "--out", tmp_path, "--json",
@@ -170,6 +171,7 @@ def _parts(folder: Path) -> int:
     return len(list((folder / "parts").glob("part-*.json"))) if (folder / "parts").exists() else 0
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_sweep_costs_a_retry_of_its_batch_and_no_sample_is_missing(cluster, fmu_dir, tmp_path):
     address, _ = cluster
     pids = worker_pids(address)
@@ -213,6 +215,7 @@ class CrashOnSample(WorkerPlugin):
                 os._exit(1)
 
 
+@pytest.mark.slow
 def test_a_batch_that_kills_every_worker_it_runs_on_is_marked_failed_with_the_reason(cluster, fmu_dir, tmp_path):
     address, _ = cluster
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
@@ -407,6 +410,7 @@ def test_the_summary_counts_the_table_against_the_limits(tmp_path):
     assert "## Worst samples" in text and "## Rank correlations" in text
 
 
+@pytest.mark.slow
 def test_the_shipped_studies_run_as_a_section_of_the_experiments_report(tmp_path):
     text = studies_section(tmp_path, engine="python", stop=0.3)
     assert "### Robustness of the default PSMC" in text and "### Gain map" in text
@@ -419,6 +423,7 @@ def test_the_shipped_studies_run_as_a_section_of_the_experiments_report(tmp_path
             assert (tmp_path / "sweeps" / study / f"{plot}.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_the_sweep_benchmark_reports_every_configuration(fmu_dir):
     from grindfmu.build_tools.bench.sweep import format_sweep_benchmark, sweep_benchmark
     result = sweep_benchmark(fmu_dir, samples=2, stop_time=0.1, max_workers=1, repeats=1)
