@@ -27,7 +27,7 @@ def test_pid_baseline_overshoots_the_40N_step(step_runs):
 
 
 def test_open_loop_force_settles_a_few_newtons_short_because_of_friction(step_runs):
-    """With only the pressure loop closed, seal and guide stiction leave an error (SYSTEM.md: ~35.4 N)."""
+    """With only the pressure loop closed, seal and guide stiction leave an error (the design's prototype: ~35.4 N)."""
     force = step_runs["psmc"]["force"]
     assert 33.0 < force[-1] < 38.0
     assert max(force) <= 40.0

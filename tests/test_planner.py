@@ -19,7 +19,7 @@ BALANCE = {"guide_friction": 0.0, "friction_estimate": F_HAT}
 
 
 def closed_form(force_ref, angle, compensation=True):
-    """SYSTEM.md section 4: F_p,ref = F_ref - m g cos(angle) + f_hat (cos = 1 without compensation)."""
+    """The planner's force balance: F_p,ref = F_ref - m g cos(angle) + f_hat (cos = 1 without compensation)."""
     return force_ref - MG * (math.cos(angle) if compensation else 1.0) + F_HAT
 
 

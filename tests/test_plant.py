@@ -201,7 +201,7 @@ def test_an_end_stop_holds_the_tool_where_its_spring_balances_the_rod_force_and_
 
 
 def test_the_rod_force_is_the_piston_force_less_preload_and_lugre_seal_friction_while_moving():
-    # SYSTEM.md section 3: F_p = A p_c 1e5 - F_0 - (sigma0 z + sigma1 dz/dt + sigma2 v), with the LuGre
+    # the design's rod force: F_p = A p_c 1e5 - F_0 - (sigma0 z + sigma1 dz/dt + sigma2 v), with the LuGre
     # dz/dt = v - sigma0 |v| z / g(v), g(v) = F_c + (F_s - F_c) exp(-(v/v_s)^2), F_c = F_c0 + mu_c A p_c 1e5
     P = PlantParams()
     plant = PneumaticPlantModel()
@@ -247,7 +247,7 @@ def test_the_load_end_accelerates_by_paper_eq_1_with_guide_friction_and_a_unilat
 
 
 def test_vented_to_0_bar_the_valve_pressure_rests_there_with_no_falling_rate_left():
-    # SYSTEM.md: the valve cannot deliver below 0 bar: saturate p and stop its rate at the bound
+    # the design: the valve cannot deliver below 0 bar: saturate p and stop its rate at the bound
     plant = PneumaticPlantModel()
     plant.reset()
     for _ in range(300):

@@ -1,11 +1,11 @@
-"""Every default of the plant and the controller is SYSTEM.md's, so that a changed constant is a visible decision.
+"""Every default of the plant and the controller is the design's, so that a changed constant is a visible decision.
 
-The tables below are SYSTEM.md sections 3 (and section 8's sensor noise) for the plant and
-sections 1, 4, 6 and 7 for the controller (the design's spec, outside this repository),
+The tables below are the design's plant table (and its sensor noise) for the plant and its
+signal flow, planner, trackers and interfaces for the controller (docs/model.md states them),
 transcribed once with their units. A default that differs from them fails here; the
-decisions that depart from SYSTEM.md on purpose are listed in DECIDED (plant) and
-CONTROLLER_DECIDED, each with the reason, which the README's model section also gives;
-the controller's parameters on which SYSTEM.md is silent are in CONTROLLER_SILENT, each
+decisions that depart from the design on purpose are listed in DECIDED (plant) and
+CONTROLLER_DECIDED, each with the reason, which docs/model.md also gives;
+the controller's parameters on which the design is silent are in CONTROLLER_SILENT, each
 with where its value comes from.
 """
 import dataclasses
@@ -17,7 +17,7 @@ from grindfmu.fmu_src.controller.planner import PlannerParams
 from grindfmu.fmu_src.controller.trackers import TRACKERS, TrackerParams
 from grindfmu.fmu_src.plant.model import PlantParams
 
-#: SYSTEM.md section 3, field by field
+#: the design's plant table, field by field
 PLANT_TABLE = {
     # valve, paper eq. (3): a = 960 bar/(V s^2), b = 64 1/s, c = 1600 1/s^2; u in [0, 10] V; 0 to 6.5 bar
     "a": 960.0, "b": 64.0, "c": 1600.0, "u_min": 0.0, "u_max": 10.0, "p_min": 0.0, "p_supply": 6.5,
@@ -38,11 +38,11 @@ PLANT_TABLE = {
     "x_min": -0.01, "x_max": 0.02, "k_stop": 1e6, "c_stop": 2000.0,
     # initialization: at rest in equilibrium, touching the work; a parameter may override the pressure
     "equilibrium_start": True, "contact_mode": 0,
-    # SYSTEM.md section 8, sensor noise (option, off by default): Gaussian, seeded, 0.3 N and 0.005 bar
+    # the design's sensor noise (option, off by default): Gaussian, seeded, 0.3 N and 0.005 bar
     "sensor_noise": 0, "force_noise": 0.3, "pressure_noise": 0.005,
 }
 
-#: defaults that depart from SYSTEM.md on purpose: field -> (SYSTEM.md's value, ours, why)
+#: defaults that depart from the design on purpose: field -> (the design's value, ours, why)
 DECIDED = {
     "internal_step": (1e-4, 2.5e-4, "RK4 at 0.25 ms: the contact force within 1 mN of a 25 us reference "
                                     "at 2.5x less cost (tests/test_plant.py pins the accuracy)"),
@@ -55,7 +55,7 @@ def test_the_plant_default_is_system_md_s(name):
 
 
 def test_every_plant_parameter_is_either_from_the_table_or_a_recorded_decision_or_a_setting():
-    # SYSTEM.md: "a parameter may override the initial pressure"; the noise is "seeded"
+    # the design: "a parameter may override the initial pressure"; the noise is "seeded"
     settings = {"initial_pressure", "noise_seed"}
     fields = {f.name for f in dataclasses.fields(PlantParams)}
     unexplained = fields - set(PLANT_TABLE) - set(DECIDED) - settings
@@ -65,10 +65,10 @@ def test_every_plant_parameter_is_either_from_the_table_or_a_recorded_decision_o
 
 
 def test_the_static_valve_gain_follows_from_the_table():
-    assert PlantParams().valve_gain == pytest.approx(0.6)  # SYSTEM.md: gain 0.6 bar/V = a / c
+    assert PlantParams().valve_gain == pytest.approx(0.6)  # the design: gain 0.6 bar/V = a / c
 
 
-#: SYSTEM.md sections 1, 4, 6 and 7 for the controller, field by field
+#: the design's controller (signal flow, planner, trackers, interfaces), field by field
 CONTROLLER_TABLE = {
     # section 1: the controller's sample period is 1 ms
     "T": 0.001,
@@ -87,7 +87,7 @@ CONTROLLER_TABLE = {
     "force_trim_gain": 0.0, "force_trim_kp": 0.0,
 }
 
-#: controller defaults that depart from SYSTEM.md on purpose: field -> (SYSTEM.md's value, ours, why)
+#: controller defaults that depart from the design on purpose: field -> (the design's value, ours, why)
 CONTROLLER_DECIDED = {
     "lambda_": (0.05, 0.03, "section 6's trial value; grindfmu tune's 2-DOF PSMC rule chose 30 ms"),
     "tau_lead": (0.04, 0.05, "section 6's trial value; grindfmu tune's 2-DOF PSMC rule chose 50 ms"),
@@ -99,7 +99,7 @@ CONTROLLER_DECIDED = {
     "kd": (0.02, 0.05, "as kp"),
 }
 
-#: controller parameters on which SYSTEM.md is silent: field -> (default, where it comes from)
+#: controller parameters on which the design is silent: field -> (default, where it comes from)
 CONTROLLER_SILENT = {
     "rate_limit": (100.0, "about the valve's fastest rise on a full 0 -> 10 V step (trackers.py)"),
     "pid_kp": (15.0, "the PID's tuning rule (section 6 gives the rule, not the gains)"),
@@ -147,7 +147,7 @@ def test_every_controller_parameter_is_from_the_table_a_recorded_decision_or_whe
     assert CONTROLLER.variable("planner_model").start == ""
 
 
-#: SYSTEM.md section 7: "tunable where it makes sense". The controller's model knowledge, limits, period and
+#: the design's interfaces: "tunable where it makes sense". The controller's model knowledge, limits, period and
 #: tracker choice are fixed (a master that changes them mid-run changes the device, not the tuning); every
 #: gain, friction, lead and trim setting is tunable. The plant's parameters are the device: all fixed.
 CONTROLLER_FIXED = {"tracker", "T", "u_min", "u_max", "valve_gain", "m0", "m_l", "g", "area", "f_0", "p_min", "p_max"}

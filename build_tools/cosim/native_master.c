@@ -5,7 +5,7 @@
  * all, or the Python-backed FMUs, whose runtime finds and starts a libpython itself.
  * It connects them as build_tools/cosim/system.py does (controller.voltage -> plant.voltage,
  * plant.pressure -> controller.pressure, plant.force -> controller.force), and runs
- * the 40 N step (SYSTEM.md section 8, case 1) in the Gauss-Seidel order of
+ * the 40 N step (case 1 of Experiment 2, docs/model.md) in the Gauss-Seidel order of
  * build_tools/cosim/master.py: at each t_k the controller reads the plant's outputs at t_k
  * and steps, then the plant reads the new voltage and steps to t_k+1. So it gives the
  * same numbers as `grindfmu run --case step` with the same FMUs.

@@ -24,7 +24,7 @@ class Connection:
     target_variable: str
 
 
-#: FMU-to-FMU connections (SYSTEM.md section 7)
+#: FMU-to-FMU connections (docs/other-tools.md)
 CONNECTIONS = (
     Connection(CONTROLLER, "voltage", PLANT, "voltage"),
     Connection(PLANT, "pressure", CONTROLLER, "pressure"),

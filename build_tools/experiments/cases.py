@@ -1,10 +1,10 @@
-"""The experiment cases of the paper's Experiment 2, adapted to the plant (SYSTEM.md section 8).
+"""The experiment cases of the paper's Experiment 2, adapted to the plant (docs/model.md).
 
 Each case is a function of time returning the experiment inputs of both FMUs.
 A burr raises the surface toward the tool, i.e. ``surface_offset`` moves toward
 the flange (negative x).
 
-Case 5, ``tilt``, is ours (SYSTEM.md names no angle case): the paper plans for the
+Case 5, ``tilt``, is ours (the design names no angle case): the paper plans for the
 case "where the end angle of the robotic arm changes rapidly and irregularly", so the
 tool holds the 40 N of case 1 while the robot tilts it through :data:`TILT_WAYPOINTS`
 (0 -> 60 -> -30 -> 45 degrees). Each move between two waypoints is split at a seeded

@@ -2,7 +2,7 @@
 
 Our users identify and control their own cylinders, so defaults and fitter
 settings are tested on plants they were not tuned on. A variant scales the
-physical properties of the default plant (SYSTEM.md section 3) by independent,
+physical properties of the default plant (docs/model.md) by independent,
 seeded factors drawn uniformly from ``[1 - spread, 1 + spread]``:
 
 =================  ==========================================================

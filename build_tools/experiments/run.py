@@ -106,7 +106,7 @@ DEFAULT_PLANNER_CHOICE = "drnn-pi"  #: the paper's planner, the default of run a
 #: the force trim that ``--force-trim`` and the reports switch on (an option of the planner, off by
 #: default): the output of ``grindfmu tune`` (build_tools/experiments/tuning.py)
 FORCE_TRIM = {"force_trim_kp": 0.4, "force_trim_gain": 25.0, "force_trim_band": 5.0}
-#: the plant's sensor noise that ``--sensor-noise`` switches on (SYSTEM.md section 8: 0.3 N, 0.005 bar)
+#: the plant's sensor noise that ``--sensor-noise`` switches on (the plant's force_noise and pressure_noise)
 SENSOR_NOISE = {"sensor_noise": NOISE_GAUSSIAN}
 
 

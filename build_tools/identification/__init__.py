@@ -1,6 +1,6 @@
 r"""Fitting force -> pressure hysteresis models (PI, RBF-PI, dRNN-PI) to bench data: Experiment 1.
 
-The models are those of :mod:`fmu_src.controller.hysteresis` (SYSTEM.md section 5). This
+The models are those of :mod:`fmu_src.controller.hysteresis` (docs/identification.md). This
 package records the load-cell bench and identifies them; its modules, each importing only
 those above it:
 

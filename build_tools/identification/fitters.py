@@ -141,14 +141,14 @@ def fit_pi(force: Any, pressure: Any, *, sample_period: float = 1e-3, n_operator
 
     * ``"inverse"`` (default): :math:`w_i \le 0`. This model is fitted in the
       force -> pressure direction, the direct inverse of the cylinder's
-      pressure -> force hysteresis (SYSTEM.md 4). Friction and the line lag
+      pressure -> force hysteresis (the planner, docs/model.md). Friction and the line lag
       make the pressure *lead* the force (it is higher while the force rises),
       and a PI with non-negative weights lags; the inverse of such a PI is a PI
       with a larger linear gain and non-positive operator weights. The
       constraint keeps the weights physical and well conditioned (the operator
       outputs are nearly collinear, and unconstrained weights alternate in sign
       and extrapolate poorly).
-    * ``"forward"``: :math:`w_i \ge 0`, the classic NNLS PI of SYSTEM.md 3. On
+    * ``"forward"``: :math:`w_i \ge 0`, the classic NNLS PI of the design. On
       this bench every operator weight ends at 0 and the model is the static
       line refitted, because the hysteresis has the other direction.
     * ``"free"``: plain linear least squares.

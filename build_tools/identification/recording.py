@@ -1,6 +1,6 @@
 r"""The Experiment 1 bench: the plant on the load cell, driven open loop, recorded at 1 ms.
 
-SYSTEM.md section 8, Experiment 1: "drive the valve open loop so that the
+Experiment 1 (docs/identification.md): "drive the valve open loop so that the
 cylinder force follows the target, then record (cylinder force, pressure)".
 :func:`record` does that with the plain-Python plant
 ``PneumaticPlantModel(PlantParams(contact_mode=LOAD_CELL))`` and returns the
@@ -17,7 +17,7 @@ cylinder gives the pressure that would produce it,
 .. math:: p^*(t) = \frac{F^*(t) + F_0}{A \cdot 10^5},
 
 and the voltage is the inverse of the valve's linear model (paper eq. 3,
-SYSTEM.md section 3) along that pressure, a feedforward:
+docs/model.md) along that pressure, a feedforward:
 
 .. math:: u(t) = \frac{\ddot p^* + b\,\dot p^* + c\,p^*}{a},
 
@@ -33,8 +33,8 @@ multisine with 2.1 N RMS; the static inverse alone leaves 64 N and 4.4 N (the
 valve's 6.4 Hz corner). Where the feedforward saturates the force departs from
 the target; the recording is what the plant did, so the fit is not affected.
 
-Lead-in: the plant starts at rest on the unloaded load cell (SYSTEM.md section
-3, cylinder force :math:`-m g`, about -34 N). Before the recorded signal the
+Lead-in: the plant starts at rest on the unloaded load cell (docs/model.md,
+cylinder force :math:`-m g`, about -34 N). Before the recorded signal the
 target moves from there to the signal's first value along a raised cosine
 (:data:`LEAD_IN` s), oscillates around it with a linearly decaying amplitude
 (:data:`ERASE` s at :data:`ERASE_FREQUENCY`, from up to 90 N) and holds it
@@ -95,9 +95,9 @@ ERASE_FREQUENCY = 4.0  #: frequency of the erasing oscillation [Hz]
 ERASE_AMPLITUDE = 90.0  #: largest initial amplitude of the erasing oscillation [N]
 HOLD = 0.5  #: hold at the first value before recording starts [s]
 
-# Case 1, chirp (SYSTEM.md 8)
+# Case 1, chirp (paper section 5)
 CHIRP_A, CHIRP_B, CHIRP_FS, CHIRP_FE, CHIRP_T1 = 90.0, 40.0, 2.0, 5.0, 10.0
-# Case 2, multisine (SYSTEM.md 8)
+# Case 2, multisine (paper section 5)
 MULTI_A, MULTI_W, MULTI_B = 50.0, 1.0, 50.0
 # training excitation
 TRAIN_F_LO, TRAIN_F_HI = 0.1, 6.0  #: frequency band of the training signal [Hz]
@@ -255,7 +255,7 @@ def target_force(signal: str, t: Sequence[float] | np.ndarray, *, seed: int = 0)
     Parameters
     ----------
     signal : {"chirp", "multisine", "train"}
-        ``chirp`` is Case 1, ``multisine`` Case 2 (SYSTEM.md 8), ``train`` the
+        ``chirp`` is Case 1, ``multisine`` Case 2 (paper section 5), ``train`` the
         training excitation of :func:`train_force`.
     t : array of float
         Times from the signal's start [s].
@@ -285,7 +285,7 @@ def force_range(params: PlantParams) -> tuple[float, float]:
     .. math:: F_{lo} = -F_0,\qquad F_{hi} = A\,10^5 \min(p_{supply}, G_v\,u_{max}) - F_0
 
     with :math:`G_v = a/c` the static valve gain. For the design cylinder it is
-    (-60, 150) N (SYSTEM.md section 3).
+    (-60, 150) N.
     """
     top = min(params.p_supply, params.valve_gain * params.u_max)
     return -params.f_0, params.area * 1e5 * top - params.f_0

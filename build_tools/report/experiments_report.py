@@ -259,7 +259,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
         "## The paper's claims (Fig. 8)", "", claims_table(claims(paper)), "",
         "## Metrics", "",
         "Each tracker with the dRNN-PI planner; `classic PSMC` is the PSMC without feedforward, with "
-        "SYSTEM.md's first gains (not in the paper's figures).", "",
+        "the design's first gains (not in the paper's figures).", "",
         metrics_table({(c, LABELS[t]): r for (c, t), r in main.items()}), "",
         "## Figures (the paper's Fig. 8 a–d)", "",
         "The step's first 0.4 s, the disturbances, the chirp's last 3 s (its fastest part) and the "

@@ -1,6 +1,6 @@
 r"""Hysteresis models from cylinder force to pressure: play operator, PI, RBF-PI and dRNN-PI.
 
-The models follow SYSTEM.md section 5 and Li et al. (2024), section 3.2, eqs. 4-6.
+The models follow Li et al. (2024), section 3.2, eqs. 4-6.
 Each maps an input :math:`v` (cylinder force, N) to an output :math:`y`
 (pressure, bar) in discrete time, one sample per :meth:`HysteresisModel.step`,
 with the complete state available as a plain dict (for the FMU), and over a whole
@@ -380,7 +380,7 @@ class HysteresisModel(_Sampled):
 
 @dataclass
 class PIModel(HysteresisModel):
-    r"""Rate-independent Prandtl-Ishlinskii model (SYSTEM.md 5, paper eq. 4 plus a linear term).
+    r"""Rate-independent Prandtl-Ishlinskii model (paper eq. 4 plus a linear term).
 
     .. math::
 
@@ -549,7 +549,7 @@ class DRNNPIModel(HysteresisModel):
     vector :math:`x_k` of the scaled input *and its scaled rate* :math:`\dot v_k`,
     so :math:`W_{hx} \in R^{m \times 2}`. Setting the second column of ``w_hx`` to
     zero gives the paper's model (up to the input scaling). The paper's linear
-    term :math:`w_0` and offset :math:`b` are added as in SYSTEM.md section 5.
+    term :math:`w_0` and offset :math:`b` are added as in the design (docs/identification.md).
 
     The initial state (:meth:`reset`) puts ``h`` at the fixed point of the
     recurrence with the input at rest, see :meth:`rest_hidden`. A unit with

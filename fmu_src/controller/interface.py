@@ -5,7 +5,7 @@ from ..interface import Variable, input_variable, model_spec, output_variable, p
 from .planner import PlannerParams
 from .trackers import TrackerParams
 
-#: the four contract ports (SYSTEM.md section 5)
+#: the four contract ports (docs/parameters.md)
 CONTROLLER_INPUTS = (
     input_variable("force_ref", "N", 0.0, "desired contact force"),
     input_variable("pressure", "bar", 0.0, "measured valve pressure"),

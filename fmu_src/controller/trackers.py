@@ -18,7 +18,7 @@ written rule (``build_tools/experiments/tuning.py`` runs them; the README states
 * ``pid``: ``pid_kp``, ``pid_ki``, ``pid_kd``;
 * ``pd``: ``pd_kp``, ``pd_kd`` (and the holding voltage of the reference);
 * ``classic_psmc`` (Kikuuwe's PSMC without feedforward, the paper's controller
-  as SYSTEM.md section 6 first wrote it): ``classic_F``, ``classic_lambda``,
+  as the design first wrote it): ``classic_F``, ``classic_lambda``,
   ``classic_kp``, ``classic_ki``, ``classic_kd``.
 
 The classic PSMC is the fourth enumeration item so that the first three keep
@@ -36,12 +36,12 @@ TRACKERS = ("psmc", "pid", "pd", "classic_psmc")
 
 @dataclass
 class TrackerParams:
-    """Gains and limits of the pressure trackers (SYSTEM.md section 6).
+    """Gains and limits of the pressure trackers (docs/model.md).
 
     The defaults are the output of ``grindfmu tune`` (:mod:`build_tools.experiments.tuning`):
     the 2-DOF PSMC scored on the design plant and on eight corner plants, the
     PID and the PD by their rules on the design plant. The classic PSMC keeps
-    SYSTEM.md's first gains (F = 10 V, lambda = 0.03 s, K_p = 3, K_i = 30, K_d = 0.02).
+    the design's first gains (F = 10 V, lambda = 0.03 s, K_p = 3, K_i = 30, K_d = 0.02).
     """
 
     tracker: int = param(0, None, "pressure tracker", enum=TRACKERS, tunable=False)

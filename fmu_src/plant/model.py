@@ -1,6 +1,6 @@
 """Pneumatic plant: proportional valve, line lag, cylinder with LuGre seal friction, load end.
 
-The model follows SYSTEM.md section 3. State: valve pressure ``p`` and its rate
+The model is docs/model.md's plant. State: valve pressure ``p`` and its rate
 ``dp``, chamber pressure ``pc``, position ``x``, velocity ``v`` and the LuGre
 bristle state ``z``. Units: bar, N, m, s, V.
 
@@ -8,14 +8,14 @@ Sign conventions: ``x`` is positive from the robot flange toward the tool and th
 workpiece; gravity's axial component ``m*g*cos(angle)`` pushes the tool into the
 work. The contact force is compression-positive.
 
-Decisions where SYSTEM.md is silent (also in the README's model section):
+Decisions where the design is silent (also in docs/model.md):
 
 * the surface offset is held over a communication step; its rate for the contact
   damper is its change over the previous communication step;
 * the end stops are unilateral spring-dampers (they push, never pull);
 * the valve bounds are enforced after every RK4 substep: ``p`` is clipped to
   ``[p_min, p_supply]`` and ``dp`` stops if it points outward;
-* the internal RK4 step is 0.25 ms (4 substeps per 1 ms), not SYSTEM.md's 0.1 ms:
+* the internal RK4 step is 0.25 ms (4 substeps per 1 ms), not the design's 0.1 ms:
   against a 25 us reference, the contact force of the tracking cases differs by less
   than 1 mN, with 2.5 times fewer substeps per step, which the real-time factor of
   the co-simulation needs (``tests/test_plant.py`` pins the 1 mN);
@@ -41,7 +41,7 @@ NOISE_OFF, NOISE_GAUSSIAN = 0, 1  #: sensor_noise values
 
 @dataclass
 class PlantParams:
-    """Parameters of the pneumatic plant, with the defaults of SYSTEM.md section 3."""
+    """Parameters of the pneumatic plant, with the design's defaults (docs/model.md)."""
 
     # valve, paper eq. (3): p'' + b p' + c p + d_m = a sat(u)
     a: float = param(960.0, "bar/(V.s2)", "valve input gain", min=0.0)
@@ -186,7 +186,7 @@ class PneumaticPlantModel:
     Parameters
     ----------
     params : PlantParams, optional
-        Plant parameters; the defaults of SYSTEM.md if omitted.
+        Plant parameters; the design's defaults if omitted.
 
     Notes
     -----
