@@ -42,3 +42,17 @@ def test_package_data_covers_the_c_sources_the_planner_and_the_sweep_files():
                        if path.is_relative_to(_folder(p)))
         rel = path.relative_to(_folder(package))
         assert any(rel.match(pattern) for pattern in data.get(package, ())), (path, package)
+
+
+def test_the_docs_script_and_the_docs_recorded_runs_are_not_installed():
+    """docs/ (its pages and generate.py) lies outside every package folder, and the recorded runs of
+    build_tools/data, which only the docs read, match no package-data pattern."""
+    assert CONFIG["include-package-data"] is False  # else every file MANIFEST.in names inside a package ships
+    assert not any((ROOT / "docs").is_relative_to(_folder(p)) for p in CONFIG["packages"])
+    package = "grindfmu.build_tools"
+    recorded = [p for p in (ROOT / "build_tools" / "data").iterdir()
+                if p.suffix in (".json", ".csv") and p.name != "drnn_pi.json"]
+    assert len(recorded) >= 4
+    for path in recorded:
+        rel = path.relative_to(_folder(package))
+        assert not any(rel.match(pattern) for pattern in CONFIG["package-data"][package]), path

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Mutation testing of the core modules with cosmic-ray, each against its own fast tests (CONTRIBUTING.md).
+# Mutation testing of the core modules with cosmic-ray, each against its own fast tests (tests/mutation/README.md).
 #
 # cosmic-ray mutates the sources IN PLACE: run this in a scratch clone with its own editable install,
 # never in a working tree you edit. Usage: tests/mutation/run.sh [MODULE ...]  (default: all five)
@@ -8,7 +8,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 SAMPLE=${SAMPLE:-100} SEED=${SEED:-0} OUT=${OUT:-out/mutation}
-FAST="tests/test_spec_conformance.py tests/test_readme.py::test_every_generated_section_of_the_readme_is_current"
+FAST="tests/test_spec_conformance.py tests/test_docs.py::test_every_generated_block_and_value_of_every_page_is_current"
 declare -A MODULE=(
   [trackers]=fmu_src/controller/trackers.py [planner]=fmu_src/controller/planner.py
   [hysteresis]=fmu_src/controller/hysteresis.py [plant]=fmu_src/plant/model.py
