@@ -399,15 +399,17 @@ def robustness_tolerance(sweep) -> float:
 def study_files() -> str:
     """What the two shipped sweep files declare: their parameters, laws, grid and runs."""
     robust, gain = _study_files()
+    robust_file, gain_file = STUDY_RESULTS
     t = robustness_tolerance(robust)
     names = ", ".join(f"`{p.name.split('.', 1)[1]}`" for p in robust.parameters)
     axes = " × ".join(str(len(p.values)) for p in gain.grid)
     grid_names = " × ".join(f"`{p.name.split('.', 1)[1]}`" for p in gain.grid)
     return "\n".join([
-        f"- `examples/{robust.name}.toml`: the default {robust.tracker.upper()} on the {robust.cases[0]} case, "
+        f"- `examples/{robust_file}`: the default {robust.tracker.upper()} on the {robust.cases[0]} case, "
         f"{robust.samples} samples of {len(robust.parameters)} plant",
-        f"  parameters drawn uniformly within ±{t * 100:g} % of their defaults ({names});",
-        f"- `examples/{gain.name}.toml`: a {axes} grid of the 2-DOF PSMC's {grid_names}, each point run on "
+        f"  parameters drawn uniformly within ±{t * 100:g} % of their defaults:",
+        f"  {names};",
+        f"- `examples/{gain_file}`: a {axes} grid of the 2-DOF PSMC's {grid_names}, each point run on "
         + " and on ".join(f"the {c}" for c in gain.cases) + ",",
         f"  with the {gain.planner} planner and the force trim " + ("on." if gain.force_trim else "off.")]) + "\n"
 
@@ -613,9 +615,9 @@ def switches() -> str:
              f'`"{planner}"`' + (" (`--planner static`: `\"\"`)" if planner else ""),
              "the inverse hysteresis model: `\"\"` is the static line p = (F + F_0)/A, `\"drnn_pi.json\"` the "
              "shipped dRNN-PI, the paper's planner")]
-    rows += [(f"`controller.{k}`", start("controller", k), f"`{v:g}` with `--force-trim`",
-              "the force trim: a PI loop on the measured contact force (both gains 0: open loop in force)")
-             for k, v in FORCE_TRIM.items()]
+    rows += [(", ".join(f"`controller.{k}`" for k in FORCE_TRIM), ", ".join(start("controller", k) for k in FORCE_TRIM),
+              ", ".join(f"`{v:g}`" for v in FORCE_TRIM.values()) + " with `--force-trim`",
+              "the force trim: a PI loop on the measured contact force (both gains 0: open loop in force)")]
     rows += [("`controller.tracker`", start("controller", "tracker"), "`--tracker`",
               "the pressure tracker: " + ", ".join(f"`{e}`" for e in variables["controller"]["tracker"].enum)),
              ("`controller.angle_compensation`", start("controller", "angle_compensation"), "the same",
@@ -639,8 +641,13 @@ def recommended_start_values() -> dict[str, dict[str, object]]:
     return {"controller": {"planner_model": PLANNERS[DEFAULT_PLANNER_CHOICE], **FORCE_TRIM}, "plant": {}}
 
 
+def _python(value) -> str:
+    """A Python literal, strings in double quotes."""
+    return json.dumps(value) if isinstance(value, str) else repr(value)
+
+
 def _python_dict(values: dict, indent: str) -> str:
-    items = [f"{indent}    {k!r}: {v!r}," for k, v in values.items()]
+    items = [f"{indent}    {json.dumps(k)}: {_python(v)}," for k, v in values.items()]
     return "{\n" + "\n".join(items) + f"\n{indent}}}" if items else "{}"
 
 
@@ -717,7 +724,7 @@ def omsimulator_script() -> str:
               f'"loop.root.{x.target}.{x.target_variable}")' for x in CONNECTIONS]
     lines += ['oms.setFixedStepSize("loop.root", 1e-3)', 'oms.setStopTime("loop", 2.0)',
               'oms.setResultFile("loop", "loop.mat")', 'oms.instantiate("loop")']
-    lines += [f'oms.{setters[type(v)]}("loop.root.{c}.{k}", {v!r})'
+    lines += [f'oms.{setters[type(v)]}("loop.root.{c}.{k}", {_python(v)})'
               for c, values in recommended_start_values().items() for k, v in values.items()]
     lines += ['oms.initialize("loop")',
               'oms.setReal("loop.root.controller.force_ref", 40.0)  # the step, after initialization',

@@ -1,4 +1,4 @@
-"""Markdown tables of an interface spec's variables, for the README and the docs."""
+"""Markdown tables of an interface spec's variables, for the docs (docs/generate.py)."""
 from __future__ import annotations
 
 from grindfmu.fmu_src.interface import ModelSpec, Variable

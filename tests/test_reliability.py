@@ -1,7 +1,7 @@
 """Bad inputs, misuse of the call sequence and bad parameters never crash the host or emit an unsafe voltage.
 
 Every test runs on both runtimes of the FMUs, the embedded-Python one and the C twins:
-one framework decides the statuses, so they behave alike (RELIABILITY.md).
+one framework decides the statuses, so they behave alike (docs/reliability.md).
 """
 import ctypes
 import math

@@ -52,7 +52,7 @@ plants: seeded variants with each property drawn within +-20 %. The valve's
 static gain is not among them: the feedforward of the holding voltage assumes
 ``valve_gain``, and a valve 10 % more sensitive than that makes the pressure
 (not the force) overshoot by about 0.8 %; with the gain's 20 % corners among the
-tuning plants no gains on the grid meet rule 3 (the README says more).
+tuning plants no gains on the grid meet rule 3 (docs/findings.md says more).
 """
 from __future__ import annotations
 
@@ -205,7 +205,7 @@ PSMC_GRID = {
 PSMC_START = {"lambda": 0.07, "F": 6.0, "kp": 6.0, "ki": 80.0, "kd": 0.02, "tau_lead": 0.04}
 #: how far the contact force may fall back after its rise on the step [% of the step]: 2 N of 40 N
 PSMC_FORCE_DIP_PCT = 5.0
-#: rule 3's constraints, with margin on the acceptance (the README's tuning rules state them)
+#: rule 3's constraints, with margin on the acceptance (docs/model.md's tuning rules state them)
 L = PSMC_LIMITS = {"pressure_overshoot_pct": 0.25, "force_overshoot_pct": 0.5, "voltage_kick_V": 0.5,
                "rise_vs_pd": 0.9, "pressure_recovery_time_s": 0.2, "corner_overshoot_pct": 0.5,
                "corner_rms_ratio": 1.6}

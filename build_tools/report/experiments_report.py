@@ -41,7 +41,7 @@ FIGURES = {"step": "fig8a_step.png", "disturbance": "fig8b_disturbance.png",
 #: multisine after its start-up
 WINDOWS = {"step": (0.0, 0.4), "disturbance": (0.8, 2.0), "chirp": (7.0, 10.0), "multisine": (0.5, 10.0)}
 TRIM_FIGURE, NOISE_FIGURE = "fig_trim_chirp.png", "fig_noise_chirp.png"
-SUMMARY = "summary.json"  #: every run's metrics, by "case/label" (the README's findings come from it)
+SUMMARY = "summary.json"  #: every run's metrics, by "case/label" (the docs' findings come from it)
 #: the key of Experiment 1's figures in the summary (Table 1, its robustness, the fit times), without identification
 #: absent; :func:`~build_tools.report.identification_report.experiment1_figures` gives its layout
 EXPERIMENT1 = "experiment1"

@@ -209,7 +209,7 @@ def robustness(variants=VARIANTS, seeds=SEEDS, *, durations: dict | None = None,
 
 
 def experiment1_figures(result: dict, robust: dict, train_samples: int) -> dict:
-    """The figures of Experiment 1 as ``summary.json`` holds them (key ``experiment1``; the README's come from it).
+    """The figures of Experiment 1 as ``summary.json`` holds them (key ``experiment1``; the docs' come from it).
 
     Parameters
     ----------

@@ -11,7 +11,7 @@ derivative kick from the history.
 
 Each tracker owns its gains (the ``TrackerParams`` fields named after it), so
 that the comparison of the four is between tunings, each chosen by its own
-written rule (``build_tools/experiments/tuning.py`` runs them; the README states them):
+written rule (``build_tools/experiments/tuning.py`` runs them; docs/model.md states them):
 
 * ``psmc`` (2-DOF PSMC): ``F``, ``lambda``, ``kp``, ``ki``, ``kd``, ``tau_lead``,
   ``rate_limit``;
