@@ -655,6 +655,8 @@ def fmpy_master() -> str:
     """A complete FMU2Slave master of the two FMUs on the 40 N step, at the recommended start values."""
     start = recommended_start_values()
     body = f'''```python
+import shutil
+
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
@@ -709,6 +711,7 @@ print(f"contact force at {{STOP:g}} s: {{force:.2f}} N")
 for fmu in (controller, plant):
     fmu.terminate()
     fmu.freeInstance()
+    shutil.rmtree(fmu.unzipDirectory, ignore_errors=True)
 ```'''
     return body + "\n"
 
@@ -751,9 +754,9 @@ def reference_runs() -> dict[tuple[str, str], float]:
     starts = start_values()["controller"]
     settings = SimulationSettings(engine="python")
     fmu_start = {k: starts[k] for k in ("planner_model", *recommended_start_values()["controller"])}
-    configs = {"fmu": ({}, False, fmu_start), "run": ({}, False, {}), "trim": ({}, True, {})}
+    configs = {"fmu": (False, fmu_start), "run": (False, {}), "trim": (True, {})}  #: (force trim, values)
     out = {}
-    for config, (_, trim, values) in configs.items():
+    for config, (trim, values) in configs.items():
         for name, shape in REFERENCE_SHAPES.items():
             run = run_case(Case(name, name, 2.0, shape), "psmc", settings, force_trim=trim, controller_values=values)
             out[(config, name)] = run.series["force"][-1]
