@@ -383,8 +383,8 @@ def _signed(x: float) -> str:
 
 
 def _study_files():
+    from grindfmu.build_tools.report.sweep_report import EXAMPLES
     from grindfmu.build_tools.sweep.file import read_sweep
-    from grindfmu.build_tools.sweep.report import EXAMPLES
     return tuple(read_sweep(EXAMPLES / name) for name in STUDY_RESULTS)
 
 
@@ -423,7 +423,7 @@ def studies_findings(results: dict[str, list[dict]]) -> str:
     import numpy as np
 
     from grindfmu.build_tools.experiments.cases import STEP_FORCE
-    from grindfmu.build_tools.sweep.report import pass_rates, rank_correlations
+    from grindfmu.build_tools.report.sweep_report import pass_rates, rank_correlations
 
     robust_sweep, gain_sweep = _study_files()
     rows, grid = results["sweep_robustness.toml"], results["sweep_gain_map.toml"]
@@ -484,7 +484,7 @@ def studies_findings(results: dict[str, list[dict]]) -> str:
 
 def sweep_benchmark_findings(result: dict) -> str:
     """The table and paragraph on the sweep's speed, from one run of ``grindfmu bench --sweep --json``."""
-    from grindfmu.build_tools.export.cache import RUNTIMES
+    from grindfmu.build_tools.export.fmus import RUNTIMES
     runtimes = RUNTIMES
     workers = result["workers"]
     rows = [("bare run, fresh FMUs each time (what `grindfmu run` does)", "bare_fresh"),

@@ -227,7 +227,7 @@ def test_the_fmpy_master_of_the_docs_gives_the_series_of_grindfmu_run_with_the_f
     from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
     page = (ROOT / "docs" / "other-tools.md").read_text(encoding="utf-8")
     (code,) = re.findall(r"<!-- generated:fmpy-master -->\n```python\n(.*?)```\n<!-- end:fmpy-master -->", page, re.S)
-    folder = Path(fmus["GrindingController"]).parent
+    folder = Path(fmus["controller"]).parent
     assert code.count('FMU_DIR = "out/fmus"') == 1
     namespace = {"__name__": "docs_fmpy_master"}
     exec(compile(code.replace('FMU_DIR = "out/fmus"', f"FMU_DIR = {str(folder)!r}"), "other-tools.md", "exec"),
@@ -242,7 +242,7 @@ def test_the_fmpy_master_of_the_docs_gives_the_series_of_grindfmu_run_with_the_f
 def test_the_findings_are_what_the_cases_give_now_at_the_precision_they_are_stated():
     """Rerun every case the findings cite (the plain-Python loop gives the FMU loop's series bit for bit,
     tests/test_runner.py) and render them as the pages do: each figure must agree to its last digit."""
-    from grindfmu.build_tools.experiments.plant_variants import plant_variant
+    from grindfmu.build_tools.cosim.variants import plant_variant
     from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
     from grindfmu.build_tools.report.experiments_report import (
         ROBUST_PROPERTIES,
@@ -298,7 +298,7 @@ def test_the_shipped_studies_tables_are_what_the_sweeps_give_now(tmp_path):
     shipped = read_results(gen.STUDY_RESULTS["sweep_robustness.toml"])
     sweep, _ = gen._study_files()
     out = run_sweep(sweep.replace(samples=8), tmp_path, engine="python", scheduler="synchronous", progress=False,
-                    report=False, table_format="csv")
+                    table_format="csv")
     fresh = read_results(out.results)
     assert [r["sample"] for r in fresh] == list(range(8))
     for row in fresh:
