@@ -27,6 +27,8 @@ BAR = 1e5  #: Pa per bar: the one home of the factor (the models and UNITS use i
 UNITS: dict[str, dict[str, Any]] = {
     "bar": {"kg": 1, "m": -1, "s": -2, "factor": BAR},
     "N": {"kg": 1, "m": 1, "s": -2},
+    "N/s": {"kg": 1, "m": 1, "s": -3},
+    "N/s2": {"kg": 1, "m": 1, "s": -4},
     "m": {"m": 1},
     "m2": {"m": 2},
     "kg": {"kg": 1},

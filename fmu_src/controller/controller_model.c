@@ -1,10 +1,13 @@
 /* controller_model.c: the GrindingController C twin, equation for equation.
  *
  * planner (fmu_src/controller/planner.py):
- *     F_p,ref = F_ref - m g cos(angle) + f_hat + trim  (cos(angle) = 1 with angle_compensation off),   p_ref = clamp(H^-1(F_p,ref), p_min, p_max)
+ *     F_p,ref = F_plan - m g cos(angle) + f_hat + trim  (cos(angle) = 1 with angle_compensation off),   p_ref = clamp(H^-1(F_p,ref), p_min, p_max)
  * with H^-1 the static line (F + F_0)/(A 1e5) or the baked PI / RBF-PI / dRNN-PI model;
- * with the guide friction in the direction of the planned motion, a lead on the force
- * reference and the optional force trim (a PI on the low-passed measured force);
+ * the reference shaped by two followers of bounded rate and acceleration (the shaped
+ * reference, and the planned force F_plan with the lead), the guide friction in the
+ * direction of the shaped reference, and the force trim (a PI on the low-passed error
+ * between the shaped reference and the measured force); every memory starts from the
+ * plant's measured force and pressure;
  * tracker (fmu_src/controller/trackers.py): the 2-DOF PSMC (default), PID, PD or the classic PSMC;
  * FMI behaviour (fmu_src/controller/slave.py): a step of n T runs n samples with the
  * inputs held; a bad step is refused with the voltage held.
@@ -138,6 +141,72 @@ static int inverse_step(Inverse *inv, double v, double *out, char *why, size_t s
     return 1;
 }
 
+/* HysteresisModel.rest_at: the output at rest at v0 with the play memory of a last reversal at v0 + d */
+static double rest_output(const Inverse *rest, double v0, double d) {
+    Inverse probe = *rest;
+    double out = 0.0;
+    char unused[128];
+    int i;
+    for (i = 0; i < n_operators(&probe); i++) {
+        double r = PLANNER_THRESHOLDS[i];
+        probe.y[i] = v0 + (d > r ? r : d < -r ? -r : d);
+    }
+    inverse_step(&probe, v0, &out, unused, sizeof unused);  /* started: it cannot fail */
+    return out;
+}
+
+/* HysteresisModel.rest_at: rest at v0 with the play memory whose output is nearest y0; 0 (why set) if not finite */
+static int inverse_rest_at(Inverse *inv, double v0, double y0, char *why, size_t size) {
+    Inverse rest;
+    double at_zero, closest = 0.0, closest_miss, crossing = 0.0, best, side;
+    int has_crossing = 0, i, s;
+    char a[REPR_LENGTH];
+    if (!inverse_reset(inv, v0, why, size)) return 0;
+    v0 = inv->v_prev;
+    if (y0 - y0 != 0.0) {
+        snprintf(why, size, "input y0 = %s is not finite", fw_repr(y0, a));
+        return 0;
+    }
+    rest = *inv;
+    at_zero = rest_output(&rest, v0, 0.0);
+    closest_miss = fabs(at_zero - y0);
+    for (s = 0; s < 2; s++) {
+        double d0 = 0.0, y_0 = at_zero, r0 = 0.0;
+        side = s == 0 ? 1.0 : -1.0;
+        while (closest_miss > 0.0) {  /* walk the corners of this side outward */
+            double r1 = -1.0, d1, y_1, miss;
+            for (i = 0; i < n_operators(inv); i++) {  /* the next larger threshold */
+                double r = PLANNER_THRESHOLDS[i];
+                if (r > r0 && (r1 < 0.0 || r < r1)) r1 = r;
+            }
+            if (r1 < 0.0) break;
+            d1 = side * r1;
+            y_1 = rest_output(&rest, v0, d1);
+            if ((y_0 - y0) * (y_1 - y0) <= 0.0) {
+                double d = d0 + (y0 - y_0) * (d1 - d0) / (y_1 - y_0);
+                if (!has_crossing || fabs(d) < fabs(crossing)) crossing = d;
+                has_crossing = 1;
+                break;
+            }
+            miss = fabs(y_1 - y0);
+            if (miss < closest_miss) {
+                closest = d1;
+                closest_miss = miss;
+            }
+            d0 = d1;
+            y_0 = y_1;
+            r0 = r1;
+        }
+    }
+    best = has_crossing ? crossing : closest;
+    *inv = rest;
+    for (i = 0; i < n_operators(inv); i++) {
+        double r = PLANNER_THRESHOLDS[i];
+        inv->y[i] = v0 + (best > r ? r : best < -r ? -r : best);
+    }
+    return 1;
+}
+
 /* ============================================================ planner.py */
 
 /* hysteresis.play: one sample of the play operator */
@@ -146,42 +215,80 @@ static double play(double v, double y_prev, double r) {
     return y < lo ? lo : y;
 }
 
+/* ForcePlanner.cylinder_force_for: force_ref - mass g cos(angle) + friction_estimate, mass = m0 + m_l;
+ * cos(angle) is 1 with the angle compensation off */
+static double cylinder_force_for(const ModelInstance *comp, double force_ref, double angle) {
+    double cos_angle = PARAM_B(comp, angle_compensation) ? cos(angle) : 1.0;
+    return force_ref - (PARAM_R(comp, m0) + PARAM_R(comp, m_l)) * PARAM_R(comp, g) * cos_angle
+           + PARAM_R(comp, friction_estimate);
+}
+
+/* planner.follow: one sample of the reference shaper */
+static void follow(double target, double target_prev, double rate, double *shaped, double *shaped_rate,
+                   double rate_limit, double time_constant, double T) {
+    double behind = target_prev - *shaped;
+    double a = rate_limit * T / time_constant;
+    double feedforward, wanted, v;
+    if (fabs(behind) <= a * T && -rate_limit <= rate && rate <= rate_limit && -a <= rate - *shaped_rate
+        && rate - *shaped_rate <= a) {
+        *shaped = target;
+        *shaped_rate = rate;
+        return;
+    }
+    feedforward = py_min(py_max(rate, -rate_limit), rate_limit);
+    wanted = py_min(py_max(feedforward + behind / (time_constant + T), -rate_limit), rate_limit);
+    v = *shaped_rate + py_min(py_max(wanted - *shaped_rate, -a), a);
+    *shaped = *shaped + T * v;
+    *shaped_rate = v;
+}
+
+/* ForcePlanner.start: every memory from the plant's measured force and pressure; 0 (why set) if not finite */
+static int planner_start(ModelInstance *comp, double angle, double force, double pressure, char *why, size_t size) {
+    ModelData *m = &comp->d.model;
+    m->shaped = m->planned = m->target_prev = m->force_ref_prev = m->direction_play = force;
+    m->shaped_rate = m->planned_rate = 0.0;
+    m->error_filtered = m->error_filtered2 = m->trim = m->integral = 0.0;
+    if (!inverse_rest_at(&m->inverse, cylinder_force_for(comp, force, angle), pressure, why, size)) return 0;
+    m->planner_started = 1;
+    return 1;
+}
+
 /* ForcePlanner.step: the desired pressure [bar]; 0 (why set) if the inverse refuses its input */
-static int planner_step(ModelInstance *comp, double force_ref, double angle, double force, double T,
+static int planner_step(ModelInstance *comp, double force_ref, double angle, double force, double pressure, double T,
                         char *why, size_t size) {
     ModelData *m = &comp->d.model;
-    double p, lead, direction, c, band, error, x, cos_angle;
-    if (!m->planner_started) {
-        double x0 = py_min(py_max((force_ref - force) / PARAM_R(comp, friction_band), -1.0), 1.0);
-        m->force_filtered = m->force_filtered2 = force;
-        m->force_ref_prev = force_ref;
-        m->direction_play = force_ref - PARAM_R(comp, friction_band) * x0;
-        m->planner_started = 1;
-    }
-    lead = py_min(py_max(PARAM_R(comp, lead_time) * (force_ref - m->force_ref_prev) / T, -PARAM_R(comp, lead_limit)),
-                  PARAM_R(comp, lead_limit));
+    double p, rate, lead, target, direction, c, x, R, tau;
+    if (!m->planner_started && !planner_start(comp, angle, force, pressure, why, size)) return 0;
+    R = PARAM_R(comp, force_rate_limit);
+    tau = PARAM_R(comp, force_time_constant);
+    rate = (force_ref - m->force_ref_prev) / T;
+    lead = py_min(py_max(PARAM_R(comp, lead_time) * rate, -PARAM_R(comp, lead_limit)), PARAM_R(comp, lead_limit));
+    follow(force_ref, m->force_ref_prev, rate, &m->shaped, &m->shaped_rate, R, tau, T);
+    target = force_ref + lead;
+    follow(target, m->target_prev, rate, &m->planned, &m->planned_rate, R, tau, T);
     m->force_ref_prev = force_ref;
-    m->direction_play = play(force_ref, m->direction_play, PARAM_R(comp, friction_band));
-    x = (force_ref - m->direction_play) / PARAM_R(comp, friction_band);
+    m->target_prev = target;
+    m->direction_play = play(m->shaped, m->direction_play, PARAM_R(comp, friction_band));
+    x = (m->shaped - m->direction_play) / PARAM_R(comp, friction_band);
     direction = x * (1.5 - 0.5 * x * x);  /* smoothstep: the turn-over starts and ends at zero rate */
     c = T / (PARAM_R(comp, force_filter_time) + T);
-    m->force_filtered += c * (force - m->force_filtered);
-    m->force_filtered2 += c * (m->force_filtered - m->force_filtered2);
-    band = PARAM_R(comp, force_trim_band);
-    error = force_ref - m->force_filtered2;
-    x = error / band;
-    if (PARAM_R(comp, force_trim_gain) > 0.0) {
-        double weight = 1.0 / ((1.0 + x * x) * (1.0 + x * x));
-        double integral = m->integral + T * PARAM_R(comp, force_trim_gain) * weight * error;
-        m->integral = py_min(py_max(integral, -PARAM_R(comp, trim_limit)), PARAM_R(comp, trim_limit));
+    m->error_filtered += c * (m->shaped - force - m->error_filtered);
+    m->error_filtered2 += c * (m->error_filtered - m->error_filtered2);
+    if (PARAM_B(comp, force_trim)) {
+        double error = m->error_filtered2, band = PARAM_R(comp, force_trim_band);
+        double dead = PARAM_R(comp, force_trim_deadband);
+        x = error / band;
+        if (PARAM_R(comp, force_trim_gain) > 0.0 && fabs(error) > dead && error * (force_ref - m->shaped) <= 0.0) {
+            double weight = (1.0 - (dead / error) * (dead / error)) / ((1.0 + x * x) * (1.0 + x * x));
+            double integral = m->integral + T * PARAM_R(comp, force_trim_gain) * weight * error;
+            m->integral = py_min(py_max(integral, -PARAM_R(comp, trim_limit)), PARAM_R(comp, trim_limit));
+        }
+        m->trim = m->integral + PARAM_R(comp, force_trim_kp) * band * tanh(x);
+    } else {
+        m->trim = 0.0;
     }
-    m->trim = m->integral + PARAM_R(comp, force_trim_kp) * band * tanh(x);
-    /* cylinder_force_for: force_ref - mass g cos(angle) + friction_estimate, mass = m0 + m_l;
-     * cos(angle) is 1 with the angle compensation off */
-    cos_angle = PARAM_B(comp, angle_compensation) ? cos(angle) : 1.0;
-    m->cylinder_force_ref = force_ref - (PARAM_R(comp, m0) + PARAM_R(comp, m_l)) * PARAM_R(comp, g) * cos_angle
-                            + PARAM_R(comp, friction_estimate) + PARAM_R(comp, guide_friction) * direction
-                            + lead + m->trim;
+    m->cylinder_force_ref = cylinder_force_for(comp, m->planned, angle) + PARAM_R(comp, guide_friction) * direction
+                            + m->trim;
     if (!inverse_step(&m->inverse, m->cylinder_force_ref, &p, why, size)) return 0;
     m->pressure_ref = py_min(py_max(p, PARAM_R(comp, p_min)), PARAM_R(comp, p_max));
     return 1;
@@ -370,7 +477,7 @@ FW_INTERNAL int model_start(ModelInstance *comp, char *why, size_t size) {
     /* _initial_outputs: the plan for the current inputs, then the planner as it was */
     saved = *m;
     if (!planner_step(comp, VALUE_R(comp, force_ref), VALUE_R(comp, angle), VALUE_R(comp, force),
-                      PARAM_R(comp, T), why, size))
+                      VALUE_R(comp, pressure), PARAM_R(comp, T), why, size))
         return 1;
     VALUE_R(comp, pressure_ref) = m->pressure_ref;
     VALUE_R(comp, cylinder_force_ref) = m->cylinder_force_ref;
@@ -436,7 +543,7 @@ FW_INTERNAL FwStatus model_do_step(ModelInstance *comp, double current_time, dou
     force = VALUE_R(comp, force);
     for (k = 0.0; k < n; k += 1.0) {
         /* GrindingControllerModel.step */
-        if (!planner_step(comp, force_ref, angle, force, period, why, sizeof why)) {
+        if (!planner_step(comp, force_ref, angle, force, pressure, period, why, sizeof why)) {
             char message[MESSAGE_LENGTH];
             snprintf(message, sizeof message, "doStep at t = %s failed: ValueError: %s", fw_repr(current_time, t), why);
             fw_fail(comp, message);

@@ -27,7 +27,8 @@ typedef struct {
     /* ForcePlanner */
     int planner_started;
     double trim, integral;
-    double force_filtered, force_filtered2, direction_play, force_ref_prev;
+    double error_filtered, error_filtered2, direction_play, force_ref_prev;
+    double shaped, shaped_rate, target_prev, planned, planned_rate;  /* the reference shaper's two followers */
     double cylinder_force_ref;
     double pressure_ref;
     Inverse inverse;

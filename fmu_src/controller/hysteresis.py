@@ -234,6 +234,64 @@ class HysteresisModel(_Sampled):
         self.v_prev = v0
         self.started = True
 
+    def rest_at(self, v0: float, y0: float) -> float:
+        r"""Rest at input ``v0`` [N] with the play memory whose output is nearest ``y0`` [bar].
+
+        The memory is one of the family the input leaves behind when it comes to rest at
+        ``v0`` from a last reversal at :math:`v_0 + d`: :math:`y_i = v_0 + \mathrm{clamp}(d,
+        -r_i, r_i)` (``d = 0`` is :meth:`reset`; ``d > 0`` the descending branch, ``d < 0``
+        the ascending one). The output at rest is piecewise linear in ``d``, with corners at
+        the thresholds; the chosen ``d`` is the one of least :math:`|d|` whose output is
+        ``y0``, found on the corners on each side of 0 in turn (the descending side first),
+        or, if no ``d`` gives ``y0``, the corner whose output is nearest it (the least
+        :math:`|d|` of those). The rate is 0, and the dRNN's hidden state is at rest.
+
+        Returns
+        -------
+        float
+            The chosen ``d`` [N].
+        """
+        self.reset(v0)
+        v0 = self.v_prev
+        rest = self.get_state()
+        target = _number("y0", y0, "input")
+
+        def output(d: float) -> float:
+            self.set_state(rest)
+            y = self.y
+            for i, r in enumerate(self.thresholds):
+                y[i] = v0 + (r if d > r else -r if d < -r else d)
+            return self.step(v0)
+
+        at_zero = output(0.0)
+        crossing, closest, closest_miss = None, 0.0, abs(at_zero - target)
+        for side in (1.0, -1.0):
+            d0, y_0, r0 = 0.0, at_zero, 0.0
+            while closest_miss > 0.0:  # walk the corners of this side outward
+                r1 = -1.0  # the next larger threshold
+                for r in self.thresholds:
+                    if r > r0 and (r1 < 0.0 or r < r1):
+                        r1 = r
+                if r1 < 0.0:
+                    break
+                d1 = side * r1
+                y_1 = output(d1)
+                if (y_0 - target) * (y_1 - target) <= 0.0:
+                    d = d0 + (target - y_0) * (d1 - d0) / (y_1 - y_0)
+                    if crossing is None or abs(d) < abs(crossing):
+                        crossing = d
+                    break
+                miss = abs(y_1 - target)
+                if miss < closest_miss:
+                    closest, closest_miss = d1, miss
+                d0, y_0, r0 = d1, y_1, r1
+        best_d = closest if crossing is None else crossing
+        self.set_state(rest)
+        y = self.y
+        for i, r in enumerate(self.thresholds):
+            y[i] = v0 + (r if best_d > r else -r if best_d < -r else best_d)
+        return best_d
+
     def _update_plays(self, v: float) -> list[float]:
         """Advance every play operator to input ``v`` in place; returns the outputs [N]."""
         y = self.y

@@ -82,7 +82,7 @@ class GrindingControllerModel:
         float
             Valve voltage [V].
         """
-        p_ref = self.planner.step(force_ref, angle, force, self.period)
+        p_ref = self.planner.step(force_ref, angle, force, pressure, self.period)
         self.voltage = self.tracker.step(p_ref, pressure)
         return self.voltage
 

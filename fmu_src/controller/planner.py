@@ -1,8 +1,9 @@
-"""Force planner: force balance with the robot's angle, guide friction and a lead, then the inverse hysteresis model.
+"""Force planner: the reference shaped, the force balance with the robot's angle, guide friction and a lead, the
+inverse hysteresis model, and the force trim.
 
 .. math::
 
-    F_{p,ref} = F_{ref} - m g \\cos\\alpha + \\hat f + \\hat f_g\\,d + F_{lead} + F_{trim},\\qquad
+    F_{p,ref} = F_{plan} - m g \\cos\\alpha + \\hat f + \\hat f_g\\,d + F_{trim},\\qquad
     p_{ref} = \\mathrm{clamp}(H^{-1}(F_{p,ref}), p_{min}, p_{max})
 
 ``H^{-1}`` is any hysteresis model of :mod:`fmu_src.controller.hysteresis` fitted in the
@@ -14,50 +15,90 @@ as a planner without the robot's angle would (the ablation of Experiment 2's cas
 plan is off by :math:`m g (1 - \\cos\\alpha)`, 17 N at 60 degrees for the 3.5 kg tool, of
 which the friction's hysteresis takes up part). The inverse maps the cylinder's rod force,
 so it carries the piston seal's friction as the bench saw it; the other terms are what
-the rod force must add on the workpiece (paper eq. 1):
+the rod force must add on the workpiece (paper eq. 1).
+
+**The reference shaper.** The force reference :math:`r_k` is first shaped into what the
+plant can follow, by a follower :func:`follow` of bounded rate :math:`R`
+(``force_rate_limit``) and bounded acceleration :math:`A = R/\\tau_s` (``force_time_constant``
+:math:`\\tau_s`), with the reference's rate :math:`w_k = (r_k - r_{k-1})/T` as feedforward.
+With :math:`e_k = r_{k-1} - s_{k-1}` (how far the shaped value trails the reference) and
+:math:`a = A T`:
+
+.. math::
+
+    (s_k, v_k) &= (r_k, w_k) \\quad\\text{if } |e_k| \\le a T,\\ |w_k| \\le R,\\ |w_k - v_{k-1}| \\le a
+        \\quad\\text{(on the reference: passed unchanged)} \\\\
+    v^*_k &= \\mathrm{clamp}(\\mathrm{clamp}(w_k, -R, R) + e_k/(\\tau_s + T), -R, R),\\quad
+    v_k = v_{k-1} + \\mathrm{clamp}(v^*_k - v_{k-1}, -a, a),\\quad s_k = s_{k-1} + T v_k
+
+Toward a constant reference it accelerates at :math:`A`, runs at most at :math:`R` and lands
+on a first-order approach, :math:`e_{k+1} = e_k\\,\\tau_s/(\\tau_s + T)`, without overshoot; its
+rate is continuous and decays to zero as it lands, so the rate-dependent inverse never sees
+an infinite rate nor a jump of it (a step fed to it unshaped planned a one-sample pressure
+spike 45 % above the step's final pressure). A reference whose rate and acceleration stay
+within :math:`R` and :math:`A` is passed exactly once the follower is on it: the chirp and
+the multisine of cases 3-4 (at most 220 N/s and 3200 N/s^2), after their start from the
+plant's force. Two followers run: the **shaped reference** :math:`s` follows :math:`r`
+itself (what the contact force should follow: the trim's reference and the direction of
+the guide friction), and the **planned force** :math:`F_{plan}` follows :math:`r` plus the
+lead. Both start at the measured force, so a reference that differs from it at the start
+is a step from it, whichever sample it arrives on.
 
 * **guide friction** :math:`\\hat f_g\\,d` (``guide_friction``, the plant's 1 N by
   default): the guide acts on the load end, so no model of the rod force knows it.
   Its direction :math:`d \\in [-1, 1]` is that of the planned motion, from a play
-  operator of threshold ``friction_band`` on the force reference:
-  :math:`x_k = (F_{ref,k} - y_k)/r`, :math:`y_k = \\mathrm{play}_r(F_{ref})_k`,
+  operator of threshold ``friction_band`` on the shaped reference:
+  :math:`x_k = (s_k - y_k)/r`, :math:`y_k = \\mathrm{play}_r(s)_k`,
   :math:`d_k = x_k(3 - x_k^2)/2`. It turns over while the reference reverses by
   :math:`2r`, continuously and with a continuous rate (the smoothstep), so that the
   rate-dependent inverse is not fed a step in its input's rate.
-* **lead** :math:`F_{lead,k} = \\mathrm{clamp}(\\tau_{ff}(F_{ref,k} - F_{ref,k-1})/T,
-  -L, L)` (``lead_time``, ``lead_limit``): the line and the load end lag the
-  planned rod force on the workpiece (``build_tools/report/lag_budget.py``), a lag the
-  load-cell bench on which ``H^{-1}`` is identified hardly has. The bound keeps a
-  reference step from planning a spike.
+* **lead** :math:`F_{lead,k} = \\mathrm{clamp}(\\tau_{ff}\\,w_k, -L, L)` (``lead_time``,
+  ``lead_limit``), added to the planned force's reference: the line and the load end lag
+  the planned rod force on the workpiece (``build_tools/report/lag_budget.py``), a lag the
+  load-cell bench on which ``H^{-1}`` is identified hardly has. On a reference within the
+  shaper's bounds the plan is :math:`r + \\tau_{ff}\\dot r`; a step's lead is one bounded
+  sample that the planned force's follower absorbs (its plan is the shaped reference).
 
-The optional **force trim** closes a loop on the measured contact force, for what
-an open-loop plan cannot reach. It is a PI on the error between the force
-reference and the measured force low-passed by two first-order stages of time
-constant ``force_filter_time`` :math:`\\tau_f` (the trim must stay well below the
-pressure loop's bandwidth, and the measured force is noisy), with smooth windup
-protection instead of switching logic:
+The **force trim** closes a loop on the measured contact force, for what an open-loop
+plan cannot reach (on by default, ``force_trim``; off, the planner is open loop in force
+as in the paper). It is a PI on the error between the shaped reference and the measured
+force, low-passed by two first-order stages of time constant ``force_filter_time``
+:math:`\\tau_f` (the trim must stay well below the pressure loop's bandwidth, and the
+measured force is noisy), with smooth windup protection:
 
 .. math::
 
-    F_{f1,k} &= F_{f1,k-1} + c\\,(F_k - F_{f1,k-1}),\\quad
-    F_{f2,k} = F_{f2,k-1} + c\\,(F_{f1,k} - F_{f2,k-1}),\\quad c = T/(\\tau_f + T) \\\\
-    e_k &= F_{ref,k} - F_{f2,k},\\qquad w_k = 1/(1 + (e_k/b)^2)^2 \\\\
-    I_k &= \\mathrm{clamp}(I_{k-1} + T k_{trim} w_k e_k, -I_{max}, I_{max}),\\qquad
-    F_{trim,k} = I_k + K_{p,trim}\\, b \\tanh(e_k / b)
+    e_{1,k} &= e_{1,k-1} + c\\,(s_k - F_k - e_{1,k-1}),\\quad
+    e_k = e_{k-1} + c\\,(e_{1,k} - e_{k-1}),\\quad c = T/(\\tau_f + T) \\\\
+    w_k &= \\frac{1 - (\\delta/e_k)^2}{(1 + (e_k/b)^2)^2} \\text{ for } |e_k| > \\delta,\\ 0 \\text{ else},\\qquad
+    I_k = \\mathrm{clamp}(I_{k-1} + T k_{trim} w_k e_k, -I_{max}, I_{max})
+    \\quad\\text{unless } e_k (r_k - s_k) > 0 \\\\
+    F_{trim,k} &= I_k + K_{p,trim}\\, b \\tanh(e_k / b)
 
-with the gains ``force_trim_gain`` :math:`k_{trim}` [1/s] and ``force_trim_kp``,
-the band ``force_trim_band`` :math:`b` [N] and ``trim_limit`` :math:`I_{max}` [N].
-The weight :math:`w` lets the integral act fully on errors well inside the band
-and hardly on the large, transient errors of a step (which would wind it up),
-and the proportional part saturates smoothly at :math:`K_{p,trim} b`: no term
-switches, so the trim injects no steps. Both gains are 0 by default, so the
-planner is open loop in force, as in the paper.
+with the gains ``force_trim_gain`` :math:`k_{trim}` [1/s] and ``force_trim_kp``, the band
+``force_trim_band`` :math:`b` [N], the dead band ``force_trim_deadband`` :math:`\\delta` [N]
+and ``trim_limit`` :math:`I_{max}` [N]. The first factor of :math:`w` lets the integral act
+fully on errors well inside the band and hardly on the large, transient errors of a jump;
+the numerator is a dead band that fades it out continuously toward :math:`|e| = \\delta`: the
+piston seal sticks, so an integral that keeps pushing on a residue it can hardly move creeps
+on until the seal gives, and the force overshoots and hunts (the classic cure; the force then
+settles within about :math:`\\delta` of the reference). While the
+shaped reference is still on its way to the reference (:math:`s_k \\ne r_k`), the integral
+holds for an error in the direction the shaped reference still moves: the force trailing it
+is the loop's lag, which the plan closes by itself (integrating it wound the trim up and
+made the force overshoot by 2.3 % on the unshaped step); an error against that direction,
+the force running ahead of its reference, is the plan's excess, and is integrated. The
+proportional part saturates smoothly at :math:`K_{p,trim} b`. The trim's output never steps.
 
-Start: on the first sample the filter starts at the measured force and the lead's
-previous reference at the reference (no lead), as if they had been held; the play
-operator starts so that the direction is the one the reference asks of the measured
-force, :math:`x_0 = \\mathrm{clamp}((F_{ref,0} - F_0)/r, -1, 1)` (a run that starts at
-40 N on an unloaded tool plans an upward motion, as a step from 0 to 40 N does).
+Start (:meth:`ForcePlanner.start`, at the first sample): every memory as if the plant had
+rested at its measured force :math:`F_0` and pressure :math:`p_0` forever: both followers
+at :math:`F_0` with zero rate, the lead's previous reference at :math:`F_0`, the guide
+friction's play at :math:`F_0` (no direction), the trim's error filters and integral at 0,
+and the inverse at rest at the rod force that balances :math:`F_0`,
+:math:`v_0 = F_0 - m g \\cos\\alpha + \\hat f`, with the play memory whose output is
+:math:`p_0` (:meth:`~fmu_src.controller.hysteresis.HysteresisModel.rest_at`). So the first
+plan is the measured pressure, and the tracker, which starts at the held pressure, starts
+at its holding voltage.
 """
 from __future__ import annotations
 
@@ -70,11 +111,10 @@ from .hysteresis import play, static_inverse
 
 @dataclass
 class PlannerParams:
-    """Model knowledge of the planner (defaults match the default plant) and the force trim.
+    """Model knowledge of the planner (defaults match the default plant), the reference shaper and the force trim.
 
-    ``lead_time`` and ``force_filter_time`` are outputs of ``grindfmu tune``
-    (:mod:`build_tools.experiments.tuning`); the trim gains are 0 (off) here, and the tuned
-    ones are what ``grindfmu run --force-trim`` sets.
+    ``lead_time``, ``force_filter_time`` and the trim's gains are outputs of ``grindfmu tune``
+    (:mod:`build_tools.experiments.tuning`). ``force_trim = false`` is the paper's configuration.
     """
 
     m0: float = param(1.5, "kg", "mass of the moving end", min=1e-9)
@@ -95,10 +135,19 @@ class PlannerParams:
     f_0: float = param(60.0, "N", "rod-side preload, for the static inverse")
     p_min: float = param(0.0, "bar", "lowest planned pressure")
     p_max: float = param(6.5, "bar", "highest planned pressure")
-    force_trim_gain: float = param(0.0, "1/s", "force trim integral gain (0 = off)", min=0.0, tunable=True)
-    force_trim_kp: float = param(0.0, None, "force trim proportional gain (0 = off)", min=0.0, tunable=True)
+    force_rate_limit: float = param(1000.0, "N/s", "reference shaper: bound on the rate of the shaped force "
+                                    "reference and of the planned force", min=1e-6, tunable=True)
+    force_time_constant: float = param(0.04, "s", "reference shaper: time constant of the approach to the "
+                                       "reference (the acceleration is bounded by force_rate_limit over it)",
+                                       min=1e-6, tunable=True)
+    force_trim: bool = param(True, None, "close the force trim loop on the measured contact force (false: open "
+                             "loop in force, the paper's configuration)", tunable=True)
+    force_trim_gain: float = param(25.0, "1/s", "force trim integral gain", min=0.0, tunable=True)
+    force_trim_kp: float = param(0.4, None, "force trim proportional gain", min=0.0, tunable=True)
     force_trim_band: float = param(5.0, "N", "force trim band: the integral fades out for errors beyond it, "
                                    "the proportional part saturates smoothly at kp times it", min=1e-6, tunable=True)
+    force_trim_deadband: float = param(0.25, "N", "force trim dead band: the integral fades out for errors below "
+                                       "it (the seal's stiction)", min=0.0, tunable=True)
     force_filter_time: float = param(0.002, "s", "time constant of each of the two low-pass stages on the "
                                      "measured force (force trim)", min=0.0, tunable=True)
     trim_limit: float = param(20.0, "N", "bound on the force trim's integral", min=0.0, tunable=True)
@@ -115,20 +164,55 @@ class PlannerParams:
         return []
 
 
+def follow(target: float, target_prev: float, rate: float, shaped: float, shaped_rate: float, rate_limit: float,
+           time_constant: float, T: float) -> tuple[float, float]:
+    """One sample of the reference shaper (the module's docstring gives the law).
+
+    Parameters
+    ----------
+    target, target_prev : float
+        The reference now and one sample before [N].
+    rate : float
+        The reference's rate, its feedforward [N/s].
+    shaped, shaped_rate : float
+        The shaped value and its rate after the previous sample [N, N/s].
+    rate_limit : float
+        Bound on the shaped rate, ``R`` [N/s].
+    time_constant : float
+        Time constant of the approach, ``tau_s``; the acceleration is bounded by ``R/tau_s`` [s].
+    T : float
+        Period [s].
+
+    Returns
+    -------
+    tuple of float
+        The shaped value and its rate after this sample [N, N/s].
+    """
+    behind = target_prev - shaped
+    a = rate_limit * T / time_constant
+    if abs(behind) <= a * T and -rate_limit <= rate <= rate_limit and -a <= rate - shaped_rate <= a:
+        return target, rate
+    feedforward = min(max(rate, -rate_limit), rate_limit)
+    wanted = min(max(feedforward + behind / (time_constant + T), -rate_limit), rate_limit)
+    shaped_rate = shaped_rate + min(max(wanted - shaped_rate, -a), a)
+    return shaped + T * shaped_rate, shaped_rate
+
+
 class ForcePlanner:
     """Plans the desired pressure for a desired contact force.
 
     Parameters
     ----------
     params : PlannerParams, optional
-        Masses, friction, lead, limits and force trim.
+        Masses, friction, lead, limits, reference shaper and force trim.
     inverse : hysteresis model, optional
-        Force -> pressure model with ``reset``/``step``/``get_state``/``set_state``;
+        Force -> pressure model with ``restart``/``rest_at``/``step``/``get_state``/``set_state``;
         the static line of the default cylinder if omitted.
     """
 
-    _state_fields = ("trim", "integral", "force_filtered", "force_filtered2", "direction_play", "force_ref_prev",
-                     "cylinder_force_ref", "pressure_ref")
+    _state_fields = ("trim", "integral", "error_filtered", "error_filtered2", "direction_play", "force_ref_prev",
+                     "shaped", "shaped_rate", "target_prev", "planned", "planned_rate", "cylinder_force_ref",
+                     "pressure_ref")
 
     def __init__(self, params: PlannerParams | None = None, inverse=None):
         self.params = params if params is not None else PlannerParams()
@@ -147,13 +231,26 @@ class ForcePlanner:
         return force_ref - P.mass * P.g * cos_angle + P.friction_estimate
 
     def reset(self) -> None:
-        """Forget the trim, the filters and the model's history (they restart from the next inputs)."""
+        """Forget every memory; the next :meth:`step` starts from the plant's state (:meth:`start`)."""
         self.started = False
-        self.trim = self.integral = 0.0
-        self.force_filtered = self.force_filtered2 = self.direction_play = self.force_ref_prev = 0.0
+        for f in self._state_fields[:-2]:
+            setattr(self, f, 0.0)
         self.inverse.restart()
 
-    def step(self, force_ref: float, angle: float, force: float, T: float) -> float:
+    def start(self, angle: float, force: float, pressure: float) -> None:
+        """Every memory as if the plant had rested at ``force`` [N] and ``pressure`` [bar] at ``angle`` [rad] forever.
+
+        The followers, the lead's previous reference and the guide friction's play at the
+        measured force, the trim at 0, and the inverse at rest at the rod force that balances
+        the measured force, with the play memory whose output is the measured pressure.
+        """
+        self.shaped = self.planned = self.target_prev = self.force_ref_prev = self.direction_play = force
+        self.shaped_rate = self.planned_rate = 0.0
+        self.error_filtered = self.error_filtered2 = self.trim = self.integral = 0.0
+        self.inverse.rest_at(self.cylinder_force_for(force, angle), pressure)
+        self.started = True
+
+    def step(self, force_ref: float, angle: float, force: float, pressure: float, T: float) -> float:
         """One planner period.
 
         Parameters
@@ -163,7 +260,9 @@ class ForcePlanner:
         angle : float
             Angle between the tool axis and gravity [rad].
         force : float
-            Measured contact force [N]; used only by the force trim.
+            Measured contact force [N]: the start and the force trim.
+        pressure : float
+            Measured pressure [bar]: the start only.
         T : float
             Period [s].
 
@@ -174,30 +273,34 @@ class ForcePlanner:
         """
         P = self.params
         if not self.started:
-            self.force_filtered = self.force_filtered2 = force
-            self.force_ref_prev = force_ref
-            # the motion the reference asks of the measured force: play output so that x = clamp((F_ref - F)/r)
-            x0 = min(max((force_ref - force) / P.friction_band, -1.0), 1.0)
-            self.direction_play = force_ref - P.friction_band * x0
-            self.started = True
-        lead = min(max(P.lead_time * (force_ref - self.force_ref_prev) / T, -P.lead_limit), P.lead_limit)
-        self.force_ref_prev = force_ref
-        self.direction_play = play(force_ref, self.direction_play, P.friction_band)
-        x = (force_ref - self.direction_play) / P.friction_band
+            self.start(angle, force, pressure)
+        R, tau = P.force_rate_limit, P.force_time_constant
+        rate = (force_ref - self.force_ref_prev) / T
+        lead = min(max(P.lead_time * rate, -P.lead_limit), P.lead_limit)
+        self.shaped, self.shaped_rate = follow(force_ref, self.force_ref_prev, rate, self.shaped, self.shaped_rate,
+                                               R, tau, T)
+        target = force_ref + lead
+        self.planned, self.planned_rate = follow(target, self.target_prev, rate, self.planned, self.planned_rate,
+                                                 R, tau, T)
+        self.force_ref_prev, self.target_prev = force_ref, target
+        self.direction_play = play(self.shaped, self.direction_play, P.friction_band)
+        x = (self.shaped - self.direction_play) / P.friction_band
         direction = x * (1.5 - 0.5 * x * x)  # smoothstep: the turn-over starts and ends at zero rate
         c = T / (P.force_filter_time + T)
-        self.force_filtered += c * (force - self.force_filtered)
-        self.force_filtered2 += c * (self.force_filtered - self.force_filtered2)
-        band = P.force_trim_band
-        error = force_ref - self.force_filtered2
-        x = error / band
-        if P.force_trim_gain > 0.0:
-            weight = 1.0 / ((1.0 + x * x) * (1.0 + x * x))
-            integral = self.integral + T * P.force_trim_gain * weight * error
-            self.integral = min(max(integral, -P.trim_limit), P.trim_limit)
-        self.trim = self.integral + P.force_trim_kp * band * math.tanh(x)
-        self.cylinder_force_ref = (self.cylinder_force_for(force_ref, angle) + P.guide_friction * direction
-                                   + lead + self.trim)
+        self.error_filtered += c * (self.shaped - force - self.error_filtered)
+        self.error_filtered2 += c * (self.error_filtered - self.error_filtered2)
+        if P.force_trim:
+            error, band, dead = self.error_filtered2, P.force_trim_band, P.force_trim_deadband
+            x = error / band
+            if P.force_trim_gain > 0.0 and abs(error) > dead and error * (force_ref - self.shaped) <= 0.0:
+                weight = (1.0 - (dead / error) * (dead / error)) / ((1.0 + x * x) * (1.0 + x * x))
+                integral = self.integral + T * P.force_trim_gain * weight * error
+                self.integral = min(max(integral, -P.trim_limit), P.trim_limit)
+            self.trim = self.integral + P.force_trim_kp * band * math.tanh(x)
+        else:
+            self.trim = 0.0
+        self.cylinder_force_ref = (self.cylinder_force_for(self.planned, angle) + P.guide_friction * direction
+                                   + self.trim)
         p = self.inverse.step(self.cylinder_force_ref)
         self.pressure_ref = min(max(p, P.p_min), P.p_max)
         return self.pressure_ref

@@ -39,7 +39,7 @@ class GrindingController(SpecSlave):
         """Outputs before the first step: the plan for the current inputs and the holding voltage."""
         m, r = self.model, self.r
         saved = m.planner.get_state()
-        m.planner.step(r[_FORCE_REF], r[_ANGLE], r[_FORCE], m.period)
+        m.planner.step(r[_FORCE_REF], r[_ANGLE], r[_FORCE], r[_PRESSURE], m.period)
         r[_PRESSURE_REF], r[_CYLINDER_FORCE_REF] = m.pressure_ref, m.cylinder_force_ref
         m.planner.set_state(saved)
         p = m.tracker.params
