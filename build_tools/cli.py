@@ -19,8 +19,6 @@ from grindfmu.build_tools.cosim.system import CONTROLLER, PLANT
 from grindfmu.build_tools.errors import DataError, GrindfmuError
 from grindfmu.build_tools.experiments.cases import CASES
 from grindfmu.build_tools.experiments.run import (
-    DEFAULT_PLANNER_CHOICE,
-    FORCE_TRIM,
     PLANNERS,
     SENSOR_NOISE,
     SimulationSettings,
@@ -199,9 +197,17 @@ def cmd_info(args: argparse.Namespace) -> int:
     from fmpy import read_model_description
     from fmpy.util import fmu_info
     path = readable_fmu(args.fmu)
+    try:
+        description = read_model_description(str(path))  # validates it against the schema
+    except Exception as exc:  # fmpy raises its ValidationError, or lxml's and the zip's errors
+        from grindfmu.modeldescription import fmu_problems
+        problems = fmu_problems(path) or [" ".join(str(exc).split())]
+        raise DataError(f"{path}: not a valid FMU: {problems[0]}"
+                        + (f" (and {len(problems) - 1} more: grindfmu validate lists them)" if len(problems) > 1
+                           else "")) from None
     print(fmu_info(str(path)).rstrip())
     header = ("name", "type", "unit", "start", "min", "max", "items")
-    rows = parameter_rows(read_model_description(str(path)))
+    rows = parameter_rows(description)
     widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
     print("\nParameters\n")
     print("  " + "  ".join(h.ljust(w) for h, w in zip(header, widths)) + "  description")
@@ -210,16 +216,20 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+#: controller parameters that ``run`` sets by an option of their own (it names the output files): name -> (what, option)
+OPTION_OF = {"tracker": ("tracker", "--tracker"), "planner_model": ("planner", "--planner"),
+             "paper_configuration": ("paper's configuration", "--paper")}
+
+
 def assignments(texts: list[str]) -> tuple[dict, dict]:
     """The ``--set NAME=VALUE`` values, checked against the spec: (controller values, plant values)."""
     from grindfmu.build_tools.cosim.parameters import parse_assignment
     values: dict[str, dict] = {CONTROLLER: {}, PLANT: {}}
     for text in texts:
         component, name, value = parse_assignment(text)
-        if component == CONTROLLER and name in ("tracker", "planner_model"):
-            option = "--tracker" if name == "tracker" else "--planner"
-            raise DataError(f"--set {text}: choose the {name.split('_')[0]} with {option}, which also names the "
-                            "output files")
+        if component == CONTROLLER and name in OPTION_OF:
+            what, option = OPTION_OF[name]
+            raise DataError(f"--set {text}: choose the {what} with {option}, which also names the output files")
         values[component][name] = value
     return values[CONTROLLER], values[PLANT]
 
@@ -234,7 +244,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.sensor_noise:
         plant_values.update(SENSOR_NOISE)
     plant_values.update(set_plant)
-    result = run_case(case, args.tracker, settings, planner=args.planner, force_trim=args.force_trim,
+    result = run_case(case, args.tracker, settings, planner=args.planner, paper=args.paper or None,
                       controller_values=controller_values, plant_values=plant_values, progress=not args.quiet)
     print(f"{result.title} ({args.engine} engine, step {args.step:g} s)")
     print(format_metrics(result.metrics))
@@ -261,7 +271,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     result = tune_all(workers=args.workers, progress=not args.quiet, passes=args.passes,
                       log=lambda line: print(line, flush=True))
     shipped = defaults()
-    for key in ("pd", "pid", "psmc", "lead_time", "force_trim"):
+    for key in ("pd", "pid", "psmc", "lead_time", "force_trim", "shaper"):
         print(f"{key:<11} tuned {json.dumps(result[key], sort_keys=True)}")
         print(f"{'':<11} shipped {json.dumps(shipped[key], sort_keys=True)}")
     if args.out:
@@ -394,6 +404,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+#: the controller FMU's start values and spec: the defaults of the options that set them
+START = MODELS[CONTROLLER].start_values()
+SPEC = MODELS[CONTROLLER].spec
 FMU_DIR_HELP = ("prebuilt FMUs (grindfmu build --out DIR), run as they are and never rebuilt; default: grindfmu's "
                 "cache, rebuilt there when stale ($GRINDFMU_CACHE, else ~/.cache/grindfmu)")
 
@@ -409,12 +422,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--input", metavar="CSV", help="experiment inputs from a CSV with a time column "
                      "(force_ref, angle, surface_offset, disturbance_force, valve_disturbance; no other column); "
                      "replaces --case")
-    run.add_argument("--tracker", choices=TRACKERS, default="psmc", help="pressure tracker")
+    run.add_argument("--tracker", choices=TRACKERS, default=None,
+                     help=f"pressure tracker (default: the FMU's start value, {TRACKERS[START['tracker']]})")
     run.add_argument("--stop", type=positive_float, default=None,
                      help="simulated time [s], at least 10 controller periods (default: the case's)")
-    run.add_argument("--step", type=positive_float, default=1e-3,
+    run.add_argument("--step", type=positive_float, default=SPEC.step_size,
                      help="communication step [s]: a positive multiple n of the controller period T, which runs "
-                          "n samples per step")
+                          "n samples per step (default: the FMUs' default experiment, %(default)s)")
     run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      help="set an FMU parameter by its FMI name, checked against its type, unit and bounds "
                           "(repeatable; plant.NAME or controller.NAME where both FMUs have it; a Real may carry "
@@ -423,13 +437,17 @@ def build_parser() -> argparse.ArgumentParser:
                      help="fmu: co-simulate the two FMUs with fmpy; python: the plain-Python closed loop")
     run.add_argument("--fmu-dir", metavar="DIR", help=FMU_DIR_HELP)
     run.add_argument("--out", default="out", help="folder for the CSV and the PNG, named "
-                     "CASE_TRACKER_PLANNER[_trim][_noise][_set-HASH]")
-    run.add_argument("--planner", default=DEFAULT_PLANNER_CHOICE, metavar="{" + ",".join(PLANNERS) + ",FILE.json}",
-                     help="drnn-pi: the identified model the FMU ships, the paper's planner; static: the line "
-                          "p = (F + F_0)/A; or a model JSON from grindfmu identify")
-    run.add_argument("--force-trim", action="store_true",
-                     help="close a PI loop on the measured contact force: " + ", ".join(
-                         f"{k} = {v:g}" for k, v in FORCE_TRIM.items()) + " (default: off, open loop)")
+                     "CASE_ENGINE_TRACKER_PLANNER[_notrim][_noise][_set-HASH], PLANNER the planner file's stem "
+                     "(static: the static line; a file given by its path adds a digest of it)")
+    run.add_argument("--planner", default=None, metavar="{" + ",".join(PLANNERS) + ",FILE.json}",
+                     help=f'drnn-pi: the identified model every controller FMU ships (planner_model = '
+                          f'"{PLANNERS["drnn-pi"]}"), the paper\'s planner; static: the line p = (F + F_0)/A; or a '
+                          f'model JSON from grindfmu identify (default: the FMU\'s start value, '
+                          f'"{START["planner_model"]}")')
+    run.add_argument("--paper", action="store_true",
+                     help="the paper's exact configuration (paper_configuration = true): the reference planned as it "
+                          "comes, not shaped, and the force trim off (default: the FMU's start values, the "
+                          "recommended configuration)")
     run.add_argument("--plant-params", metavar="JSON", help="a JSON object file of plant parameters by FMI "
                      "name (e.g. a plant variant), set on the plant in both engines")
     run.add_argument("--sensor-noise", action="store_true",
@@ -444,7 +462,7 @@ def build_parser() -> argparse.ArgumentParser:
     exp = sub.add_parser("experiments", help="run the 5 cases with every tracker (and the trim, noise, static "
                          "planner and plant-variant rows) and write OUT/report.md")
     exp.add_argument("--out", default="out/experiments", help="folder for report.md, its CSVs and figures")
-    exp.add_argument("--step", type=positive_float, default=1e-3,
+    exp.add_argument("--step", type=positive_float, default=SPEC.step_size,
                      help="communication step [s], a multiple of the controller period")
     exp.add_argument("--engine", choices=["fmu", "python"], default="fmu",
                      help="fmu: the FMUs under fmpy; python: the plain-Python closed loop")
@@ -468,8 +486,8 @@ def build_parser() -> argparse.ArgumentParser:
                            + " and ".join(f"{e.name}.fmu" for e in MODELS.values()))
     build.add_argument("--out", default="out/fmus", help="folder for the FMUs")
     build.add_argument("--planner", metavar="JSON", help="an identified hysteresis model (grindfmu identify) "
-                       "to ship in the controller and select (default: the static line, with the default "
-                       "dRNN-PI shipped as drnn_pi.json)")
+                       "to ship in the controller and select (default: the dRNN-PI every controller FMU ships, "
+                       f"planner_model = \"{START['planner_model']}\")")
     build.add_argument("--runtime", choices=RUNTIMES, default="python",
                        help="python: Python-backed FMUs on the embedded-Python runtime; "
                             "c: their C-source twins (both compiled with gcc)")
@@ -513,8 +531,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     ssp = sub.add_parser("ssp", help="write an SSP 1.0 package of the closed loop on the 40 N step (both FMUs inside)")
     ssp.add_argument("--out", default="out/loop.ssp", help="the .ssp file")
-    ssp.add_argument("--stop", type=positive_float, default=2.0, help="default experiment stop time [s]")
-    ssp.add_argument("--step", type=positive_float, default=1e-3, help="communication step [s]")
+    ssp.add_argument("--stop", type=positive_float, default=SPEC.stop_time, help="default experiment stop time [s]")
+    ssp.add_argument("--step", type=positive_float, default=SPEC.step_size, help="communication step [s]")
     ssp.add_argument("--fmu-dir", metavar="DIR", help=FMU_DIR_HELP)
     ssp.add_argument("--fmi-version", type=int, choices=[2, 3], default=2, help="FMI version of the FMUs inside")
     ssp.set_defaults(func=cmd_ssp)

@@ -12,9 +12,8 @@ generated text:
 * a **block**, on lines of its own between ``<!-- generated:NAME -->`` and ``<!-- end:NAME -->``,
   written by ``BLOCKS[NAME]``; each block stands in one page, once;
 * a **value** inside a sentence, ``<!--v:NAME-->TEXT<!--/v-->``, written by :func:`value`:
-  ``controller.X`` and ``plant.X`` are the FMU's start value of ``X``, ``trim.X`` the value
-  ``--force-trim`` sets; ``@ms`` after the name gives it in milliseconds, ``@pct`` in percent; the
-  other names are the keys of :data:`VALUES`.
+  ``controller.X`` and ``plant.X`` are the FMU's start value of ``X``; ``@ms`` after the name gives
+  it in milliseconds, ``@pct`` in percent; the other names are the keys of :data:`VALUES`.
 
 Where the figures come from: the spec and the code's constants; the recorded runs of
 ``build_tools/data/`` (``experiments_summary.json`` from ``grindfmu experiments``, the shipped studies'
@@ -240,10 +239,17 @@ def experiment2_findings(summary: dict[str, dict]) -> str:
     variants = sorted({k.split("/")[1] for k in summary if "/" in k and k.split("/")[1].startswith("variant ")
                        and "trim" not in k})
     no_angle, tilt_on = m("tilt", "psmc no angle"), m("tilt", "psmc")
+    fmu = m("step", "psmc + trim")
     out = "\n".join(lines) + "\n\n" + "\n".join([
+        f"- **At the FMU's start values** (the reference shaped, the trim on) the PSMC's step overshoots by "
+        f"{fmu['pressure_overshoot_pct']:.2f} % in pressure and {fmu['force_overshoot_pct']:.2f} % in force and ends "
+        f"{abs(fmu['steady_state_force_error_N']):.2f} N from {step_force:g} N; its force rises (10–90 %) in "
+        f"{_ms(fmu['rise_time_s'])}, the price of the shaped reference (the paper's unshaped step: "
+        f"{_ms(m('step', 'psmc')['rise_time_s'])}).",
         f"- **The PID** sticks at {step_force - m('step', 'pid')['steady_state_force_error_N']:.0f} N after its "
         "overshoot (seal friction).",
-        f"- **The force trim** (`--force-trim`) brings the max abs force error of cases 3 and 4 from {err(c[0])} and "
+        f"- **The force trim** (on at the FMU's start values; the table is the paper's configuration, "
+        f"`paper_configuration = true`) brings the max abs force error of cases 3 and 4 from {err(c[0])} and "
         f"{err(u[0])} N to {err(c[1])} and {err(u[1])} N, with the voltage's total variation {tv(c[1], c[0])} and "
         f"{tv(u[1], u[0])}; with the sensor noise from {err(c[2])} and {err(u[2])} N to {err(c[3])} and "
         f"{err(u[3])} N, {tv(c[3], c[2])} and {tv(u[3], u[2])}. After the valve sag the force stays "
@@ -314,8 +320,8 @@ def classic_psmc(summary: dict[str, dict]) -> str:
 
 
 def readme_step(summary: dict[str, dict]) -> str:
-    """The README's caption of its figure: the recorded step's metrics."""
-    s = summary["step/psmc"]
+    """The README's caption of its figure: the recorded step's metrics at the FMU's start values (the trim on)."""
+    s = summary["step/psmc + trim"]
     return (f"Recorded (`grindfmu experiments`, fmu engine): pressure overshoot {s['pressure_overshoot_pct']:.2f} %, "
             f"force overshoot {s['force_overshoot_pct']:.2f} %,\nforce rise (10–90 %) "
             f"{s['rise_time_s'] * 1e3:.0f} ms, steady-state force error {s['steady_state_force_error_N']:.2f} N.\n")
@@ -400,18 +406,19 @@ def study_files() -> str:
     """What the two shipped sweep files declare: their parameters, laws, grid and runs."""
     robust, gain = _study_files()
     robust_file, gain_file = STUDY_RESULTS
+    (robust_tracker, *_), (_, gain_planner, gain_trim) = robust.configuration(), gain.configuration()
     t = robustness_tolerance(robust)
     names = ", ".join(f"`{p.name.split('.', 1)[1]}`" for p in robust.parameters)
     axes = " × ".join(str(len(p.values)) for p in gain.grid)
     grid_names = " × ".join(f"`{p.name.split('.', 1)[1]}`" for p in gain.grid)
     return "\n".join([
-        f"- `examples/{robust_file}`: the default {robust.tracker.upper()} on the {robust.cases[0]} case, "
+        f"- `examples/{robust_file}`: the default {robust_tracker.upper()} on the {robust.cases[0]} case, "
         f"{robust.samples} samples of {len(robust.parameters)} plant",
         f"  parameters drawn uniformly within ±{t * 100:g} % of their defaults:",
         f"  {names};",
         f"- `examples/{gain_file}`: a {axes} grid of the 2-DOF PSMC's {grid_names}, each point run on "
         + " and on ".join(f"the {c}" for c in gain.cases) + ",",
-        f"  with the {gain.planner} planner and the force trim " + ("on." if gain.force_trim else "off.")]) + "\n"
+        f"  with the {gain_planner} planner and the force trim " + ("on." if gain_trim else "off.")]) + "\n"
 
 
 def studies_findings(results: dict[str, list[dict]]) -> str:
@@ -472,9 +479,9 @@ def studies_findings(results: dict[str, list[dict]]) -> str:
         "  cylinder whose area and preload are not known, the force must be fed back (the force trim).",
         f"- **Gain map.** {g_pass['all limits']} of {len(grid)} points meet both limits (force overshoot ≤ "
         f"{g_over:g} %, chirp error ≤ {g_chirp:g} N,",
-        f"  with the trim on). The defaults (`lambda` = {lam * 1e3:g} ms, `kp` = {kp:g}) give "
-        f"{d['step.force_overshoot_pct']:.1f} % force overshoot",
-        f"  (the trim's integral at the end of the rise), a {d['step.rise_time_s'] * 1e3:.0f} ms rise and "
+        f"  at the FMU's start values). The defaults (`lambda` = {lam * 1e3:g} ms, `kp` = {kp:g}) give "
+        f"{d['step.force_overshoot_pct']:.1f} % force overshoot,",
+        f"  a {d['step.rise_time_s'] * 1e3:.0f} ms rise and "
         f"{d['chirp.max_abs_force_error_N']:.1f} N on the chirp. With",
         f"  `lambda` = {lambdas[0] * 1e3:g} ms the step overshoots by {over.min():.1f} to {over.max():.1f} %; with "
         f"{lambdas[-1] * 1e3:g} ms it rises in {rise.min():.0f} to {rise.max():.0f} ms.",
@@ -531,14 +538,14 @@ SMOOTH_CASES = ("chirp", "multisine", "tilt")
 def quick_runs() -> dict:
     """The short runs a few figures of the docs come from (plain-Python loop, bit for bit the FMUs' series).
 
-    ``valve k``: the 40 N step on a valve ``k`` % more sensitive than the controller's ``valve_gain``;
-    ``CASE``: the smooth cases with the default PSMC.
+    ``valve k``: the 40 N step on a valve ``k`` % more sensitive than the controller's ``valve_gain``, in the
+    paper's configuration (that of the findings' table); ``CASE``: the smooth cases at the FMU's start values.
     """
     from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
     from grindfmu.fmu_src.plant.model import PlantParams
     settings = SimulationSettings(engine="python")
-    runs = {f"valve {k}": run_case("step", "psmc", settings, plant_values={"a": PlantParams().a * (1 + k / 100)})
-            for k in SENSITIVE_VALVES}
+    runs = {f"valve {k}": run_case("step", "psmc", settings, paper=True,
+                                   plant_values={"a": PlantParams().a * (1 + k / 100)}) for k in SENSITIVE_VALVES}
     runs.update({case: run_case(case, "psmc", settings) for case in SMOOTH_CASES})
     return runs
 
@@ -594,51 +601,57 @@ def connections() -> str:
 
 
 def switches() -> str:
-    """The switches of the controller: the FMU's start value, what ``grindfmu run`` sets, what each changes."""
-    from grindfmu.build_tools.experiments.run import DEFAULT_PLANNER_CHOICE, FORCE_TRIM, PLANNERS, SENSOR_NOISE
+    """The switches of the controller and the plant: the FMU's start value, how ``grindfmu run`` changes it, and what
+    it does."""
+    from grindfmu.build_tools.experiments.run import PAPER, PLANNERS, SENSOR_NOISE
     from grindfmu.fmu_src.registry import SPECS
     variables = {prefix: {v.name: v for v in SPECS[model].variables}
                  for prefix, model in (("controller", "GrindingController"), ("plant", "PneumaticPlant"))}
 
+    def literal(v, value):
+        if v.type == "Enumeration":
+            return f"`{v.enum[value]}`"
+        if v.type == "String":
+            return f'`"{value}"`'
+        return f"`{str(value).lower() if v.type == 'Boolean' else f'{value:g}'}`"
+
     def start(prefix, name):
         v = variables[prefix][name]
-        if v.type == "Enumeration":
-            return f"`{v.enum[v.start]}`"
-        if v.type == "String":
-            return f'`"{v.start}"`'
-        return f"`{str(v.start).lower() if v.type == 'Boolean' else f'{v.start:g}'}`"
+        return literal(v, v.start)
 
     def enum(prefix, name, index):
         return f"`{variables[prefix][name].enum[index]}`"
-    planner = PLANNERS[DEFAULT_PLANNER_CHOICE]
+    (switch, paper), = PAPER.items()
     rows = [("`controller.planner_model`", start("controller", "planner_model"),
-             f'`"{planner}"`' + (" (`--planner static`: `\"\"`)" if planner else ""),
-             "the inverse hysteresis model: `\"\"` is the static line p = (F + F_0)/A, `\"drnn_pi.json\"` the "
-             "shipped dRNN-PI, the paper's planner")]
-    rows += [(", ".join(f"`controller.{k}`" for k in FORCE_TRIM), ", ".join(start("controller", k) for k in FORCE_TRIM),
-              ", ".join(f"`{v:g}`" for v in FORCE_TRIM.values()) + " with `--force-trim`",
-              "the force trim: a PI loop on the measured contact force (both gains 0: open loop in force)")]
-    rows += [("`controller.tracker`", start("controller", "tracker"), "`--tracker`",
-              "the pressure tracker: " + ", ".join(f"`{e}`" for e in variables["controller"]["tracker"].enum)),
-             ("`controller.angle_compensation`", start("controller", "angle_compensation"), "the same",
-              "plan gravity at the input `angle` (off: as if the tool pointed down)")]
-    rows += [(f"`plant.{k}`", start("plant", k), f"{enum('plant', k, v)} with `--sensor-noise`",
+             f'`--planner static` (`"{PLANNERS["static"]}"`), `--planner FILE.json`',
+             f'the inverse hysteresis model: `"{PLANNERS["drnn-pi"]}"` is the shipped dRNN-PI, the paper\'s planner, '
+             '`""` the static line p = (F + F_0)/A'),
+            (f"`controller.{switch}`", start("controller", switch),
+             f"`--paper` ({literal(variables['controller'][switch], paper)})",
+             "the paper's exact configuration: the reference planned as it comes (not shaped) and the force trim "
+             "off, open loop in force; by default the reference is shaped and the trim, a PI loop on the measured "
+             "contact force, runs with the tuned gains of its `force_trim_*` parameters"),
+            ("`controller.tracker`", start("controller", "tracker"), "`--tracker`",
+             "the pressure tracker: " + ", ".join(f"`{e}`" for e in variables["controller"]["tracker"].enum)),
+            ("`controller.angle_compensation`", start("controller", "angle_compensation"),
+             "`--set angle_compensation=false`",
+             "plan gravity at the input `angle` (off: as if the tool pointed down)")]
+    rows += [(f"`plant.{k}`", start("plant", k), f"`--sensor-noise` ({enum('plant', k, v)})",
               "Gaussian noise on the measured `pressure` and `force`") for k, v in SENSOR_NOISE.items()]
-    rows += [("`plant.contact_mode`", start("plant", "contact_mode"), "the same (`grindfmu record`: "
+    rows += [("`plant.contact_mode`", start("plant", "contact_mode"), "(`grindfmu record`: "
               f"{enum('plant', 'contact_mode', 1)})", "a compliant workpiece, or the stiff load cell of the "
               "identification bench"),
-             ("`plant.equilibrium_start`", start("plant", "equilibrium_start"), "the same",
+             ("`plant.equilibrium_start`", start("plant", "equilibrium_start"), "`--set plant.equilibrium_start=false`",
               "start at rest touching the work with zero force (off: at `initial_pressure`)")]
-    lines = ["| parameter | FMU start value | `grindfmu run` | what it changes |", "|---|---|---|---|"]
+    lines = ["| parameter | FMU start value | in `grindfmu run` | what it changes |", "|---|---|---|---|"]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     return "\n".join(lines) + "\n"
 
 
-def recommended_start_values() -> dict[str, dict[str, object]]:
-    """Component -> the start values that make the FMUs the paper's controller with the force trim:
-    what ``grindfmu run --force-trim`` sets."""
-    from grindfmu.build_tools.experiments.run import DEFAULT_PLANNER_CHOICE, FORCE_TRIM, PLANNERS
-    return {"controller": {"planner_model": PLANNERS[DEFAULT_PLANNER_CHOICE], **FORCE_TRIM}, "plant": {}}
+def paper_start_values() -> dict[str, dict[str, object]]:
+    """Component -> the start values that change the FMUs into the paper's exact configuration."""
+    from grindfmu.build_tools.experiments.run import PAPER
+    return {"controller": dict(PAPER), "plant": {}}
 
 
 def _python(value) -> str:
@@ -646,14 +659,9 @@ def _python(value) -> str:
     return json.dumps(value) if isinstance(value, str) else repr(value)
 
 
-def _python_dict(values: dict, indent: str) -> str:
-    items = [f"{indent}    {json.dumps(k)}: {_python(v)}," for k, v in values.items()]
-    return "{\n" + "\n".join(items) + f"\n{indent}}}" if items else "{}"
-
-
 def fmpy_master() -> str:
-    """A complete FMU2Slave master of the two FMUs on the 40 N step, at the recommended start values."""
-    start = recommended_start_values()
+    """A complete FMU2Slave master of the two FMUs on the 40 N step, at the FMUs' start values."""
+    paper = "{" + ", ".join(f'"{k}": {_python(v)}' for k, v in paper_start_values()["controller"].items()) + "}"
     body = f'''```python
 import shutil
 
@@ -662,10 +670,9 @@ from fmpy.fmi2 import FMU2Slave
 
 FMU_DIR = "out/fmus"  # grindfmu build --out out/fmus
 STEP, STOP = 1e-3, 2.0  # communication step (a multiple of the controller's T) and stop time [s]
-START = {{  # start values by component: the dRNN-PI planner and the force trim
-    "controller": {_python_dict(start["controller"], "    ")},
-    "plant": {_python_dict(start["plant"], "    ")},
-}}
+# start values to change by component, set before initialization; the FMUs' own are the recommended
+# configuration, and {{"controller": {paper}}} is the paper's exact one
+START = {{"controller": {{}}, "plant": {{}}}}
 
 
 def open_fmu(model, component):
@@ -717,7 +724,7 @@ for fmu in (controller, plant):
 
 
 def omsimulator_script() -> str:
-    """The same closed loop in OMSimulator's Python API, at the recommended start values (not run here)."""
+    """The same closed loop in OMSimulator's Python API, at the FMUs' start values (not run here)."""
     from grindfmu.build_tools.cosim.system import COMPONENTS, CONNECTIONS
     setters = {str: "setString", bool: "setBoolean", int: "setInteger", float: "setReal"}
     lines = ["```python", "from OMSimulator import OMSimulator", "", "oms = OMSimulator()",
@@ -727,8 +734,8 @@ def omsimulator_script() -> str:
               f'"loop.root.{x.target}.{x.target_variable}")' for x in CONNECTIONS]
     lines += ['oms.setFixedStepSize("loop.root", 1e-3)', 'oms.setStopTime("loop", 2.0)',
               'oms.setResultFile("loop", "loop.mat")', 'oms.instantiate("loop")']
-    lines += [f'oms.{setters[type(v)]}("loop.root.{c}.{k}", {_python(v)})'
-              for c, values in recommended_start_values().items() for k, v in values.items()]
+    lines += [f'# oms.{setters[type(v)]}("loop.root.{c}.{k}", {_python(v)})  # the paper\'s configuration'
+              for c, values in paper_start_values().items() for k, v in values.items()]
     lines += ['oms.initialize("loop")',
               'oms.setReal("loop.root.controller.force_ref", 40.0)  # the step, after initialization',
               'oms.simulate("loop")', 'oms.terminate("loop")', 'oms.delete("loop")', "```"]
@@ -741,41 +748,36 @@ REFERENCE_SHAPES = {
     "40 N from t = 0": lambda t: 40.0,
     "0.2 s ramp from t = 0": lambda t: 40.0 * min(max(t, 0.0) / 0.2, 1.0),
 }
+#: the configurations of :func:`reference_shapes`: name -> (label, controller start values over the FMU's)
+REFERENCE_CONFIGS = {"fmu": "the FMU's start values (`grindfmu run`'s defaults)", "paper": "the paper's configuration"}
 
 
 @functools.cache
 def reference_runs() -> dict[tuple[str, str], float]:
     """(configuration, reference) -> the contact force at the end of a 2 s run [N] (plain-Python loop).
 
-    The configurations: the FMU's start values; ``grindfmu run``'s defaults; and with ``--force-trim``.
+    The configurations: the FMU's start values; the paper's (the force trim off).
     """
     from grindfmu.build_tools.experiments.cases import Case
     from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
-    starts = start_values()["controller"]
     settings = SimulationSettings(engine="python")
-    fmu_start = {k: starts[k] for k in ("planner_model", *recommended_start_values()["controller"])}
-    configs = {"fmu": (False, fmu_start), "run": (False, {}), "trim": (True, {})}  #: (force trim, values)
+    configs = {"fmu": {}, "paper": paper_start_values()["controller"]}
     out = {}
-    for config, (trim, values) in configs.items():
+    for config, values in configs.items():
         for name, shape in REFERENCE_SHAPES.items():
-            run = run_case(Case(name, name, 2.0, shape), "psmc", settings, force_trim=trim, controller_values=values)
+            run = run_case(Case(name, name, 2.0, shape), settings=settings, controller_values=values)
             out[(config, name)] = run.series["force"][-1]
     return out
 
 
 def reference_shapes() -> str:
-    """The end of the 40 N step in three configurations and for three ways the reference arrives."""
-    from grindfmu.build_tools.experiments.run import FORCE_TRIM
-    starts = start_values()["controller"]
+    """The end of the 40 N step in two configurations and for three ways the reference arrives."""
     runs = reference_runs()
-    fmu = ", ".join([f'`planner_model = "{starts["planner_model"]}"`']
-                    + [f"`{k} = {starts[k]:g}`" for k in FORCE_TRIM])
-    rows = [("the FMU's start values (" + fmu + ")", "fmu"),
-            ("`grindfmu run`'s defaults (the dRNN-PI planner, the trim off)", "run"),
-            ("`grindfmu run --force-trim` (the dRNN-PI planner, the trim on)", "trim")]
+    paper = ", ".join(f"`{k} = {str(v).lower()}`" for k, v in paper_start_values()["controller"].items())
+    labels = {"fmu": REFERENCE_CONFIGS["fmu"], "paper": f"{REFERENCE_CONFIGS['paper']} ({paper})"}
     lines = ["| start values | " + " | ".join(REFERENCE_SHAPES) + " |", "|---" * (1 + len(REFERENCE_SHAPES)) + "|"]
     lines += [f"| {label} | " + " | ".join(f"{runs[(key, name)]:.2f} N" for name in REFERENCE_SHAPES) + " |"
-              for label, key in rows]
+              for key, label in labels.items()]
     return "\n".join(lines) + "\n"
 
 
@@ -853,8 +855,7 @@ def _retries() -> int:
     return inspect.signature(run_sweep).parameters["retries"].default
 
 
-#: value name -> its text, for the names that are not a start value (``controller.X``, ``plant.X``) or
-#: the trim (``trim.X``)
+#: value name -> its text, for the names that are not a start value (``controller.X``, ``plant.X``)
 VALUES: dict[str, Callable[[], str]] = {
     "valve.omega_n": lambda: f"{math.sqrt(_plant('c')):g}",
     "valve.zeta": lambda: f"{_plant('b') / (2 * math.sqrt(_plant('c'))):g}",
@@ -878,6 +879,9 @@ VALUES: dict[str, Callable[[], str]] = {
     "tuning.trim_error": lambda: _num(_tuning("TRIM_ERROR")),
     "tuning.trim_error_noise": lambda: _num(_tuning("TRIM_ERROR_NOISE")),
     "tuning.pid_kd_max": lambda: _num(max(_tuning("PSMC_GRID")["kd"])),
+    "tuning.step_pressure_pct": lambda: _num(_tuning("STEP_LIMITS")["pressure"]),
+    "tuning.step_force_pct": lambda: _num(_tuning("STEP_LIMITS")["force"]),
+    "tuning.shaper_plant_pct": lambda: _num(max(_tuning("SHAPER_PLANT_LIMITS").values())),
     **{f"tuning.limit.{k}": (lambda k=k: _num(_tuning("PSMC_LIMITS")[k]))
        for k in ("pressure_overshoot_pct", "corner_overshoot_pct", "force_overshoot_pct", "voltage_kick_V",
                  "rise_vs_pd", "pressure_recovery_time_s", "corner_rms_ratio")},
@@ -913,10 +917,10 @@ def value(name: str) -> str:
         text = VALUES[base]()
     elif prefix in ("controller", "plant"):
         start = start_values()[prefix][key]
-        text = _num(start * _SCALES[unit]) if isinstance(start, float) else str(start)
-    elif prefix == "trim":
-        from grindfmu.build_tools.experiments.run import FORCE_TRIM
-        text = _num(FORCE_TRIM[key] * _SCALES[unit])
+        if isinstance(start, bool):
+            text = str(start).lower()
+        else:
+            text = _num(start * _SCALES[unit]) if isinstance(start, float) else str(start)
     else:
         raise KeyError(f"unknown value {name!r}")
     return text

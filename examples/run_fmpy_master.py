@@ -8,7 +8,9 @@ the controller reads the plant's pressure and force at t_k and steps, then the p
 reads the new voltage and steps to t_k+1 (Gauss-Seidel). ``build_tools.cosim.master``
 does the same in full (every output recorded, every status checked).
 
-Run it with ``python examples/run_fmpy_master.py``; it builds the FMUs on first use.
+Run it with ``python -m grindfmu.examples.run_fmpy_master`` (it ships in the wheel; from a checkout
+``python examples/run_fmpy_master.py`` also works); it builds the FMUs on first use. The FMUs run at
+their start values, the recommended configuration (the shipped dRNN-PI planner and the force trim).
 """
 from __future__ import annotations
 

@@ -8,7 +8,9 @@ applies the parameter sets, and steps both FMUs in parallel (Jacobi) at integer
 nanoseconds. The final force agrees with our fmpy master; the transient differs by
 the extra step of delay.
 
-Needs ``pip install libcosimpy``. Run it with ``python examples/run_ssp_libcosim.py``.
+It needs libcosimpy, from the ``masters`` extra: ``pip install 'grindfmu[masters]'`` (from a
+checkout, ``pip install '.[masters]'``); without it, it stops with one line saying so. Run it
+with ``python -m grindfmu.examples.run_ssp_libcosim``.
 """
 from __future__ import annotations
 
@@ -42,6 +44,11 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, ssp_path:
         ``final_force_N``, ``max_pressure_bar``, ``samples`` and ``series`` (``time`` and
         ``component.output`` arrays, one sample per step after t = 0).
     """
+    try:
+        import libcosimpy  # noqa: F401  (build_tools.cosim.ssp imports its parts when it runs)
+    except ImportError:
+        raise SystemExit("run_ssp_libcosim needs libcosimpy, which the masters extra installs: "
+                         "pip install 'grindfmu[masters]'") from None
     fmus = fmus_for(fmu_dir)
     case = get_case("step")
     with tempfile.TemporaryDirectory(prefix="grindfmu_ssp_") as tmp:

@@ -11,7 +11,7 @@ input events (repeated time stamps), at which fmpy would cut a step short. Alway
 ``output_interval``: without it, fmpy picks the step from the default experiment and
 doubles it until there are at most 1000 steps.
 
-Run it with ``python examples/simulate_controller_with_csv.py``; it writes an example
+Run it with ``python -m grindfmu.examples.simulate_controller_with_csv``; it writes an example
 CSV (a pressure rising from 0.73 toward 1.9 bar, with sensor noise) when none is given.
 """
 from __future__ import annotations

@@ -6,7 +6,7 @@ Rows are not stored; running statistics are kept instead, so any memory growth
 is the FMUs' or the master's own. RSS is read from ``/proc/self/status`` after a
 warm-up of 10 s of simulated time and at the end.
 
-Run it with ``python examples/soak.py [seconds]``; CI runs 60 s of it.
+Run it with ``python -m grindfmu.examples.soak [seconds]``; CI runs 60 s of it.
 """
 from __future__ import annotations
 

@@ -202,14 +202,93 @@ def spec_problems(spec: ModelSpec, xml_bytes: bytes) -> list[str]:
     return _variable_problems(spec, root) + _structure_problems(spec, root)
 
 
+#: a shared library's first bytes, by the operating system of a platform folder
+_MAGIC = {"linux": (b"\x7fELF",), "windows": (b"MZ",), "darwin": (b"\xcf\xfa\xed\xfe", b"\xce\xfa\xed\xfe",
+                                                                   b"\xca\xfe\xba\xbe")}
+_SUFFIX = {"linux": ".so", "windows": ".dll", "darwin": ".dylib"}
+#: ELF e_machine of the architectures of FMI 3.0 platform tuples (and of FMI 2.0's linux32/linux64)
+_ELF_MACHINE = {"x86_64": 62, "x86": 3, "aarch64": 183, "aarch32": 40}
+
+
+def _platform(folder: str) -> tuple[str, str, int] | None:
+    """(operating system, architecture, bits) of a binaries/ folder name, FMI 2.0 or 3.0; None if unknown."""
+    fmi2 = {"linux64": ("linux", "x86_64", 64), "linux32": ("linux", "x86", 32), "win64": ("windows", "x86_64", 64),
+            "win32": ("windows", "x86", 32), "darwin64": ("darwin", "x86_64", 64), "darwin32": ("darwin", "x86", 32)}
+    if folder in fmi2:
+        return fmi2[folder]
+    arch, _, system = folder.partition("-")
+    if system in _MAGIC and arch in _ELF_MACHINE:
+        return system, arch, 32 if arch in ("x86", "aarch32") else 64
+    return None
+
+
+def binary_problems(files: dict[str, bytes], model_identifier: str) -> list[str]:
+    """Problems of an FMU's platform binaries: each ``binaries/<platform>/<model identifier>`` library must be one.
+
+    Parameters
+    ----------
+    files : dict
+        Path inside the FMU -> its first bytes (64 are enough), for every file under ``binaries/``.
+    model_identifier : str
+        The co-simulation model identifier of the model description.
+
+    Returns
+    -------
+    list of str
+        One message per binary that is not a shared library of its platform (wrong magic
+        number, an ELF file of another word size or machine, or not a shared object).
+    """
+    problems = []
+    for name, head in sorted(files.items()):
+        parts = name.split("/")
+        if len(parts) != 3 or parts[0] != "binaries" or not parts[2].startswith(model_identifier + "."):
+            continue
+        platform = _platform(parts[1])
+        if platform is None:
+            continue
+        system, arch, bits = platform
+        if parts[2] != model_identifier + _SUFFIX[system]:
+            continue
+        if not head.startswith(_MAGIC[system]):
+            problems.append(f"{name}: not a shared library for {parts[1]} (its first bytes are {head[:4]!r})")
+            continue
+        if system == "linux":
+            word, order = head[4:5], "little" if head[5:6] == b"\x01" else "big"
+            kind, machine = int.from_bytes(head[16:18], order), int.from_bytes(head[18:20], order)
+            if word != (b"\x02" if bits == 64 else b"\x01"):
+                problems.append(f"{name}: an ELF file of the wrong word size for {parts[1]}")
+            elif kind != 3:
+                problems.append(f"{name}: an ELF file but not a shared object (type {kind})")
+            elif machine != _ELF_MACHINE[arch]:
+                problems.append(f"{name}: an ELF shared object for machine {machine}, not {arch}")
+    return problems
+
+
+def _fmu_binaries(path: Path) -> dict[str, bytes]:
+    """Path inside the FMU -> first 64 bytes, for every file under binaries/ of an FMU file or folder."""
+    if path.is_dir():
+        return {f.relative_to(path).as_posix(): f.read_bytes()[:64] for f in (path / "binaries").rglob("*")
+                if f.is_file()}
+    with zipfile.ZipFile(path) as zf:
+        return {n: zf.open(n).read(64) for n in zf.namelist() if n.startswith("binaries/") and not n.endswith("/")}
+
+
+def _model_identifier(xml_bytes: bytes) -> str | None:
+    root, _ = _parse(xml_bytes)
+    element = None if root is None else root.find("CoSimulation")
+    return None if element is None else element.get("modelIdentifier")
+
+
 def fmu_problems(fmu_path: str | os.PathLike, *, spec: ModelSpec | None = None) -> list[str]:
-    """Every problem of an FMU's model description, in one list.
+    """Every problem of an FMU's model description and binaries, in one list.
 
     FMI 2.0 and 3.0 alike (the version is read from the document). First the XSD
     (:func:`schema_problems`, :func:`modeldescription.fmi3.schema_problems`); if that passes, fmpy's
     :func:`fmpy.validation.validate_fmu` (names, ModelStructure, start values, causality and
     variability, units), which stops at schema errors and so would only repeat them otherwise.
-    With ``spec``, :func:`spec_problems` is added.
+    With ``spec``, :func:`spec_problems` is added. Then each platform binary of the
+    co-simulation model identifier is checked to be a shared library of its platform
+    (:func:`binary_problems`): fmpy would only find a junk binary when it loads it.
 
     Parameters
     ----------
@@ -238,4 +317,10 @@ def fmu_problems(fmu_path: str | os.PathLike, *, spec: ModelSpec | None = None) 
         problems = list(validate_fmu(str(path)))
     if spec is not None:
         problems += (fmi3_checks.spec_problems if fmi3 else spec_problems)(spec, xml_bytes)
+    identifier = _model_identifier(xml_bytes)
+    if identifier:
+        try:
+            problems += binary_problems(_fmu_binaries(path), identifier)
+        except (OSError, zipfile.BadZipFile) as e:
+            problems.append(f"{path}: cannot read its binaries ({e})")
     return problems

@@ -1,11 +1,11 @@
 """Helpers the FMU tests share: a small dRNN-PI planner and the state round trip of a closed loop."""
 from grindfmu.build_tools.cosim.master import ClosedLoop
-from grindfmu.build_tools.experiments.run import FORCE_TRIM, SENSOR_NOISE
+from grindfmu.build_tools.experiments.run import SENSOR_NOISE
 from grindfmu.fmu_src.controller.hysteresis import DRNNPIModel
-from grindfmu.fmu_src.controller.planner_files import SHIPPED as DEFAULT_PLANNER
 
-#: every option on: the shipped dRNN-PI planner, the force trim, the sensor noise
-EVERY_OPTION = {"controller": {"planner_model": DEFAULT_PLANNER.name, **FORCE_TRIM}, "plant": SENSOR_NOISE}
+#: every option on: the FMU's start values (the shipped dRNN-PI planner, the shaper, the force trim) and the
+#: sensor noise
+EVERY_OPTION = {"controller": {}, "plant": SENSOR_NOISE}
 
 
 def drnn_planner() -> DRNNPIModel:
@@ -59,5 +59,6 @@ def check_round_trip_with_every_option(loop_fmus, *, serialized: bool) -> None:
     _, first, second = state_round_trip(loop_fmus, case, 1.8, split_step=1000, serialized=serialized,
                                         start_values=EVERY_OPTION)
     assert first == second
-    _, plain, _ = state_round_trip(loop_fmus, case, 1.8, split_step=1000)
+    _, plain, _ = state_round_trip(loop_fmus, case, 1.8, split_step=1000, start_values={"controller": {
+        "paper_configuration": True, "planner_model": ""}})
     assert first["voltage"] != plain["voltage"]  # the options were on

@@ -23,9 +23,7 @@ from grindfmu.build_tools.export.python_fmu import build_fmu
 from grindfmu.build_tools.export.sources import pack_fmu
 from grindfmu.fmu_src.controller.hysteresis import DRNNPIModel, PIModel, RBFPIModel
 from grindfmu.fmu_src.controller.model import GrindingControllerModel
-from grindfmu.fmu_src.controller.planner import PlannerParams
 from grindfmu.fmu_src.controller.planner_files import SHIPPED
-from grindfmu.fmu_src.controller.trackers import TrackerParams
 from grindfmu.fmu_src.registry import MODELS
 from grindfmu.modeldescription import fmu_problems
 
@@ -43,9 +41,12 @@ PLANT_OUT = ("pressure", "force", "position", "cylinder_force")
 
 
 PLANNER = {"planner_model": "planner.json"}
-#: the dRNN-PI every controller FMU ships, selected at run time in both twins
+#: the dRNN-PI every controller FMU ships and plans with by default
 SHIPPED_NAME = SHIPPED.name
-PLANNERS = ["static", "drnn", "shipped"]
+#: the controllers compared: the default FMU at its start values (the shipped dRNN-PI, the shaper, the trim), in
+#: the paper's configuration, with the static line; and an FMU built with a small dRNN-PI of its own
+START = {"shipped": None, "paper": {"paper_configuration": True}, "static": {"planner_model": ""}, "drnn": None}
+PLANNERS = list(START)
 
 
 def baked(model) -> dict:
@@ -83,9 +84,10 @@ def python_runs(loop_fmus, drnn_controllers):
     assert drnn.returncode == 0, drnn.stderr[-2000:]
     runs = {("drnn", name): run for name, run in json.loads(drnn.stdout).items()}
     for name, case in CASES.items():
-        runs["static", name] = cosimulate(loop_fmus, case.signals, case.stop_time)
-        runs["shipped", name] = cosimulate(loop_fmus, case.signals, case.stop_time,
-                                           start_values={"controller": {"planner_model": SHIPPED_NAME}})
+        for planner in ("shipped", "paper", "static"):
+            start = START[planner]
+            runs[planner, name] = cosimulate(loop_fmus, case.signals, case.stop_time,
+                                             start_values={"controller": start} if start else None)
     return runs
 
 
@@ -134,7 +136,7 @@ def relative_error(a, b):
 def test_c_controller_voltage_matches_the_python_controller_at_every_step_of_every_case(
         planner, c_fmus, drnn_controllers, python_runs):
     path = drnn_controllers["c"] if planner == "drnn" else c_fmus["controller"]
-    start_values = {"planner_model": SHIPPED_NAME} if planner == "shipped" else None
+    start_values = START[planner]
     for name in CASES:
         run = python_runs[planner, name]
         got = replay_controller(path, run, start_values)
@@ -162,7 +164,7 @@ def test_c_plant_outputs_match_the_python_plant_at_every_step_of_every_case(plan
 def test_the_all_c_closed_loop_reproduces_the_python_closed_loop_under_the_same_master(c_loop, python_runs):
     for name, case in CASES.items():
         c_run = cosimulate(c_loop, case.signals, case.stop_time)
-        py_run = python_runs["static", name]
+        py_run = python_runs["shipped", name]
         assert max(abs(a - b) for a, b in zip(c_run["voltage"], py_run["voltage"])) <= VOLTAGE_TOLERANCE
         for n in PLANT_OUT:
             assert relative_error(c_run[n], py_run[n]) <= RELATIVE_TOLERANCE, (name, n)
@@ -266,16 +268,15 @@ def test_fmu_state_round_trip_is_bit_identical_with_the_trim_the_drnn_planner_an
 # ------------------------------------------------------------------ discipline
 def test_controllers_with_different_parameters_share_one_library_and_keep_their_own_state(c_fmus, slaves):
     unzipdir = extract(str(c_fmus["controller"]))
-    setups = {"a": ({}, TrackerParams(), PlannerParams()),                                  # PSMC
-              "b": ({"kp": 5.0, "tracker": 1}, TrackerParams(kp=5.0, tracker=1), PlannerParams()),  # PID
-              "c": ({"tracker": 2, "force_trim_gain": 5.0}, TrackerParams(tracker=2),           # PD, trim
-                    PlannerParams(force_trim_gain=5.0))}
+    setups = {"a": {},                                             # the start values: PSMC, dRNN-PI, trim
+              "b": {"kp": 5.0, "tracker": 1, "planner_model": ""},       # PID, static line
+              "c": {"tracker": 2, "force_trim_gain": 5.0, "paper_configuration": True}}  # PD, the paper's
     try:
         made = {name: Slave(c_fmus["controller"], unzipdir=unzipdir, name=name) for name in setups}
         slaves.extend(made.values())
         assert len({s.fmu.dll._handle for s in made.values()}) == 1  # one dlopen: global state would be shared
         for name, s in made.items():
-            assert s.start(pressure=0.733, **setups[name][0]) == OK
+            assert s.start(pressure=0.733, **setups[name]) == OK
         inputs = list(zip(*(cosim_inputs(get_case("step"))[n] for n in CONTROLLER_IN)))[:400]
         volts = {name: [] for name in setups}
         for k, u in enumerate(inputs):
@@ -288,8 +289,8 @@ def test_controllers_with_different_parameters_share_one_library_and_keep_their_
             s.free()
         slaves.clear()
         shutil.rmtree(unzipdir, ignore_errors=True)
-    for name, (_, tracker, planner) in setups.items():
-        model = GrindingControllerModel(tracker, planner)
+    for name, values in setups.items():
+        model = MODELS["controller"].model(values)
         assert volts[name] == [model.step(*u) for u in inputs], name
     assert max(abs(x - y) for x, y in zip(volts["a"], volts["b"])) > 0.1
 
@@ -323,9 +324,11 @@ def test_the_drnn_controller_takes_its_baked_planner_or_the_static_line(drnn_con
     drnn = Slave(drnn_controllers["c"], name="drnn")
     blank = Slave(drnn_controllers["c"], name="blank")
     slaves.extend([static, drnn, blank])
-    static.start(force_ref=30.0, pressure=1.0)
-    drnn.start(force_ref=30.0, pressure=1.0)
-    blank.start(force_ref=30.0, pressure=1.0, planner_model="")
+    for s in (static, drnn, blank):  # a run that starts at 30 N with a tool at rest at 12 N
+        assert s.start(force_ref=30.0, pressure=1.0, force=12.0, **({} if s is drnn else {"planner_model": ""})) == OK
+        s.set(force_ref=30.0, pressure=1.0, force=12.0)
+        for k in range(30):
+            assert s.step(k * H) == OK
     assert blank.get("pressure_ref") == static.get("pressure_ref") != drnn.get("pressure_ref")
     with zipfile.ZipFile(drnn_controllers["c"]) as z:
         assert json.loads(z.read("sources/planner.json")) == drnn_planner().to_dict()
@@ -343,9 +346,9 @@ def test_the_native_c_master_runs_the_step_without_python_and_matches_fmpy(c_fmu
     run = run_master(master, controller, plant)
     assert not run.libpython_loaded
     fmpy_c = cosimulate(c_loop, get_case("step").signals, 2.0)["force"][-1]
-    fmpy_python = python_runs["static", "step"]["force"][-1]
+    fmpy_python = python_runs["shipped", "step"]["force"][-1]
     assert abs(run.force - fmpy_c) <= 1e-9 and abs(run.force - fmpy_python) <= 1e-9
-    assert 30.0 < run.force < 40.0
+    assert abs(run.force - 40.0) <= 0.5  # the start values: settled at the step's 40 N
 
 
 def test_an_fmu_rebuilt_from_its_sources_with_the_documented_command_runs_identically(c_fmus, c_loop, tmp_path):

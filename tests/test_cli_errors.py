@@ -1,15 +1,33 @@
 """Bad input on every command: exit code 2 and one line on stderr naming the fault, never a traceback."""
 import json
+import shutil
+import zipfile
 
 import pytest
 
 from grindfmu.build_tools.cli import build_parser, main
 
 
+def rewritten(fmu, target, change):
+    """A copy of an FMU with ``change(name, data) -> data`` applied to each member."""
+    with zipfile.ZipFile(fmu) as z, zipfile.ZipFile(target, "w") as out:
+        for name in z.namelist():
+            out.writestr(name, change(name, z.read(name)))
+    return target
+
+
 @pytest.fixture(scope="module")
-def files(tmp_path_factory):
+def files(tmp_path_factory, fmus):
     d = tmp_path_factory.mktemp("bad")
     (d / "bad.fmu").write_text("not a zip")
+    (d / "array.json").write_text("[1, 2, 3]")
+    # a model description the FMI schema refuses, and a controller FMU whose binary is junk
+    rewritten(fmus["controller"], d / "schema.fmu", lambda name, data: data.replace(
+        b'fmiVersion="2.0"', b'fmiVersion="2.0" colour="blue"') if name == "modelDescription.xml" else data)
+    (d / "junk").mkdir()
+    rewritten(fmus["controller"], d / "junk" / "GrindingController.fmu",
+              lambda name, data: b"\x00junk" * 100 if name.startswith("binaries/") else data)
+    shutil.copyfile(fmus["plant"], d / "junk" / "PneumaticPlant.fmu")
     (d / "empty").mkdir()
     (d / "typo.csv").write_text("time,force_ref,forse\n0,0,0\n1,40,0\n")
     (d / "notes.json").write_text('{"kind": "a shopping list"}')
@@ -44,6 +62,9 @@ BAD = [
     ("run --set plant.sensor_noise=3", "is not one of"),
     ("run --planner nope", "unknown planner 'nope'"),
     ("run --planner {d}/notes.json", "notes.json"),
+    ("run --planner {d}/array.json", "array.json: hysteresis model must be a JSON object, got an array"),
+    ("run --set paper_configuration=true", "choose the paper's configuration with --paper"),
+    ("run --fmu-dir {d}/junk --stop 0.05", "cannot load the binary of GrindingController.fmu: "),
     ("run --input {d}/missing.csv", "missing.csv"),
     ("run --input {d}/typo.csv", "unknown column 'forse'"),
     ("run --fmu-dir {d}/empty", "no GrindingController.fmu there"),
@@ -81,6 +102,7 @@ BAD = [
     ("sweep {d}/sweep.toml --workers 0", "--workers: 0 must be a positive integer"),
     ("sweep {d}/sweep.toml --retries -1", "--retries: -1 must be a non-negative integer"),
     ("info {d}/bad.fmu", "not an FMU"),
+    ("info {d}/schema.fmu", "schema.fmu: not a valid FMU: line 2: Element 'fmiModelDescription', attribute 'colour'"),
     ("info {d}/missing.fmu", "no such file"),
     ("frobnicate", "invalid choice: 'frobnicate'"),
     ("", "the following arguments are required: COMMAND"),
@@ -107,7 +129,8 @@ def test_version_and_help_exit_0_and_help_states_the_defaults(capsys):
     assert capsys.readouterr().out.startswith("grindfmu ")
     assert main(["run", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
-    assert "(default: 0.001)" in text and "(default: psmc)" in text and "(default: step)" in text
+    assert "(default: the FMUs' default experiment, 0.001)" in text and "(default: step)" in text
+    assert "(default: the FMU's start value, psmc)" in text  # the FMU's defaults, not a second set
 
 
 def test_a_valid_set_reaches_the_run_and_its_json(tmp_path, capsys):
@@ -115,3 +138,9 @@ def test_a_valid_set_reaches_the_run_and_its_json(tmp_path, capsys):
                  "0.004", "--set", "plant.m_l=2.5", "--out", str(tmp_path), "--json", "--quiet"]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["parameters"] == {"T": 0.002, "plant.m_l": 2.5} and summary["step_s"] == 0.004
+
+
+def test_validate_finds_a_junk_binary_and_exits_1_naming_it(files, capsys):
+    assert main(["validate", str(files / "junk" / "GrindingController.fmu")]) == 1
+    out = capsys.readouterr().out
+    assert "binaries/linux64/GrindingController.so: not a shared library for linux64" in out

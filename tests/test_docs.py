@@ -187,17 +187,22 @@ def test_the_smooth_cases_references_stay_below_the_stated_rate_well_inside_the_
 def test_a_more_sensitive_valve_makes_the_pressure_overshoot_more():
     runs = gen.quick_runs()
     from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
-    design = run_case("step", "psmc", SimulationSettings(engine="python")).metrics["pressure_overshoot_pct"]
+    design = run_case("step", "psmc", SimulationSettings(engine="python"), paper=True).metrics["pressure_overshoot_pct"]
     over = [runs[f"valve {k}"].metrics["pressure_overshoot_pct"] for k in gen.SENSITIVE_VALVES]
     assert design < over[0] < over[1]
 
 
-def test_with_the_force_trim_the_step_ends_at_its_reference_however_the_reference_arrives():
-    """The claim of docs/other-tools.md under its table of reference shapes."""
+def test_at_the_start_values_the_step_ends_within_the_trim_s_dead_band_however_the_reference_arrives():
+    """The claims of docs/other-tools.md under its table of reference shapes: at the start values every way settles
+    within the dead band; in the paper's configuration a step ends alike whichever sample it arrives on."""
     from grindfmu.build_tools.experiments.cases import STEP_FORCE
-    ends = [force for (config, _), force in gen.reference_runs().items() if config == "trim"]
+    runs = gen.reference_runs()
+    ends = [force for (config, _), force in runs.items() if config == "fmu"]
     assert len(ends) == len(gen.REFERENCE_SHAPES)
-    assert max(ends) - min(ends) < 0.01 and abs(sum(ends) / len(ends) - STEP_FORCE) < 0.01
+    dead = gen.start_values()["controller"]["force_trim_deadband"]
+    assert max(abs(f - STEP_FORCE) for f in ends) <= 1.2 * dead
+    steps = [runs[("paper", name)] for name in ("step at t > 0", "40 N from t = 0")]
+    assert steps[0] == steps[1] and runs[("paper", "0.2 s ramp from t = 0")] > steps[0] + 1.0
 
 
 def test_the_robustness_study_draws_every_parameter_within_the_stated_tolerance_of_its_default():
@@ -222,7 +227,7 @@ def test_a_sweep_sends_about_the_stated_number_of_batches_per_worker_within_the_
 
 # --------------------------------------------------------------------------- the pages' code
 
-def test_the_fmpy_master_of_the_docs_gives_the_series_of_grindfmu_run_with_the_force_trim(fmus, tmp_path):
+def test_the_fmpy_master_of_the_docs_gives_the_series_of_grindfmu_run_at_the_start_values(fmus, tmp_path):
     """Run the page's FMU2Slave script on freshly built FMUs: its end force is the fmpy master's, bit for bit."""
     from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
     page = (ROOT / "docs" / "other-tools.md").read_text(encoding="utf-8")
@@ -232,7 +237,7 @@ def test_the_fmpy_master_of_the_docs_gives_the_series_of_grindfmu_run_with_the_f
     namespace = {"__name__": "docs_fmpy_master"}
     exec(compile(code.replace('FMU_DIR = "out/fmus"', f"FMU_DIR = {str(folder)!r}"), "other-tools.md", "exec"),
          namespace)
-    reference = run_case("step", "psmc", SimulationSettings(engine="python"), force_trim=True)
+    reference = run_case("step", settings=SimulationSettings(engine="python"))
     assert namespace["force"] == reference.series["force"][-1]
     assert abs(namespace["force"] - 40.0) < 0.5
 

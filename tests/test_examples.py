@@ -43,7 +43,7 @@ def test_the_examples_folder_has_the_three_scripts():
 
 def test_run_fmpy_master_reproduces_the_project_master(fmu_dir, loop_fmus):
     result = load("run_fmpy_master").main(show_plot=False, fmu_dir=fmu_dir)
-    assert 30.0 < result["final_force_N"] < 40.0
+    assert abs(result["final_force_N"] - 40.0) <= 0.5  # the FMUs' start values settle the step at 40 N
     assert 1.5 < result["max_pressure_bar"] < 2.5
     reference = cosimulate(loop_fmus, get_case("step").signals, 2.0, step=1e-3)
     assert result["series"]["force"] == reference["force"]
@@ -65,6 +65,27 @@ def test_simulate_controller_with_csv_keeps_the_voltage_in_range(fmu_dir, tmp_pa
 
 def test_run_ssp_libcosim_reaches_the_step_force(fmu_dir, tmp_path):
     result = load("run_ssp_libcosim").main(show_plot=False, fmu_dir=fmu_dir, ssp_path=tmp_path / "loop.ssp")
-    assert 30.0 < result["final_force_N"] < 40.0
+    assert abs(result["final_force_N"] - 40.0) <= 0.5  # libcosim, at the FMUs' start values
     assert result["samples"] == 2000
     assert (tmp_path / "loop.ssp").is_file()
+
+
+def test_the_examples_ship_in_the_package_and_run_as_modules_of_it():
+    """Each script imports as grindfmu.examples.NAME (the wheel installs the folder as that package), so
+    ``python -m grindfmu.examples.NAME`` runs it; the docs say so."""
+    import importlib
+    for script in SCRIPTS:
+        module = importlib.import_module(f"grindfmu.examples.{script.stem}")
+        assert callable(module.main) and f"python -m grindfmu.examples.{script.stem}" in module.__doc__
+
+
+def test_the_libcosim_example_names_its_extra_in_one_line_when_libcosimpy_is_missing():
+    """Without libcosimpy (the masters extra) ``python -m grindfmu.examples.run_ssp_libcosim`` stops with one line
+    naming the extra, before it builds or writes anything."""
+    import subprocess
+    import sys
+    code = ("import runpy, sys; sys.modules['libcosimpy'] = None; "  # as if it were not installed
+            "runpy.run_module('grindfmu.examples.run_ssp_libcosim', run_name='__main__')")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 1 and result.stdout == ""
+    assert result.stderr.count("\n") == 1 and "pip install 'grindfmu[masters]'" in result.stderr, result.stderr

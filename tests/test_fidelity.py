@@ -1,4 +1,5 @@
-"""Control fidelity: the paper's Fig. 8 claims, measured with the default gains and the shipped dRNN-PI planner.
+"""Control fidelity: the paper's Fig. 8 claims, measured in the paper's configuration (the step unshaped, open loop in
+force) with the default gains and the shipped dRNN-PI planner, and what the force trim of the FMU's start values adds.
 
 The plain-Python loop gives the FMUs' series bit for bit (tests/test_runner.py), so the runs here
 use it. The bounds are the acceptance of issue 11 and hold for any planner file the tuning rules
@@ -19,7 +20,7 @@ VARIANTS = [plant_variant(seed, spread=0.2, properties=ROBUST) for seed in range
 @functools.cache
 def metrics(case, tracker="psmc", trim=False, noise=False, variant=None):
     plant = {**(SENSOR_NOISE if noise else {}), **(VARIANTS[variant] if variant is not None else {})}
-    return run_case(case, tracker, PYTHON, force_trim=trim, plant_values=plant).metrics
+    return run_case(case, tracker, PYTHON, paper=not trim, plant_values=plant).metrics
 
 
 def test_step_psmc_does_not_overshoot_and_rises_faster_than_the_pd_while_the_pid_overshoots():

@@ -198,6 +198,45 @@ def test_reset_sets_every_play_output_and_previous_input_to_rest_value(kind):
     assert state["v_prev"] == 42.0 and state["started"] is True
 
 
+def rest_output(make, v0: float, d: float) -> float:
+    """The output at rest at ``v0`` after a last reversal at ``v0 + d``: the input driven there slowly."""
+    model = make()
+    model.reset(v0 + d)
+    n = 4000  # 1 mN per sample: slow, so the rate-dependent weights stay at rest
+    for k in range(1, n + 1):
+        model.step(v0 + d * (1.0 - k / n))
+    for _ in range(200):  # rest, so that the dRNN's hidden state settles
+        out = model.step(v0)
+    return out
+
+
+@pytest.mark.parametrize("kind", MODELS)
+def test_rest_at_picks_the_play_memory_of_the_nearest_last_reversal_whose_output_is_the_one_asked(kind):
+    make = MODELS[kind]
+    model = make()
+    v0 = 30.0
+    centre = rest_output(make, v0, 0.0)
+    for y0 in (centre, centre + 0.02, centre - 0.03):
+        d = model.rest_at(v0, y0)
+        state = model.get_state()
+        assert state["v_prev"] == v0 and state["started"] is True
+        assert state["y"] == [v0 + min(max(d, -r), r) for r in model.thresholds]
+        assert model.step(v0) == pytest.approx(y0, abs=1e-12)  # the output at rest is the one asked
+        # the nearest such reversal: no smaller |d| gives it (the output is piecewise linear in d)
+        closer = [rest_output(make, v0, x * d) for x in (0.25, 0.5, 0.75)]
+        assert all(abs(c - y0) > 1e-6 for c in closer) or d == 0.0
+        assert rest_output(make, v0, d) == pytest.approx(y0, abs=2e-4)  # the memory the input would leave
+    reachable = {rest_output(make, v0, x) for x in (-25.0, 25.0)}
+    far = max(reachable) + 1.0
+    d = model.rest_at(v0, far)  # beyond reach: the corner whose output is nearest
+    assert abs(d) == max(model.thresholds) and model.step(v0) == pytest.approx(max(reachable), abs=1e-9)
+
+
+def test_rest_at_refuses_a_non_finite_output_naming_it():
+    with pytest.raises(ValueError, match="input y0 = nan is not finite"):
+        make_pi().rest_at(1.0, float("nan"))
+
+
 @pytest.mark.parametrize("kind", MODELS)
 def test_first_step_without_reset_behaves_like_reset_on_first_value(kind):
     signal = force_signal()
@@ -456,3 +495,9 @@ def test_a_saved_model_file_is_readable_by_everyone_and_writable_by_its_owner(tm
     path = tmp_path / "m.json"
     PIModel(w0=0.03, weights=[0.01], thresholds=[1.0], bias=1.7).save(path)
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
+
+
+@pytest.mark.parametrize("content, kind", [([1, 2], "an array"), (3.5, "a number"), (None, "null")])
+def test_load_model_refuses_json_that_is_not_an_object_naming_what_it_is(content, kind):
+    with pytest.raises(ValueError, match=f"must be a JSON object, got {kind}"):
+        load_model(content)

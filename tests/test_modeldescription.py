@@ -177,3 +177,25 @@ def test_ports_table_has_one_row_per_variable_of_the_causality(spec):
     assert len(rows) == 2 + len(spec.names("input")) + len(spec.names("output"))
     assert "| `angle` | input | rad |" in table
     assert len(ports_markdown(spec).splitlines()) == 2 + len(spec.variables)
+
+
+def _elf(word: int = 2, kind: int = 3, machine: int = 62) -> bytes:
+    """The first 20 bytes of a little-endian ELF file."""
+    return b"\x7fELF" + bytes([word, 1]) + bytes(10) + kind.to_bytes(2, "little") + machine.to_bytes(2, "little")
+
+
+@pytest.mark.parametrize("files, problem", [
+    ({"binaries/linux64/M.so": _elf()}, None),
+    ({"binaries/x86_64-linux/M.so": _elf(), "binaries/aarch64-linux/M.so": _elf(machine=183)}, None),
+    ({"binaries/win64/M.dll": b"MZ\x90\x00", "binaries/darwin64/M.dylib": b"\xcf\xfa\xed\xfe"}, None),
+    ({"binaries/linux64/M.so": b"junk" * 8}, "binaries/linux64/M.so: not a shared library for linux64"),
+    ({"binaries/linux64/M.so": _elf(word=1)}, "the wrong word size"),
+    ({"binaries/x86_64-linux/M.so": _elf(kind=2)}, "not a shared object"),
+    ({"binaries/x86_64-linux/M.so": _elf(machine=183)}, "for machine 183, not x86_64"),
+    ({"binaries/win64/M.dll": _elf()}, "not a shared library for win64"),
+    ({"binaries/linux64/Other.so": b"junk", "binaries/linux64/M.txt": b"junk"}, None),  # not the model's library
+])
+def test_binary_problems_name_a_platform_binary_that_is_not_a_shared_library_of_its_platform(files, problem):
+    from grindfmu.modeldescription.validation import binary_problems
+    found = binary_problems(files, "M")
+    assert found == [] if problem is None else (len(found) == 1 and problem in found[0]), found

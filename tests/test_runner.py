@@ -18,7 +18,7 @@ from grindfmu.build_tools.report.experiments_report import (
 )
 from grindfmu.build_tools.tables import read_table
 
-JSON_KEYS = {"case", "tracker", "planner", "force_trim", "sensor_noise", "step_s", "parameters",
+JSON_KEYS = {"case", "tracker", "planner", "paper_configuration", "sensor_noise", "engine", "step_s", "parameters",
              "pressure_overshoot_pct", "force_overshoot_pct",
              "rise_time_s", "settling_time_s", "voltage_kick_V", "steady_state_force_error_N",
              "max_abs_force_error_N", "rms_force_error_N", "rms_pressure_error_bar", "control_energy_V2s",
@@ -29,16 +29,36 @@ DISTURBANCE_KEYS = {"disturbance_peak_deviation_N", "pressure_recovery_time_s",
 
 @pytest.mark.integration
 def test_run_json_is_one_object_on_the_last_line_with_the_documented_keys(tmp_path, capsys):
-    assert main(["run", "--case", "disturbance", "--tracker", "pid", "--out", str(tmp_path), "--json"]) == 0
+    assert main(["run", "--case", "disturbance", "--tracker", "pid", "--paper", "--out", str(tmp_path), "--json"]) == 0
     last = capsys.readouterr().out.strip().splitlines()[-1]
     result = json.loads(last)
     assert set(result) == JSON_KEYS | DISTURBANCE_KEYS
-    assert result["case"] == "disturbance" and result["tracker"] == "pid"
-    assert result["planner"] == "drnn-pi" and result["force_trim"] is False  # the paper's system by default
-    assert result["pressure_overshoot_pct"] > 5.0
+    assert result["case"] == "disturbance" and result["tracker"] == "pid" and result["engine"] == "fmu"
+    assert result["planner"] == "drnn_pi" and result["paper_configuration"] is True
+    assert result["pressure_overshoot_pct"] > 5.0  # the paper's PID overshoots the unshaped step
     assert result["force_recovery_time_s"] is None  # open loop in force: the sag leaves it off for good
-    assert (tmp_path / "disturbance_pid_drnn-pi.csv").read_text().startswith("time,")
-    assert (tmp_path / "disturbance_pid_drnn-pi.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "disturbance_fmu_pid_drnn_pi_paper.csv").read_text().startswith("time,")
+    assert (tmp_path / "disturbance_fmu_pid_drnn_pi_paper.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.integration
+def test_run_s_defaults_are_the_fmu_s_start_values_and_a_prebuilt_fmu_s_own(tmp_path, capsys):
+    """Without options run takes every parameter from the FMU: the shipped dRNN-PI, the reference shaped, the force
+    trim on; and from a prebuilt FMU its own start values (here one built with another planner)."""
+    from grindfmu.build_tools.export.fmus import build_all
+    from grindfmu.fmu_src.controller.planner_files import SHIPPED, given_planner
+    from grindfmu.fmu_src.registry import MODELS
+    starts = MODELS["controller"].start_values()
+    assert starts["planner_model"] == SHIPPED.name and starts["paper_configuration"] is False
+    args = ["run", "--case", "step", "--stop", "2", "--out", str(tmp_path), "--json", "--quiet"]
+    assert main(args) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["planner"] == "drnn_pi" and result["paper_configuration"] is False and result["tracker"] == "psmc"
+    assert result["steady_state_force_error_N"] == pytest.approx(0.0, abs=0.5)  # the trim: at the reference
+    prebuilt = tmp_path / "fmus"
+    build_all(prebuilt, runtime="c", fmi_version=2, options={"controller": given_planner(SHIPPED)})
+    assert main(args + ["--fmu-dir", str(prebuilt)]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["planner"] == "planner"
 
 
 @pytest.mark.integration
@@ -48,10 +68,10 @@ def test_fmu_and_python_engines_give_identical_series_with_trim_noise_and_a_plan
     runs = {}
     for engine in ("fmu", "python"):
         settings = SimulationSettings(stop_time=1.0, engine=engine)
-        runs[engine] = run_case("chirp", "psmc", settings, force_trim=True, plant_values=read_plant_params(path))
+        runs[engine] = run_case("chirp", "psmc", settings, plant_values=read_plant_params(path))
     for name in ("force", "pressure", "voltage", "pressure_ref", "position"):
         assert runs["fmu"].series[name] == runs["python"].series[name]
-    nominal = run_case("chirp", "psmc", SimulationSettings(stop_time=1.0, engine="python"), force_trim=True)
+    nominal = run_case("chirp", "psmc", SimulationSettings(stop_time=1.0, engine="python"))
     assert nominal.series["position"] != runs["python"].series["position"]  # the variant was used
 
 
@@ -125,17 +145,32 @@ def test_experiments_report_has_the_claims_table_the_ablation_the_trim_the_robus
         assert f"]({figure})" in text
         assert (tmp_path / figure).read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "chirp_pd.csv").exists() and (tmp_path / "chirp_psmc_trim_noise.csv").exists()
+    assert "`paper_configuration = true`" in text  # the claims' configuration is named
 
 
 
 
-def test_runs_that_differ_in_planner_trim_noise_or_set_values_never_share_a_file(tmp_path, capsys):
-    base = ["run", "--engine", "python", "--case", "step", "--stop", "0.05", "--out", str(tmp_path), "--quiet"]
-    for extra in ([], ["--planner", "static"], ["--force-trim"], ["--sensor-noise"], ["--set", "kp=12"],
-                  ["--set", "kp=13"]):
+def test_runs_that_differ_in_engine_planner_configuration_noise_or_set_values_never_share_a_file(tmp_path, capsys):
+    """Each name carries the engine and the planner file's own stem; a planner file given by its path adds a digest
+    of its bytes, so that one named like the shipped one (or like another) does not take its name."""
+    import shutil
+
+    from grindfmu.fmu_src.controller.planner_files import SHIPPED
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    own = shutil.copyfile(SHIPPED, tmp_path / "a" / SHIPPED.name)  # a file named as the shipped one
+    other = tmp_path / "b" / SHIPPED.name
+    other.write_text(json.dumps({**json.loads(SHIPPED.read_text()), "bias": 1.7}))
+    out = tmp_path / "out"
+    base = ["run", "--case", "step", "--stop", "0.05", "--out", str(out), "--quiet"]
+    for extra in (["--engine", "python"], ["--engine", "fmu"], ["--engine", "python", "--planner", "static"],
+                  ["--engine", "python", "--paper"], ["--engine", "python", "--sensor-noise"],
+                  ["--engine", "python", "--set", "kp=12"], ["--engine", "python", "--set", "kp=13"],
+                  ["--engine", "python", "--planner", str(own)], ["--engine", "python", "--planner", str(other)]):
         assert main(base + extra) == 0
-    names = sorted(p.name for p in tmp_path.glob("*.csv"))
-    assert len(names) == 6, names
-    assert {"step_psmc_drnn-pi.csv", "step_psmc_static.csv", "step_psmc_drnn-pi_trim.csv",
-            "step_psmc_drnn-pi_noise.csv"} <= set(names)
+    names = sorted(p.name for p in out.glob("*.csv"))
+    assert len(names) == 9, names
+    assert {"step_python_psmc_drnn_pi.csv", "step_fmu_psmc_drnn_pi.csv", "step_python_psmc_static.csv",
+            "step_python_psmc_drnn_pi_paper.csv", "step_python_psmc_drnn_pi_noise.csv"} <= set(names)
+    assert len([n for n in names if n.startswith("step_python_psmc_drnn_pi-")]) == 2  # the two files, by digest
     assert "Case 1" in capsys.readouterr().out  # the printed title names the case, the tracker and the planner

@@ -14,6 +14,7 @@ import pytest
 
 from grindfmu.fmu_src.controller.interface import CONTROLLER
 from grindfmu.fmu_src.controller.planner import PlannerParams
+from grindfmu.fmu_src.controller.planner_files import SHIPPED
 from grindfmu.fmu_src.controller.trackers import TRACKERS, TrackerParams
 from grindfmu.fmu_src.plant.model import PlantParams
 
@@ -83,8 +84,6 @@ CONTROLLER_TABLE = {
     # clamped to the valve's pressure range, 0 to 6.5 bar
     "m0": 1.5, "m_l": 2.0, "g": 9.81, "angle_compensation": True, "friction_estimate": 0.0,
     "area": 3.5e-4, "f_0": 60.0, "p_min": 0.0, "p_max": 6.5,
-    # section 7: "force trim gain (0 = off)"; section 1: the trim is off by default
-    "force_trim_gain": 0.0, "force_trim_kp": 0.0,
 }
 
 #: controller defaults that depart from the design on purpose: field -> (the design's value, ours, why)
@@ -97,6 +96,10 @@ CONTROLLER_DECIDED = {
                       "the trial numbers as the answer')"),
     "ki": (30.0, 20.0, "as kp"),
     "kd": (0.02, 0.05, "as kp"),
+    "force_trim_gain": (0.0, 25.0, "section 1 and 7: the trim off by default (gain 0); the FMU's start values are "
+                                   "the recommended configuration, the trim on with grindfmu tune's gains, and "
+                                   "paper_configuration = true is the paper's (issue 21, docs/model.md)"),
+    "force_trim_kp": (0.0, 0.4, "as force_trim_gain"),
 }
 
 #: controller parameters on which the design is silent: field -> (default, where it comes from)
@@ -110,9 +113,14 @@ CONTROLLER_SILENT = {
     "guide_friction": (1.0, "the plant's guide friction F_g, which the rod force must add on the workpiece"),
     "friction_band": (1.0, "the reversal over which the guide friction turns over (planner.py)"),
     "lead_time": (0.02, "grindfmu tune's lead rule (the line's and load end's lag)"),
-    "lead_limit": (5.0, "keeps a reference step from planning a spike (planner.py)"),
+    "lead_limit": (5.0, "bounds the lead's share of the planned force (planner.py)"),
+    "force_rate_limit": (500.0, "grindfmu tune's reference-shaper rule"),
+    "force_time_constant": (0.04, "grindfmu tune's reference-shaper rule"),
+    "paper_configuration": (False, "the switch of the paper's exact configuration (true: not shaped, the trim off)"),
+    "force_trim_deadband": (0.25, "the trim's dead band against the seal's stiction: half the 0.5 N the step "
+                                  "settles to (planner.py)"),
     "force_trim_band": (5.0, "grindfmu tune's force-trim rule"),
-    "force_filter_time": (0.002, "grindfmu tune's force-trim rule"),
+    "force_filter_time": (0.0025, "grindfmu tune's force-trim rule"),
     "trim_limit": (20.0, "bound on the trim's integral (planner.py)"),
 }
 
@@ -143,14 +151,16 @@ def test_every_controller_parameter_is_from_the_table_a_recorded_decision_or_whe
         assert _controller_default(name) == ours and system != ours and why
     for name, (ours, source) in CONTROLLER_SILENT.items():  # a changed default is a visible decision here too
         assert _controller_default(name) == ours and source, name
-    # section 4: the static line is the fallback, so it is the FMU's default planner
-    assert CONTROLLER.variable("planner_model").start == ""
+    # section 4's planner is the identified inverse: the FMU plans with the shipped dRNN-PI (issue 21), and the
+    # static line, the fallback and the baseline, is planner_model = ""
+    assert CONTROLLER.variable("planner_model").start == SHIPPED.name
 
 
 #: the design's interfaces: "tunable where it makes sense". The controller's model knowledge, limits, period and
 #: tracker choice are fixed (a master that changes them mid-run changes the device, not the tuning); every
 #: gain, friction, lead and trim setting is tunable. The plant's parameters are the device: all fixed.
-CONTROLLER_FIXED = {"tracker", "T", "u_min", "u_max", "valve_gain", "m0", "m_l", "g", "area", "f_0", "p_min", "p_max"}
+CONTROLLER_FIXED = {"tracker", "T", "u_min", "u_max", "valve_gain", "m0", "m_l", "g", "area", "f_0", "p_min", "p_max",
+                    "paper_configuration"}
 
 
 def test_the_controller_s_gains_and_settings_are_tunable_and_its_model_knowledge_and_the_plant_are_fixed():

@@ -36,9 +36,9 @@ def ssp(loop_fmus, tmp_path_factory):
                      **experiment())
 
 
-#: how close another master's final contact force must come to ours [N]: the force settles where the seal
-#: friction sticks, and that depends on the transient; a Jacobi master (one more step of delay) or an SSV
-#: that sets force_ref = 40 N before t = 0 (no step, so no lead) ends some 10 mN away
+#: how close another master's final contact force must come to ours [N]: the force settles within the force trim's
+#: dead band of the reference, where the seal friction sticks, and that depends on the transient; a Jacobi master
+#: (one more step of delay) ends some 10 mN away
 STICK_TOLERANCE_N = 0.1
 
 
@@ -110,8 +110,8 @@ def test_the_step_case_binds_every_experiment_input_with_force_ref_at_40_n(ssp):
 def test_fmpy_simulate_ssp_runs_the_package_with_its_bindings(ssp):
     result = simulate_ssp(str(ssp), stop_time=0.05, step_size=STEP, parameter_set=read_parameter_set(ssp))
     assert {"plant.force", "plant.pressure", "controller.voltage"} <= set(result.dtype.names)
-    # the planner sees force_ref = 40 N from the first step: its pressure reference is well above p0
-    assert result["controller.pressure_ref"][0] > 1.5
+    # the planner sees force_ref = 40 N from the first step: its shaped plan is well on the way after 50 ms
+    assert result["controller.pressure_ref"][-1] > 1.2
 
 
 def test_fmpy_ssp_reproduces_the_step_of_the_fmpy_master(ssp, master_force, master_pressure):
@@ -119,16 +119,18 @@ def test_fmpy_ssp_reproduces_the_step_of_the_fmpy_master(ssp, master_force, mast
     assert len(result["time"]) == 2000 and result["time"][-1] == pytest.approx(STOP)
     assert result["plant.pressure"][-1] == pytest.approx(master_pressure, abs=1e-3)
     assert result["plant.force"][-1] == pytest.approx(master_force, abs=STICK_TOLERANCE_N)
-    assert 34.0 < master_force < 37.0
+    assert master_force == pytest.approx(40.0, abs=0.5)  # the FMUs' start values settle the step
 
 
 def test_libcosim_reproduces_the_step_of_the_fmpy_master(ssp, master_force, master_pressure):
     result = simulate_ssp_libcosim(ssp, STOP, STEP)
     assert len(result["time"]) == 2000 and result["time"][-1] == pytest.approx(STOP)
     # libcosim applied the SSV binding itself: nothing else sets force_ref
-    assert result["controller.pressure_ref"][0] > 1.5
+    assert result["controller.pressure_ref"][49] > 1.2
     assert result["plant.pressure"][-1] == pytest.approx(master_pressure, abs=1e-3)
     assert result["plant.force"][-1] == pytest.approx(master_force, abs=STICK_TOLERANCE_N)
+    tail = result["plant.force"][result["time"] >= STOP - 0.2]
+    assert abs(tail - 40.0).max() <= 0.5  # libcosim on the SSP settles at 40 N (issue 21)
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -433,3 +433,28 @@ def test_the_sweep_benchmark_reports_every_configuration(fmu_dir):
         assert result[f"{runtime}_overhead_local1_ms"] == pytest.approx(
             result[f"{runtime}_local1_ms"] - result[f"{runtime}_bare_reset_ms"])
     assert "LocalCluster, 1 worker" in format_sweep_benchmark(result)
+
+
+EXAMPLE_FILES = sorted((Path(__file__).resolve().parent.parent / "examples").glob("sweep_*.toml"))
+
+
+@pytest.mark.parametrize("path", EXAMPLE_FILES, ids=lambda p: p.name)
+def test_the_shipped_sweep_files_comments_list_every_case_and_tracker_and_state_the_fmu_s_defaults(path):
+    """The comment of each [run] key lists every choice the code has, and the default it states is the FMU's."""
+    from grindfmu.build_tools.experiments.cases import CASES
+    from grindfmu.build_tools.experiments.run import PLANNERS
+    from grindfmu.fmu_src.controller.trackers import TRACKERS
+    from grindfmu.fmu_src.registry import MODELS
+    starts = MODELS["controller"].start_values()
+    lines = {m.group(1): m.group(2) for m in re.finditer(r"^(cases?|tracker|planner|paper) *=.*#(.*)$",
+                                                         path.read_text(), re.M)}
+    assert set(lines) >= {"tracker", "planner", "paper"} and ("case" in lines or "cases" in lines)
+    case_comment = lines.get("case", lines.get("cases"))
+    assert all(re.search(rf"\b{c}\b", case_comment) for c in CASES), case_comment
+    assert all(re.search(rf"\b{t}\b", lines["tracker"]) for t in TRACKERS), lines["tracker"]
+    assert f"start value, {TRACKERS[starts['tracker']]})" in lines["tracker"]
+    assert all(p in lines["planner"] for p in PLANNERS)
+    shipped = next(k for k, v in PLANNERS.items() if v == starts["planner_model"])
+    assert f"start value, {shipped})" in lines["planner"]
+    assert f"start value, {str(starts['paper_configuration']).lower()})" in lines["paper"]
+    read_sweep(path)  # and the file is valid

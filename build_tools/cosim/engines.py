@@ -10,7 +10,8 @@ through an :class:`Engine`; none of them branches on how it is run.
   and resets them (``fmi2Reset``) for each next one, which gives exactly the results of
   fresh instances without extracting and instantiating them again.
 
-Both start every parameter at the model's start value (its interface spec), set the
+Both start every parameter at the model's start value (its interface spec, or a prebuilt
+FMU's own modelDescription.xml: :meth:`Engine.start_values`), set the
 ``start_values`` given per component over them, check them as the FMUs do (one message
 naming every bad value), and return the same columns in the same order
 (:data:`COLUMNS` first), bit for bit the same series.
@@ -49,6 +50,9 @@ class Engine(Protocol):
     def simulate(self, signals: Signals, stop_time: float, start_values: StartValues | None = None) -> Series:
         """Run from t = 0 to ``stop_time``; ``start_values``: component -> {parameter: value}."""
 
+    def start_values(self) -> dict[str, dict[str, Any]]:
+        """Component -> {parameter: start value}: what a run gets for every parameter it does not set."""
+
     def close(self) -> None:
         """Release what the engine holds (FMU instances); it can run again afterwards."""
 
@@ -71,6 +75,25 @@ def check_start_values(start_values: StartValues | None) -> dict[str, dict[str, 
         except ValueError as exc:
             raise DataError(f"{component}: {exc}") from None
     return start_values
+
+
+def _typed(variable) -> Any:
+    """The start value of an fmpy model variable in its Python type (fmpy keeps the XML's text)."""
+    text = variable.start
+    if variable.type == "String":
+        return text
+    if variable.type == "Boolean":
+        return text in ("true", "1")
+    if variable.type in ("Real", "Float64", "Float32"):
+        return float(text)
+    return int(text)
+
+
+def fmu_start_values(path: str | Path) -> dict[str, Any]:
+    """Every parameter's start value by name, as the FMU's modelDescription.xml declares it."""
+    from fmpy import read_model_description
+    return {v.name: _typed(v) for v in read_model_description(str(path)).modelVariables
+            if v.causality == "parameter"}
 
 
 def _ordered(series: Series) -> Series:
@@ -112,6 +135,10 @@ class PythonEngine(_Context):
         self.stepping_s = time.perf_counter() - t0
         return _ordered(series)
 
+    def start_values(self) -> dict[str, dict[str, Any]]:
+        """The models' start values: their interface specs' (:meth:`fmu_src.registry.ModelEntry.start_values`)."""
+        return {c: entry.start_values() for c, entry in MODELS.items()}
+
     def close(self) -> None:
         pass
 
@@ -137,6 +164,7 @@ class FmuEngine(_Context):
         self.step = step
         self.stepping_s = 0.0
         self.loop: ClosedLoop | None = None
+        self._start_values: dict[str, dict[str, Any]] | None = None
 
     def simulate(self, signals: Signals, stop_time: float, start_values: StartValues | None = None) -> Series:
         start_values = check_start_values(start_values)
@@ -154,6 +182,12 @@ class FmuEngine(_Context):
             self.close()  # the next run gets fresh instances
             raise
         return _ordered(out)
+
+    def start_values(self) -> dict[str, dict[str, Any]]:
+        """The FMUs' own start values, from their modelDescription.xml (a prebuilt FMU may carry its own)."""
+        if self._start_values is None:
+            self._start_values = {c: fmu_start_values(self.fmus[c]) for c in COMPONENTS}
+        return self._start_values
 
     def close(self) -> None:
         loop, self.loop = self.loop, None

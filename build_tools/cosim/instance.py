@@ -90,8 +90,14 @@ class FmuInstance:
         self._own_dir = unzipdir is None
         self.unzipdir = extract(str(self.path)) if unzipdir is None else str(unzipdir)
         cls = FMU3Slave if self.fmi_version == 3 else FMU2Slave
-        self.fmu = cls(guid=self.description.guid, unzipDirectory=self.unzipdir,
-                       modelIdentifier=self.description.coSimulation.modelIdentifier, instanceName=name)
+        try:
+            self.fmu = cls(guid=self.description.guid, unzipDirectory=self.unzipdir,
+                           modelIdentifier=self.description.coSimulation.modelIdentifier, instanceName=name)
+        except Exception as exc:  # fmpy raises a bare Exception when the binary does not load
+            self._remove_dir()
+            why = " ".join(str(exc).replace(str(self.unzipdir).rstrip("/") + "/", "").split())
+            raise SimulationError(f"{name}: cannot load the binary of {self.path.name}: {why} "
+                                  "(grindfmu validate checks the binaries)") from None
         try:
             if self.fmi_version == 2:
                 #: the FMI 2.0 callbacks given to the FMU (kept alive with the instance)

@@ -19,9 +19,8 @@ from grindfmu.build_tools.experiments.metrics import tracking_metrics
 from grindfmu.build_tools.export.fmus import fmus_for
 from grindfmu.fmu_src.controller.model import STEP_TOLERANCE
 from grindfmu.fmu_src.controller.planner_files import SHIPPED, read_planner
-from grindfmu.fmu_src.controller.trackers import tracker_index
+from grindfmu.fmu_src.controller.trackers import TRACKERS, tracker_index
 from grindfmu.fmu_src.plant.model import NOISE_GAUSSIAN
-from grindfmu.fmu_src.registry import MODELS
 
 
 @dataclass(frozen=True)
@@ -68,63 +67,83 @@ class RunResult:
     tracker: str
     series: dict[str, list[float]]
     metrics: dict[str, float] = field(default_factory=dict)
-    planner: str = "drnn-pi"
-    force_trim: bool = False
-
+    planner: str = "drnn_pi"
+    paper: bool = False
     sensor_noise: bool = False
     step: float = 1e-3
     parameters: dict = field(default_factory=dict)
+    engine: str = "fmu"
 
     def summary(self) -> dict:
         """The JSON object of ``grindfmu run --json``."""
         return {"case": self.case.name, "tracker": self.tracker, "planner": self.planner,
-                "force_trim": self.force_trim, "sensor_noise": self.sensor_noise, "step_s": self.step,
-                "parameters": self.parameters, **self.metrics}
+                "paper_configuration": self.paper, "sensor_noise": self.sensor_noise, "engine": self.engine,
+                "step_s": self.step, "parameters": self.parameters, **self.metrics}
 
     @property
     def label(self) -> str:
-        """What sets this run apart, for file names: ``<case>_<tracker>_<planner>[_trim][_noise][_set-<hash>]``.
+        """What sets this run apart, for file names.
 
-        The last part is a digest of the other parameter values (``--set``, ``--plant-params``),
-        so that runs with different values never share a file; the JSON lists the values.
+        ``<case>_<engine>_<tracker>_<planner>[_paper][_noise][_set-<hash>]``, where
+        ``<planner>`` is the planner file's own stem (:func:`planner_label`). The last part is
+        a digest of the other parameter values (``--set``, ``--plant-params``), so that runs with
+        different values never share a file; the JSON lists the values.
         """
         others = {k: v for k, v in self.parameters.items() if k != "plant.sensor_noise"}
         digest = hashlib.sha256(json.dumps(others, sort_keys=True).encode()).hexdigest()[:6]
-        return "_".join([self.case.name, self.tracker, self.planner] + ["trim"] * self.force_trim
+        return "_".join([self.case.name, self.engine, self.tracker, self.planner] + ["paper"] * self.paper
                         + ["noise"] * self.sensor_noise + [f"set-{digest}"] * bool(others))
 
     @property
     def title(self) -> str:
-        """The plot title: the case, the tracker, the planner, the trim and the noise."""
-        return (f"{self.case.title}: {self.tracker.upper()}, {self.planner} planner, force trim "
-                f"{'on' if self.force_trim else 'off'}" + (", sensor noise" if self.sensor_noise else ""))
+        """The plot title: the case, the tracker, the planner, the configuration and the noise."""
+        return (f"{self.case.title}: {self.tracker.upper()}, {self.planner} planner, "
+                + ("the paper's configuration" if self.paper else "shaped, force trim on")
+                + (", sensor noise" if self.sensor_noise else ""))
 
 
-PLANNERS = {"static": "", "drnn-pi": SHIPPED.name}  #: --planner choice -> planner_model
-DEFAULT_PLANNER_CHOICE = "drnn-pi"  #: the paper's planner, the default of run and experiments
-#: the force trim that ``--force-trim`` and the reports switch on (an option of the planner, off by
-#: default): the output of ``grindfmu tune`` (build_tools/experiments/tuning.py)
-FORCE_TRIM = {"force_trim_kp": 0.4, "force_trim_gain": 25.0, "force_trim_band": 5.0}
+#: ``--planner`` choice -> ``planner_model`` value: the static line, and the dRNN-PI every controller FMU ships
+PLANNERS = {"static": "", "drnn-pi": SHIPPED.name}
 #: the plant's sensor noise that ``--sensor-noise`` switches on (the plant's force_noise and pressure_noise)
 SENSOR_NOISE = {"sensor_noise": NOISE_GAUSSIAN}
+#: the switch of the paper's exact configuration: the reference not shaped, the force trim off
+PAPER = {"paper_configuration": True}
 
 MIN_PERIODS = 10  #: the shortest run, in controller periods
 
 
-def planner_choice(planner: str) -> tuple[str, str]:
-    """(label, ``planner_model`` value) of a ``--planner``: a key of :data:`PLANNERS` or a model JSON file.
+def planner_label(planner_model: str) -> str:
+    """The name a ``planner_model`` value gives output files: ``static`` for the static line, else the file's own stem.
 
-    A file is checked (:func:`~fmu_src.controller.planner_files.read_planner`) and passed by its absolute
-    path, which the controller FMU reads as it reads its own resources.
+    A file given by its path (not a resource of the FMU) also gets a digest of its bytes, so
+    that a file that shares a name with the shipped one, or with another file, never shares
+    its output files.
     """
+    if not planner_model:
+        return "static"
+    path = Path(planner_model)
+    if not path.is_absolute():
+        return path.stem
+    return f"{path.stem}-{hashlib.sha256(path.read_bytes()).hexdigest()[:6]}"
+
+
+def planner_choice(planner: str | None) -> str | None:
+    """The ``planner_model`` value of a ``--planner``: a key of :data:`PLANNERS` or a model JSON file.
+
+    None (no ``--planner``) is None: the FMU's start value. A file is checked
+    (:func:`~fmu_src.controller.planner_files.read_planner`) and passed by its absolute path,
+    which the controller FMU reads as it reads its own resources.
+    """
+    if planner is None:
+        return None
     if planner in PLANNERS:
-        return planner, PLANNERS[planner]
+        return PLANNERS[planner]
     path = Path(planner)
     if path.suffix.lower() != ".json" and not path.exists():
         raise DataError(f"unknown planner {planner!r}; choose {' or '.join(PLANNERS)}, or give a model JSON "
                         "file from grindfmu identify")
     read_planner(path)  # ParameterError naming the file if it does not load
-    return path.stem, str(path.resolve())
+    return str(path.resolve())
 
 
 def check_timing(step: float, stop: float, period: float) -> int:
@@ -149,25 +168,30 @@ def check_timing(step: float, stop: float, period: float) -> int:
     return n
 
 
-def run_case(case: Case | str, tracker: str, settings: SimulationSettings | None = None, *,
-             planner: str = DEFAULT_PLANNER_CHOICE, force_trim: bool = False,
+def run_case(case: Case | str, tracker: str | None = None, settings: SimulationSettings | None = None, *,
+             planner: str | None = None, paper: bool | None = None,
              controller_values: dict[str, object] | None = None, plant_values: dict[str, object] | None = None,
              progress: bool = False, engine: Engine | None = None) -> RunResult:
     """Simulate one case with one tracker; its series and metrics (the caller writes or plots them).
+
+    Every parameter not given here keeps its FMU start value (:meth:`Engine.start_values
+    <build_tools.cosim.engines.Engine.start_values>`: the spec's, or a prebuilt FMU's own): the
+    defaults are the FMU's, never a second set.
 
     Parameters
     ----------
     case : Case or str
         A case, or the name of one of :data:`build_tools.experiments.cases.CASES`.
-    tracker : str
-        One of :data:`fmu_src.controller.trackers.TRACKERS`.
+    tracker : str, optional
+        One of :data:`fmu_src.controller.trackers.TRACKERS`; the FMU's start value if None.
     settings : SimulationSettings
         Stop time, step, engine and FMU cache.
-    planner : str
-        A key of :data:`PLANNERS` (``drnn-pi``, the default, or ``static``), or a model JSON
-        file from ``grindfmu identify`` (see :func:`planner_choice`).
-    force_trim : bool
-        Switch on the force trim of :data:`FORCE_TRIM`.
+    planner : str, optional
+        A key of :data:`PLANNERS` (``drnn-pi`` or ``static``), or a model JSON file from
+        ``grindfmu identify`` (see :func:`planner_choice`); the FMU's start value if None.
+    paper : bool, optional
+        The paper's exact configuration (:data:`PAPER`: the reference not shaped, the force trim off)
+        or not; the FMU's start value (not) if None.
     controller_values : dict, optional
         Further controller parameters by FMI name (e.g. ``{"kp": 4.0}``); they win over the above.
     plant_values : dict, optional
@@ -180,18 +204,19 @@ def run_case(case: Case | str, tracker: str, settings: SimulationSettings | None
     """
     settings = settings or SimulationSettings()
     case = get_case(case) if isinstance(case, str) else case
-    index = tracker_index(tracker)
-    label, planner_model = planner_choice(planner)
+    chosen = {"tracker": None if tracker is None else tracker_index(tracker), "planner_model": planner_choice(planner),
+              "paper_configuration": paper}
+    values = {**{k: v for k, v in chosen.items() if v is not None}, **(controller_values or {})}
     stop = case.stop_time if settings.stop_time is None else settings.stop_time
-    values = {"tracker": index, "planner_model": planner_model,
-              **(FORCE_TRIM if force_trim else {}), **(controller_values or {})}
     plant_values = dict(plant_values or {})
-    check_timing(settings.step, stop, float(values.get("T", MODELS[CONTROLLER].start_values()["T"])))
     start_values = {CONTROLLER: values, PLANT: plant_values}
     own = engine is None
     engine = settings.open() if own else engine
     try:
-        with tqdm(total=stop, desc=f"{case.name} {tracker}", unit="s", unit_scale=False, delay=2.0,
+        effective = {**engine.start_values()[CONTROLLER], **values}
+        check_timing(settings.step, stop, float(effective["T"]))
+        name = TRACKERS[effective["tracker"]]
+        with tqdm(total=stop, desc=f"{case.name} {name}", unit="s", unit_scale=False, delay=2.0,
                   file=sys.stderr, disable=not progress,
                   bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}]") as bar:
             def with_bar(t: float):
@@ -205,6 +230,7 @@ def run_case(case: Case | str, tracker: str, settings: SimulationSettings | None
             engine.close()
     metrics = tracking_metrics(series, is_step=case.is_step, disturbances=case.disturbances)
     metrics.update(sim_time_s=stop, wall_time_s=wall)
-    return RunResult(case, tracker, series, metrics, planner=label, force_trim=force_trim,
-                     sensor_noise=bool(plant_values.get("sensor_noise")), step=settings.step,
+    return RunResult(case, name, series, metrics, planner=planner_label(effective["planner_model"]),
+                     paper=bool(effective["paper_configuration"]), sensor_noise=bool(plant_values.get("sensor_noise")),
+                     step=settings.step, engine=engine.name,
                      parameters={**(controller_values or {}), **{f"plant.{k}": v for k, v in plant_values.items()}})

@@ -1,13 +1,17 @@
-"""``grindfmu tune``: the written tuning rules of the trackers, the planner's lead and the force trim.
+"""``grindfmu tune``: the written tuning rules of the trackers, the planner's lead, the force trim and the
+reference shaper.
 
 Every default gain of :class:`fmu_src.controller.trackers.TrackerParams`, the planner's
-``lead_time`` and the force trim of :data:`build_tools.experiments.run.FORCE_TRIM`
-is the output of :func:`tune_all`, run with the shipped dRNN-PI planner on the
-plain-Python closed loop (whose series equal the FMUs'). Rerun it after the
-planner is re-identified; the tests check the properties the rules demand, not
-the numbers.
+``lead_time``, the force trim's gains and the reference shaper's time constant (the
+start values of :class:`fmu_src.controller.planner.PlannerParams`) are the output of
+:func:`tune_all`, run with the shipped dRNN-PI planner on the plain-Python closed loop
+(whose series equal the FMUs'). Rerun it after the planner is re-identified; the tests
+check the properties the rules demand, not the numbers. Rules 1-4 tune the paper's
+configuration (the reference not shaped, the force trim off,
+:data:`build_tools.experiments.run.PAPER`); rules 5-6 the FMU's own (shaped, the trim on).
 
-The rules, in the order they run (each later stage uses the earlier results):
+The rules, in the order they run (each later stage uses the earlier results; the
+earlier stages run with the shipped reference shaper):
 
 1. **PD** (``pd_kp``, ``pd_kd``), on the design plant: the shortest force rise
    time (10-90 %) of the 40 N step among the gains on a grid whose pressure and
@@ -39,11 +43,19 @@ The rules, in the order they run (each later stage uses the earlier results):
    3 and 4 on the design plant, without and with sensor noise, each relative to
    its acceptance (2 N and 3 N; the larger of the two counts), with the voltage's
    total variation on those cases at most 1.4 x the trim-off value without sensor
-   noise and 1.9 x with it, the step's force overshoot <= 3 % (the project's 5 %
-   of ``examples/sweep_gain_map.toml``, with margin) and the force recovery after
-   the valve sag <= 0.25 s; ties (within 1 %) go to the smaller worst chirp error
-   over the tuning plants. If no candidate meets the constraints, the least
-   violating one is returned with its violations.
+   noise and 1.9 x with it, the step's pressure overshoot <= 0.25 % and force
+   overshoot <= 0.5 % (the acceptance of the FMU's start values, 0.5 % and 1 %, with
+   margin) and the force recovery after the valve sag <= 0.25 s; ties (within 1 %)
+   go to the smaller worst chirp error over the tuning plants. If no candidate meets
+   the constraints, the least violating one is returned with its violations.
+6. **Reference shaper** (``force_rate_limit``, ``force_time_constant``): on a grid, the
+   fastest force rise (10-90 %) of the 40 N step, with the tuned trim on, among the
+   candidates that meet the same overshoot bounds on the design plant (pressure <= 0.25 %,
+   force <= 0.5 %) and rule 3's voltage kick <= 0.5 V there, and overshoot by at most 1 %
+   in pressure and in force on every tuning plant; ties go to the gentler shaper. A faster
+   shaper plans a rise the loop cannot follow without the force overshooting, and sweeps
+   the planned force's rate through the rate-dependent inverse so fast that the pressure
+   reference wiggles and the voltage kicks.
 
 :data:`TUNING_PLANTS` are the design plant and the eight corners of three
 groups of properties, each 20 % off: the valve's natural frequency; both line
@@ -67,7 +79,7 @@ import numpy as np
 from tqdm import tqdm
 
 from grindfmu.build_tools.cosim.variants import scaled_plant
-from grindfmu.build_tools.experiments.run import FORCE_TRIM, SENSOR_NOISE, SimulationSettings, run_case
+from grindfmu.build_tools.experiments.run import SENSOR_NOISE, SimulationSettings, run_case
 from grindfmu.fmu_src.controller.planner import PlannerParams
 from grindfmu.fmu_src.controller.trackers import TrackerParams
 
@@ -96,11 +108,11 @@ class Job:
     tracker: str
     controller_values: tuple = ()
     plant_values: tuple = ()
-    force_trim: bool = False
+    paper: bool = True  #: the paper's configuration (rules 1-4); False: the FMU's start values (rules 5-6)
 
     def run(self) -> dict:
         """The run's metrics, and for a step the last time the pressure is outside its settling band."""
-        result = run_case(self.case, self.tracker, SimulationSettings(engine="python"), force_trim=self.force_trim,
+        result = run_case(self.case, self.tracker, SimulationSettings(engine="python"), paper=self.paper,
                           controller_values=dict(self.controller_values), plant_values=dict(self.plant_values))
         out = dict(result.metrics)
         if result.case.is_step:
@@ -124,10 +136,10 @@ def dip_pct(y: np.ndarray) -> float:
 
 
 def job(case: str, tracker: str, values: dict | None = None, plant: dict | None = None, *,
-        force_trim: bool = False, noise: bool = False) -> Job:
+        paper: bool = True, noise: bool = False) -> Job:
     """A :class:`Job` from dicts (sorted into tuples, so that equal jobs compare and hash equal)."""
     plant = {**(plant or {}), **(SENSOR_NOISE if noise else {})}
-    return Job(case, tracker, tuple(sorted((values or {}).items())), tuple(sorted(plant.items())), force_trim)
+    return Job(case, tracker, tuple(sorted((values or {}).items())), tuple(sorted(plant.items())), paper)
 
 
 def _run_job(j: Job) -> dict:
@@ -350,6 +362,9 @@ TRIM_ERROR, TRIM_ERROR_NOISE = 2.0, 3.0
 #: the trim's bounds on the growth of the voltage's total variation (cases 3-4), without and with sensor noise
 TRIM_TV_RATIO, TRIM_TV_RATIO_NOISE = 1.4, 1.9
 TRIM_BAND = 5.0
+#: the 40 N step's overshoot bounds of rules 5 and 6 on the design plant [%]: the acceptance of the FMU's start
+#: values (pressure 0.5 %, force 1 %) with margin
+STEP_LIMITS = {"pressure": 0.25, "force": 0.5}
 
 
 def tune_trim(runner: Runner, base: dict) -> tuple[dict, dict]:
@@ -360,17 +375,21 @@ def tune_trim(runner: Runner, base: dict) -> tuple[dict, dict]:
     for values in itertools.product(*TRIM_GRID.values()):
         trim = {**dict(zip(TRIM_GRID, values)), "force_trim_band": TRIM_BAND}
         v = {**base, **trim}
-        on = {noise: runner([job(c, "psmc", v, noise=noise) for c in cases], "trim") for noise in (False, True)}
-        step, dist = runner([job("step", "psmc", v), job("disturbance", "psmc", v)], "trim")
+        on = {noise: runner([job(c, "psmc", v, noise=noise, paper=False) for c in cases], "trim")
+              for noise in (False, True)}
+        step, dist = runner([job("step", "psmc", v, paper=False), job("disturbance", "psmc", v, paper=False)],
+                            "trim")
         ratio = {noise: max(a["voltage_total_variation_V"] / b["voltage_total_variation_V"]
                             for a, b in zip(on[noise], off[noise])) for noise in (False, True)}
         violations = _constraints(tv=(ratio[False], TRIM_TV_RATIO), tv_noise=(ratio[True], TRIM_TV_RATIO_NOISE),
-                                  force_overshoot=(step["force_overshoot_pct"], 3.0),
+                                  pressure_overshoot=(step["pressure_overshoot_pct"], STEP_LIMITS["pressure"]),
+                                  force_overshoot=(step["force_overshoot_pct"], STEP_LIMITS["force"]),
                                   force_recovery=(dist["force_recovery_time_s"], 0.25))
         errors = {noise: max(m["max_abs_force_error_N"] for m in on[noise]) for noise in (False, True)}
         table.append({"trim": trim, "violations": violations, "tv_ratio": ratio[False], "tv_ratio_noise": ratio[True],
                       "max_force_error_N": errors[False], "max_force_error_noise_N": errors[True],
                       "objective": max(errors[False] / TRIM_ERROR, errors[True] / TRIM_ERROR_NOISE),
+                      "pressure_overshoot_pct": step["pressure_overshoot_pct"],
                       "force_overshoot_pct": step["force_overshoot_pct"],
                       "force_recovery_time_s": dist["force_recovery_time_s"]})
     feasible = sorted((r for r in table if not r["violations"]), key=lambda r: r["objective"])
@@ -379,15 +398,51 @@ def tune_trim(runner: Runner, base: dict) -> tuple[dict, dict]:
     # ties (within 1 %) go to the smaller worst chirp error over the tuning plants
     near = [r for r in feasible if r["objective"] <= feasible[0]["objective"] + 0.01]
     for r in near:
-        rows = runner([job("chirp", "psmc", {**base, **r["trim"]}, plant) for plant in TUNING_PLANTS], "trim plants")
+        rows = runner([job("chirp", "psmc", {**base, **r["trim"]}, plant, paper=False) for plant in TUNING_PLANTS],
+                      "trim plants")
         r["worst_plant_chirp_N"] = max(m["max_abs_force_error_N"] for m in rows)
     best = min(near, key=lambda r: r["worst_plant_chirp_N"])
     return best["trim"], {"best": best, "table": table}
 
 
+#: rule 6's grid: the shaper's rate bound [N/s] and time constant [s]
+SHAPER_GRID = {"force_rate_limit": (250.0, 500.0, 750.0, 1000.0, 1500.0),
+               "force_time_constant": (0.02, 0.025, 0.03, 0.035, 0.04, 0.05, 0.06)}
+#: rule 6's overshoot bounds on every tuning plant [%]
+SHAPER_PLANT_LIMITS = {"pressure": 1.0, "force": 1.0}
+
+
+def tune_shaper(runner: Runner, base: dict) -> tuple[dict, dict]:
+    """Rule 6: the shaper's rate bound and time constant, with the tuned tracker, lead and trim in ``base``."""
+    rows = {}
+    for values in itertools.product(*SHAPER_GRID.values()):
+        shaper = dict(zip(SHAPER_GRID, values))
+        steps = runner([job("step", "psmc", {**base, **shaper}, plant, paper=False) for plant in TUNING_PLANTS],
+                       "shaper")
+        design, others = steps[0], steps[1:]
+        worst_p = max(m["pressure_overshoot_pct"] for m in others)
+        worst_f = max(m["force_overshoot_pct"] for m in others)
+        rows[values] = {"shaper": shaper, "violations": _constraints(
+            pressure_overshoot=(design["pressure_overshoot_pct"], STEP_LIMITS["pressure"]),
+            force_overshoot=(design["force_overshoot_pct"], STEP_LIMITS["force"]),
+            kick=(max(design["voltage_kick_V"], 0.0), L["voltage_kick_V"]),
+            plant_pressure_overshoot=(worst_p, SHAPER_PLANT_LIMITS["pressure"]),
+            plant_force_overshoot=(worst_f, SHAPER_PLANT_LIMITS["force"])),
+            "rise_time_s": design["rise_time_s"], "pressure_overshoot_pct": design["pressure_overshoot_pct"],
+            "force_overshoot_pct": design["force_overshoot_pct"], "voltage_kick_V": design["voltage_kick_V"],
+            "worst_plant_pressure_overshoot_pct": worst_p, "worst_plant_force_overshoot_pct": worst_f}
+    ok = [r for r in rows.values() if not r["violations"] and math.isfinite(r["rise_time_s"])]
+    if ok:  # the fastest rise; ties to the gentler shaper (the smaller rate bound, the longer time constant)
+        best = min(ok, key=lambda r: (r["rise_time_s"], r["shaper"]["force_rate_limit"],
+                                      -r["shaper"]["force_time_constant"]))
+    else:
+        best = min(rows.values(), key=lambda r: sum(r["violations"].values()))
+    return best["shaper"], {"best": best, "table": list(rows.values())}
+
+
 def tune_all(*, workers: int = 1, progress: bool = True, passes: int = 2,
              log: Callable[[str], None] = lambda line: None) -> dict:
-    """Run rules 1-5; returns the chosen values and what each rule measured.
+    """Run rules 1-6; returns the chosen values and what each rule measured.
 
     ``log`` gets one line per finished rule, so that a long run shows its progress.
     """
@@ -403,11 +458,13 @@ def tune_all(*, workers: int = 1, progress: bool = True, passes: int = 2,
         log(f"lead_time: {lead} s ({lead_rows[lead]})")
         trim, trim_info = tune_trim(runner, {**gains, "lead_time": lead})
         log(f"force trim: {trim}, {trim_info['best']}")
+        shaper, shaper_info = tune_shaper(runner, {**gains, "lead_time": lead, **trim})
+        log(f"reference shaper: {shaper}, {shaper_info['best']}")
     finally:
         runner.close()
     return {"pd": pd, "pd_step": pd_m, "pid": pid, "pid_step": pid_m,
             "psmc": gains, "psmc_score": dataclasses.asdict(score), "lead_time": lead, "lead": lead_rows,
-            "force_trim": trim, "trim": trim_info["best"]}
+            "force_trim": trim, "trim": trim_info["best"], "shaper": shaper, "shaper_rule": shaper_info["best"]}
 
 
 def defaults() -> dict:
@@ -417,4 +474,6 @@ def defaults() -> dict:
             "pid": {"pid_kp": t.pid_kp, "pid_ki": t.pid_ki, "pid_kd": t.pid_kd},
             "psmc": {"lambda": t.lambda_, "F": t.F, "kp": t.kp, "ki": t.ki, "kd": t.kd, "tau_lead": t.tau_lead},
             "lead_time": p.lead_time,
-            "force_trim": {**FORCE_TRIM, "force_filter_time": p.force_filter_time}}
+            "force_trim": {"force_trim_kp": p.force_trim_kp, "force_trim_gain": p.force_trim_gain,
+                           "force_trim_band": p.force_trim_band, "force_filter_time": p.force_filter_time},
+            "shaper": {"force_rate_limit": p.force_rate_limit, "force_time_constant": p.force_time_constant}}

@@ -1,9 +1,12 @@
 """``grindfmu experiments``: the paper's Experiment 2 as a Markdown report, with the paper's claims checked.
 
-The paper's system (the shipped dRNN-PI planner with each tracker) runs the four
-cases; the static planner, the force trim, the sensor noise and a family of
-plant variants are further rows. Every number in the report is computed from
-the runs it describes, and so is every verdict of the claims table.
+The paper's exact configuration (the FMU's start values with ``paper_configuration = true``:
+the shipped dRNN-PI planner fed the reference as it comes, open loop in force, with each
+tracker) runs the cases, and the paper's claims are judged on it; the FMU's own start
+values (the reference shaped, the force trim on), the static planner, the sensor noise and
+a family of plant variants are further rows. Every number
+in the report is computed from the runs it describes, and so is every verdict of the
+claims table.
 """
 from __future__ import annotations
 
@@ -17,7 +20,6 @@ from grindfmu.build_tools.cosim.variants import plant_variant
 from grindfmu.build_tools.experiments.cases import CASES, TILT_WAYPOINTS
 from grindfmu.build_tools.experiments.metrics import DEFAULT_SKIP_S, RECOVERY_KEYS
 from grindfmu.build_tools.experiments.run import (
-    FORCE_TRIM,
     SENSOR_NOISE,
     RunResult,
     SimulationSettings,
@@ -33,6 +35,7 @@ from grindfmu.fmu_src.controller.planner import PlannerParams
 from grindfmu.fmu_src.controller.trackers import TRACKERS, TrackerParams
 from grindfmu.fmu_src.interface import BAR
 from grindfmu.fmu_src.plant.model import PlantParams
+from grindfmu.fmu_src.registry import MODELS
 
 AREA_BAR = PlantParams().area * BAR  #: the design plant's piston area: newtons per bar
 PAPER_TRACKERS = ("psmc", "pid", "pd")  #: the three trackers of the paper's Fig. 8
@@ -194,19 +197,28 @@ def claims_table(rows: list[dict]) -> str:
 
 # --------------------------------------------------------------------------- the report
 
+#: the force trim's parameters the report states, at their FMU start values
+TRIM_PARAMETERS = ("force_trim_kp", "force_trim_gain", "force_trim_band", "force_trim_deadband")
+
+
 def experiment_jobs(plants: list[dict]) -> list[tuple[tuple[str, str], dict]]:
-    """The runs of :func:`run_experiments`: ``((case, label), run_case keyword arguments)`` each."""
-    jobs = [((c, t), dict(case=c, tracker=t)) for c in CASES for t in TRACKERS]
-    jobs += [(("step", f"{t} + noise"), dict(case="step", tracker=t, plant_values=SENSOR_NOISE))
+    """The runs of :func:`run_experiments`: ``((case, label), run_case keyword arguments)`` each.
+
+    A label without ``+ trim`` is the paper's configuration (:data:`~build_tools.experiments.run.PAPER`:
+    the reference not shaped, the force trim off); ``+ trim`` is the FMU's start values (shaped, the trim on).
+    """
+    paper = {"paper": True}
+    jobs = [((c, t), dict(case=c, tracker=t, **paper)) for c in CASES for t in TRACKERS]
+    jobs += [(("step", f"{t} + noise"), dict(case="step", tracker=t, plant_values=SENSOR_NOISE, **paper))
              for t in PAPER_TRACKERS]
-    jobs += [((c, "psmc static"), dict(case=c, tracker="psmc", planner="static")) for c in CASES]
-    jobs += [((c, "psmc + trim"), dict(case=c, tracker="psmc", force_trim=True)) for c in CASES]
-    jobs.append((("tilt", "psmc no angle"), dict(case="tilt", tracker="psmc", controller_values=NO_ANGLE)))
+    jobs += [((c, "psmc static"), dict(case=c, tracker="psmc", planner="static", **paper)) for c in CASES]
+    jobs += [((c, "psmc + trim"), dict(case=c, tracker="psmc")) for c in CASES]
+    jobs.append((("tilt", "psmc no angle"), dict(case="tilt", tracker="psmc", controller_values=NO_ANGLE, **paper)))
     jobs += [((c, f"psmc{' + trim' if trim else ''} + noise"),
-              dict(case=c, tracker="psmc", force_trim=trim, plant_values=SENSOR_NOISE))
+              dict(case=c, tracker="psmc", plant_values=SENSOR_NOISE, **({} if trim else paper)))
              for c in ("chirp", "multisine") for trim in (False, True)]
-    jobs += [((c, f"variant {k}{' + trim' if trim else ''}"), dict(case=c, tracker="psmc", force_trim=trim,
-                                                                    plant_values=plant))
+    jobs += [((c, f"variant {k}{' + trim' if trim else ''}"), dict(case=c, tracker="psmc", plant_values=plant,
+                                                                    **({} if trim else paper)))
              for k, plant in enumerate(plants) for c, trim in (("step", False), ("chirp", False),
                                                                ("multisine", False), ("chirp", True))]
     return jobs
@@ -216,10 +228,10 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
                     progress: bool = True, identification: bool = True, variants: int = 8) -> Path:
     """Run the cases with every tracker and the further rows; write CSVs, figures and report.md.
 
-    Runs: 5 cases x 4 trackers with the dRNN-PI planner; the PSMC with the static
-    planner and with the force trim on every case, and on case 5 without its angle
-    compensation; cases 3-4 with sensor noise,
-    trim off and on; ``variants`` seeded plant variants (step, cases 3-4, and the
+    Runs, in the paper's configuration unless said: 5 cases x 4 trackers with the dRNN-PI
+    planner; the PSMC with the static planner, and at the FMU's start values (the force trim
+    on), on every case, and on case 5 without its angle compensation; cases 3-4 with sensor
+    noise, trim off and on; ``variants`` seeded plant variants (step, cases 3-4, and the
     chirp with the trim). With ``identification`` the report also gets Experiment 1:
     Table 1 and the hysteresis-loop figures (:mod:`build_tools.report.identification_report`).
 
@@ -245,7 +257,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
     paper = {**main, **{("step", f"{t} + noise"): runs[("step", f"{t} + noise")] for t in PAPER_TRACKERS}}
     for case, figure in FIGURES.items():
         plot_tracking({LABELS[t]: runs[(case, t)].series for t in PAPER_TRACKERS}, out_dir / figure,
-                      f"{CASES[case].title}, dRNN-PI planner (cf. the paper's Fig. 8)", window=WINDOWS[case])
+                      f"{CASES[case].title}, the paper's configuration (cf. its Fig. 8)", window=WINDOWS[case])
     plot_tracking({**{LABELS[t]: runs[("tilt", t)].series for t in PAPER_TRACKERS},
                    "PSMC, no angle": runs[("tilt", "psmc no angle")].series}, out_dir / TILT_FIGURE,
                   CASES["tilt"].title, window=(0.4, CASES["tilt"].stop_time), show_angle=True)
@@ -255,17 +267,22 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
     plot_tracking({"trim off, noise": runs[("chirp", "psmc + noise")].series,
                    "trim on, noise": runs[("chirp", "psmc + trim + noise")].series}, out_dir / NOISE_FIGURE,
                   "Case 3 with sensor noise, the force trim off and on (last 3 s)", window=(7.0, 10.0))
-    trim_text = ", ".join(f"`{k} = {v:g}`" for k, v in FORCE_TRIM.items())
+    starts = MODELS["controller"].start_values()
+    trim_text = ", ".join(f"`{k} = {starts[k]:g}`" for k in TRIM_PARAMETERS)
     lines = [
         "# Experiment 2: force and pressure tracking", "",
         f"Generated by `grindfmu experiments --out {out_dir}` ({settings.engine} engine, "
-        f"{settings.step * 1e3:g} ms step). Unless a row says otherwise, every run uses the paper's system: the "
-        "shipped dRNN-PI planner, the force trim off, noise-free sensors and the design plant. The metric "
+        f"{settings.step * 1e3:g} ms step). Unless a row says otherwise, every run uses the paper's configuration: "
+        "the FMU's start values (the shipped dRNN-PI planner) with `paper_configuration = true` (the reference "
+        "planned as it comes, not shaped, open loop in force), noise-free sensors and the design plant; the rows "
+        "marked *trim on* are the FMU's start values as they are (the reference shaped, the force trim on). The metric "
         "definitions are in `build_tools/experiments/metrics.py`, the tuning rules of the trackers in "
         "`build_tools/experiments/tuning.py` (`grindfmu tune`). Every run's series is a CSV next to this file.", "",
         "## The paper's claims (Fig. 8)", "", claims_table(claims(paper)), "",
         "## Metrics", "",
-        "Each tracker with the dRNN-PI planner; `classic PSMC` is the PSMC without feedforward, with "
+        "Each tracker in the paper's configuration (`paper_configuration = true`); `classic PSMC` is the PSMC "
+        "without "
+        "feedforward, with "
         "the design's first gains (not in the paper's figures).", "",
         metrics_table({(c, LABELS[t]): r for (c, t), r in main.items()}), "",
         "## Figures (the paper's Fig. 8 a–d)", "",
@@ -279,14 +296,17 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
                        for p, k in (("dRNN-PI", "psmc"), ("static", "psmc static"))}), "",
         tilt_section(runs), "",
         f"## The force trim ({trim_text}) and sensor noise", "",
-        "The trim is an option of the planner (`grindfmu run --force-trim`), off by default: a PI on the "
-        "measured contact force, low-passed, with smooth windup protection (`fmu_src/controller/planner.py`); "
+        "The trim is on at the FMU's start values (`grindfmu run --paper`, `paper_configuration = true`, turns "
+        "it off with the shaper: the paper's configuration): a PI on the error between the shaped reference and "
+        "the measured contact force, low-passed, with smooth windup protection and a dead band "
+        "(`fmu_src/controller/planner.py`); "
         "its gains are the tuning rule's (`build_tools/experiments/tuning.py`): a stronger proportional part "
         "lowers the chirp's error "
         "further, at the price of a voltage that varies more (`grindfmu tune --out` lists every candidate). "
-        "With the trim on, the pressure reference itself moves: to push the force through the seal's friction "
-        "the trim raises it, so the pressure's overshoot of its final value is large, and the overshoot that "
-        "counts is the force's. Sensor noise (`grindfmu run --sensor-noise`): Gaussian, seeded, σ = 0.3 N on "
+        "The trim integrates only what the plan leaves: not the lag of the force behind the shaped reference "
+        "while that still moves toward a new reference, and not errors below the dead band, where the seal's "
+        "stiction would make it hunt; so the step's pressure and force approach their final values without "
+        "overshoot. Sensor noise (`grindfmu run --sensor-noise`): Gaussian, seeded, σ = 0.3 N on "
         "the force and 0.005 bar on the pressure; the errors are those of the noisy measurements, and the "
         "voltage's total variation is then mostly the trackers' response to the pressure noise (their "
         "derivative gains).", "",

@@ -358,13 +358,15 @@ def write_report(sweep: Sweep, outcome: SweepOutcome, out_dir: str | Path, *, en
     plots = write_plots(sweep, rows, out_dir, rho)
     ok = sum(r["status"] == "ok" for r in rows)
     runs = f"{engine} engine" + (f", {runtime} FMUs" if engine == "fmu" else "")
+    tracker, planner, paper = sweep.configuration()
+    configuration = "the paper's configuration (not shaped, force trim off)" if paper else "the force trim on"
     lines = [f"# Sweep `{sweep.name}`", ""]
     if sweep.description:
         lines += [sweep.description, ""]
     lines += [
         f"{len(rows)} samples ({ok} ok, {len(rows) - ok} failed), seed {sweep.seed}; "
-        f"case{'s' if len(sweep.cases) > 1 else ''} {', '.join(sweep.cases)}, tracker {sweep.tracker.upper()}, "
-        f"{sweep.planner} planner, force trim {'on' if sweep.force_trim else 'off'}, "
+        f"case{'s' if len(sweep.cases) > 1 else ''} {', '.join(sweep.cases)}, tracker {tracker.upper()}, "
+        f"{planner} planner, {configuration}, "
         f"stop {'the case' + chr(39) + 's own' if sweep.stop is None else f'{sweep.stop:g} s'}, "
         f"step {sweep.step * 1e3:g} ms; {runs}. One row per sample: `{results.name}`.", "",
         "## Parameters", "", *_parameter_lines(sweep), "",

@@ -1,7 +1,8 @@
 """Sweep files: a Monte-Carlo or grid study in TOML or JSON, checked against the FMU interface spec, and its samples.
 
 A sweep file declares what to run (``[run]``: the case or cases, the tracker, the
-planner, the force trim, stop time and step), the parameters to vary (any FMU
+planner, the force trim, stop time and step; the tracker, the planner and the trim it
+leaves out keep the FMU's start values), the parameters to vary (any FMU
 parameter by its FMI name), the number of samples, a seed, the metrics to collect
 and the acceptance limits the summary counts against::
 
@@ -80,10 +81,11 @@ from grindfmu.build_tools.cosim.parameters import convert, fail, finite_number, 
 from grindfmu.build_tools.errors import DataError
 from grindfmu.build_tools.experiments.cases import CASES
 from grindfmu.build_tools.experiments.metrics import tracking_metrics
-from grindfmu.build_tools.experiments.run import PLANNERS
+from grindfmu.build_tools.experiments.run import PLANNERS, planner_label
 from grindfmu.fmu_src.closed_loop import run_closed_loop
 from grindfmu.fmu_src.controller.trackers import TRACKERS
 from grindfmu.fmu_src.interface import Variable
+from grindfmu.fmu_src.registry import MODELS
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -99,7 +101,7 @@ DISTRIBUTIONS = {  # distribution -> the options it takes (the first group is re
 }
 RANDOM = ("uniform", "normal", "lognormal", "list")
 TOP_KEYS = ("name", "description", "samples", "seed", "metrics", "run", "parameters", "limits")
-RUN_KEYS = ("case", "cases", "tracker", "planner", "force_trim", "stop", "step")
+RUN_KEYS = ("case", "cases", "tracker", "planner", "paper", "stop", "step")
 MIN_MASS = 1e-9  #: least probability a truncated law may keep inside its bounds
 TABLE_FORMATS = ("auto", "parquet", "csv")  #: the results table: auto = Parquet if pyarrow is installed, else CSV
 _STD_NORMAL = statistics.NormalDist()
@@ -274,12 +276,13 @@ class Sweep:
         Short name (the file's ``name``, or its stem).
     cases : tuple of str
         Cases of :data:`build_tools.experiments.cases.CASES` each sample runs, in order.
-    tracker : str
-        ``psmc``, ``pid`` or ``pd``.
-    planner : str
-        ``static`` or ``drnn-pi`` (:data:`build_tools.experiments.run.PLANNERS`).
-    force_trim : bool
-        Whether the force trim of ``grindfmu run --force-trim`` is on.
+    tracker : str or None
+        One of :data:`fmu_src.controller.trackers.TRACKERS`; None: the FMU's start value.
+    planner : str or None
+        ``static`` or ``drnn-pi`` (:data:`build_tools.experiments.run.PLANNERS`); None: the FMU's start value.
+    paper : bool or None
+        Whether the samples run in the paper's exact configuration (the reference not shaped, the force
+        trim off); None: the FMU's start value (not).
     stop : float or None
         Simulated time of each case [s]; each case's own if None.
     step : float
@@ -300,9 +303,9 @@ class Sweep:
 
     name: str
     cases: tuple[str, ...]
-    tracker: str
-    planner: str
-    force_trim: bool
+    tracker: str | None
+    planner: str | None
+    paper: bool | None
     stop: float | None
     step: float
     parameters: tuple[Parameter, ...]
@@ -311,6 +314,18 @@ class Sweep:
     metrics: tuple[str, ...]
     limits: dict
     description: str = ""
+
+    def controller_values(self) -> dict[str, Any]:
+        """The controller start values the file sets (tracker, planner, trim); the others keep the FMU's."""
+        values = {"tracker": None if self.tracker is None else TRACKERS.index(self.tracker),
+                  "planner_model": None if self.planner is None else PLANNERS[self.planner],
+                  "paper_configuration": self.paper}
+        return {k: v for k, v in values.items() if v is not None}
+
+    def configuration(self) -> tuple[str, str, bool]:
+        """(tracker, planner file's stem, the paper's configuration) each sample runs: the file's, else the FMU's."""
+        values = {**MODELS["controller"].start_values(), **self.controller_values()}
+        return TRACKERS[values["tracker"]], planner_label(values["planner_model"]), bool(values["paper_configuration"])
 
     @property
     def grid(self) -> tuple[Parameter, ...]:
@@ -346,7 +361,7 @@ class Sweep:
     def definition(self) -> dict:
         """Everything that decides a sample's result, except the seed and the number of samples."""
         return {"cases": list(self.cases), "tracker": self.tracker, "planner": self.planner,
-                "force_trim": self.force_trim, "stop": self.stop, "step": self.step,
+                "paper": self.paper, "stop": self.stop, "step": self.step,
                 "parameters": {p.name: [p.distribution, {k: v for k, v in p.options}] for p in self.parameters},
                 "metrics": list(self.metrics)}
 
@@ -424,11 +439,11 @@ def parse_sweep(data: Mapping, where: str, default_name: str = "sweep") -> Sweep
     cases = tuple(_choice(c, list(CASES), where, "[run] case") for c in cases)
     if len(set(cases)) != len(cases):
         fail(where, "[run]: a case is listed twice")
-    tracker = _choice(run.get("tracker", "psmc"), TRACKERS, where, "[run] tracker")
-    planner = _choice(run.get("planner", "static"), list(PLANNERS), where, "[run] planner")
-    force_trim = run.get("force_trim", False)
-    if not isinstance(force_trim, bool):
-        fail(where, f"[run] force_trim = {force_trim!r} must be true or false")
+    tracker = _choice(run["tracker"], TRACKERS, where, "[run] tracker") if "tracker" in run else None
+    planner = _choice(run["planner"], list(PLANNERS), where, "[run] planner") if "planner" in run else None
+    paper = run.get("paper")
+    if paper is not None and not isinstance(paper, bool):
+        fail(where, f"[run] paper = {paper!r} must be true or false")
     stop = check_positive(run["stop"], where, "[run] stop") if "stop" in run else None
     step = check_positive(run.get("step", 1e-3), where, "[run] step")
 
@@ -468,7 +483,7 @@ def parse_sweep(data: Mapping, where: str, default_name: str = "sweep") -> Sweep
     name = data.get("name", default_name)
     if not isinstance(name, str) or not name:
         fail(where, f"name = {name!r} must be a non-empty string")
-    return Sweep(name=name, cases=cases, tracker=tracker, planner=planner, force_trim=force_trim, stop=stop,
+    return Sweep(name=name, cases=cases, tracker=tracker, planner=planner, paper=paper, stop=stop,
                  step=step, parameters=parameters, samples=samples, seed=seed, metrics=tuple(metrics),
                  limits=limits, description=str(data.get("description", "")))
 

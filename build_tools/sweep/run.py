@@ -67,12 +67,10 @@ from grindfmu.build_tools.cosim.system import COMPONENTS, CONTROLLER, PLANT
 from grindfmu.build_tools.errors import DataError, SimulationError
 from grindfmu.build_tools.experiments.cases import CASES
 from grindfmu.build_tools.experiments.metrics import tracking_metrics
-from grindfmu.build_tools.experiments.run import FORCE_TRIM, PLANNERS
 from grindfmu.build_tools.export.fmus import check_runtime, fmus_for
 from grindfmu.build_tools.export.python_fmu import plan_build
 from grindfmu.build_tools.files import atomic_path, write_text
 from grindfmu.build_tools.sweep.file import TABLE_FORMATS, Sweep
-from grindfmu.fmu_src.controller.trackers import tracker_index
 
 MANIFEST = "sweep.json"
 PARTS = "parts"
@@ -113,8 +111,7 @@ class RunSpec:
 
 def run_spec(sweep: Sweep, engine: str) -> RunSpec:
     """The :class:`RunSpec` of a sweep."""
-    values = {"tracker": tracker_index(sweep.tracker), "T": sweep.step, "planner_model": PLANNERS[sweep.planner],
-              **(FORCE_TRIM if sweep.force_trim else {})}
+    values = {**sweep.controller_values(), "T": sweep.step}
     return RunSpec(sweep.cases, sweep.stop, sweep.step, engine, tuple(values.items()), sweep.metrics)
 
 

@@ -257,15 +257,21 @@ static int planner_start(ModelInstance *comp, double angle, double force, double
 static int planner_step(ModelInstance *comp, double force_ref, double angle, double force, double pressure, double T,
                         char *why, size_t size) {
     ModelData *m = &comp->d.model;
-    double p, rate, lead, target, direction, c, x, R, tau;
+    double p, rate, lead, target, direction, c, x;
     if (!m->planner_started && !planner_start(comp, angle, force, pressure, why, size)) return 0;
-    R = PARAM_R(comp, force_rate_limit);
-    tau = PARAM_R(comp, force_time_constant);
     rate = (force_ref - m->force_ref_prev) / T;
     lead = py_min(py_max(PARAM_R(comp, lead_time) * rate, -PARAM_R(comp, lead_limit)), PARAM_R(comp, lead_limit));
-    follow(force_ref, m->force_ref_prev, rate, &m->shaped, &m->shaped_rate, R, tau, T);
     target = force_ref + lead;
-    follow(target, m->target_prev, rate, &m->planned, &m->planned_rate, R, tau, T);
+    if (PARAM_B(comp, paper_configuration)) {  /* the reference as it comes */
+        m->shaped = force_ref;
+        m->shaped_rate = rate;
+        m->planned = target;
+        m->planned_rate = rate;
+    } else {
+        double R = PARAM_R(comp, force_rate_limit), tau = PARAM_R(comp, force_time_constant);
+        follow(force_ref, m->force_ref_prev, rate, &m->shaped, &m->shaped_rate, R, tau, T);
+        follow(target, m->target_prev, rate, &m->planned, &m->planned_rate, R, tau, T);
+    }
     m->force_ref_prev = force_ref;
     m->target_prev = target;
     m->direction_play = play(m->shaped, m->direction_play, PARAM_R(comp, friction_band));
@@ -274,7 +280,7 @@ static int planner_step(ModelInstance *comp, double force_ref, double angle, dou
     c = T / (PARAM_R(comp, force_filter_time) + T);
     m->error_filtered += c * (m->shaped - force - m->error_filtered);
     m->error_filtered2 += c * (m->error_filtered - m->error_filtered2);
-    if (PARAM_B(comp, force_trim)) {
+    if (!PARAM_B(comp, paper_configuration)) {
         double error = m->error_filtered2, band = PARAM_R(comp, force_trim_band);
         double dead = PARAM_R(comp, force_trim_deadband);
         x = error / band;

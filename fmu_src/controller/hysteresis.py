@@ -762,6 +762,13 @@ def _rest_unit(a: float, alpha: float, beta: float) -> float:
 _CLASSES = {cls.name: cls for cls in (PIModel, RBFPIModel, DRNNPIModel)}
 
 
+def json_kind(value: Any) -> str:
+    """What a decoded JSON value is, as JSON names it (``an array``, ``a number``, ...)."""
+    kinds = ((bool, "true or false"), (list, "an array"), (str, "a string"), ((int, float), "a number"))
+    return next((name for kind, name in kinds if isinstance(value, kind)), "null" if value is None else
+                type(value).__name__)
+
+
 def load_model(path_or_dict: str | os.PathLike | Mapping) -> HysteresisModel:
     """The model saved in a JSON file, or described by a dict from ``to_dict``.
 
@@ -783,6 +790,8 @@ def load_model(path_or_dict: str | os.PathLike | Mapping) -> HysteresisModel:
     """
     if isinstance(path_or_dict, Mapping):
         d = path_or_dict
+    elif not isinstance(path_or_dict, (str, os.PathLike)):
+        raise ValueError(f"hysteresis model must be a JSON object, got {json_kind(path_or_dict)}")
     else:
         path = os.fspath(path_or_dict)
         with open(path, encoding="utf-8") as fh:
@@ -791,7 +800,7 @@ def load_model(path_or_dict: str | os.PathLike | Mapping) -> HysteresisModel:
             except ValueError as exc:
                 raise ValueError(f"hysteresis model file {path}: not valid JSON ({exc})") from None
     if not isinstance(d, Mapping):
-        raise ValueError(f"hysteresis model must be a JSON object, got {type(d).__name__}")
+        raise ValueError(f"hysteresis model must be a JSON object, got {json_kind(d)}")
     if "model" not in d:
         raise ValueError("hysteresis model: missing key 'model' (one of " + ", ".join(MODELS) + ")")
     name = d["model"]

@@ -60,8 +60,7 @@ is a step from it, whichever sample it arrives on.
   sample that the planned force's follower absorbs (its plan is the shaped reference).
 
 The **force trim** closes a loop on the measured contact force, for what an open-loop
-plan cannot reach (on by default, ``force_trim``; off, the planner is open loop in force
-as in the paper). It is a PI on the error between the shaped reference and the measured
+plan cannot reach. It is a PI on the error between the shaped reference and the measured
 force, low-passed by two first-order stages of time constant ``force_filter_time``
 :math:`\\tau_f` (the trim must stay well below the pressure loop's bandwidth, and the
 measured force is noisy), with smooth windup protection:
@@ -90,6 +89,10 @@ made the force overshoot by 2.3 % on the unshaped step); an error against that d
 the force running ahead of its reference, is the plan's excess, and is integrated. The
 proportional part saturates smoothly at :math:`K_{p,trim} b`. The trim's output never steps.
 
+**The paper's configuration** (``paper_configuration = true``) plans the reference as it
+comes, :math:`s_k = r_k` and :math:`F_{plan,k} = r_k + F_{lead,k}`, and leaves the trim off
+(:math:`F_{trim} = 0`): the paper's planner, open loop in force. The start below is the same.
+
 Start (:meth:`ForcePlanner.start`, at the first sample): every memory as if the plant had
 rested at its measured force :math:`F_0` and pressure :math:`p_0` forever: both followers
 at :math:`F_0` with zero rate, the lead's previous reference at :math:`F_0`, the guide
@@ -113,8 +116,9 @@ from .hysteresis import play, static_inverse
 class PlannerParams:
     """Model knowledge of the planner (defaults match the default plant), the reference shaper and the force trim.
 
-    ``lead_time``, ``force_filter_time`` and the trim's gains are outputs of ``grindfmu tune``
-    (:mod:`build_tools.experiments.tuning`). ``force_trim = false`` is the paper's configuration.
+    ``lead_time``, ``force_filter_time``, the trim's gains and the shaper's bounds are outputs of
+    ``grindfmu tune`` (:mod:`build_tools.experiments.tuning`). ``paper_configuration = true`` is the
+    paper's exact configuration: the reference not shaped and the trim off.
     """
 
     m0: float = param(1.5, "kg", "mass of the moving end", min=1e-9)
@@ -135,22 +139,22 @@ class PlannerParams:
     f_0: float = param(60.0, "N", "rod-side preload, for the static inverse")
     p_min: float = param(0.0, "bar", "lowest planned pressure")
     p_max: float = param(6.5, "bar", "highest planned pressure")
-    force_rate_limit: float = param(1000.0, "N/s", "reference shaper: bound on the rate of the shaped force "
+    force_rate_limit: float = param(500.0, "N/s", "reference shaper: bound on the rate of the shaped force "
                                     "reference and of the planned force", min=1e-6, tunable=True)
     force_time_constant: float = param(0.04, "s", "reference shaper: time constant of the approach to the "
                                        "reference (the acceleration is bounded by force_rate_limit over it)",
                                        min=1e-6, tunable=True)
-    force_trim: bool = param(True, None, "close the force trim loop on the measured contact force (false: open "
-                             "loop in force, the paper's configuration)", tunable=True)
     force_trim_gain: float = param(25.0, "1/s", "force trim integral gain", min=0.0, tunable=True)
     force_trim_kp: float = param(0.4, None, "force trim proportional gain", min=0.0, tunable=True)
     force_trim_band: float = param(5.0, "N", "force trim band: the integral fades out for errors beyond it, "
                                    "the proportional part saturates smoothly at kp times it", min=1e-6, tunable=True)
     force_trim_deadband: float = param(0.25, "N", "force trim dead band: the integral fades out for errors below "
                                        "it (the seal's stiction)", min=0.0, tunable=True)
-    force_filter_time: float = param(0.002, "s", "time constant of each of the two low-pass stages on the "
+    force_filter_time: float = param(0.0025, "s", "time constant of each of the two low-pass stages on the "
                                      "measured force (force trim)", min=0.0, tunable=True)
     trim_limit: float = param(20.0, "N", "bound on the force trim's integral", min=0.0, tunable=True)
+    paper_configuration: bool = param(False, None, "the paper's exact configuration: the force reference planned "
+                                      "as it comes (not shaped) and the force trim off, open loop in force")
 
     @property
     def mass(self) -> float:
@@ -274,14 +278,17 @@ class ForcePlanner:
         P = self.params
         if not self.started:
             self.start(angle, force, pressure)
-        R, tau = P.force_rate_limit, P.force_time_constant
         rate = (force_ref - self.force_ref_prev) / T
         lead = min(max(P.lead_time * rate, -P.lead_limit), P.lead_limit)
-        self.shaped, self.shaped_rate = follow(force_ref, self.force_ref_prev, rate, self.shaped, self.shaped_rate,
-                                               R, tau, T)
         target = force_ref + lead
-        self.planned, self.planned_rate = follow(target, self.target_prev, rate, self.planned, self.planned_rate,
-                                                 R, tau, T)
+        if P.paper_configuration:  # the reference as it comes
+            self.shaped, self.shaped_rate, self.planned, self.planned_rate = force_ref, rate, target, rate
+        else:
+            R, tau = P.force_rate_limit, P.force_time_constant
+            self.shaped, self.shaped_rate = follow(force_ref, self.force_ref_prev, rate, self.shaped,
+                                                   self.shaped_rate, R, tau, T)
+            self.planned, self.planned_rate = follow(target, self.target_prev, rate, self.planned,
+                                                     self.planned_rate, R, tau, T)
         self.force_ref_prev, self.target_prev = force_ref, target
         self.direction_play = play(self.shaped, self.direction_play, P.friction_band)
         x = (self.shaped - self.direction_play) / P.friction_band
@@ -289,7 +296,7 @@ class ForcePlanner:
         c = T / (P.force_filter_time + T)
         self.error_filtered += c * (self.shaped - force - self.error_filtered)
         self.error_filtered2 += c * (self.error_filtered - self.error_filtered2)
-        if P.force_trim:
+        if not P.paper_configuration:
             error, band, dead = self.error_filtered2, P.force_trim_band, P.force_trim_deadband
             x = error / band
             if P.force_trim_gain > 0.0 and abs(error) > dead and error * (force_ref - self.shaped) <= 0.0:

@@ -16,12 +16,20 @@ from typing import Any
 
 from ..parameters import ParameterError
 from ..runtime.c_literals import c_array, c_double, c_matrix, c_string
-from .hysteresis import DRNNPIModel, PIModel, RBFPIModel, load_model
+from .hysteresis import DRNNPIModel, PIModel, RBFPIModel, json_kind, load_model
 
 #: the shipped dRNN-PI
 SHIPPED = Path(__file__).resolve().parent / "drnn_pi.json"
 #: resource name of a planner given with ``grindfmu build --planner``
 GIVEN = "planner.json"
+
+
+def model_of(data: bytes):
+    """The model a planner file's bytes hold (ValueError naming what is wrong: not JSON, not an object, ...)."""
+    content = json.loads(data)
+    if not isinstance(content, Mapping):  # load_model would take a string for a path
+        raise ValueError(f"hysteresis model must be a JSON object, got {json_kind(content)}")
+    return load_model(content)
 
 
 def read_planner(path: str | Path) -> tuple[bytes, Any]:
@@ -35,7 +43,7 @@ def read_planner(path: str | Path) -> tuple[bytes, Any]:
     path = Path(path)
     try:
         data = path.read_bytes()
-        return data, load_model(json.loads(data))
+        return data, model_of(data)
     except OSError as exc:
         raise ParameterError(f"planner {path}: {exc.strerror or exc}") from None
     except ValueError as exc:
@@ -64,7 +72,7 @@ def planner_model(values: Mapping[str, Any], open_resource: Callable[[str], byte
     if not name:
         return None
     try:
-        return load_model(json.loads(open_resource(name)))
+        return model_of(open_resource(name))
     except (OSError, ValueError) as exc:
         raise ParameterError(f"parameter planner_model = {name!r}: {' '.join(str(exc).split())}") from None
 
