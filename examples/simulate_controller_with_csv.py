@@ -1,8 +1,9 @@
-"""Drive the controller FMU alone with fmpy.simulate_fmu from a CSV file of measured pressure.
+"""Drive the controller FMU alone with fmpy.simulate_fmu from a CSV file of measured pressure and force.
 
-This replays a logged pressure through the controller open loop, with no plant. It
-shows the valve voltage the controller would command. The CSV has a ``time`` column
-[s] and one column per input, named as the FMU's inputs: here ``pressure`` [bar] and
+This replays a log through the controller open loop, with no plant. It shows the valve
+voltage the controller would command. The CSV has a ``time`` column [s] and one column
+per input, named as the FMU's inputs: here ``pressure`` [bar], ``force`` [N] (the measured
+contact force, which the controller starts from and its force trim corrects with) and
 ``force_ref`` [N]. Inputs the file does not have are held at their start values.
 
 fmpy interpolates the inputs linearly between the rows. The controller accepts only
@@ -12,7 +13,8 @@ input events (repeated time stamps), at which fmpy would cut a step short. Alway
 doubles it until there are at most 1000 steps.
 
 Run it with ``python -m grindfmu.examples.simulate_controller_with_csv``; it writes an example
-CSV (a pressure rising from 0.73 toward 1.9 bar, with sensor noise) when none is given.
+CSV (a pressure rising from 0.73 toward 1.9 bar and a force toward 40 N, with sensor noise)
+when none is given.
 """
 from __future__ import annotations
 
@@ -30,11 +32,15 @@ PERIOD = 1e-3  #: the controller's sampling period T [s]
 
 
 def write_example_csv(path: str | Path, *, duration: float = 1.0, interval: float = 0.01) -> Path:
-    """A pressure log: a first-order rise 0.733 -> 1.9 bar (tau 0.15 s) with noise, and force_ref 40 N."""
+    """A log: first-order rises (tau 0.15 s) of the pressure 0.733 -> 1.9 bar and the force 0 -> 40 N with noise,
+    and force_ref 40 N."""
     t = np.arange(0.0, duration + interval / 2, interval)
     rng = np.random.default_rng(0)
-    pressure = 1.9 - (1.9 - 0.733) * np.exp(-t / 0.15) + rng.normal(0.0, 0.005, t.size)
-    lines = ["time,pressure,force_ref"] + [f"{ti:.6g},{pi:.6f},40.0" for ti, pi in zip(t, pressure)]
+    rise = 1.0 - np.exp(-t / 0.15)
+    pressure = 0.733 + (1.9 - 0.733) * rise + rng.normal(0.0, 0.005, t.size)
+    force = 40.0 * rise + rng.normal(0.0, 0.3, t.size)
+    lines = ["time,pressure,force,force_ref"] + [f"{ti:.6g},{pi:.6f},{fi:.4f},40.0"
+                                                 for ti, pi, fi in zip(t, pressure, force)]
     return write_text(path, "\n".join(lines) + "\n")
 
 

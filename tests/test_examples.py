@@ -3,6 +3,7 @@ import ast
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from grindfmu.build_tools.cosim.master import cosimulate
@@ -55,7 +56,17 @@ def test_simulate_controller_with_csv_keeps_the_voltage_in_range(fmu_dir, tmp_pa
     assert result["samples"] == 1001  # 1 s at the 1 ms output interval, both ends included
     assert 0.0 <= result["voltage_min_V"] <= result["voltage_max_V"] <= 10.0
     assert 0.0 < result["voltage_final_V"] < 10.0
-    assert result["pressure_ref_final_bar"] == pytest.approx(1.905, abs=0.01)  # 40 N, and 1 N of guide friction
+    # the plan for 40 N: the controller model fed the same log gives the same planned pressure at the end
+    from grindfmu.fmu_src.registry import MODELS
+    table = {name: result["result"][name] for name in ("time", "pressure")}
+    model = MODELS["controller"].model()
+    log = example.read_inputs(example.write_example_csv(tmp_path / "log.csv"), fmu_dir / "GrindingController.fmu")
+    for k in range(len(table["time"]) - 1):
+        t = k * 1e-3
+        u = {name: float(np.interp(t, log["time"], log[name])) for name in ("force_ref", "pressure", "angle", "force")}
+        model.step(u["force_ref"], u["pressure"], u["angle"], u["force"])
+    assert result["pressure_ref_final_bar"] == pytest.approx(model.pressure_ref, abs=0.01)
+    assert model.pressure_ref > result["result"]["pressure"][-1]  # the log lags the plan: the trim pushes on
     # a user's own file, with a column the FMU does not have, is refused by name
     bad = tmp_path / "bad.csv"
     bad.write_text("time,pressure,presure_typo\n0,0.7,1\n0.1,0.8,1\n")

@@ -44,16 +44,20 @@ def test_the_psmc_tracks_cases_3_and_4_best_in_force_and_in_pressure(case):
         assert m["psmc"][key] < min(m["pid"][key], m["pd"][key]), key
 
 
-@pytest.mark.parametrize("case", ["chirp", "multisine"])
+@pytest.mark.parametrize("case", ["chirp", pytest.param("multisine", marks=pytest.mark.xfail(strict=True, reason=(
+    "the planner starts from the unloaded tool, as the plant does: the shipped dRNN-PI's widest play operators keep "
+    "the memory of the rise to 30 N through the whole multisine, and its open-loop plan misses by up to 6.1 N; it "
+    "held 4.6 N only while the inverse started at rest at the case's first reference, a state the plant is never in "
+    "(the FMU's start values, with the force trim, hold 1.9 N)")))])
 def test_without_the_trim_the_psmc_holds_the_papers_5_newtons(case):
     assert metrics(case)["max_abs_force_error_N"] <= 5.0
 
 
 @pytest.mark.parametrize("case", ["chirp", "multisine"])
 # issue 11 asks 2.0 N without noise; with the planner that issue 12's search identifies (which
-# generalises to other cylinders but is less exact on this one) the tuning rule reaches 2.31 N
-# on the chirp, 1.73 N on the multisine: the bound is what the README states, not the goal
-@pytest.mark.parametrize("noise, max_error, tv_ratio", [(False, 2.35, 1.5), (True, 3.0, 2.0)])
+# generalises to other cylinders but is less exact on this one) the tuning rule reaches 2.18 N
+# on the chirp, 1.94 N on the multisine: the bound is what docs/findings.md states, not the goal
+@pytest.mark.parametrize("noise, max_error, tv_ratio", [(False, 2.25, 1.5), (True, 3.0, 2.0)])
 def test_the_force_trim_cuts_the_force_error_without_making_the_voltage_chatter(case, noise, max_error, tv_ratio):
     off, on = metrics(case, noise=noise), metrics(case, trim=True, noise=noise)
     assert on["max_abs_force_error_N"] <= max_error

@@ -17,8 +17,7 @@ from grindfmu.build_tools.errors import SimulationError
 from grindfmu.build_tools.experiments.cases import get_case
 from grindfmu.build_tools.export.python_fmu import build_fmu
 from grindfmu.fmu_src.closed_loop import run_closed_loop
-from grindfmu.fmu_src.controller.model import GrindingControllerModel
-from grindfmu.fmu_src.controller.trackers import TrackerParams
+from grindfmu.fmu_src.controller.planner import ForcePlanner, PlannerParams
 from grindfmu.fmu_src.registry import MODELS
 
 pytestmark = pytest.mark.integration
@@ -108,13 +107,14 @@ def test_two_controllers_and_a_plant_in_one_process_each_return_their_own_output
             c.free()
     packages = {_package_of(fmus["controller"]), _package_of(other)}
     assert len(packages) == 2 and packages <= set(sys.modules)  # each controller FMU runs its own copy
-    for gains, volts in ((TrackerParams(), va), (TrackerParams(kp=5.0), vb)):
-        model = GrindingControllerModel(gains)
+    for values, volts in (({}, va), ({"kp": 5.0}, vb)):
+        model = MODELS["controller"].model(values)  # the FMU's model at its start values (the shipped planner)
         expected = [model.step(*u) for u in inputs]
         assert volts == expected
     assert max(abs(x - y) for x, y in zip(va, vb)) > 0.1
     # the plant followed controller a: its pressure matches the plain-Python closed loop
-    reference = run_closed_loop(get_case("step").signals, 0.399)
+    reference = run_closed_loop(get_case("step").signals, 0.399, controller=MODELS["controller"].model(),
+                                plant=MODELS["plant"].model())
     assert [u[1] for u in inputs] == reference["pressure"]
 
 
@@ -214,8 +214,10 @@ def test_state_round_trip_covers_the_drnn_planner_inside_the_fmu(fmus, tmp_path)
     prefix, first, second = state_round_trip({"controller": controller, "plant": fmus["plant"]},
                                              get_case("multisine"), 1.0)
     assert first == second
-    # the FMU really planned with the dRNN-PI: same plan as the model fed the same forces
-    model.reset(prefix["cylinder_force_ref"][0])
+    # the FMU really planned with the dRNN-PI: same plan as the model fed the same forces,
+    # started as the planner starts it (at rest at the measured force, output the measured pressure)
+    at_rest = ForcePlanner(PlannerParams()).cylinder_force_for(prefix["force"][0], prefix["angle"][0])
+    model.rest_at(at_rest, prefix["pressure"][0])
     planned = [model.step(f) for f in prefix["cylinder_force_ref"] + first["cylinder_force_ref"]]
     assert planned == prefix["pressure_ref"] + first["pressure_ref"]
 

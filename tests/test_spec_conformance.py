@@ -112,7 +112,7 @@ CONTROLLER_SILENT = {
     "pd_kd": (0.3, "the PD's tuning rule"),
     "guide_friction": (1.0, "the plant's guide friction F_g, which the rod force must add on the workpiece"),
     "friction_band": (1.0, "the reversal over which the guide friction turns over (planner.py)"),
-    "lead_time": (0.02, "grindfmu tune's lead rule (the line's and load end's lag)"),
+    "lead_time": (0.03, "grindfmu tune's lead rule (the line's and load end's lag)"),
     "lead_limit": (5.0, "bounds the lead's share of the planned force (planner.py)"),
     "force_rate_limit": (500.0, "grindfmu tune's reference-shaper rule"),
     "force_time_constant": (0.04, "grindfmu tune's reference-shaper rule"),
@@ -120,7 +120,7 @@ CONTROLLER_SILENT = {
     "force_trim_deadband": (0.25, "the trim's dead band against the seal's stiction: half the 0.5 N the step "
                                   "settles to (planner.py)"),
     "force_trim_band": (5.0, "grindfmu tune's force-trim rule"),
-    "force_filter_time": (0.0025, "grindfmu tune's force-trim rule"),
+    "force_filter_time": (0.0015, "grindfmu tune's force-trim rule"),
     "trim_limit": (20.0, "bound on the trim's integral (planner.py)"),
 }
 

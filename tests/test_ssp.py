@@ -18,6 +18,8 @@ from grindfmu.build_tools.cosim.ssp import (
 from grindfmu.build_tools.cosim.system import COMPONENTS, CONNECTIONS, EXPERIMENT_INPUTS
 from grindfmu.build_tools.errors import BuildError
 from grindfmu.build_tools.experiments.cases import get_case
+from grindfmu.fmu_src.interface import BAR
+from grindfmu.fmu_src.registry import MODELS
 
 pytestmark = pytest.mark.integration
 STOP, STEP = 2.0, 1e-3
@@ -40,6 +42,10 @@ def ssp(loop_fmus, tmp_path_factory):
 #: dead band of the reference, where the seal friction sticks, and that depends on the transient; a Jacobi master
 #: (one more step of delay) ends some 10 mN away
 STICK_TOLERANCE_N = 0.1
+#: how close its final pressure must come [bar]: the trim's integral stops anywhere in its dead band, which is worth
+#: this much pressure on the piston
+PRESSURE_TOLERANCE_BAR = (MODELS["controller"].start_values()["force_trim_deadband"]
+                          / (MODELS["plant"].start_values()["area"] * BAR))
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +123,7 @@ def test_fmpy_simulate_ssp_runs_the_package_with_its_bindings(ssp):
 def test_fmpy_ssp_reproduces_the_step_of_the_fmpy_master(ssp, master_force, master_pressure):
     result = simulate_ssp_fmpy(ssp, STOP, STEP)
     assert len(result["time"]) == 2000 and result["time"][-1] == pytest.approx(STOP)
-    assert result["plant.pressure"][-1] == pytest.approx(master_pressure, abs=1e-3)
+    assert result["plant.pressure"][-1] == pytest.approx(master_pressure, abs=PRESSURE_TOLERANCE_BAR)
     assert result["plant.force"][-1] == pytest.approx(master_force, abs=STICK_TOLERANCE_N)
     assert master_force == pytest.approx(40.0, abs=0.5)  # the FMUs' start values settle the step
 
@@ -127,7 +133,7 @@ def test_libcosim_reproduces_the_step_of_the_fmpy_master(ssp, master_force, mast
     assert len(result["time"]) == 2000 and result["time"][-1] == pytest.approx(STOP)
     # libcosim applied the SSV binding itself: nothing else sets force_ref
     assert result["controller.pressure_ref"][49] > 1.2
-    assert result["plant.pressure"][-1] == pytest.approx(master_pressure, abs=1e-3)
+    assert result["plant.pressure"][-1] == pytest.approx(master_pressure, abs=PRESSURE_TOLERANCE_BAR)
     assert result["plant.force"][-1] == pytest.approx(master_force, abs=STICK_TOLERANCE_N)
     tail = result["plant.force"][result["time"] >= STOP - 0.2]
     assert abs(tail - 40.0).max() <= 0.5  # libcosim on the SSP settles at 40 N (issue 21)

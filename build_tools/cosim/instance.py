@@ -16,6 +16,7 @@ every call.
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
 import sys
 from collections.abc import Mapping, Sequence
@@ -90,10 +91,12 @@ class FmuInstance:
         self._own_dir = unzipdir is None
         self.unzipdir = extract(str(self.path)) if unzipdir is None else str(unzipdir)
         cls = FMU3Slave if self.fmi_version == 3 else FMU2Slave
+        cwd = os.getcwd()
         try:
             self.fmu = cls(guid=self.description.guid, unzipDirectory=self.unzipdir,
                            modelIdentifier=self.description.coSimulation.modelIdentifier, instanceName=name)
         except Exception as exc:  # fmpy raises a bare Exception when the binary does not load
+            os.chdir(cwd)  # fmpy loads from the binary's folder and does not come back when that fails
             self._remove_dir()
             why = " ".join(str(exc).replace(str(self.unzipdir).rstrip("/") + "/", "").split())
             raise SimulationError(f"{name}: cannot load the binary of {self.path.name}: {why} "

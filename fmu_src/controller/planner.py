@@ -131,7 +131,7 @@ class PlannerParams:
                                   min=0.0, tunable=True)
     friction_band: float = param(1.0, "N", "reversal of the force reference over which the guide friction "
                                  "turns over (play threshold)", min=1e-6, tunable=True)
-    lead_time: float = param(0.02, "s", "lead on the force reference (line and load-end lag)", min=0.0,
+    lead_time: float = param(0.03, "s", "lead on the force reference (line and load-end lag)", min=0.0,
                              tunable=True)
     lead_limit: float = param(5.0, "N", "bound on the lead's share of the planned cylinder force", min=0.0,
                               tunable=True)
@@ -150,7 +150,7 @@ class PlannerParams:
                                    "the proportional part saturates smoothly at kp times it", min=1e-6, tunable=True)
     force_trim_deadband: float = param(0.25, "N", "force trim dead band: the integral fades out for errors below "
                                        "it (the seal's stiction)", min=0.0, tunable=True)
-    force_filter_time: float = param(0.0025, "s", "time constant of each of the two low-pass stages on the "
+    force_filter_time: float = param(0.0015, "s", "time constant of each of the two low-pass stages on the "
                                      "measured force (force trim)", min=0.0, tunable=True)
     trim_limit: float = param(20.0, "N", "bound on the force trim's integral", min=0.0, tunable=True)
     paper_configuration: bool = param(False, None, "the paper's exact configuration: the force reference planned "
