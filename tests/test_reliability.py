@@ -207,8 +207,8 @@ def test_a_non_finite_step_is_refused_and_the_instance_stays_usable(runtime_fmus
 def test_a_corrupt_serialized_state_is_refused_and_the_current_state_kept(runtime_fmus, slaves):
     c = make(slaves, runtime_fmus["controller"])
     c.start(pressure=1.0)
-    for k in range(10):
-        c.set(force_ref=40.0, pressure=1.0 + 0.01 * k)
+    for k in range(10):  # the pressure held while the planned one rises: the voltage rises off its floor
+        c.set(force_ref=40.0, pressure=1.0)
         assert c.step(k * H) == OK
     blob = bytearray(c.fmu.serializeFMUstate(c.fmu.getFMUstate()))
     flipped = bytes(blob[:100]) + bytes([blob[100] ^ 1]) + bytes(blob[101:])
@@ -220,7 +220,7 @@ def test_a_corrupt_serialized_state_is_refused_and_the_current_state_kept(runtim
     assert any("fmi2DeSerializeFMUstate: the serialized state is refused" in m and "keeps its current state" in m
                for m in c.errors())
     before = c.get("voltage")
-    c.set(force_ref=40.0, pressure=1.1)
+    c.set(force_ref=40.0, pressure=1.0)
     assert c.step(10 * H) == OK and c.get("voltage") != before  # still running from its own state
 
 
