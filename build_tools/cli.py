@@ -437,7 +437,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="fmu: co-simulate the two FMUs with fmpy; python: the plain-Python closed loop")
     run.add_argument("--fmu-dir", metavar="DIR", help=FMU_DIR_HELP)
     run.add_argument("--out", default="out", help="folder for the CSV and the PNG, named "
-                     "CASE_ENGINE_TRACKER_PLANNER[_notrim][_noise][_set-HASH], PLANNER the planner file's stem "
+                     "CASE_ENGINE_TRACKER_PLANNER[_paper][_noise][_set-HASH], PLANNER the planner file's stem "
                      "(static: the static line; a file given by its path adds a digest of it)")
     run.add_argument("--planner", default=None, metavar="{" + ",".join(PLANNERS) + ",FILE.json}",
                      help=f'drnn-pi: the identified model every controller FMU ships (planner_model = '

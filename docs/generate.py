@@ -450,11 +450,8 @@ def studies_findings(results: dict[str, list[dict]]) -> str:
     if len(default) != 1:
         raise ValueError("the gain map's table has no point at the defaults")
     d = default[0]
-    lambdas = sorted({r["controller.lambda"] for r in grid})
-    fast = [r for r in grid if r["controller.lambda"] == lambdas[0]]
-    slow = [r for r in grid if r["controller.lambda"] == lambdas[-1]]
     chirp = col(grid, "chirp.max_abs_force_error_N")
-    over, rise = col(fast, "step.force_overshoot_pct"), col(slow, "step.rise_time_s") * 1e3
+    over, rise = col(grid, "step.force_overshoot_pct"), col(grid, "step.rise_time_s") * 1e3
     limits = robust_sweep.limits
     p_max, f_band = limits["pressure_overshoot_pct"][1], limits["steady_state_force_error_N"][1]
     g_over, g_chirp = (gain_sweep.limits[m][1] for m in ("step.force_overshoot_pct", "chirp.max_abs_force_error_N"))
@@ -482,9 +479,10 @@ def studies_findings(results: dict[str, list[dict]]) -> str:
         f"  at the FMU's start values). The defaults (`lambda` = {lam * 1e3:g} ms, `kp` = {kp:g}) give "
         f"{d['step.force_overshoot_pct']:.1f} % force overshoot,",
         f"  a {d['step.rise_time_s'] * 1e3:.0f} ms rise and "
-        f"{d['chirp.max_abs_force_error_N']:.1f} N on the chirp. With",
-        f"  `lambda` = {lambdas[0] * 1e3:g} ms the step overshoots by {over.min():.1f} to {over.max():.1f} %; with "
-        f"{lambdas[-1] * 1e3:g} ms it rises in {rise.min():.0f} to {rise.max():.0f} ms.",
+        f"{d['chirp.max_abs_force_error_N']:.1f} N on the chirp. Over the grid",
+        f"  the step's force overshoot is {over.min():.2f} to {over.max():.2f} % and its rise {rise.min():.0f} to "
+        f"{rise.max():.0f} ms: the reference shaper",
+        "  (`force_rate_limit`, `force_time_constant`) sets the step's rise, which the tracker follows.",
         f"  The chirp's error is {chirp.min():.1f} to {chirp.max():.1f} N on every point: with the trim on, the",
         "  force loop, not the pressure tracker's gains, sets it."]) + "\n"
 

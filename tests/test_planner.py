@@ -9,7 +9,7 @@ from grindfmu.build_tools.cosim.variants import plant_variant
 from grindfmu.build_tools.experiments.cases import TILT_MAX_RATE, TILT_WAYPOINTS, get_case, tilt_segments
 from grindfmu.build_tools.experiments.metrics import DEFAULT_SKIP_S
 from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
-from grindfmu.fmu_src.controller.planner import ForcePlanner, PlannerParams, follow
+from grindfmu.fmu_src.controller.planner import CREEP, ForcePlanner, PlannerParams, follow
 
 MG = (1.5 + 2.0) * 9.81  #: the default tool's weight [N]
 F_HAT = 1.5  #: a friction estimate, so that its term is seen [N]
@@ -129,11 +129,16 @@ def test_the_shaper_takes_a_step_at_bounded_rate_and_acceleration_without_oversh
     progress = [x / height for x in y]
     assert all(0.0 <= a <= b <= 1.0 for a, b in zip([0.0] + progress, progress))  # monotone, no overshoot
     assert y[-1] == height and v[-1] == 0.0  # landed exactly: the reference then passes unchanged
-    # it lands on a first-order approach of time constant tau: the remaining distance shrinks by tau/(tau + T)
+    # it approaches on a first-order law of time constant tau: the remaining distance shrinks by tau/(tau + T)
+    creep = CREEP * R
     on_line = min(0.2 * abs(height), 0.9 * R * (TAU + T))  # below that distance the approach is slower than R
-    tail = [height - x for x in y if 1e-3 < abs(height - x) < on_line]
+    tail = [height - x for x in y if 1.01 * creep * (TAU + T) < abs(height - x) < on_line]
     ratios = [b / a for a, b in zip(tail, tail[1:])]
     assert ratios and max(abs(q - TAU / (TAU + T)) for q in ratios) < 1e-9
+    # and covers the last stretch at the creep speed: its rate steps by at most the creep as it lands
+    landing = next(k for k in range(len(y)) if y[k] == height)
+    assert 0.0 < abs(v[landing - 1]) <= creep * (1 + 1e-12)
+    assert abs((y[landing] - y[landing - 1]) / T) <= creep * (1 + 1e-12)
     if abs(height) > 2.0 * R * (TAU + T):  # far enough to reach the rate bound (its speed-up covers R tau / 2)
         assert max(abs(x) for x in v) == pytest.approx(R)
 

@@ -2,7 +2,7 @@
 reference shaper.
 
 Every default gain of :class:`fmu_src.controller.trackers.TrackerParams`, the planner's
-``lead_time``, the force trim's gains and the reference shaper's time constant (the
+``lead_time``, the force trim's gains and filter and the reference shaper's bounds (the
 start values of :class:`fmu_src.controller.planner.PlannerParams`) are the output of
 :func:`tune_all`, run with the shipped dRNN-PI planner on the plain-Python closed loop
 (whose series equal the FMUs'). Rerun it after the planner is re-identified; the tests
@@ -10,8 +10,8 @@ check the properties the rules demand, not the numbers. Rules 1-4 tune the paper
 configuration (the reference not shaped, the force trim off,
 :data:`build_tools.experiments.run.PAPER`); rules 5-6 the FMU's own (shaped, the trim on).
 
-The rules, in the order they run (each later stage uses the earlier results; the
-earlier stages run with the shipped reference shaper):
+The rules, in the order they run (each later stage uses the earlier results; rule 5
+runs with the shipped reference shaper, which rule 6 then tunes with rule 5's trim):
 
 1. **PD** (``pd_kp``, ``pd_kd``), on the design plant: the shortest force rise
    time (10-90 %) of the 40 N step among the gains on a grid whose pressure and

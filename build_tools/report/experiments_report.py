@@ -281,8 +281,7 @@ def run_experiments(out_dir: str | Path, *, settings: SimulationSettings | None 
         "## The paper's claims (Fig. 8)", "", claims_table(claims(paper)), "",
         "## Metrics", "",
         "Each tracker in the paper's configuration (`paper_configuration = true`); `classic PSMC` is the PSMC "
-        "without "
-        "feedforward, with "
+        "without feedforward, with "
         "the design's first gains (not in the paper's figures).", "",
         metrics_table({(c, LABELS[t]): r for (c, t), r in main.items()}), "",
         "## Figures (the paper's Fig. 8 a–d)", "",

@@ -223,20 +223,27 @@ static double cylinder_force_for(const ModelInstance *comp, double force_ref, do
            + PARAM_R(comp, friction_estimate);
 }
 
+/* planner.CREEP: the least speed of the shaper's approach, as a fraction of its rate bound */
+#define CREEP 1e-3
+
 /* planner.follow: one sample of the reference shaper */
 static void follow(double target, double target_prev, double rate, double *shaped, double *shaped_rate,
                    double rate_limit, double time_constant, double T) {
     double behind = target_prev - *shaped;
     double a = rate_limit * T / time_constant;
-    double feedforward, wanted, v;
-    if (fabs(behind) <= a * T && -rate_limit <= rate && rate <= rate_limit && -a <= rate - *shaped_rate
+    double creep = CREEP * rate_limit;
+    double feedforward, approach, wanted, v;
+    if (fabs(behind) <= creep * T && -rate_limit <= rate && rate <= rate_limit && -a <= rate - *shaped_rate
         && rate - *shaped_rate <= a) {
         *shaped = target;
         *shaped_rate = rate;
         return;
     }
     feedforward = py_min(py_max(rate, -rate_limit), rate_limit);
-    wanted = py_min(py_max(feedforward + behind / (time_constant + T), -rate_limit), rate_limit);
+    approach = behind / (time_constant + T);
+    if (fabs(approach) < creep) /* the last stretch at the creep speed, never past the reference */
+        approach = copysign(py_min(creep, fabs(behind) / T), behind);
+    wanted = py_min(py_max(feedforward + approach, -rate_limit), rate_limit);
     v = *shaped_rate + py_min(py_max(wanted - *shaped_rate, -a), a);
     *shaped = *shaped + T * v;
     *shaped_rate = v;

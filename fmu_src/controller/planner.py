@@ -26,16 +26,22 @@ With :math:`e_k = r_{k-1} - s_{k-1}` (how far the shaped value trails the refere
 
 .. math::
 
-    (s_k, v_k) &= (r_k, w_k) \\quad\\text{if } |e_k| \\le a T,\\ |w_k| \\le R,\\ |w_k - v_{k-1}| \\le a
+    (s_k, v_k) &= (r_k, w_k) \\quad\\text{if } |e_k| \\le c T,\\ |w_k| \\le R,\\ |w_k - v_{k-1}| \\le a
         \\quad\\text{(on the reference: passed unchanged)} \\\\
-    v^*_k &= \\mathrm{clamp}(\\mathrm{clamp}(w_k, -R, R) + e_k/(\\tau_s + T), -R, R),\\quad
+    g_k &= e_k/(\\tau_s + T) \\text{, raised to } \\mathrm{sign}(e_k)\\min(c, |e_k|/T)
+        \\text{ where it is slower than the creep } c = \\epsilon R \\\\
+    v^*_k &= \\mathrm{clamp}(\\mathrm{clamp}(w_k, -R, R) + g_k, -R, R),\\quad
     v_k = v_{k-1} + \\mathrm{clamp}(v^*_k - v_{k-1}, -a, a),\\quad s_k = s_{k-1} + T v_k
 
-Toward a constant reference it accelerates at :math:`A`, runs at most at :math:`R` and lands
-on a first-order approach, :math:`e_{k+1} = e_k\\,\\tau_s/(\\tau_s + T)`, without overshoot; its
-rate is continuous and decays to zero as it lands, so the rate-dependent inverse never sees
-an infinite rate nor a jump of it (a step fed to it unshaped planned a one-sample pressure
-spike 45 % above the step's final pressure). A reference whose rate and acceleration stay
+Toward a constant reference it accelerates at :math:`A`, runs at most at :math:`R`, approaches
+on a first-order law, :math:`e_{k+1} = e_k\\,\\tau_s/(\\tau_s + T)`, and covers the last
+:math:`c(\\tau_s + T)` at the creep speed :math:`c` (:data:`CREEP` :math:`\\epsilon = 10^{-3}`:
+0.5 N/s at the default :math:`R`), so that it lands exactly, in finite time and without
+overshoot, with a last step of its rate of at most :math:`c` (a landing on the first-order
+law alone would step the rate by up to :math:`a` in one sample, which the rate-dependent
+inverse turns into a one-sample pressure blip). Its rate is otherwise continuous, so the
+inverse never sees an infinite rate nor a jump of it (a step fed to it unshaped planned a
+one-sample pressure spike 45 % above the step's final pressure). A reference whose rate and acceleration stay
 within :math:`R` and :math:`A` is passed exactly once the follower is on it: the chirp and
 the multisine of cases 3-4 (at most 220 N/s and 3200 N/s^2), after their start from the
 plant's force. Two followers run: the **shaped reference** :math:`s` follows :math:`r`
@@ -168,6 +174,10 @@ class PlannerParams:
         return []
 
 
+#: the reference shaper's creep: the least speed of its approach, as a fraction of its rate bound
+CREEP = 1e-3
+
+
 def follow(target: float, target_prev: float, rate: float, shaped: float, shaped_rate: float, rate_limit: float,
            time_constant: float, T: float) -> tuple[float, float]:
     """One sample of the reference shaper (the module's docstring gives the law).
@@ -194,10 +204,14 @@ def follow(target: float, target_prev: float, rate: float, shaped: float, shaped
     """
     behind = target_prev - shaped
     a = rate_limit * T / time_constant
-    if abs(behind) <= a * T and -rate_limit <= rate <= rate_limit and -a <= rate - shaped_rate <= a:
+    creep = CREEP * rate_limit
+    if abs(behind) <= creep * T and -rate_limit <= rate <= rate_limit and -a <= rate - shaped_rate <= a:
         return target, rate
     feedforward = min(max(rate, -rate_limit), rate_limit)
-    wanted = min(max(feedforward + behind / (time_constant + T), -rate_limit), rate_limit)
+    approach = behind / (time_constant + T)
+    if abs(approach) < creep:  # the last stretch at the creep speed, never past the reference
+        approach = math.copysign(min(creep, abs(behind) / T), behind)
+    wanted = min(max(feedforward + approach, -rate_limit), rate_limit)
     shaped_rate = shaped_rate + min(max(wanted - shaped_rate, -a), a)
     return shaped + T * shaped_rate, shaped_rate
 
