@@ -31,8 +31,8 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, stop_time
     show_plot : bool
         Plot force, pressure and voltage with matplotlib.
     fmu_dir : path, optional
-        Prebuilt FMUs (``grindfmu build --out DIR``), run as they are. Default: grindfmu's
-        cache, where they are built when missing or stale.
+        Prebuilt FMUs (``grindfmu build --out DIR``, either runtime, FMI 2 or 3), run as they
+        are. Default: grindfmu's cache, where they are built when missing or stale.
     stop_time, step : float
         Simulated time and communication step [s].
 
@@ -42,7 +42,7 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, stop_time
         ``final_force_N``, ``max_pressure_bar`` and ``series`` (``time``, ``force``,
         ``pressure``, ``voltage`` lists, one row per step from t = 0).
     """
-    fmus = fmus_for(fmu_dir)
+    fmus = fmus_for(fmu_dir, runtime=None)
     controller = FmuInstance(fmus["controller"], "controller")
     plant = FmuInstance(fmus["plant"], "plant")
     try:

@@ -31,8 +31,8 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, ssp_path:
     show_plot : bool
         Plot force and pressure with matplotlib.
     fmu_dir : path, optional
-        Prebuilt FMUs (``grindfmu build --out DIR``), run as they are. Default: grindfmu's
-        cache, where they are built when missing or stale.
+        Prebuilt FMI 2.0 FMUs (``grindfmu build --out DIR``, either runtime), run as they are.
+        Default: grindfmu's cache, where they are built when missing or stale.
     ssp_path : path, optional
         Where to keep the ``.ssp`` file; by default it goes to a temporary folder and is removed.
     stop_time, step : float
@@ -49,7 +49,7 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, ssp_path:
     except ImportError:
         raise SystemExit("run_ssp_libcosim needs libcosimpy, which the masters extra installs: "
                          "pip install 'grindfmu[masters]'") from None
-    fmus = fmus_for(fmu_dir)
+    fmus = fmus_for(fmu_dir, runtime=None, fmi_version=2)
     case = get_case("step")
     with tempfile.TemporaryDirectory(prefix="grindfmu_ssp_") as tmp:
         target = Path(ssp_path) if ssp_path else Path(tmp) / "loop.ssp"

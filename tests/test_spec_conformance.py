@@ -51,7 +51,7 @@ DECIDED = {
 
 
 @pytest.mark.parametrize("name", sorted(PLANT_TABLE))
-def test_the_plant_default_is_system_md_s(name):
+def test_the_plant_default_is_the_designs(name):
     assert getattr(PlantParams(), name) == PLANT_TABLE[name]
 
 
@@ -131,7 +131,7 @@ def _controller_default(name):
 
 
 @pytest.mark.parametrize("name", sorted(CONTROLLER_TABLE))
-def test_the_controller_default_is_system_md_s(name):
+def test_the_controller_default_is_the_designs(name):
     assert _controller_default(name) == CONTROLLER_TABLE[name]
 
 

@@ -204,8 +204,10 @@ class FmuInstance:
         return status if status > WARNING else max(status, self.exit_initialization())
 
     def step(self, t: float = 0.0, h: float | None = None) -> int:
-        """One ``doStep`` from ``t`` over ``h``: by default the step of the FMU's default experiment."""
-        return self.call("doStep", t, self.default_step if h is None else h)
+        """One ``doStep`` from ``t`` over ``h``: by default the step of the FMU's default experiment; its status."""
+        result = self.call("doStep", t, self.default_step if h is None else h)
+        # fmpy's FMI 3.0 doStep returns its output arguments (eventHandlingNeeded, ...) and raises on an error
+        return OK if isinstance(result, tuple) else result
 
     @property
     def default_step(self) -> float:
