@@ -201,8 +201,16 @@ def test_at_the_start_values_the_step_ends_within_the_trim_s_dead_band_however_t
     assert len(ends) == len(gen.REFERENCE_SHAPES)
     dead = gen.start_values()["controller"]["force_trim_deadband"]
     assert max(abs(f - STEP_FORCE) for f in ends) <= 1.2 * dead
-    steps = [runs[("paper", name)] for name in ("step at t > 0", "40 N from t = 0")]
-    assert steps[0] == steps[1] and runs[("paper", "0.2 s ramp from t = 0")] > steps[0] + 1.0
+    # open loop in force, a step that arrives one sample later runs the same course one sample later (its end at
+    # 2 s differs by the last millisecond's drift, micronewtons); a ramp ends higher by more than a newton
+    from grindfmu.build_tools.experiments.cases import Case
+    from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
+    late, held = (run_case(Case(name, name, 2.0, gen.REFERENCE_SHAPES[name]), settings=SimulationSettings(
+        engine="python"), controller_values=gen.paper_start_values()["controller"]).series["force"]
+        for name in ("step at t > 0", "40 N from t = 0"))
+    assert late[0] == held[0] and late[1:] == pytest.approx(held[:-1], rel=1e-12, abs=1e-12)
+    assert late[-1] == runs[("paper", "step at t > 0")] and held[-1] == runs[("paper", "40 N from t = 0")]
+    assert runs[("paper", "0.2 s ramp from t = 0")] > held[-1] + 1.0
 
 
 def test_the_robustness_study_draws_every_parameter_within_the_stated_tolerance_of_its_default():
