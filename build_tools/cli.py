@@ -487,7 +487,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--duration", type=positive_float, default=None,
                      help="recorded time [s] (default: the signal's)")
     rec.add_argument("--plant-params", metavar="JSON", help="plant parameters by FMI name that differ from "
-                     "the design cylinder (a JSON object, e.g. one of build_tools.experiments.plant_variants)")
+                     "the design cylinder (a JSON object, e.g. one of build_tools.cosim.variants)")
     rec.add_argument("--scale", choices=["range", "none"], default="range",
                      help="range: scale the signal from the design cylinder's force range to this "
                           "cylinder's; none: drive the design cylinder's newtons as they are")

@@ -51,8 +51,6 @@ def test_a_stale_block_and_a_stale_value_are_seen_and_rewritten():
 
 # --------------------------------------------------------------------------- what the repository cites
 
-#: relative links to files that another branch adds (the runtime's developer notes, written beside this)
-PENDING = {"fmu_src/runtime/README.md"}
 _LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
 
 
@@ -80,9 +78,6 @@ def test_every_relative_link_of_the_docs_resolves_to_a_file_and_a_heading():
                 continue  # a web address
             file, _, anchor = target.partition("#")
             path = (page.parent / file).resolve() if file else page
-            rel = path.relative_to(ROOT).as_posix()
-            if rel in PENDING and not path.exists():
-                continue
             assert path.is_file(), f"{page.relative_to(ROOT)}: {target} does not exist"
             if anchor:
                 assert anchor in _anchors(path), f"{page.relative_to(ROOT)}: {target} has no such heading"

@@ -319,7 +319,7 @@ def record(signal: str, *, seed: int = 0, duration: float | None = None,
         Sample period and communication step of the plant [s].
     plant : mapping, optional
         Plant parameters by FMI name that differ from the defaults (a
-        ``--plant-params`` file, :func:`build_tools.experiments.plant_variants.plant_variant`);
+        ``--plant-params`` file, :func:`build_tools.cosim.variants.plant_variant`);
         the contact is always the load cell.
     scale : bool
         Scale the target from the design cylinder's force range to this one's

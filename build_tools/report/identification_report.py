@@ -124,7 +124,7 @@ def plot_fit(path: str | Path, time, force, pressure, predictions: dict, *, titl
     return save_png(fig, path)
 
 
-#: the generated cylinders and training seeds of the robustness table (build_tools.experiments.plant_variants)
+#: the generated cylinders and training seeds of the robustness table (build_tools.cosim.variants)
 VARIANTS, SEEDS = tuple(range(5)), tuple(range(3))
 #: issue 12's acceptance, per run: dRNN-PI at most this many times the RBF-PI's and the PI's RMSE
 WORST_VS_RBF, WORST_VS_PI = 1.02, 0.5
@@ -149,7 +149,7 @@ def robustness(variants=VARIANTS, seeds=SEEDS, *, durations: dict | None = None,
                progress: bool = True) -> dict:
     """Table 1 on generated cylinders: every variant with every training seed, held-out cases never fitted.
 
-    Each variant (:func:`build_tools.experiments.plant_variants.plant_variant`) records its
+    Each variant (:func:`build_tools.cosim.variants.plant_variant`) records its
     chirp and multisine once, scaled to its force range; each seed records a
     training excitation and runs :func:`~build_tools.identification.table1.table1` on it.
 
@@ -303,7 +303,7 @@ def identification_section(out_dir: str | Path, *, seed: int = 0, variants=VARIA
               f"generated variants × {len(set(run['seed'] for run in robust['runs']))} training seeds", "",
               "Each variant scales bore, preload, valve natural frequency and gain, line time constants, seal "
               "friction and tool mass of the design cylinder by seeded factors in [0.7, 1.3] "
-              "(`build_tools.experiments.plant_variants.plant_variant(k)`); `record` scales every signal to the "
+              "(`build_tools.cosim.variants.plant_variant(k)`); `record` scales every signal to the "
               "variant's "
               "force range. The same commands with `--plant-params variant.json` on each `record` reproduce a "
               "run, after `python -c \"import json; "
