@@ -52,9 +52,8 @@ def test_the_docs_script_and_the_docs_recorded_runs_are_not_installed():
     assert CONFIG["include-package-data"] is False  # else every file MANIFEST.in names inside a package ships
     assert not any((ROOT / "docs").is_relative_to(_folder(p)) for p in CONFIG["packages"])
     package = "grindfmu.build_tools"
-    recorded = [p for p in (ROOT / "build_tools" / "data").iterdir()
-                if p.suffix in (".json", ".csv") and p.name != "drnn_pi.json"]
+    recorded = [p for p in (ROOT / "build_tools" / "data").iterdir() if p.suffix in (".json", ".csv")]
     assert len(recorded) >= 4
     for path in recorded:
         rel = path.relative_to(_folder(package))
-        assert not any(rel.match(pattern) for pattern in CONFIG["package-data"][package]), path
+        assert not any(rel.match(pattern) for pattern in CONFIG["package-data"].get(package, ())), path
