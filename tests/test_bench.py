@@ -14,6 +14,7 @@ def result(fmus):
     return benchmark(next(iter(fmus.values())).parent, stop_time=0.05, repeats=1)
 
 
+@pytest.mark.slow
 def test_benchmark_measures_every_configuration_of_both_runtimes_and_both_fmi_versions(result):
     assert "missing" not in result
     assert all(result[k] > 0 for k in LABELS)
@@ -23,6 +24,7 @@ def test_benchmark_measures_every_configuration_of_both_runtimes_and_both_fmi_ve
     assert "real-time factor of the all-C loop" in text
 
 
+@pytest.mark.slow
 def test_bench_json_is_one_object_on_the_last_line(fmus, capsys):
     assert main(["bench", "--fmu-dir", str(next(iter(fmus.values())).parent), "--stop", "0.02", "--repeats", "1",
                  "--json"]) == 0

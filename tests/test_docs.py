@@ -234,6 +234,7 @@ def test_the_fmpy_master_of_the_docs_gives_the_series_of_grindfmu_run_with_the_f
 
 # --------------------------------------------------------------------------- the recorded figures, rerun
 
+@pytest.mark.slow
 def test_the_findings_are_what_the_cases_give_now_at_the_precision_they_are_stated():
     """Rerun every case the findings cite (the plain-Python loop gives the FMU loop's series bit for bit,
     tests/test_runner.py) and render them as the pages do: each figure must agree to its last digit."""

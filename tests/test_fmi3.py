@@ -124,6 +124,7 @@ def test_the_native_master_runs_the_fmi3_fmus_without_python_as_fmpy(fmi3, fmi2,
     assert run.force == cosimulate(loop(fmi3[runtime]), get_case("step").signals, 2.0)["force"][-1]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("runtime", ["python", "c"])
 def test_an_fmi3_fmu_rebuilt_from_its_sources_runs_identically(fmi3, runtime, tmp_path):
     from fmpy.build import build_platform_binary

@@ -248,6 +248,7 @@ print(before, rss_mb())
 '''
 
 
+@pytest.mark.slow
 def test_300_instantiate_and_free_cycles_grow_memory_by_less_than_10_MB(fmus):
     result = subprocess.run([sys.executable, "-c", RSS_CYCLES, str(fmus["controller"]),
                              str(Path(__file__).parent)], capture_output=True, text=True, timeout=300)
