@@ -14,6 +14,7 @@ from loop_helpers import check_round_trip_with_every_option, drnn_planner, state
 from lxml import etree
 
 from grindfmu.build_tools.cli import main
+from grindfmu.build_tools.cosim.engines import PythonEngine
 from grindfmu.build_tools.cosim.instance import FmuInstance
 from grindfmu.build_tools.cosim.master import cosimulate
 from grindfmu.build_tools.cosim.native import compile_master, run_master
@@ -64,29 +65,16 @@ def drnn_controllers(tmp_path_factory):
     return {"python": py, "c": c}
 
 
-#: the Python dRNN controller runs in its own process: loading a second Python controller FMU here
-#: would add its modules to this process (tests/test_fmus.py counts them)
-PYTHON_LOOP = r"""
-import json, sys
-from grindfmu.build_tools.experiments.cases import CASES
-from grindfmu.build_tools.cosim.master import cosimulate
-fmus = {"controller": sys.argv[1], "plant": sys.argv[2]}
-json.dump({name: cosimulate(fmus, case.signals, case.stop_time) for name, case in CASES.items()}, sys.stdout)
-"""
-
-
 @pytest.fixture(scope="module")
-def python_runs(loop_fmus, drnn_controllers):
-    """Python controller + Python plant under the fmpy master: (planner, case) -> series."""
-    drnn = subprocess.run([sys.executable, "-c", PYTHON_LOOP, str(drnn_controllers["python"]),
-                           str(loop_fmus["plant"])], capture_output=True, text=True, cwd=ROOT)
-    assert drnn.returncode == 0, drnn.stderr[-2000:]
-    runs = {("drnn", name): run for name, run in json.loads(drnn.stdout).items()}
-    for name, case in CASES.items():
-        runs["static", name] = cosimulate(loop_fmus, case.signals, case.stop_time)
-        runs["shipped", name] = cosimulate(loop_fmus, case.signals, case.stop_time,
-                                           start_values={"controller": {"planner_model": SHIPPED_NAME}})
-    return runs
+def python_runs(tmp_path_factory):
+    """The Python twins' closed loop, (planner, case) -> series: the plain-Python engine, the models the
+    Python FMUs run (tests/test_runner.py checks that the two engines give the same series bit for bit)."""
+    drnn = tmp_path_factory.mktemp("drnn") / "planner.json"
+    drnn.write_text(json.dumps(drnn_planner().to_dict()))
+    planners = {"static": "", "drnn": str(drnn), "shipped": SHIPPED_NAME}
+    engine = PythonEngine()
+    return {(planner, name): engine.simulate(case.signals, case.stop_time, {"controller": {"planner_model": model}})
+            for planner, model in planners.items() for name, case in CASES.items()}
 
 
 # ------------------------------------------------------------------ replay helpers
