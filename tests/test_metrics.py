@@ -51,6 +51,33 @@ def test_downward_steps_are_measured_the_same_way():
     assert overshoot_pct(T, y) == pytest.approx(100 * math.exp(-math.pi * 0.5 / math.sqrt(0.75)), rel=1e-3)
 
 
+@pytest.mark.parametrize("start, end", [(10.0, 40.0), (40.0, 10.0), (-20.0, 5.0)])
+def test_steps_that_do_not_start_from_zero_rise_and_settle_on_the_change_not_on_the_level(start, end):
+    """A first-order step between two non-zero levels: the 10-90 % rise is tau ln 9 and the 2 % band is 2 % of
+    the change |end - start| around the reference, so settling takes tau ln 50. A band taken of the final level
+    (2 % of 40 N instead of 30 N) or a rise measured from zero would miss both."""
+    tau = 0.2
+    y = end + (start - end) * np.exp(-T / tau)
+    ref = np.where(T > 0, end, start)
+    assert overshoot_pct(T, y) == pytest.approx(0.0, abs=1e-6)
+    assert rise_time(T, y) == pytest.approx(tau * math.log(9), abs=2e-4)
+    assert settling_time(T, y, ref) == pytest.approx(tau * math.log(50), abs=2e-4)
+    metrics = tracking_metrics({"time": T, "force_ref": ref, "force": y, "pressure_ref": ref / 20,
+                                "pressure": y / 20, "voltage": np.full_like(T, 1.0)}, is_step=True)
+    assert metrics["rise_time_s"] == pytest.approx(tau * math.log(9), abs=2e-4)
+    assert metrics["settling_time_s"] == pytest.approx(tau * math.log(50), abs=2e-4)
+    assert metrics["steady_state_force_error_N"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_voltage_kick_is_found_at_a_step_from_a_non_zero_reference():
+    t = np.arange(0.0, 0.1, 1e-3)
+    ref = np.where(t >= 0.02, 40.0, 10.0)
+    u = np.full_like(t, 2.0)
+    u[20] = 5.0  # a one-sample spike of 3 V when the reference steps from 10 to 40 N
+    assert voltage_kick(t, u, ref) == pytest.approx(3.0)
+    assert voltage_kick(t, np.full_like(t, 2.0), ref) == pytest.approx(0.0)
+
+
 def test_control_energy_of_a_constant_voltage():
     t = np.linspace(0.0, 3.0, 301)
     assert control_energy(t, np.full_like(t, 2.0)) == pytest.approx(12.0)
