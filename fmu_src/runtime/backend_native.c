@@ -19,6 +19,11 @@ FW_INTERNAL int model_free(ModelInstance *comp) {
     return 0;
 }
 
+FW_INTERNAL const char *model_unavailable(ModelInstance *comp) {
+    (void)comp;
+    return NULL;
+}
+
 FW_INTERNAL FwStatus model_reset(ModelInstance *comp) {
     (void)comp;
     return FW_OK;

@@ -19,6 +19,13 @@
  * gets one at its first call, kept until the thread exits (never one per call). So
  * instances stepped from several host threads give the results of sequential runs.
  *
+ * Lifecycles (README.md beside this file). The runtime never enters a finalized
+ * interpreter (interpreter_gone: Py_IsInitialized and a byte set by the interpreter's
+ * atexit hook); then model_unavailable refuses every call but Terminate and
+ * FreeInstance, and model_free releases only what C owns. The helpers live in one module
+ * per interpreter, so that a library loaded again after dlclose adds nothing. In a host
+ * without Python, fork() is wrapped in Python's fork hooks (before_fork ...).
+ *
  * Errors. A Python exception becomes fmi2Error, with its traceback in the log
  * (logStatusError; for an error the model expects, such as a bad parameter, its
  * message alone). After an exception in fmi2DoStep the instance refuses further
@@ -87,6 +94,11 @@ static struct {
     void (*PyThreadState_Delete)(PyThreadState *);
     void (*Py_IncRef)(PyObject *);
     void (*Py_DecRef)(PyObject *);
+    PyObject *(*PyLong_FromVoidPtr)(void *);
+    void *(*PyLong_AsVoidPtr)(PyObject *);
+    void (*PyOS_BeforeFork)(void);
+    void (*PyOS_AfterFork_Parent)(void);
+    void (*PyOS_AfterFork_Child)(void);
 } py;
 
 #define API(name) {#name, (void (**)(void))&py.name}
@@ -100,35 +112,51 @@ static const struct { const char *name; void (**slot)(void); } API_TABLE[] = {
     API(PyBytes_FromStringAndSize), API(PyBytes_AsStringAndSize), API(PyMemoryView_FromMemory),
     API(PyList_Size), API(PyList_GetItem), API(PyList_SetSlice), API(PyErr_Occurred), API(PyErr_Fetch),
     API(PyErr_NormalizeException), API(PyException_SetTraceback), API(PyErr_Clear), API(PyThreadState_Clear),
-    API(PyThreadState_Delete), API(Py_IncRef), API(Py_DecRef),
+    API(PyThreadState_Delete), API(Py_IncRef), API(Py_DecRef), API(PyLong_FromVoidPtr), API(PyLong_AsVoidPtr),
+    API(PyOS_BeforeFork), API(PyOS_AfterFork_Parent), API(PyOS_AfterFork_Child),
 };
 #define N_API (sizeof API_TABLE / sizeof API_TABLE[0])
 
-/* the module-level helpers, run in the embedded interpreter (see load_python) */
+/* The runtime's helpers in the interpreter: one module per interpreter, made by the first copy of this
+ * library that loads (any FMU), and found in sys.modules by every later one, so that a library loaded
+ * again after dlclose adds nothing. `finalized` is the address of a byte in C memory that the module's
+ * atexit handler sets to 1 when the interpreter is finalized (see load_python). */
 static const char BOOTSTRAP[] =
-    "import importlib, importlib.util, sys, traceback\n"
-    "def load(package, directory, module, name):\n"
-    "    if package not in sys.modules:\n"
-    "        spec = importlib.util.spec_from_file_location(\n"
-    "            package, directory + '/__init__.py', submodule_search_locations=[directory])\n"
-    "        if spec is None:\n"
-    "            raise ImportError(f'no Python package {package} in {directory}')\n"
-    "        mod = importlib.util.module_from_spec(spec)\n"
-    "        sys.modules[package] = mod\n"
-    "        try:\n"
-    "            spec.loader.exec_module(mod)\n"
-    "        except BaseException:\n"
-    "            del sys.modules[package]\n"
-    "            raise\n"
-    "    return getattr(importlib.import_module(package + '.' + module), name)\n"
-    "def describe(exc):\n"
-    "    if getattr(exc, 'fmi_expected', False):\n"
-    "        return str(exc)\n"
-    "    return ''.join(traceback.format_exception(type(exc), exc, exc.__traceback__)).rstrip()\n";
+    "import sys\n"
+    "runtime = sys.modules.get('_grindfmu_runtime_1')\n"
+    "if runtime is None:\n"
+    "    import atexit, importlib, importlib.util, traceback, types\n"
+    "    runtime = types.ModuleType('_grindfmu_runtime_1', \"grindfmu's embedded-Python runtime, for every FMU\")\n"
+    "    def load(package, directory, module, name):\n"
+    "        if package not in sys.modules:\n"
+    "            spec = importlib.util.spec_from_file_location(\n"
+    "                package, directory + '/__init__.py', submodule_search_locations=[directory])\n"
+    "            if spec is None:\n"
+    "                raise ImportError(f'no Python package {package} in {directory}')\n"
+    "            mod = importlib.util.module_from_spec(spec)\n"
+    "            sys.modules[package] = mod\n"
+    "            try:\n"
+    "                spec.loader.exec_module(mod)\n"
+    "            except BaseException:\n"
+    "                del sys.modules[package]\n"
+    "                raise\n"
+    "        return getattr(importlib.import_module(package + '.' + module), name)\n"
+    "    def describe(exc):\n"
+    "        if getattr(exc, 'fmi_expected', False):\n"
+    "            return str(exc)\n"
+    "        return ''.join(traceback.format_exception(type(exc), exc, exc.__traceback__)).rstrip()\n"
+    "    def watch(view, address):\n"
+    "        runtime.finalized = address\n"
+    "        atexit.register(view.__setitem__, 0, 1)\n"
+    "    runtime.load, runtime.describe, runtime.watch, runtime.finalized = load, describe, watch, None\n"
+    "    sys.modules['_grindfmu_runtime_1'] = runtime\n";
 
 static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
 static int python_ready;             /* py is resolved and the interpreter initialized */
+static int own_interpreter;          /* this library initialized it (the host has no Python of its own) */
 static PyObject *boot_load, *boot_describe;
+/* the byte the interpreter sets at its exit (never freed: the interpreter may outlive this library) */
+static volatile unsigned char *finalized;
 static pthread_key_t thread_key;     /* the thread state this library made for a host thread */
 static int thread_key_made;
 /* thread states of host threads that have exited, deleted at the next entry (with the GIL) */
@@ -185,6 +213,46 @@ static void thread_exit(void *state) {
 __attribute__((destructor)) static void unload(void) {
     if (thread_key_made) pthread_key_delete(thread_key);
     thread_key_made = 0;
+}
+
+/* whether the interpreter an instance was made in has been finalized (the host's Py_FinalizeEx, or the
+ * exit of a Python host): then nothing may enter it any more. No Python call: safe at any time. */
+static int interpreter_gone(volatile unsigned char *cell) {
+    return !py.Py_IsInitialized() || (cell != NULL && *cell != 0);
+}
+
+/* fork(). In a host without Python of its own (this library initialized the interpreter), the forking
+ * thread takes the GIL and Python's fork hooks run around the fork, as os.fork() does, so the child's
+ * interpreter is whole even if another host thread was inside it. In any host, the child forgets the
+ * thread states of exited threads: the interpreter deletes every other thread's state in a child. */
+static __thread Gil fork_gil;
+static __thread int fork_entered;
+
+static void before_fork(void) {
+    fork_entered = own_interpreter && python_ready && !interpreter_gone(finalized);
+    if (fork_entered) {
+        pthread_mutex_lock(&load_lock);
+        enter(&fork_gil);
+        py.PyOS_BeforeFork();
+    }
+    pthread_mutex_lock(&graveyard_lock);
+}
+
+static void after_fork_in_parent(void) {
+    pthread_mutex_unlock(&graveyard_lock);
+    if (!fork_entered) return;
+    py.PyOS_AfterFork_Parent();
+    leave(&fork_gil);
+    pthread_mutex_unlock(&load_lock);
+}
+
+static void after_fork_in_child(void) {
+    graveyard_count = 0;
+    pthread_mutex_unlock(&graveyard_lock);
+    if (!fork_entered) return;
+    py.PyOS_AfterFork_Child();
+    leave(&fork_gil);
+    pthread_mutex_unlock(&load_lock);
 }
 
 /* ======================================================================= finding Python */
@@ -267,6 +335,45 @@ static void initialize(const char *home) {
     py.PyEval_SaveThread();          /* this thread keeps its thread state and releases the GIL */
 }
 
+/* finalized = the byte the runtime module's atexit handler sets: the module's, or a new one; 0, or 1 with
+ * the Python error set. The caller holds the GIL. */
+static int watch_finalization(PyObject *runtime) {
+    PyObject *address = py.PyObject_GetAttrString(runtime, "finalized"), *view, *result = NULL;
+    unsigned char *cell;
+    if (address == NULL) return 1;
+    cell = (unsigned char *)py.PyLong_AsVoidPtr(address);   /* NULL for None: no byte yet */
+    py.PyErr_Clear();
+    decref(address);
+    if (cell != NULL) {
+        finalized = cell;
+        return 0;
+    }
+    cell = (unsigned char *)calloc(1, 1);
+    if (cell == NULL) return 1;
+    view = py.PyMemoryView_FromMemory((char *)cell, 1, PYBUF_WRITE);
+    address = py.PyLong_FromVoidPtr(cell);
+    if (view != NULL && address != NULL) {
+        PyObject *watch = py.PyObject_GetAttrString(runtime, "watch"), *args = py.PyTuple_New(2);
+        if (watch != NULL && args != NULL) {
+            py.PyTuple_SetItem(args, 0, view);
+            py.PyTuple_SetItem(args, 1, address);
+            view = address = NULL;   /* the tuple has them */
+            result = py.PyObject_CallObject(watch, args);
+        }
+        decref(args);
+        decref(watch);
+    }
+    decref(view);
+    decref(address);
+    if (result == NULL) {
+        free(cell);
+        return 1;
+    }
+    decref(result);
+    finalized = cell;
+    return 0;
+}
+
 /* make py usable: the host's interpreter, or a libpython found and initialized here; 0 or 1 (logged) */
 static int load_python(ModelInstance *comp, const char *resources) {
     char tried[3000] = "", library[4096], home[4096], env_home[4096];
@@ -275,9 +382,19 @@ static int load_python(ModelInstance *comp, const char *resources) {
     void *handle = NULL;
     int n = 0, k, version = 0, from_host = 0;
     Gil g;
-    PyObject *code = NULL, *globals = NULL, *result = NULL;
+    PyObject *code = NULL, *globals = NULL, *result = NULL, *runtime;
 
     pthread_mutex_lock(&load_lock);
+    if (python_ready && interpreter_gone(finalized)) {
+        if (!py.Py_IsInitialized()) {
+            pthread_mutex_unlock(&load_lock);
+            fw_report_error(comp, "%s cannot be instantiated: the Python interpreter of this process has been "
+                            "finalized", MODEL_NAME);
+            return 1;
+        }
+        python_ready = 0;    /* the host initialized a new interpreter: bootstrap in it (the old one's objects are gone) */
+        finalized = NULL;
+    }
     if (python_ready) { pthread_mutex_unlock(&load_lock); return 0; }
     missing = dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL ? resolve(RTLD_DEFAULT) : "Py_IsInitialized";
     if (missing == NULL && py.Py_IsInitialized()) {
@@ -332,23 +449,25 @@ static int load_python(ModelInstance *comp, const char *resources) {
                 return 1;
             }
             initialize(home);
+            own_interpreter = 1;
         }
     }
-    if (!thread_key_made) thread_key_made = pthread_key_create(&thread_key, thread_exit) == 0;
+    if (!thread_key_made) {
+        thread_key_made = pthread_key_create(&thread_key, thread_exit) == 0;
+        pthread_atfork(before_fork, after_fork_in_parent, after_fork_in_child);  /* once per load of this library */
+    }
     enter(&g);
     code = py.Py_CompileString(BOOTSTRAP, "<grindfmu runtime>", PY_FILE_INPUT);
     globals = code != NULL ? py.PyDict_New() : NULL;
     if (globals != NULL && py.PyDict_SetItemString(globals, "__builtins__", py.PyEval_GetBuiltins()) == 0)
         result = py.PyEval_EvalCode(code, globals, globals);
-    if (result != NULL) {
-        boot_load = py.PyDict_GetItemString(globals, "load");
-        boot_describe = py.PyDict_GetItemString(globals, "describe");
-        py.Py_IncRef(boot_load);
-        py.Py_IncRef(boot_describe);
-        python_ready = 1;
-    } else {
-        py.PyErr_Clear();
+    runtime = result != NULL ? py.PyDict_GetItemString(globals, "runtime") : NULL;
+    if (runtime != NULL && watch_finalization(runtime) == 0) {
+        boot_load = py.PyObject_GetAttrString(runtime, "load");
+        boot_describe = py.PyObject_GetAttrString(runtime, "describe");
+        python_ready = boot_load != NULL && boot_describe != NULL;
     }
+    if (!python_ready) py.PyErr_Clear();
     decref(result);
     decref(globals);
     decref(code);
@@ -364,12 +483,16 @@ static int load_python(ModelInstance *comp, const char *resources) {
 
 /* ======================================================================= the instance */
 
+#define FINALIZED "the Python interpreter of this process has been finalized, so this instance cannot run any more " \
+                  "(only Terminate and FreeInstance still work)"
+
 typedef struct {
     PyObject *slave;                 /* the slave object */
     PyObject *do_step;               /* its bound do_step, called without arguments */
     PyObject *messages;              /* its list of (status, text), drained after every call */
     PyObject *states[MAX_FMU_STATES];  /* the model-state bytes beside each pool slot */
     double call[2];                  /* t and h of the running doStep (slave.call) */
+    volatile unsigned char *finalized; /* the byte of the interpreter the slave lives in */
 } Backend;
 
 /* log the pending Python exception as "<prefix>: <description>" into out (and clear it) */
@@ -458,6 +581,7 @@ FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resources) {
         return 1;
     }
     snprintf(package_dir, sizeof package_dir, "%s/%s", resources, PY_PACKAGE);
+    b->finalized = finalized;
     enter(&g);
     args = py.PyTuple_New(4);
     if (args != NULL) {
@@ -510,12 +634,22 @@ FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resources) {
     return 0;
 }
 
+FW_INTERNAL const char *model_unavailable(ModelInstance *comp) {
+    Backend *b = (Backend *)comp->backend;
+    return b != NULL && interpreter_gone(b->finalized) ? FINALIZED : NULL;
+}
+
 FW_INTERNAL int model_free(ModelInstance *comp) {
     Backend *b = (Backend *)comp->backend;
     char why[MESSAGE_LENGTH];
     PyObject *result;
     Gil g;
     if (b == NULL) return 0;
+    if (interpreter_gone(b->finalized)) {   /* what Python owned went with it; release what C owns */
+        comp->backend = NULL;
+        free(b);
+        return 0;
+    }
     enter(&g);
     result = call_slave(b, "close", NULL, why, sizeof why);  /* releases the memoryviews on this instance */
     drain(comp, b, 0);

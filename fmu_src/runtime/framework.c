@@ -278,8 +278,13 @@ FW_INTERNAL ModelInstance *fw_instance(void *handle) {
 }
 
 FW_INTERNAL int fw_allowed(ModelInstance *comp, FwFunction fn, const char *function) {
-    if (comp->state & ALLOWED[fn][comp->front->version == 3]) return 1;
-    fw_log(comp, FW_ERROR, "%s is not allowed in state %s", function, state_name(comp->state));
+    const char *why;
+    if (!(comp->state & ALLOWED[fn][comp->front->version == 3])) {
+        fw_log(comp, FW_ERROR, "%s is not allowed in state %s", function, state_name(comp->state));
+        return 0;
+    }
+    if (fn == FW_TERMINATE || (why = model_unavailable(comp)) == NULL) return 1;
+    fw_log(comp, FW_ERROR, "%s: %s", function, why);
     return 0;
 }
 

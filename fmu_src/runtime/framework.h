@@ -292,6 +292,11 @@ FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resources);
  * (leaked) because the back end could not make sure that nothing refers to it any more. */
 FW_INTERNAL int model_free(ModelInstance *comp);
 
+/* NULL if the back end can still run the instance, else why not (the Python back end: the host
+ * finalized the interpreter). Then every function but Terminate and FreeInstance is refused with
+ * that message; FreeInstance still calls model_free, which must not need what is gone. */
+FW_INTERNAL const char *model_unavailable(ModelInstance *comp);
+
 /* Reset, after the framework has set the start values: FW_OK, or FW_ERROR after logging why. */
 FW_INTERNAL FwStatus model_reset(ModelInstance *comp);
 
