@@ -20,6 +20,7 @@ MAX_SAMPLES_PER_STEP = 1e15
 _SLOTS = CONTROLLER.slots()
 _FORCE_REF, _PRESSURE, _ANGLE, _FORCE = (_SLOTS[n][1] for n in ("force_ref", "pressure", "angle", "force"))
 _VOLTAGE, _PRESSURE_REF, _CYLINDER_FORCE_REF = (_SLOTS[n][1] for n in ("voltage", "pressure_ref", "cylinder_force_ref"))
+_PI, _INF = math.pi, math.inf
 
 
 class GrindingController(SpecSlave):
@@ -101,9 +102,23 @@ class GrindingController(SpecSlave):
         return n
 
     def do_step(self) -> int:
-        t, h = self.call
         r = self.r
         force_ref, pressure, angle, force = r[_FORCE_REF], r[_PRESSURE], r[_ANGLE], r[_FORCE]
+        # the usual step, one sample of plausible inputs, at the least cost (a native host's doStep is
+        # mostly this); any other step takes the checked path, which gives the same numbers for it
+        if (self.call[1] == self._period and -_PI <= angle <= _PI and 0.0 <= force_ref < _INF
+                and self._lo <= pressure <= self._hi and force - force == 0.0 and not self._warned):
+            r[_VOLTAGE] = self._step(force_ref, pressure, angle, force)
+            planner = self._planner
+            r[_PRESSURE_REF] = planner.pressure_ref
+            r[_CYLINDER_FORCE_REF] = planner.cylinder_force_ref
+            return OK
+        return self._checked_step(force_ref, pressure, angle, force)
+
+    def _checked_step(self, force_ref: float, pressure: float, angle: float, force: float) -> int:
+        """:meth:`do_step` for any step: ``n`` samples, refusals, clamps and their warnings."""
+        t, h = self.call
+        r = self.r
         n = 1 if h == self._period else self.samples(h)
         if n == 0 or not (force_ref - force_ref == 0.0 and pressure - pressure == 0.0 and angle - angle == 0.0
                           and force - force == 0.0 and -math.pi <= angle <= math.pi):

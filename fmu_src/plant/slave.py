@@ -6,10 +6,14 @@ from .interface import PLANT
 from .model import PlantParams, PneumaticPlantModel
 
 _SLOTS = PLANT.slots()
-_VOLTAGE, _ANGLE, _SURFACE_OFFSET, _DISTURBANCE_FORCE, _VALVE_DISTURBANCE = (
-    _SLOTS[n][1] for n in ("voltage", "angle", "surface_offset", "disturbance_force", "valve_disturbance"))
+#: the inputs do_step reads, in the order of PneumaticPlantModel.step: the spec's, every one
+_INPUTS = ("voltage", "angle", "surface_offset", "disturbance_force", "valve_disturbance")
+if set(_INPUTS) != set(PLANT.names("input")):
+    raise ImportError(f"PneumaticPlant's slave reads {_INPUTS}, its spec declares {PLANT.names('input')}")
+_VOLTAGE, _ANGLE, _SURFACE_OFFSET, _DISTURBANCE_FORCE, _VALVE_DISTURBANCE = (_SLOTS[n][1] for n in _INPUTS)
 _PRESSURE, _FORCE, _POSITION, _CYLINDER_FORCE = (_SLOTS[n][1] for n in ("pressure", "force", "position",
                                                                         "cylinder_force"))
+_INF = float("inf")
 
 
 class PneumaticPlant(SpecSlave):
@@ -40,17 +44,21 @@ class PneumaticPlant(SpecSlave):
         r[_PRESSURE], r[_POSITION] = m.pressure, m.x
 
     def do_step(self) -> int:
-        t, h = self.call
-        why = self.refuse_step(h)
-        if why is not None:
-            self.log(ERROR, f"doStep at t = {t!r} refused: {why}")
-            return ERROR
         r = self.r
+        h = self.call[1]
+        voltage, angle, offset, disturbance, valve = (r[_VOLTAGE], r[_ANGLE], r[_SURFACE_OFFSET],
+                                                      r[_DISTURBANCE_FORCE], r[_VALVE_DISTURBANCE])
+        # every input finite (a NaN or an infinity makes the sum NaN) and a good step: no further check
+        if not (0.0 < h < _INF and (voltage - voltage) + (angle - angle) + (offset - offset)
+                + (disturbance - disturbance) + (valve - valve) == 0.0):
+            why = self.refuse_step(h)
+            if why is not None:
+                self.log(ERROR, f"doStep at t = {self.call[0]!r} refused: {why}")
+                return ERROR
         try:
-            self.model.step(h, r[_VOLTAGE], r[_ANGLE], r[_SURFACE_OFFSET], r[_DISTURBANCE_FORCE],
-                            r[_VALVE_DISTURBANCE])
+            self.model.step(h, voltage, angle, offset, disturbance, valve)
         except FloatingPointError as exc:
-            self.log(ERROR, f"doStep at t = {t!r} refused: {exc}; the outputs hold their last values")
+            self.log(ERROR, f"doStep at t = {self.call[0]!r} refused: {exc}; the outputs hold their last values")
             return ERROR
         self._outputs()
         return OK

@@ -458,8 +458,9 @@ FW_INTERNAL FwStatus fw_reset(ModelInstance *comp, const char *function) {
 }
 
 FW_INTERNAL FwStatus fw_do_step(ModelInstance *comp, const char *function, double current_time, double step_size) {
-    char t[REPR_LENGTH], why[MESSAGE_LENGTH] = "";
+    char t[REPR_LENGTH], why[MESSAGE_LENGTH];
     FwStatus status;
+    why[0] = '\0';  /* not = "": that would clear all 4 kB on every step */
     if (comp->state & (FW_INSTANTIATED | FW_INITIALIZATION)) {
         fw_log(comp, FW_ERROR, "doStep at t = %s refused: exitInitializationMode was not called",
                fw_repr(current_time, t));
