@@ -57,7 +57,7 @@ def hosts(tmp_path_factory):
 @pytest.fixture(scope="module")
 def controller(fmus, tmp_path_factory):
     """The Python-backed controller FMU, unzipped."""
-    return unzip(fmus["GrindingController"], tmp_path_factory.mktemp("controller") / "GrindingController")
+    return unzip(fmus["controller"], tmp_path_factory.mktemp("controller") / "GrindingController")
 
 
 #: the environment of the hosts with an interpreter of their own: where its standard library is
@@ -133,7 +133,7 @@ raise RuntimeError("the script fails, and its instance is never freed")
 
 
 def test_an_fmpy_script_that_fails_without_freeing_exits_with_its_own_error(fmus):
-    result = subprocess.run([sys.executable, "-c", SCRIPT_WITHOUT_FREE, str(fmus["GrindingController"]),
+    result = subprocess.run([sys.executable, "-c", SCRIPT_WITHOUT_FREE, str(fmus["controller"]),
                              str(Path(__file__).parent)], capture_output=True, text=True, timeout=120)
     assert result.returncode == 1, (result.returncode, result.stderr[-3000:])  # not a signal
     assert result.stderr.rstrip().endswith("RuntimeError: the script fails, and its instance is never freed")
@@ -181,7 +181,7 @@ if __name__ == "__main__":
 
 
 def test_a_multiprocessing_fork_of_an_fmpy_host_steps_the_instance_in_the_child(fmus):
-    result = subprocess.run([sys.executable, "-c", FORK_SCRIPT, str(fmus["GrindingController"]),
+    result = subprocess.run([sys.executable, "-c", FORK_SCRIPT, str(fmus["controller"]),
                              str(Path(__file__).parent)], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr[-3000:]
     child, parent, exitcode = result.stdout.split()
@@ -202,7 +202,7 @@ def test_host_threads_that_exit_holding_kept_thread_states_leave_the_others_goin
 def other_minor(tmp_path_factory):
     """A second controller build (its own package) that records another Python minor, one not on this machine."""
     folder = tmp_path_factory.mktemp("other_minor")
-    fmu = build_fmu("GrindingController", folder, modules={"other_build.py": b'"""Another build of the FMU."""\n'})
+    fmu = build_fmu("controller", folder, modules={"other_build.py": b'"""Another build of the FMU."""\n'})
     unzipped = unzip(fmu, folder / "GrindingController")
     (unzipped / "resources" / "python_runtime.txt").write_text(
         "version=3.13\nlibrary=/nonexistent/lib/libpython3.13.so.1.0\nhome=/nonexistent\n")
