@@ -131,7 +131,10 @@ def _rows() -> list[Row]:
                             lambda b, p=prefix: b.native_run(p, "loop")))
     rows.append(Row("native_controller_fmu_us", "Python FMUs: controller FMU alone in the native C master", "",
                     lambda b: b.native_run("", "controller")))
-    return rows
+    # the two rows of each goal ratio are timed one right after the other in every round, so that a change
+    # of load on a shared machine falls on both (sorted is stable: the other rows keep their order)
+    paired = ("python_loop_us", "fmu_loop_us", f"{CONTROLLER}_model_us", "native_controller_fmu_us")
+    return sorted(rows, key=lambda row: paired.index(row.key) if row.key in paired else len(paired))
 
 
 #: every configuration, in the order of the table
