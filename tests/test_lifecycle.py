@@ -99,6 +99,14 @@ def test_after_the_host_finalized_its_python_every_call_is_an_error_and_terminat
         assert f"{function}: {FINALIZED}" in result.stderr, function
 
 
+def test_a_host_that_starts_a_new_interpreter_instantiates_in_it_and_the_old_instance_stays_refused(
+        hosts, controller, reference):
+    result = run(hosts["embedded"], controller, "reinitialize", env=WITH_PYTHON)
+    assert result.returncode == 0, (result.returncode, result.stderr[-3000:])
+    assert statuses(result) == {"doStep": str(ERROR)} and f"fmi2DoStep: {FINALIZED}" in result.stderr
+    assert printed(result, "voltage") == [reference, reference]  # before, and in the new interpreter
+
+
 def test_a_cpp_static_destructor_frees_a_python_backed_instance_after_py_exit_and_the_host_exits_0(
         hosts, controller, reference):
     result = run(hosts["static"], controller, env=WITH_PYTHON)

@@ -8,6 +8,8 @@
  *       atexit     - the same calls from a C atexit handler, after Py_FinalizeEx and the end of main
  *       py_exit    - Py_Exit(0) (finalize, then exit()), the calls from the atexit handler
  *       never_free - Py_FinalizeEx and the end of main, without ever freeing the instance
+ *       reinitialize - Py_FinalizeEx, Py_InitializeEx again: the old instance's doStep, then a new instance
+ *                    of the same FMU stepped in the new interpreter
  * It prints the voltage after 50 samples and the status of each call afterwards.
  */
 #include <Python.h>
@@ -49,6 +51,16 @@ int main(int argc, char **argv) {
         atexit(calls_after_finalization);
         Py_Exit(0);
     } else if (strcmp(mode, "never_free") == 0) {
+        if (Py_FinalizeEx() != 0) die("Py_FinalizeEx failed");
+    } else if (strcmp(mode, "reinitialize") == 0) {
+        Fmu again = fmu;
+        if (Py_FinalizeEx() != 0) die("Py_FinalizeEx failed");
+        Py_InitializeEx(0);
+        printf("doStep %d\n", (int)fmu.do_step(fmu.instance, 0.05, 1e-3, fmi2True));
+        controller_start(&again, &ports, "again");
+        printf("voltage %.17g\n", controller_steps(&again, &ports, 0, 50));
+        again.free_instance(again.instance);
+        fmu.free_instance(fmu.instance);
         if (Py_FinalizeEx() != 0) die("Py_FinalizeEx failed");
     } else {
         die("unknown mode");
