@@ -278,8 +278,13 @@ FW_INTERNAL ModelInstance *fw_instance(void *handle) {
 }
 
 FW_INTERNAL int fw_allowed(ModelInstance *comp, FwFunction fn, const char *function) {
-    if (comp->state & ALLOWED[fn][comp->front->version == 3]) return 1;
-    fw_log(comp, FW_ERROR, "%s is not allowed in state %s", function, state_name(comp->state));
+    const char *why;
+    if (!(comp->state & ALLOWED[fn][comp->front->version == 3])) {
+        fw_log(comp, FW_ERROR, "%s is not allowed in state %s", function, state_name(comp->state));
+        return 0;
+    }
+    if (fn == FW_TERMINATE || (why = model_unavailable(comp)) == NULL) return 1;
+    fw_log(comp, FW_ERROR, "%s: %s", function, why);
     return 0;
 }
 
@@ -453,8 +458,9 @@ FW_INTERNAL FwStatus fw_reset(ModelInstance *comp, const char *function) {
 }
 
 FW_INTERNAL FwStatus fw_do_step(ModelInstance *comp, const char *function, double current_time, double step_size) {
-    char t[REPR_LENGTH], why[MESSAGE_LENGTH] = "";
+    char t[REPR_LENGTH], why[MESSAGE_LENGTH];
     FwStatus status;
+    why[0] = '\0';  /* not = "": that would clear all 4 kB on every step */
     if (comp->state & (FW_INSTANTIATED | FW_INITIALIZATION)) {
         fw_log(comp, FW_ERROR, "doStep at t = %s refused: exitInitializationMode was not called",
                fw_repr(current_time, t));
