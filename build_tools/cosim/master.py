@@ -64,13 +64,14 @@ class ClosedLoop:
                      if c.target == name]
             inputs = [var for _, var in feeds] + [c.target_variable for c in CONNECTIONS if c.target == name]
             self._plan.append((comp, [f for f, _ in feeds], links, comp.real_io(inputs, comp.outputs)))
+        self._inputs = tuple(EXPERIMENT_INPUTS)
         #: each component's outputs as last read (after initialization or its last step)
         self.latest: dict[str, list[float]] = {}
 
-    def _set_inputs(self, entry, signals):
+    def _set_inputs(self, entry, get) -> None:
         comp, feed_names, links, io = entry
         latest = self.latest
-        io.set([signals.get(f, 0.0) for f in feed_names] + [latest[src][i] for src, i in links])
+        io.set([get(f, 0.0) for f in feed_names] + [latest[src][i] for src, i in links])
 
     def _read_outputs(self, entry) -> list[float]:
         values = self.latest[entry[0].name] = entry[3].get()
@@ -87,7 +88,7 @@ class ClosedLoop:
         for name in STEP_ORDER:
             self.latest[name] = [0.0] * len(self.components[name].outputs)
         for entry in reversed(self._plan):
-            self._set_inputs(entry, signals)
+            self._set_inputs(entry, signals.get)
             entry[0].check(entry[0].exit_initialization(), "exitInitializationMode")
             self._read_outputs(entry)
 
@@ -113,31 +114,30 @@ class ClosedLoop:
         ``[t, t + step)``). With ``advance_last=False`` the last component records but
         does not step (the final row of a run).
         """
-        row = [t] + [signals.get(name, 0.0) for name in EXPERIMENT_INPUTS]
-        last = len(self._plan) - 1
-        h = self.step_size
-        for i, entry in enumerate(self._plan):
-            self._set_inputs(entry, signals)
-            if i == last:
-                row += self.latest[entry[0].name]
-                if advance_last:
-                    entry[3].step(t, h)
-                    self._read_outputs(entry)
-            else:
-                entry[3].step(t, h)
-                row += self._read_outputs(entry)
+        get = signals.get
+        row = [t, *[get(name, 0.0) for name in self._inputs]]
+        latest, h, last = self.latest, self.step_size, self._plan[-1]
+        for entry in self._plan:
+            comp, feed_names, links, io = entry
+            io.set([get(f, 0.0) for f in feed_names] + [latest[src][i] for src, i in links])
+            if entry is last:
+                row += latest[comp.name]
+                if not advance_last:
+                    break
+            io.step(t, h)
+            values = latest[comp.name] = io.get()
+            if entry is not last:
+                row += values
         return row
 
     def run(self, signals: Callable[[float], Mapping[str, float]], start_step: int, stop_time: float,
             out: dict[str, list[float]]) -> None:
         """Step from step index ``start_step`` through ``stop_time``, appending rows to ``out``."""
         n = int(round(stop_time / self.step_size)) + 1
-        series = [out.setdefault(c, []) for c in self.columns]
-        for k in range(start_step, n):
-            t = k * self.step_size
-            row = self.step(t, signals(t), advance_last=k < n - 1)
-            for col, value in zip(series, row):
-                col.append(value)
+        step, h = self.step, self.step_size
+        rows = [step(k * h, signals(k * h), advance_last=k < n - 1) for k in range(start_step, n)]
+        for column, values in zip(self.columns, zip(*rows)):
+            out.setdefault(column, []).extend(values)
 
     def get_state(self) -> dict:
         """fmi2GetFMUstate of every component, with the master's copy of their outputs."""
