@@ -10,11 +10,16 @@ from collections.abc import Callable, Mapping
 
 from .controller.model import GrindingControllerModel
 from .plant.model import PneumaticPlantModel
+from .registry import EXPERIMENT_INPUTS, LOOP_OUTPUTS
 
-#: experiment inputs a signal function may return (missing ones are 0)
-INPUTS = ("force_ref", "angle", "surface_offset", "disturbance_force", "valve_disturbance")
-#: recorded series, besides the inputs
-OUTPUTS = ("pressure_ref", "cylinder_force_ref", "voltage", "pressure", "force", "position", "cylinder_force")
+#: experiment inputs a signal function may return (missing ones are 0), from the registry's wiring
+INPUTS = EXPERIMENT_INPUTS
+#: recorded series, besides the inputs: every output of both models
+OUTPUTS = LOOP_OUTPUTS
+# the loop below feeds the models and records their outputs by position: it must be the registry's order
+if INPUTS != ("force_ref", "angle", "surface_offset", "disturbance_force", "valve_disturbance") or OUTPUTS != (
+        "voltage", "pressure_ref", "cylinder_force_ref", "pressure", "force", "position", "cylinder_force"):
+    raise ImportError(f"the plain-Python loop is written for inputs and outputs other than {INPUTS}, {OUTPUTS}")
 
 
 def run_closed_loop(signals: Callable[[float], Mapping[str, float]], stop_time: float, *,
@@ -59,7 +64,7 @@ def run_closed_loop(signals: Callable[[float], Mapping[str, float]], stop_time: 
         force, cylinder_force = plant.output_forces()
         for _ in range(samples):
             voltage = controller.step(u[0], plant.pressure, u[1], force)
-        row = (t, *u, controller.pressure_ref, controller.cylinder_force_ref, voltage,
+        row = (t, *u, voltage, controller.pressure_ref, controller.cylinder_force_ref,
                plant.pressure, force, plant.position, cylinder_force)
         for series, value in zip(out.values(), row):
             series.append(value)

@@ -184,6 +184,12 @@ MODELS: dict[str, ModelEntry] = {entry.component: entry for entry in (
                ("plant/plant_model.c", "plant/plant_model.h")),
 )}
 
+#: the closed loop's experiment inputs: every input that no entry wires, in the components' order
+EXPERIMENT_INPUTS: tuple[str, ...] = tuple(dict.fromkeys(
+    name for entry in MODELS.values() for name in entry.spec.names("input") if name not in entry.wiring))
+#: every output of the closed loop's components, in the components' order
+LOOP_OUTPUTS: tuple[str, ...] = tuple(name for entry in MODELS.values() for name in entry.spec.names("output"))
+
 #: model name -> interface spec (what an FMU's modelName names)
 SPECS: dict[str, ModelSpec] = {entry.name: entry.spec for entry in MODELS.values()}
 
