@@ -1,4 +1,4 @@
-"""The C-source twins of the FMUs: generated headers, hand-written C, a gcc build, one deterministic zip.
+"""The C-source twins of the FMUs: generated headers, hand-written C, a zig build per platform, one deterministic zip.
 
 HIL targets cannot host Python, so each FMU also exists as a native FMI 2.0
 co-simulation source FMU that computes what the Python one computes, bit for
@@ -14,16 +14,19 @@ and a ``SourceFiles`` list. ``sources/`` holds plain C99:
   store sizes, start values, parameter bounds, enumeration items, the GUID;
 * what the model's registry entry generates for its resources (the controller:
   ``planner_data.h``, the baked planner model as C constants);
-* the FMI 2.0 headers (from fmpy), and ``README.txt`` with the one-line gcc command.
+* the FMI 2.0 headers (from fmpy), and ``README.txt`` with the one-line gcc command and the
+  ``zig cc`` command of every platform.
 
-The binary ``binaries/linux64/<model>.so`` is compiled here with exactly the command
-``README.txt`` documents (:func:`gcc_command`), so a rebuild from ``sources/`` alone
-gives the same binary. The zip is deterministic: sorted entries, fixed timestamps.
+The binaries ``binaries/<platform>/<model>.so|.dll|.dylib`` (:data:`sources.PLATFORMS`) are
+compiled here with exactly the ``zig cc`` commands ``README.txt`` documents, so a rebuild
+from ``sources/`` alone gives the same bytes; the gcc command (:func:`gcc_command`) builds a
+binary that computes the same numbers on an importer's own compiler. The zip is
+deterministic: sorted entries, fixed timestamps.
 """
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from grindfmu.build_tools.errors import BuildError
@@ -34,12 +37,14 @@ from grindfmu.build_tools.export.sources import (
     check_fmi_version,
     compile_and_pack,
     model_entry,
+    resolve_platforms,
     source_build,
     with_start_values,
 )
 from grindfmu.fmu_src.interface import ModelSpec
 
-LIBRARIES = ("-lm",)
+#: the linker flags on each operating system (the C runtime of Windows has the maths)
+LIBRARIES = {"linux": ("-lm",), "darwin": ("-lm",), "windows": ()}
 
 
 def model_files(component: str) -> tuple[str, str]:
@@ -50,7 +55,7 @@ def model_files(component: str) -> tuple[str, str]:
 def gcc_command(component: str, fmi_version: int = 2) -> str:
     """The one-line gcc command that builds a C twin's binary, run in the folder it was unzipped into."""
     return fmu_build.gcc_command(model_entry(component).name, fmi_version, native_sources(component, fmi_version),
-                                 LIBRARIES)
+                                 LIBRARIES["linux"])
 
 
 def native_sources(component: str, fmi_version: int = 2) -> tuple[str, ...]:
@@ -59,7 +64,7 @@ def native_sources(component: str, fmi_version: int = 2) -> tuple[str, ...]:
 
 
 def _readme(spec: ModelSpec, component: str, generated: Mapping[str, bytes], note: str, command: str,
-            fmi_version: int) -> str:
+            commands: Mapping[str, str], fmi_version: int) -> str:
     model_c, model_h = model_files(component)
     lines = "".join(f"  {name:<20} generated for the model's resources\n" for name in sorted(generated)
                     if name.endswith(".h"))
@@ -73,7 +78,7 @@ Build the binary from these sources alone. In the folder the FMU was unzipped in
 then zip that folder again (modelDescription.xml at the top of the zip) to get the FMU.
 -ffp-contract=off and no -ffast-math keep the arithmetic the Python twin's, bit for bit;
 -fvisibility=hidden exports the fmi{fmi_version} functions only.{BUILD_DESCRIPTION if fmi_version == 3 else ""}
-
+{fmu_build.build_notes(commands, fmi_version)}
 Files:
   framework.c/.h       the framework: state machine, argument checks, FMU states, logging
   {fmu_build.FRONT_ENDS[fmi_version]:<20} the FMI {fmi_version}.0 functions
@@ -138,17 +143,19 @@ def plan_c_build(component: str, *, start_values: Mapping[str, object] | None = 
                          headers=(model_h,), libraries=LIBRARIES, model_header=model_h)
     files = dict(build.files)
     files.update({f"sources/{name}": data for name, data in generated.items()})
-    files["sources/README.txt"] = _readme(spec, component, generated, note, build.command, fmi_version).encode()
-    return BuildPlan(spec, files, digest, build.command, fmi_version)
+    files["sources/README.txt"] = _readme(spec, component, generated, note, build.command, build.commands,
+                                          fmi_version).encode()
+    return BuildPlan(spec, files, digest, build.command, fmi_version, build.commands)
 
 
 def build_c_fmu(component: str, out_dir: str | Path, *, start_values: Mapping[str, object] | None = None,
-                resources: Mapping[str, bytes] | None = None, fmi_version: int = 2) -> Path:
+                resources: Mapping[str, bytes] | None = None, fmi_version: int = 2,
+                platforms: str | Iterable[str] = "all") -> Path:
     """Build the C-source twin of one FMU.
 
     Parameters
     ----------
-    component, out_dir, start_values, resources, fmi_version
+    component, out_dir, start_values, resources, fmi_version, platforms
         As :func:`build_tools.export.python_fmu.build_fmu`. The controller's C twin bakes one
         planner model from its resources, the one the start value of ``planner_model`` names
         (else the shipped dRNN-PI, which ``planner_model = "drnn_pi.json"`` then selects).
@@ -157,5 +164,6 @@ def build_c_fmu(component: str, out_dir: str | Path, *, start_values: Mapping[st
     resource, or a failed compilation.
     """
     plan = plan_c_build(component, start_values=start_values, resources=resources, fmi_version=fmi_version)
+    commands = {p: plan.commands[p] for p in resolve_platforms(platforms, fmi_version)}
     name = plan.spec.model_name
-    return compile_and_pack(plan.files, name, plan.command, Path(out_dir) / f"{name}.fmu", fmi_version)
+    return compile_and_pack(plan.files, name, commands, Path(out_dir) / f"{name}.fmu", fmi_version)

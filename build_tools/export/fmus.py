@@ -5,20 +5,20 @@
 DIR as they are (``grindfmu build --out DIR`` made them, perhaps with another planner): they
 are checked, never rebuilt or overwritten. Without it, the FMUs come from a cache folder per
 runtime and FMI version, rebuilt there when missing or stale (the build digest each FMU
-carries differs from the sources'). The cache is ``$GRINDFMU_CACHE``, else
-``$XDG_CACHE_HOME/grindfmu``, else ``~/.cache/grindfmu``. Every function here returns the
-FMUs by component name (:data:`fmu_src.registry.MODELS`).
+carries differs from the sources); they carry this machine's binary only. The cache is
+``$GRINDFMU_CACHE``, else ``$XDG_CACHE_HOME/grindfmu``, else ``~/.cache/grindfmu``. Every
+function here returns the FMUs by component name (:data:`fmu_src.registry.MODELS`).
 """
 from __future__ import annotations
 
 import os
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from grindfmu.build_tools.errors import BuildError
 from grindfmu.build_tools.export import c_fmu, python_fmu
-from grindfmu.build_tools.export.sources import check_fmi_version, ensure_built
+from grindfmu.build_tools.export.sources import check_fmi_version, ensure_built, resolve_platforms
 from grindfmu.fmu_src.registry import MODELS
 
 #: runtime -> (plan a build, build one FMU): the embedded-Python FMUs and their C twins
@@ -36,7 +36,8 @@ def check_runtime(runtime: str) -> str:
 
 
 def build_all(out_dir: str | Path, *, runtime: str = "python", fmi_version: int = 2,
-              options: Mapping[str, Mapping] | None = None) -> dict[str, Path]:
+              options: Mapping[str, Mapping] | None = None, platforms: str | Iterable[str] = "all"
+              ) -> dict[str, Path]:
     """Build every model's FMU into ``out_dir``; returns component name -> path.
 
     Parameters
@@ -47,13 +48,18 @@ def build_all(out_dir: str | Path, *, runtime: str = "python", fmi_version: int 
         2 or 3.
     options : mapping, optional
         Component name -> keyword options of its build (``start_values``, ``resources``).
+    platforms : str or sequence of str
+        The binaries each FMU carries: ``"all"`` (:data:`build_tools.export.sources.PLATFORMS`),
+        ``"host"``, or platform folder names (:func:`build_tools.export.sources.resolve_platforms`).
     """
     _, build = EXPORTERS[check_runtime(runtime)]
     options = dict(options or {})
     unknown = sorted(set(options) - set(MODELS))
     if unknown:
         raise BuildError(f"unknown component {', '.join(unknown)}; choose one of {', '.join(MODELS)}")
-    return {component: build(component, out_dir, fmi_version=fmi_version, **options.get(component, {}))
+    chosen = resolve_platforms(platforms, fmi_version)  # refused before anything is compiled
+    return {component: build(component, out_dir, fmi_version=fmi_version, platforms=chosen,
+                             **options.get(component, {}))
             for component in MODELS}
 
 
@@ -138,4 +144,4 @@ def fmus_for(fmu_dir: str | Path | None = None, *, runtime: str | None = "python
     version = 2 if fmi_version is None else check_fmi_version(fmi_version)
     return ensure_built(cache_dir(runtime or "python", version),
                         lambda component: plan(component, fmi_version=version).digest,
-                        lambda component, folder: build(component, folder, fmi_version=version))
+                        lambda component, folder: build(component, folder, fmi_version=version, platforms="host"))

@@ -4,14 +4,14 @@ Each FMU holds
 * ``resources/_grindfmu_<model>_<digest>/``: the ``fmu_src`` package, standard library only,
   under a name unique to its content, so that two different FMUs in one process never
   share a module, and two identical builds share identical code;
-* ``resources/python_runtime.txt``: the libpython and prefix of the interpreter that built
-  it, the runtime's second choice after ``$GRINDFMU_PYTHON_LIBRARY`` (see
-  ``fmu_src/runtime/backend_python.c``);
+* ``resources/python_runtime.txt``: the shared Python library and prefix of the interpreter
+  that built it, the runtime's choice after the host's own Python and
+  ``$GRINDFMU_PYTHON_LIBRARY`` (see ``fmu_src/runtime/backend_python.c``);
 * the resources the model's registry entry ships (the controller: ``drnn_pi.json``, the
   shipped dRNN-PI planner), and any given to the build (``grindfmu build --planner``);
 * ``sources/``: the C framework, the Python back end and the headers generated from the
-  spec, with the one-line gcc command in ``README.txt``;
-* ``binaries/linux64/<model>.so``, compiled here with exactly that command;
+  spec, with the one-line gcc command and every platform's ``zig cc`` command in ``README.txt``;
+* ``binaries/<platform>/<model>.so|.dll|.dylib``, compiled here with exactly those zig commands;
 * ``modelDescription.xml`` from the interface spec (:mod:`modeldescription`), with
   ``needsExecutionTool="false"``.
 
@@ -23,18 +23,26 @@ from __future__ import annotations
 import hashlib
 import sys
 import sysconfig
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from grindfmu.build_tools.export import sources as fmu_build
 from grindfmu.build_tools.export.sources import FMU_SRC_DIR as SOURCE_DIR
-from grindfmu.build_tools.export.sources import RUNTIME_DIR, BuildPlan, model_entry, with_start_values
+from grindfmu.build_tools.export.sources import (
+    RUNTIME_DIR,
+    BuildPlan,
+    model_entry,
+    resolve_platforms,
+    with_start_values,
+)
 from grindfmu.fmu_src.interface import ModelSpec
 
 #: the C files of the runtime, in fmu_src/runtime
 RUNTIME_SOURCES = ("backend_python.c",)
 RUNTIME_HEADERS = ("backend_python.h",)
-RUNTIME_LIBRARIES = ("-ldl", "-lpthread")
+#: the linker flags on each operating system (Windows: the registry functions of PEP 514's search)
+RUNTIME_LIBRARIES = {"linux": ("-ldl", "-lpthread"), "darwin": ("-ldl", "-lpthread"),
+                     "windows": ("-lpthread", "-ladvapi32")}
 #: the interpreter record the runtime reads (key=value lines)
 PYTHON_RECORD = "python_runtime.txt"
 
@@ -47,7 +55,7 @@ def source_files() -> list[Path]:
 def gcc_command(component: str, fmi_version: int = 2) -> str:
     """The gcc command that builds a Python-backed FMU's binary from its ``sources/``."""
     return fmu_build.gcc_command(model_entry(component).name, fmi_version,
-                                 fmu_build.framework_sources(fmi_version, RUNTIME_SOURCES), RUNTIME_LIBRARIES)
+                                 fmu_build.framework_sources(fmi_version, RUNTIME_SOURCES), RUNTIME_LIBRARIES["linux"])
 
 
 def content_hash(spec: ModelSpec, resources: Mapping[str, bytes]) -> str:
@@ -65,24 +73,41 @@ def content_hash(spec: ModelSpec, resources: Mapping[str, bytes]) -> str:
     return h.hexdigest()[:10]
 
 
+def python_library() -> str:
+    """The shared Python library of the interpreter running this build, or "" if it has none.
+
+    ``libpython3.X.so.1.0`` on Linux, ``libpython3.X.dylib`` or a framework's ``Python`` on
+    macOS, the stable-ABI ``python3.dll`` on Windows.
+    """
+    var = sysconfig.get_config_var
+    candidates = [(var("LIBDIR"), var("INSTSONAME")), (var("LIBDIR"), var("LDLIBRARY")),
+                  (var("PYTHONFRAMEWORKPREFIX"), var("INSTSONAME")), (sys.base_prefix, "python3.dll")]
+    for folder, name in candidates:
+        if folder and name and Path(folder, name).is_file():
+            return str(Path(folder, name))
+    return ""
+
+
 def python_record() -> bytes:
-    """``python_runtime.txt``: the shared libpython and the prefix of the interpreter running this build."""
-    libdir, soname = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME")
-    library = str(Path(libdir, soname)) if libdir and soname and Path(libdir, soname).exists() else ""
-    lines = [f"version={sys.version_info[0]}.{sys.version_info[1]}", f"library={library}",
+    """``python_runtime.txt``: the shared Python library and the prefix of the interpreter running this build."""
+    lines = [f"version={sys.version_info[0]}.{sys.version_info[1]}", f"library={python_library()}",
              f"home={sys.base_prefix}"]
     return ("\n".join(lines) + "\n").encode()
 
 
-def _readme(spec: ModelSpec, package: str, command: str, fmi_version: int) -> str:
+def _readme(spec: ModelSpec, package: str, command: str, commands: Mapping[str, str], fmi_version: int) -> str:
     return f"""{spec.model_name}: a Python-backed FMU of grindfmu, on its embedded-Python runtime.
 
 The model is plain Python (resources/{package}/, standard library only). The binary is
 the grindfmu C framework with its Python back end; it needs a Python 3.10 or newer
-shared library on the machine (libpython3.X.so), not a Python in the host process.
-It finds one in this order: the host's own interpreter; $GRINDFMU_PYTHON_LIBRARY;
-the library named in resources/{PYTHON_RECORD}; libpython3.14 down to 3.10 by their
-usual names.
+shared library on the machine, not a Python in the host process. It finds one in this
+order: the host's own interpreter; $GRINDFMU_PYTHON_LIBRARY; the library named in
+resources/{PYTHON_RECORD} (the interpreter that built the FMU); then
+  Linux:   libpython3.14.so.1.0 down to libpython3.10.so.1.0 by their usual names;
+  macOS:   libpython3.14.dylib down to 3.10, then the framework installs of python.org
+           (/Library/Frameworks/Python.framework) and Homebrew;
+  Windows: the Python installs in the registry (PEP 514: HKCU, then HKLM,
+           Software\\Python\\PythonCore\\3.14 down to 3.10), then python3.dll on PATH.
 
 Build the binary from these sources alone. In the folder the FMU was unzipped into
 ({fmu_build.BINARY_DIRS[fmi_version]}/ under binaries/ is part of the FMU), run this one line:
@@ -91,7 +116,7 @@ Build the binary from these sources alone. In the folder the FMU was unzipped in
 
 then zip that folder again (modelDescription.xml at the top of the zip) to get the FMU.
 No Python headers are needed: the CPython functions are looked up at run time.
-
+{fmu_build.build_notes(commands, fmi_version)}
 Files:
   framework.c/.h       the framework: state machine, argument checks, FMU states, logging
   {fmu_build.FRONT_ENDS[fmi_version]:<20} the FMI {fmi_version}.0 functions
@@ -130,13 +155,14 @@ def plan_build(component: str, *, start_values: Mapping[str, object] | None = No
     for name, data in resources.items():
         files[f"resources/{name}"] = data
     files[f"resources/{PYTHON_RECORD}"] = python_record()
-    files["sources/README.txt"] = _readme(spec, package, build.command, fmi_version).encode()
-    return BuildPlan(spec, files, digest, build.command, fmi_version)
+    files["sources/README.txt"] = _readme(spec, package, build.command, build.commands, fmi_version).encode()
+    return BuildPlan(spec, files, digest, build.command, fmi_version, build.commands)
 
 
 def build_fmu(component: str, out_dir: str | Path, *, start_values: Mapping[str, object] | None = None,
               resources: Mapping[str, bytes] | None = None, slave: tuple[str, str] | None = None,
-              modules: Mapping[str, bytes] | None = None, fmi_version: int = 2) -> Path:
+              modules: Mapping[str, bytes] | None = None, fmi_version: int = 2,
+              platforms: str | Iterable[str] = "all") -> Path:
     """Build one Python-backed FMU.
 
     Parameters
@@ -158,6 +184,10 @@ def build_fmu(component: str, out_dir: str | Path, *, start_values: Mapping[str,
         slave subclass).
     fmi_version : int
         2 or 3: the front end and the model description.
+    platforms : str or sequence of str
+        The binaries to build (:func:`build_tools.export.sources.resolve_platforms`): ``"all"``
+        (every platform of :data:`build_tools.export.sources.PLATFORMS`), ``"host"`` (this
+        machine's), or platform folder names.
 
     Returns
     -------
@@ -167,9 +197,10 @@ def build_fmu(component: str, out_dir: str | Path, *, start_values: Mapping[str,
     Raises
     ------
     BuildError
-        On an unknown component or parameter, a bad value, or a failed compilation (gcc is needed).
+        On an unknown component, parameter or platform, a bad value, or a failed compilation.
     """
     plan = plan_build(component, start_values=start_values, resources=resources, slave=slave, modules=modules,
                       fmi_version=fmi_version)
+    commands = {p: plan.commands[p] for p in resolve_platforms(platforms, fmi_version)}
     name = plan.spec.model_name
-    return fmu_build.compile_and_pack(plan.files, name, plan.command, Path(out_dir) / f"{name}.fmu", fmi_version)
+    return fmu_build.compile_and_pack(plan.files, name, commands, Path(out_dir) / f"{name}.fmu", fmi_version)

@@ -1,24 +1,30 @@
-"""What both FMU exporters share: start values, the C sources generated from a spec, gcc, the zip, the cache.
+"""What both FMU exporters share: start values, the C sources generated from a spec, the compilers, the zip, the cache.
 
 The two runtimes of an FMU, the native C twins (:mod:`build_tools.export.c_fmu`) and the
 embedded-Python runtime (:mod:`build_tools.export.python_fmu`), both compile the C framework
 ``fmu_src/runtime/framework.c`` with a back end. This module writes what the
 framework needs from the interface spec, ``config.h`` (identity, value references,
 store slots and sizes, enumerations, constants) and ``variables.h`` (the variable
-table, start values and parameter bounds); compiles with one documented gcc
-command; packs the deterministic zip (sorted entries, fixed timestamps); and keeps
-a folder of FMUs current by the build digest each carries in its ``config.h``.
+table, start values and parameter bounds); compiles one binary per platform of
+:data:`PLATFORMS` with ``zig cc`` (the PyPI package ``ziglang``: one cross compiler for
+every target, Linux against glibc 2.17, so no system compiler is needed); documents
+the one-line gcc command an importer runs on its own compiler; packs the deterministic
+zip (sorted entries, fixed timestamps); and keeps a folder of FMUs current by the build
+digest each carries in its ``config.h``.
 """
 from __future__ import annotations
 
 import dataclasses
+import os
+import platform as _platform
 import re
 import shlex
-import shutil
 import subprocess
+import sys
 import tempfile
 import zipfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import fmpy
@@ -55,11 +61,24 @@ FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.
                3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
 #: the framework's front end of each FMI version
 FRONT_ENDS = {2: "fmi2_functions.c", 3: "fmi3_functions.c"}
-#: the folder of the 64-bit Linux binary, as each version names it
+#: the folder of the 64-bit Linux binary, as each version names it (the platform of the documented gcc command)
 BINARY_DIRS = {2: "linux64", 3: "x86_64-linux"}
 FMI_VERSIONS = (2, 3)
+#: the newest glibc a Linux binary may need (manylinux2014's): every glibc symbol it imports is this old or older
+GLIBC_FLOOR = (2, 17)
+#: FMI version -> every platform an FMU carries, by the standard's folder name -> the ``zig cc`` target
+PLATFORMS = {
+    2: {"linux64": "x86_64-linux-gnu.2.17", "win64": "x86_64-windows-gnu", "darwin64": "x86_64-macos.11.0"},
+    3: {"x86_64-linux": "x86_64-linux-gnu.2.17", "aarch64-linux": "aarch64-linux-gnu.2.17",
+        "x86_64-windows": "x86_64-windows-gnu", "x86_64-darwin": "x86_64-macos.11.0",
+        "aarch64-darwin": "aarch64-macos.11.0"},
+}
+#: operating system (as :func:`os_of` names it) -> the extension of a shared library there
+EXTENSIONS = {"linux": ".so", "windows": ".dll", "darwin": ".dylib"}
 #: C flags: C99, no contraction into FMA and no fast-math, so the arithmetic is Python's
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra")
+#: what ``zig cc`` adds: no symbol table or debug information, so no path of the build folder is in a binary
+ZIG_FLAGS = ("-s",)
 MAX_STRING_LENGTH = 256  # framework.h
 
 _C_KEYWORDS = frozenset(
@@ -77,9 +96,52 @@ def check_fmi_version(fmi_version: int) -> int:
     return fmi_version
 
 
-def binary_path(model_name: str, fmi_version: int) -> str:
-    """Where an FMU keeps its 64-bit Linux binary."""
-    return f"binaries/{BINARY_DIRS[fmi_version]}/{model_name}.so"
+def os_of(platform: str) -> str:
+    """The operating system of a platform folder of either FMI version: ``linux``, ``windows`` or ``darwin``."""
+    if platform in ("win64", "x86_64-windows", "aarch64-windows"):
+        return "windows"
+    if platform in ("darwin64", "x86_64-darwin", "aarch64-darwin"):
+        return "darwin"
+    return "linux"
+
+
+def host_platform(fmi_version: int) -> str:
+    """The platform folder of this machine in an FMU of ``fmi_version`` (BuildError if the standard has none)."""
+    machine = _platform.machine().lower()
+    arch = {"amd64": "x86_64", "x86_64": "x86_64", "arm64": "aarch64", "aarch64": "aarch64"}.get(machine, machine)
+    system = {"win32": "windows", "darwin": "darwin"}.get(sys.platform, "linux")
+    names = {3: f"{arch}-{system}",
+             2: {("x86_64", "linux"): "linux64", ("x86_64", "windows"): "win64",
+                 ("x86_64", "darwin"): "darwin64", ("aarch64", "darwin"): "darwin64"}.get((arch, system), "")}
+    name = names[check_fmi_version(fmi_version)]
+    if name not in PLATFORMS[fmi_version]:
+        raise BuildError(f"this machine ({machine}, {sys.platform}) has no platform among the FMI {fmi_version}.0 "
+                         f"binaries grindfmu builds ({', '.join(PLATFORMS[fmi_version])})")
+    return name
+
+
+def resolve_platforms(platforms: str | Iterable[str], fmi_version: int) -> tuple[str, ...]:
+    """The platform folders to build: ``"host"``, ``"all"`` (every one of :data:`PLATFORMS`), or names.
+
+    Names may be given as one comma-separated string or as a sequence; they come back in the
+    order of :data:`PLATFORMS`. BuildError names the choices for an unknown one.
+    """
+    known = PLATFORMS[check_fmi_version(fmi_version)]
+    names = [p.strip() for p in platforms.split(",")] if isinstance(platforms, str) else [str(p) for p in platforms]
+    if names == ["all"]:
+        return tuple(known)
+    chosen = {host_platform(fmi_version) if name == "host" else name for name in names if name}
+    unknown = sorted(chosen - set(known))
+    if unknown or not chosen:
+        raise BuildError(f"unknown platform {', '.join(unknown) or '(none given)'} for FMI {fmi_version}.0; choose "
+                         f"host, all, or a comma-separated list of {', '.join(known)}")
+    return tuple(p for p in known if p in chosen)
+
+
+def binary_path(model_name: str, fmi_version: int, platform: str | None = None) -> str:
+    """Where an FMU keeps its binary for ``platform`` (the 64-bit Linux one if None)."""
+    platform = platform or BINARY_DIRS[fmi_version]
+    return f"binaries/{platform}/{model_name}{EXTENSIONS[os_of(platform)]}"
 
 
 def framework_sources(fmi_version: int, back_end: tuple[str, ...]) -> tuple[str, ...]:
@@ -102,6 +164,18 @@ def gcc_command(model_name: str, fmi_version: int, sources: tuple[str, ...], lib
         Linker flags after the sources.
     """
     return " ".join(("gcc", *CFLAGS, "-shared", "-Isources", f"-o {binary_path(model_name, fmi_version)}",
+                     *(f"sources/{name}" for name in sources), *libraries))
+
+
+def zig_command(model_name: str, fmi_version: int, platform: str, sources: Sequence[str],
+                libraries: Sequence[str]) -> str:
+    """The one-line ``zig cc`` command that builds an FMU's binary for ``platform``, as :func:`gcc_command`.
+
+    ``python -m ziglang`` is the zig of the PyPI package ``ziglang``; the target pins the
+    architecture, the operating system and, on Linux, the glibc (:data:`GLIBC_FLOOR`).
+    """
+    return " ".join(("python -m ziglang cc", f"-target {PLATFORMS[fmi_version][platform]}", *CFLAGS, *ZIG_FLAGS,
+                     "-shared", "-Isources", f"-o {binary_path(model_name, fmi_version, platform)}",
                      *(f"sources/{name}" for name in sources), *libraries))
 
 
@@ -288,11 +362,19 @@ def fmi_headers(fmi_version: int) -> dict[str, bytes]:
 
 @dataclasses.dataclass(frozen=True)
 class SourceBuild:
-    """The model description and ``sources/`` of an FMU on the framework, and the command that compiles them."""
+    """The model description and ``sources/`` of an FMU on the framework, and the commands that compile them."""
 
     files: dict[str, bytes]
     guid: str
-    command: str
+    command: str  #: the documented gcc command (64-bit Linux)
+    commands: dict[str, str]  #: platform -> its ``zig cc`` command
+
+
+def libraries_of(libraries: Mapping[str, Sequence[str]] | Sequence[str], platform: str) -> tuple[str, ...]:
+    """The linker flags of ``platform``: ``libraries`` itself, or its entry for the platform's operating system."""
+    if isinstance(libraries, Mapping):
+        return tuple(libraries[os_of(platform)])
+    return tuple(libraries)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -304,10 +386,11 @@ class BuildPlan:
     digest: str  #: what the build cache compares (``MODEL_BUILD_DIGEST`` in ``config.h``)
     command: str  #: the gcc command, run in the unzipped FMU
     fmi_version: int
+    commands: dict[str, str]  #: platform -> the ``zig cc`` command of its binary (:func:`zig_command`)
 
 
 def source_build(spec: ModelSpec, *, fmi_version: int, digest: str, back_end: tuple[str, ...],
-                 headers: tuple[str, ...], libraries: tuple[str, ...], model_header: str,
+                 headers: tuple[str, ...], libraries: Mapping[str, Sequence[str]] | Sequence[str], model_header: str,
                  defines: Mapping[str, str] | None = None) -> SourceBuild:
     """The modelDescription.xml and ``sources/`` of an FMU on the C framework.
 
@@ -323,13 +406,14 @@ def source_build(spec: ModelSpec, *, fmi_version: int, digest: str, back_end: tu
         The back end's C files (names in :data:`C_FILES`), compiled after the core and the front end.
     headers : tuple of str
         The back end's headers (names in :data:`C_FILES`).
-    libraries : tuple of str
-        Linker flags (``-lm``, ...).
+    libraries : sequence of str, or mapping
+        Linker flags (``-lm``, ...), or operating system (:data:`EXTENSIONS`) -> its linker flags.
     model_header, defines
         As :func:`config_header` takes them.
     """
     check_fmi_version(fmi_version)
     sources = framework_sources(fmi_version, back_end)
+    linux = libraries_of(libraries, BINARY_DIRS[fmi_version])
     if fmi_version == 2:
         xml = model_description_xml(spec, needs_execution_tool=False, source_files=sources)
         guid = re.search(rb'guid="([^"]+)"', xml).group(1).decode()
@@ -345,29 +429,66 @@ def source_build(spec: ModelSpec, *, fmi_version: int, digest: str, back_end: tu
     files["sources/variables.h"] = variables_header(spec).encode()
     if fmi_version == 3:
         files["sources/buildDescription.xml"] = build_description_xml(
-            spec.model_name, sources, libraries=[flag[2:] for flag in libraries if flag.startswith("-l")],
+            spec.model_name, sources, libraries=[flag[2:] for flag in linux if flag.startswith("-l")],
             compiler_options=" ".join(CFLAGS))
-    return SourceBuild(files, guid, gcc_command(spec.model_name, fmi_version, sources, libraries))
+    commands = {p: zig_command(spec.model_name, fmi_version, p, sources, libraries_of(libraries, p))
+                for p in PLATFORMS[fmi_version]}
+    return SourceBuild(files, guid, gcc_command(spec.model_name, fmi_version, sources, linux), commands)
 
 
-def compile_binary(folder: str | Path, model_name: str, command: str, fmi_version: int = 2) -> str:
-    """Run a gcc ``command`` (:func:`gcc_command`) in an unzipped FMU ``folder``.
+def build_notes(commands: Mapping[str, str], fmi_version: int) -> str:
+    """The README's paragraph on the binaries of every platform: the ``zig cc`` command of each."""
+    lines = "".join(f"    {command}\n" for command in commands.values())
+    return f"""
+The binaries grindfmu ships (binaries/<platform>/) were built with zig cc (pip install
+ziglang), one command per platform, and rebuild byte for byte with the same zig version;
+the Linux ones need glibc {GLIBC_FLOOR[0]}.{GLIBC_FLOOR[1]} or newer:
 
-    Returns gcc's messages (warnings).
+{lines}"""
+
+
+def zig_cc() -> list[str]:
+    """The ``zig cc`` of the ``ziglang`` package, run by this interpreter (BuildError if it is not installed)."""
+    try:
+        import ziglang  # noqa: F401  (only to tell whether it is installed)
+    except ImportError:
+        raise BuildError("the zig compiler is needed to build the FMUs' binaries: pip install ziglang") from None
+    return [sys.executable, "-m", "ziglang", "cc"]
+
+
+def run_compiler(command: str, folder: str | Path, what: str) -> str:
+    """Run a compiler ``command`` (a :func:`zig_command` or any other one-line command) in ``folder``.
+
+    ``python -m ziglang cc`` runs with this interpreter's ziglang. Returns the compiler's
+    messages (warnings); raises BuildError naming ``what`` if the compilation fails.
+    """
+    words = shlex.split(command)
+    compiler = Path(words[0]).name
+    if words[:4] == ["python", "-m", "ziglang", "cc"]:
+        words, compiler = zig_cc() + words[4:], "zig cc"
+    try:
+        result = subprocess.run(words, cwd=folder, capture_output=True, text=True)
+    except FileNotFoundError:
+        raise BuildError(f"{compiler} is needed to build {what}, and it is not installed") from None
+    if result.returncode != 0:
+        raise BuildError(f"{compiler} could not build {what}:\n{result.stderr.strip()}")
+    return result.stderr
+
+
+def compile_binary(folder: str | Path, model_name: str, command: str, fmi_version: int = 2,
+                   platform: str | None = None) -> str:
+    """Run a compile ``command`` (:func:`zig_command`, or :func:`gcc_command`) in an unzipped FMU ``folder``.
+
+    Returns the compiler's messages (warnings).
 
     Raises
     ------
     BuildError
-        If gcc is missing or the compilation fails.
+        If the compiler is missing or the compilation fails.
     """
     folder = Path(folder)
-    (folder / binary_path(model_name, fmi_version)).parent.mkdir(parents=True, exist_ok=True)
-    if shutil.which("gcc") is None:
-        raise BuildError("gcc is needed to build the C twin of the FMUs, and it is not on PATH")
-    result = subprocess.run(shlex.split(command), cwd=folder, capture_output=True, text=True)
-    if result.returncode != 0:
-        raise BuildError(f"gcc could not build {model_name}:\n{result.stderr.strip()}")
-    return result.stderr
+    (folder / binary_path(model_name, fmi_version, platform)).parent.mkdir(parents=True, exist_ok=True)
+    return run_compiler(command, folder, f"{model_name} for {platform or BINARY_DIRS[fmi_version]}")
 
 
 def pack_fmu(entries: Mapping[str, bytes], target: str | Path) -> Path:
@@ -375,18 +496,26 @@ def pack_fmu(entries: Mapping[str, bytes], target: str | Path) -> Path:
     return write_zip(target, entries, executable_prefix="binaries/")
 
 
-def compile_and_pack(files: Mapping[str, bytes], model_name: str, command: str, target: str | Path,
+def compile_and_pack(files: Mapping[str, bytes], model_name: str, commands: Mapping[str, str], target: str | Path,
                      fmi_version: int = 2) -> Path:
-    """Write ``files`` into a stage folder, run the gcc ``command`` there, and zip it all with the binary."""
+    """Write ``files`` into a stage folder, run each platform's command there (side by side), and zip it all.
+
+    ``commands`` maps each platform to build to its :func:`zig_command`; only the binaries
+    themselves go into the FMU (not the import library or the symbol file zig writes beside a DLL).
+    """
     with tempfile.TemporaryDirectory(prefix="grindfmu_build_") as tmp:
         stage = Path(tmp)
         for name, data in files.items():
             (stage / name).parent.mkdir(parents=True, exist_ok=True)
             (stage / name).write_bytes(data)
-        compile_binary(stage, model_name, command, fmi_version)
-        binary = binary_path(model_name, fmi_version)
+        with ThreadPoolExecutor(max_workers=max(1, min(len(commands), os.cpu_count() or 1))) as pool:
+            for job in [pool.submit(compile_binary, stage, model_name, command, fmi_version, platform)
+                        for platform, command in commands.items()]:
+                job.result()
         entries = dict(files)
-        entries[binary] = (stage / binary).read_bytes()
+        for platform in commands:
+            binary = binary_path(model_name, fmi_version, platform)
+            entries[binary] = (stage / binary).read_bytes()
     return pack_fmu(entries, target)
 
 

@@ -6,14 +6,17 @@
  * per fmi2DoStep, and in the initialization, reset, FMU-state and free calls.
  *
  * Finding Python. If the host process has an initialized interpreter (fmpy,
- * libcosimpy, ecospy, a Dask worker), it is used. Otherwise a libpython is loaded
- * with RTLD_GLOBAL (extension modules resolve their Py* symbols there), trying in
- * order: $GRINDFMU_PYTHON_LIBRARY; the library of the interpreter that built the FMU
- * (resources/python_runtime.txt); the usual names of Python 3.14 down to 3.10. It is
+ * libcosimpy, ecospy, a Dask worker), it is used. Otherwise a Python library is loaded
+ * (on Linux and macOS with RTLD_GLOBAL: extension modules resolve their Py* symbols
+ * there), trying in order: $GRINDFMU_PYTHON_LIBRARY; the library of the interpreter that
+ * built the FMU (resources/python_runtime.txt); then the platform's own places for
+ * Python 3.14 down to 3.10 (system_libraries: libpython3.X.so.1.0 by name on Linux;
+ * libpython3.X.dylib and the framework installs on macOS; on Windows the stable-ABI
+ * python3.dll of each install in the registry, PEP 514, then python3.dll on PATH). It is
  * initialized with its own home, without the user site directory, and never
  * finalized (other FMUs in the process may use it). The CPython functions are
- * resolved with dlsym and are all in the stable ABI, so one binary serves every
- * Python >= 3.10, and the library does not link libpython.
+ * resolved at run time (dlsym, GetProcAddress) and are all in the stable ABI, so one
+ * binary serves every Python >= 3.10, and the library does not link libpython.
  *
  * Threads. Every entry takes the GIL. A host thread that has no Python thread state
  * gets one at its first call, kept until the thread exits (never one per call). So
@@ -27,7 +30,11 @@
  * every reference is dropped, so freeing and collecting in any order is safe.
  */
 #define _GNU_SOURCE
+#ifdef _WIN32
+#include <windows.h>
+#else
 #include <dlfcn.h>
+#endif
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -191,11 +198,145 @@ __attribute__((destructor)) static void unload(void) {
 
 static void decref(PyObject *o) { if (o != NULL) py.Py_DecRef(o); }
 
+/* The platform's loader: open_library (a path, or a name found the platform's way), library_symbol,
+ * host_library (a Python library the host process has already), library_file (the file a function
+ * was loaded from), set_variable and unset_variable (the environment Py_InitializeEx reads), and
+ * system_libraries (the platform's own places of Python 3.14 down to 3.10, newest first). */
+#define SYSTEM_LIBRARIES 24          /* at most this many places of system_libraries */
+#define NAME_LENGTH 600
+typedef char LibraryName[NAME_LENGTH];
+
+#ifdef _WIN32
+#define SEPARATORS "\\/"
+#define LIBRARY_HINT "a python3.dll (python -c \"import sys; print(sys.base_prefix + '\\\\python3.dll')\")"
+
+static void *open_library(const char *name) {
+    /* a path: what the library needs is found beside it first (python3.dll forwards to python3X.dll there) */
+    int path = strpbrk(name, SEPARATORS) != NULL;
+    return (void *)LoadLibraryExA(name, NULL, path ? LOAD_WITH_ALTERED_SEARCH_PATH : 0);
+}
+
+static void *library_symbol(void *handle, const char *name) {
+    void *p;
+    FARPROC f = GetProcAddress((HMODULE)handle, name);
+    memcpy(&p, &f, sizeof p);
+    return p;
+}
+
+/* python3.dll, or python3X.dll of a host that embeds Python without the stable ABI */
+static int host_library(void **handle) {
+    char name[32];
+    int minor;
+    HMODULE module = GetModuleHandleA("python3.dll");
+    for (minor = 14; module == NULL && minor >= 10; minor--) {
+        snprintf(name, sizeof name, "python3%d.dll", minor);
+        module = GetModuleHandleA(name);
+    }
+    *handle = (void *)module;
+    return module != NULL;
+}
+
+static int library_file(void *function, char *out, size_t size) {
+    HMODULE module;
+    DWORD n;
+    if (!GetModuleHandleExA(GET_MODULE_HANDLE_EX_FLAG_FROM_ADDRESS | GET_MODULE_HANDLE_EX_FLAG_UNCHANGED_REFCOUNT,
+                            (LPCSTR)function, &module))
+        return 0;
+    n = GetModuleFileNameA(module, out, (DWORD)size);
+    return n > 0 && n < size;
+}
+
+/* the C runtime's copy of the environment (getenv, Python's) and the process's */
+static void set_variable(const char *name, const char *value) {
+    _putenv_s(name, value);
+    SetEnvironmentVariableA(name, value);
+}
+
+static void unset_variable(const char *name) {
+    _putenv_s(name, "");
+    SetEnvironmentVariableA(name, NULL);
+}
+
+/* PEP 514: InstallPath of Software\Python\PythonCore\3.X, for the user, then the machine; then PATH */
+static int system_libraries(LibraryName *names, int capacity, const char **note) {
+    static const HKEY roots[2] = {HKEY_CURRENT_USER, HKEY_LOCAL_MACHINE};
+    int n = 0, r, minor;
+    for (r = 0; r < 2; r++) {
+        for (minor = 14; minor >= 10 && n < capacity - 1; minor--) {
+            char key[80], folder[MAX_PATH];
+            DWORD bytes = sizeof folder;
+            size_t length;
+            snprintf(key, sizeof key, "Software\\Python\\PythonCore\\3.%d\\InstallPath", minor);
+            if (RegGetValueA(roots[r], key, NULL, RRF_RT_REG_SZ, NULL, folder, &bytes) != ERROR_SUCCESS) continue;
+            length = strlen(folder);
+            while (length > 0 && strchr(SEPARATORS, folder[length - 1]) != NULL) folder[--length] = '\0';
+            snprintf(names[n++], NAME_LENGTH, "%s\\python3.dll", folder);
+        }
+    }
+    if (n == 0) *note = "the registry has no Software\\Python\\PythonCore\\3.10 to 3.14 in HKEY_CURRENT_USER or "
+                        "HKEY_LOCAL_MACHINE (PEP 514)";
+    snprintf(names[n++], NAME_LENGTH, "%s", "python3.dll");   /* the DLL search order, PATH last */
+    return n;
+}
+#else
+#define SEPARATORS "/"
+
+static void *open_library(const char *name) { return dlopen(name, RTLD_NOW | RTLD_GLOBAL); }
+
+static void *library_symbol(void *handle, const char *name) { return dlsym(handle, name); }
+
+static int host_library(void **handle) {
+    *handle = RTLD_DEFAULT;
+    return dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL;
+}
+
+static int library_file(void *function, char *out, size_t size) {
+    Dl_info info;
+    if (!dladdr(function, &info) || info.dli_fname == NULL) return 0;
+    snprintf(out, size, "%s", info.dli_fname);
+    return 1;
+}
+
+static void set_variable(const char *name, const char *value) { setenv(name, value, 1); }
+
+static void unset_variable(const char *name) { unsetenv(name); }
+
+#ifdef __APPLE__
+#define LIBRARY_HINT "a libpython3.X.dylib (python3 -c \"import sys; print(sys.base_prefix)\" names the prefix; " \
+    "the library is lib/libpython3.X.dylib under it, or Python for a framework build)"
+
+/* libpython3.X.dylib by name (dyld's search, DYLD_LIBRARY_PATH first), then the frameworks of
+ * python.org's installer and of Homebrew (Apple silicon, then Intel) */
+static int system_libraries(LibraryName *names, int capacity, const char **note) {
+    static const char *const places[4] = {
+        "libpython3.%d.dylib", "/Library/Frameworks/Python.framework/Versions/3.%d/Python",
+        "/opt/homebrew/opt/python@3.%1$d/Frameworks/Python.framework/Versions/3.%1$d/Python",
+        "/usr/local/opt/python@3.%1$d/Frameworks/Python.framework/Versions/3.%1$d/Python"};
+    int n = 0, minor, k;
+    (void)note;
+    for (minor = 14; minor >= 10; minor--)
+        for (k = 0; k < 4 && n < capacity; k++) snprintf(names[n++], NAME_LENGTH, places[k], minor);
+    return n;
+}
+#else
+#define LIBRARY_HINT "a libpython3.X.so (python3 -c \"import sysconfig as s; print(s.get_config_var('LIBDIR') " \
+    "+ '/' + s.get_config_var('INSTSONAME'))\")"
+
+/* libpython3.X.so.1.0 by name: the dynamic loader's search (LD_LIBRARY_PATH, the ld.so cache) */
+static int system_libraries(LibraryName *names, int capacity, const char **note) {
+    int n = 0, minor;
+    (void)note;
+    for (minor = 14; minor >= 10 && n < capacity; minor--) snprintf(names[n++], NAME_LENGTH, "libpython3.%d.so.1.0", minor);
+    return n;
+}
+#endif
+#endif
+
 /* resolve every function of the table in handle; NULL, or the name of the first missing one */
 static const char *resolve(void *handle) {
     size_t k;
     for (k = 0; k < N_API; k++) {
-        void *p = dlsym(handle, API_TABLE[k].name);
+        void *p = library_symbol(handle, API_TABLE[k].name);
         if (p == NULL) return API_TABLE[k].name;
         memcpy(API_TABLE[k].slot, &p, sizeof p);
     }
@@ -211,15 +352,28 @@ static int version_of(const char *text) {
 
 static int is_file(const char *path) { return access(path, R_OK) == 0; }
 
-/* the home (prefix) of a libpython: the nearest parent folder with lib/pythonX.Y/os.py */
+/* whether the standard library of Python `version` is under the prefix `home` (probe: the file looked for).
+ * POSIX: lib/pythonX.Y/os.py. Windows: Lib\os.py, or the zipped library pythonXY.zip of an embeddable
+ * distribution. */
+static int has_stdlib(const char *home, int version, char *probe, size_t size) {
+#ifdef _WIN32
+    snprintf(probe, size, "%s\\python%d%d.zip", home, version / 100, version % 100);
+    if (is_file(probe)) return 1;
+    snprintf(probe, size, "%s\\Lib\\os.py", home);
+#else
+    snprintf(probe, size, "%s/lib/python%d.%d/os.py", home, version / 100, version % 100);
+#endif
+    return is_file(probe);
+}
+
+/* the home (prefix) of a Python library: the nearest parent folder with its standard library */
 static int home_of_library(const char *library, int version, char *home, size_t size) {
     char path[4096], probe[4200];
     char *slash;
     snprintf(path, sizeof path, "%s", library);
-    while ((slash = strrchr(path, '/')) != NULL) {
+    while ((slash = strrchr(path, SEPARATORS[0])) != NULL || (slash = strrchr(path, '/')) != NULL) {
         *slash = '\0';
-        snprintf(probe, sizeof probe, "%s/lib/python%d.%d/os.py", path[0] ? path : "", version / 100, version % 100);
-        if (is_file(probe)) {
+        if (has_stdlib(path, version, probe, sizeof probe)) {
             snprintf(home, size, "%s", path[0] ? path : "/");
             return 1;
         }
@@ -257,12 +411,12 @@ static void initialize(const char *home) {
     for (k = 0; k < 2; k++) {
         const char *old = getenv(names[k]);
         saved[k] = old != NULL ? strdup(old) : NULL;
-        if (old == NULL && values[k][0] != '\0') setenv(names[k], values[k], 1);
+        if (old == NULL && values[k][0] != '\0') set_variable(names[k], values[k]);
     }
     py.Py_InitializeEx(0);           /* 0: the host's signal handlers stay */
     for (k = 0; k < 2; k++) {
-        if (saved[k] != NULL) { setenv(names[k], saved[k], 1); free(saved[k]); }
-        else unsetenv(names[k]);
+        if (saved[k] != NULL) { set_variable(names[k], saved[k]); free(saved[k]); }
+        else unset_variable(names[k]);
     }
     py.PyEval_SaveThread();          /* this thread keeps its thread state and releases the GIL */
 }
@@ -270,28 +424,28 @@ static void initialize(const char *home) {
 /* make py usable: the host's interpreter, or a libpython found and initialized here; 0 or 1 (logged) */
 static int load_python(ModelInstance *comp, const char *resources) {
     char tried[3000] = "", library[4096], home[4096], env_home[4096];
-    const char *candidates[8], *missing;
-    char names[5][32];
-    void *handle = NULL;
+    const char *candidates[SYSTEM_LIBRARIES + 2], *missing, *note = NULL;
+    LibraryName names[SYSTEM_LIBRARIES];
+    void *handle = NULL, *host;
     int n = 0, k, version = 0, from_host = 0;
     Gil g;
     PyObject *code = NULL, *globals = NULL, *result = NULL;
 
     pthread_mutex_lock(&load_lock);
     if (python_ready) { pthread_mutex_unlock(&load_lock); return 0; }
-    missing = dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL ? resolve(RTLD_DEFAULT) : "Py_IsInitialized";
+    missing = host_library(&host) ? resolve(host) : "Py_IsInitialized";
     if (missing == NULL && py.Py_IsInitialized()) {
         from_host = 1;
     } else {
         recorded(resources, "library", library, sizeof library);
         if (getenv("GRINDFMU_PYTHON_LIBRARY") != NULL) candidates[n++] = getenv("GRINDFMU_PYTHON_LIBRARY");
         if (library[0] != '\0') candidates[n++] = library;
-        for (k = 0; k < 5; k++) {
-            snprintf(names[k], sizeof names[k], "libpython3.%d.so.1.0", 14 - k);
-            candidates[n++] = names[k];
+        {
+            int found = system_libraries(names, SYSTEM_LIBRARIES, &note);
+            for (k = 0; k < found; k++) candidates[n++] = names[k];
         }
         for (k = 0; k < n && handle == NULL; k++) {
-            handle = dlopen(candidates[k], RTLD_NOW | RTLD_GLOBAL);
+            handle = open_library(candidates[k]);
             if (handle == NULL) {
                 fw_append(tried, sizeof tried, "%s (%s)", candidates[k], "not found");
                 continue;
@@ -306,24 +460,22 @@ static int load_python(ModelInstance *comp, const char *resources) {
         }
         if (handle == NULL) {
             fw_report_error(comp, "%s cannot be instantiated: no Python 3.10 or newer shared library was found "
-                            "in this process or on this machine; tried: %s. Set GRINDFMU_PYTHON_LIBRARY to the path "
-                            "of a libpython3.X.so (python3 -c \"import sysconfig as s; print(s.get_config_var('LIBDIR') "
-                            "+ '/' + s.get_config_var('INSTSONAME'))\")", MODEL_NAME, tried);
+                            "in this process or on this machine; tried: %s%s%s. Set GRINDFMU_PYTHON_LIBRARY to the "
+                            "path of " LIBRARY_HINT, MODEL_NAME, tried, note != NULL ? "; " : "", note != NULL ? note : "");
             pthread_mutex_unlock(&load_lock);
             return 1;
         }
         if (!py.Py_IsInitialized()) {
-            Dl_info info;
+            char file[4096];
             const char *user_home = getenv("PYTHONHOME");
             home[0] = '\0';
             recorded(resources, "home", env_home, sizeof env_home);
             if (user_home != NULL) snprintf(home, sizeof home, "%s", user_home);
             else if (k - 1 < n && candidates[k - 1] == library && env_home[0] != '\0')
                 snprintf(home, sizeof home, "%s", env_home);
-            else if (dladdr((void *)py.Py_IsInitialized, &info) && info.dli_fname != NULL)
-                home_of_library(info.dli_fname, version, home, sizeof home);
-            snprintf(env_home, sizeof env_home, "%s/lib/python%d.%d/os.py", home, version / 100, version % 100);
-            if (home[0] == '\0' || !is_file(env_home)) {
+            else if (library_file((void *)py.Py_IsInitialized, file, sizeof file))
+                home_of_library(file, version, home, sizeof home);
+            if (home[0] == '\0' || !has_stdlib(home, version, env_home, sizeof env_home)) {
                 fw_report_error(comp, "%s cannot be instantiated: the standard library of Python %d.%d (%s) is not "
                                 "where it should be (%s); set PYTHONHOME to that Python's prefix",
                                 MODEL_NAME, version / 100, version % 100, candidates[k - 1],
