@@ -198,6 +198,8 @@ __attribute__((destructor)) static void unload(void) {
 
 static void decref(PyObject *o) { if (o != NULL) py.Py_DecRef(o); }
 
+static int is_file(const char *path) { return access(path, R_OK) == 0; }
+
 /* The platform's loader: open_library (a path, or a name found the platform's way), library_symbol,
  * host_library (a Python library the host process has already), library_file (the file a function
  * was loaded from), set_variable and unset_variable (the environment Py_InitializeEx reads), and
@@ -210,10 +212,25 @@ typedef char LibraryName[NAME_LENGTH];
 #define SEPARATORS "\\/"
 #define LIBRARY_HINT "a python3.dll (python -c \"import sys; print(sys.base_prefix + '\\\\python3.dll')\")"
 
+/* A path is loaded with what it needs found beside it first (LOAD_WITH_ALTERED_SEARCH_PATH, which takes
+ * a full path with backslashes). python3.dll forwards its functions to python3X.dll, which Windows looks
+ * for on the search path of the process only, so the python3X.dll beside it is loaded first. */
 static void *open_library(const char *name) {
-    /* a path: what the library needs is found beside it first (python3.dll forwards to python3X.dll there) */
-    int path = strpbrk(name, SEPARATORS) != NULL;
-    return (void *)LoadLibraryExA(name, NULL, path ? LOAD_WITH_ALTERED_SEARCH_PATH : 0);
+    char path[NAME_LENGTH];
+    char *file = NULL;
+    DWORD n;
+    if (strpbrk(name, SEPARATORS) == NULL) return (void *)LoadLibraryA(name);
+    n = GetFullPathNameA(name, sizeof path, path, &file);
+    if (n == 0 || n >= sizeof path - 16 || file == NULL) return NULL;
+    if (_stricmp(file, "python3.dll") == 0) {
+        int minor;
+        for (minor = 14; minor >= 10; minor--) {
+            snprintf(file, sizeof path - (size_t)(file - path), "python3%d.dll", minor);
+            if (is_file(path) && LoadLibraryExA(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH) != NULL) break;
+        }
+        snprintf(file, sizeof path - (size_t)(file - path), "%s", "python3.dll");
+    }
+    return (void *)LoadLibraryExA(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
 }
 
 static void *library_symbol(void *handle, const char *name) {
@@ -350,8 +367,6 @@ static int version_of(const char *text) {
     return major * 100 + minor;
 }
 
-static int is_file(const char *path) { return access(path, R_OK) == 0; }
-
 /* whether the standard library of Python `version` is under the prefix `home` (probe: the file looked for).
  * POSIX: lib/pythonX.Y/os.py. Windows: Lib\os.py, or the zipped library pythonXY.zip of an embeddable
  * distribution. */
@@ -453,8 +468,9 @@ static int load_python(ModelInstance *comp, const char *resources) {
             missing = resolve(handle);
             version = version_of(missing == NULL ? py.Py_GetVersion() : NULL);
             if (missing != NULL || version < 310) {
-                fw_append(tried, sizeof tried, "%s (%s)", candidates[k],
-                          missing != NULL ? "not a CPython library" : "older than Python 3.10");
+                fw_append(tried, sizeof tried, "%s (%s%s)", candidates[k],
+                          missing != NULL ? "not a CPython library: no " : "older than Python 3.10",
+                          missing != NULL ? missing : "");
                 handle = NULL;   /* never dlclose a libpython: its atexit handlers may be registered */
             }
         }

@@ -38,7 +38,8 @@ static const FwFrontEnd FMI2 = {
     2, sink, "fmuGUID", "GUID", "vr", "value", {"Real", "Integer", "Enumeration", "Boolean", "String"},
 };
 
-/* file:///a%20b/c, file://localhost/a, file:/a -> /a b/c; 0 if it is not a local file URI */
+/* file:///a%20b/c, file://localhost/a, file:/a -> /a b/c; 0 if it is not a local file URI.
+ * On Windows a drive's URI, file:///C:/a, is the path C:/a. */
 static int uri_to_path(const char *uri, char *out, size_t size) {
     const char *p;
     size_t j = 0;
@@ -54,6 +55,10 @@ static int uri_to_path(const char *uri, char *out, size_t size) {
     }
     while (j > 1 && out[j - 1] == '/') j--;
     out[j] = '\0';
+#ifdef _WIN32
+    if (j >= 3 && out[0] == '/' && out[2] == ':' && ((out[1] | 0x20) >= 'a' && (out[1] | 0x20) <= 'z'))
+        memmove(out, out + 1, j);
+#endif
     return 1;
 }
 

@@ -96,7 +96,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     if (resourcePath != NULL) {
         snprintf(resources, sizeof resources, "%s", resourcePath);
         n = strlen(resources);
-        while (n > 1 && resources[n - 1] == '/') resources[--n] = '\0';
+        while (n > 1 && (resources[n - 1] == '/' || resources[n - 1] == '\\')) resources[--n] = '\0';
     }
     request.front = &FMI3;
     request.host.logger = (void (*)(void))logMessage;
