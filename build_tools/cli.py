@@ -28,6 +28,7 @@ from grindfmu.build_tools.experiments.run import (
 )
 from grindfmu.build_tools.experiments.signals import case_from_csv
 from grindfmu.build_tools.export.fmus import RUNTIMES
+from grindfmu.build_tools.export.sources import PLATFORMS
 from grindfmu.fmu_src.controller.trackers import TRACKERS
 from grindfmu.fmu_src.registry import MODELS
 
@@ -136,13 +137,27 @@ def cmd_build(args: argparse.Namespace) -> int:
     from grindfmu.modeldescription import fmu_problems
     options = {CONTROLLER: given_planner(args.planner)} if args.planner else {}
     bad = 0
-    for path in build_all(args.out, runtime=args.runtime, fmi_version=args.fmi_version, options=options).values():
+    for path in build_all(args.out, runtime=args.runtime, fmi_version=args.fmi_version, options=options,
+                          platforms=args.platforms).values():
         problems = fmu_problems(path)
         bad += len(problems)
         print(f"wrote {path}" + (f" ({len(problems)} validation problems)" if problems else ""))
         for p in problems:
             print(f"  {p}")
     return 1 if bad else 0
+
+
+def cmd_crosscheck(args: argparse.Namespace) -> int:
+    from grindfmu.build_tools.experiments.crosscheck import validate_crosscheck, write_crosscheck
+    folders = write_crosscheck(args.out, runtime=args.runtime, stop_time=args.stop)
+    for folder in folders:
+        print(f"wrote {folder}")
+    count, problems = validate_crosscheck(args.out)
+    print(f"validated {count} FMUs of {args.out} with fmpy's cross-check helpers: "
+          + ("no problems found" if not problems else f"{len(problems)} problems"))
+    for problem in problems:
+        print(f"  {problem}")
+    return 1 if problems else 0
 
 
 def readable_fmu(path: str) -> Path:
@@ -367,6 +382,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.sweep or args.fits or not args.hil:
+        args.stop = args.stop or 2.0
     if args.sweep:
         from grindfmu.build_tools.bench.sweep import format_sweep_benchmark, sweep_benchmark
         result = sweep_benchmark(args.fmu_dir, samples=args.samples, stop_time=args.stop, repeats=args.repeats or 3,
@@ -383,6 +400,18 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(format_fit_benchmark(times))
         if args.json:
             print(json.dumps(times))
+        return 0
+    if args.hil:
+        from grindfmu.build_tools.bench.determinism import STOP_TIME, format_determinism, measure
+        stop = args.stop or STOP_TIME
+        print(f"C twins in the native master, every case for {stop:g} s at 1 ms: instructions per doStep "
+              "(valgrind), allocations and system calls between the first and the last doStep", flush=True)
+        results = measure(stop_time=stop, progress=not args.quiet)
+        print(format_determinism(results))
+        if args.json:
+            print(json.dumps([{"case": r.case, "allocations": r.allocations, "system_calls": len(r.system_calls),
+                               **{f"{c}_doStep_instructions_{k}": getattr(cost, k) for c, cost in r.costs.items()
+                                  for k in ("mean", "worst")}} for r in results]))
         return 0
     from grindfmu.build_tools.bench.loop import benchmark, format_benchmark
     repeats = args.repeats or 5
@@ -472,9 +501,21 @@ def build_parser() -> argparse.ArgumentParser:
                        "dRNN-PI shipped as drnn_pi.json)")
     build.add_argument("--runtime", choices=RUNTIMES, default="python",
                        help="python: Python-backed FMUs on the embedded-Python runtime; "
-                            "c: their C-source twins (both compiled with gcc)")
+                            "c: their C-source twins (both compiled with zig cc)")
     build.add_argument("--fmi-version", type=int, choices=[2, 3], default=2, help="FMI version of the FMUs")
+    build.add_argument("--platforms", default="all", metavar="host|all|LIST",
+                       help="the binaries each FMU carries: all (FMI 2.0: " + ", ".join(PLATFORMS[2])
+                            + "; FMI 3.0: " + ", ".join(PLATFORMS[3]) + "), host (this machine's), "
+                            "or a comma-separated list of those")
     build.set_defaults(func=cmd_build)
+
+    xc = sub.add_parser("crosscheck", help="write the FMI cross-check tree of the FMI 2.0 FMUs "
+                        "(fmus/2.0/cs/<platform>/grindfmu/<version>/<Model>/) and validate it with fmpy")
+    xc.add_argument("--out", required=True, help="folder of the tree (the root of a cross-check repository)")
+    xc.add_argument("--runtime", choices=RUNTIMES, default="c",
+                    help="c: the C twins (an importing tool needs no Python); python: the Python-backed FMUs")
+    xc.add_argument("--stop", type=positive_float, default=2.0, help="simulated time of the 40 N step [s]")
+    xc.set_defaults(func=cmd_crosscheck)
 
     validate = sub.add_parser("validate", help="check FMUs against the FMI schema and with fmpy (exit 1 on problems)")
     validate.add_argument("fmu", nargs="+", help="FMU files or extracted FMU folders")
@@ -522,7 +563,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="per-step costs: FMU loop vs plain-Python loop, each FMU, real-time factor")
     bench.add_argument("--fmu-dir", metavar="DIR", help="prebuilt Python FMUs to time, never rebuilt (default: "
                        "grindfmu's cache); the C twins and the FMI 3.0 rows come from the cache")
-    bench.add_argument("--stop", type=positive_float, default=2.0, help="simulated time per run [s]")
+    bench.add_argument("--stop", type=positive_float, default=None, help="simulated time per run [s] (default: 2; "
+                       "20 with --hil)")
     bench.add_argument("--repeats", type=positive_int, default=None, help="interleaved runs of each configuration "
                        "(default: 5; 3 with --sweep)")
     bench.add_argument("--fits", action="store_true",
@@ -531,6 +573,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--sweep", action="store_true",
                        help="instead: samples per second of grindfmu sweep, serially and on a LocalCluster of "
                             "1 .. cores workers, Python FMUs and C twins, and its per-sample overhead over a bare run")
+    bench.add_argument("--hil", action="store_true",
+                       help="instead: the C twins' doSteps on every case (HIL determinism): instructions per doStep "
+                            "(mean, worst; valgrind), allocations (an LD_PRELOAD counter) and system calls (strace) "
+                            "between the first and the last doStep")
     bench.add_argument("--samples", type=positive_int, default=32, help="samples per sweep of --sweep")
     bench.add_argument("--quiet", action="store_true", help="no progress bar")
     bench.add_argument("--json", action="store_true", help="print a JSON object on the last line")

@@ -13,10 +13,13 @@ The rows, all in microseconds per communication step, for each set of FMUs of
 * the closed loop in the native C master (:mod:`build_tools.cosim.native`), a host with
   no Python of its own, and the controller's calls alone there;
 * the models themselves in plain Python, and the plain-Python closed loop
-  (:class:`build_tools.cosim.engines.PythonEngine`).
+  (:class:`build_tools.cosim.engines.PythonEngine`);
+* in instructions, not microseconds: the worst ``doStep`` of the C twins on the bench's run
+  (valgrind, :mod:`build_tools.bench.determinism`), counted once (a count does not vary).
 """
 from __future__ import annotations
 
+import shutil
 import statistics
 import tempfile
 import time
@@ -26,6 +29,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from grindfmu.build_tools.bench import determinism
 from grindfmu.build_tools.cosim.engines import FmuEngine, PythonEngine
 from grindfmu.build_tools.cosim.instance import FmuInstance
 from grindfmu.build_tools.cosim.native import compile_master, run_master, unzip_fmus
@@ -44,13 +48,17 @@ FMU_SETS = {"": ("python", 2, "Python FMUs"), "c_": ("c", 2, "C twins"),
 class Row:
     """One configuration: its result key, its label, the FMU set it needs ("" for none) and what it times.
 
-    ``measure(bench)`` returns the wall time of one run in seconds per communication step.
+    ``measure(bench)`` returns the wall time of one run in seconds per communication step, which
+    the result reports in microseconds (``scale``), or another figure reported as it is
+    (``scale`` 1), the label naming its unit. ``tool``: a program the row needs on PATH.
     """
 
     key: str
     label: str
     fmu_set: str | None
     measure: Callable[[_Bench], float]
+    scale: float = 1e6
+    tool: str | None = None
 
 
 class _Bench:
@@ -63,6 +71,7 @@ class _Bench:
         self.fmus = fmus
         self.master = compile_master(folder)
         self.native = {prefix: unzip_fmus(paths, folder / (prefix or "python")) for prefix, paths in fmus.items()}
+        self.instructions: float | None = None
 
     def inputs_of(self, component: str) -> dict[str, list[float]]:
         """The recorded inputs of one component (from the plain loop), by input name."""
@@ -111,6 +120,13 @@ class _Bench:
         engine.simulate(self.case.signals, self.stop_time)
         return engine.stepping_s / self.n
 
+    def worst_do_step(self) -> float:
+        """The instructions of the C twins' worst doStep on the bench's run (measured at the first call)."""
+        if self.instructions is None:
+            run, = determinism.measure([self.case.name], stop_time=self.stop_time, step=self.step, fmus=self.fmus["c_"])
+            self.instructions = float(max(cost.worst for cost in run.costs.values()))
+        return self.instructions
+
     def native_run(self, prefix: str, what: str) -> float:
         dirs = self.native[prefix]
         run = run_master(self.master, dirs[CONTROLLER], dirs[PLANT], stop_time=self.stop_time, step=self.step)
@@ -131,6 +147,8 @@ def _rows() -> list[Row]:
                             lambda b, p=prefix: b.native_run(p, "loop")))
     rows.append(Row("native_controller_fmu_us", "Python FMUs: controller FMU alone in the native C master", "",
                     lambda b: b.native_run("", "controller")))
+    rows.append(Row("doStep_instructions_max", "C twins: worst doStep, native master [instructions]", "c_",
+                    _Bench.worst_do_step, scale=1.0, tool="valgrind"))
     return rows
 
 
@@ -158,8 +176,9 @@ def benchmark(fmu_dir: str | Path | None = None, *, stop_time: float = 2.0, step
         controller model in plain Python) and the Python / C cost ratios
         ``controller_fmu_ratio``, ``plant_fmu_ratio``, ``fmu_loop_ratio``; the real-time
         factors ``real_time_factor`` (FMU loop under fmpy), ``native_real_time_factor``
-        and ``c_real_time_factor``; ``repeats``. Without a compiler for the other sets,
-        ``missing`` holds the reason instead of their rows.
+        and ``c_real_time_factor``; ``doStep_instructions_max``, the C twins' worst doStep in
+        instructions (if valgrind is installed); ``repeats``. Without a compiler for the other
+        sets, ``missing`` holds the reason instead of their rows.
     """
     if not (stop_time > 0.0 and step > 0.0 and repeats >= 1):
         raise ValueError(f"stop time {stop_time}, step {step} and repeats {repeats} must be positive")
@@ -171,14 +190,16 @@ def benchmark(fmu_dir: str | Path | None = None, *, stop_time: float = 2.0, step
                 fmus[prefix] = fmus_for(runtime=runtime, fmi_version=version)
     except BuildError as exc:
         fmus, missing = {"": fmus[""]}, str(exc)
-    rows = [row for row in ROWS if row.fmu_set is None or row.fmu_set in fmus]
+    rows = [row for row in ROWS if (row.fmu_set is None or row.fmu_set in fmus)
+            and (row.tool is None or shutil.which(row.tool))]
     times: dict[str, list[float]] = {row.key: [] for row in rows}
     with tempfile.TemporaryDirectory(prefix="grindfmu_bench_") as tmp:
         bench = _Bench(fmus, Path(tmp), stop_time, step)
         for _ in tqdm(range(repeats), desc="bench", unit="round", disable=not progress, leave=False):
             for row in rows:
                 times[row.key].append(row.measure(bench))
-    result: dict = {key: statistics.median(v) * 1e6 for key, v in times.items()}
+    scales = {row.key: row.scale for row in rows}
+    result: dict = {key: statistics.median(v) * scales[key] for key, v in times.items()}
     result["repeats"] = repeats
     result["fmi_overhead_ratio"] = result["fmu_loop_us"] / result["python_loop_us"]
     result["native_overhead_ratio"] = result["native_controller_fmu_us"] / result[f"{CONTROLLER}_model_us"]

@@ -19,10 +19,10 @@ import zipfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
+from grindfmu.build_tools.cosim.system import EXPERIMENT_INPUTS
 from grindfmu.build_tools.errors import BuildError, SimulationError
 from grindfmu.build_tools.export.fmus import cache_root
 from grindfmu.build_tools.export.sources import FMI_HEADER_DIR, PLATFORMS, host_platform, os_of, run_compiler
-from grindfmu.build_tools.cosim.system import EXPERIMENT_INPUTS
 
 MASTER_SOURCE = Path(__file__).parent / "native_master.c"
 #: the environment of a host that knows nothing of Python
