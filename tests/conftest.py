@@ -1,4 +1,8 @@
-"""Shared fixtures: the FMUs of both runtimes, built once per test session into a temporary folder."""
+"""Shared fixtures: the FMUs of both runtimes, built once per test session into a temporary folder.
+
+They carry this machine's binary only (``platforms="host"``), which keeps the suite fast;
+``tests/test_platforms.py`` builds every platform.
+"""
 import os
 import tempfile
 
@@ -14,7 +18,7 @@ def pytest_configure(config):
 def fmus(tmp_path_factory):
     """The two default Python-backed FMUs, freshly built: component name -> path."""
     from grindfmu.build_tools.export.fmus import build_all
-    return build_all(tmp_path_factory.mktemp("fmus"))
+    return build_all(tmp_path_factory.mktemp("fmus"), platforms="host")
 
 
 @pytest.fixture(scope="session")
@@ -27,7 +31,7 @@ def loop_fmus(fmus):
 def c_fmus(tmp_path_factory):
     """Both default C twins: component name -> path."""
     from grindfmu.build_tools.export.fmus import build_all
-    return build_all(tmp_path_factory.mktemp("c_fmus"), runtime="c")
+    return build_all(tmp_path_factory.mktemp("c_fmus"), runtime="c", platforms="host")
 
 
 @pytest.fixture(scope="session")

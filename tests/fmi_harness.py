@@ -7,7 +7,7 @@ from pathlib import Path
 from grindfmu.build_tools.cosim.instance import DISCARD, ERROR, OK, WARNING, FmuInstance
 
 H = 1e-3
-__all__ = ["DISCARD", "ERROR", "H", "OK", "WARNING", "Slave", "binary_in", "unzip"]
+__all__ = ["DISCARD", "ERROR", "H", "OK", "WARNING", "Slave", "binary_in", "documented_zig_command", "unzip"]
 
 
 def Slave(fmu_path, *, unzipdir=None, name="test", logging_on=True) -> FmuInstance:  # noqa: N802 - reads as a class
@@ -20,6 +20,14 @@ def unzip(fmu, folder):
     with zipfile.ZipFile(fmu) as z:
         z.extractall(folder)
     return Path(folder)
+
+
+def documented_zig_command(readme: str, platform: str) -> str:
+    """The ``zig cc`` command that ``sources/README.txt`` documents for one platform's binary."""
+    commands = [line.strip() for line in readme.splitlines()
+                if line.strip().startswith("python -m ziglang cc") and f"-o binaries/{platform}/" in line]
+    assert len(commands) == 1, commands
+    return commands[0]
 
 
 def binary_in(fmu, model: str, folder: Path) -> tuple[Path, str]:

@@ -8,7 +8,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from fmi_harness import OK, H, Slave, binary_in, unzip
+from fmi_harness import OK, H, Slave, binary_in, documented_zig_command, unzip
 from fmpy import extract, read_model_description
 from loop_helpers import check_round_trip_with_every_option, drnn_planner, state_round_trip
 from lxml import etree
@@ -20,7 +20,7 @@ from grindfmu.build_tools.cosim.native import compile_master, run_master
 from grindfmu.build_tools.experiments.cases import CASES, get_case
 from grindfmu.build_tools.export.c_fmu import build_c_fmu, gcc_command
 from grindfmu.build_tools.export.python_fmu import build_fmu
-from grindfmu.build_tools.export.sources import pack_fmu
+from grindfmu.build_tools.export.sources import pack_fmu, run_compiler
 from grindfmu.fmu_src.controller.hysteresis import DRNNPIModel, PIModel, RBFPIModel
 from grindfmu.fmu_src.controller.model import GrindingControllerModel
 from grindfmu.fmu_src.controller.planner import PlannerParams
@@ -58,9 +58,9 @@ def baked(model) -> dict:
 def drnn_controllers(tmp_path_factory):
     """The dRNN-PI controller as a Python FMU and as a C FMU, both planning with it by default."""
     model = drnn_planner()
-    py = build_fmu("controller", tmp_path_factory.mktemp("py_drnn"), start_values=PLANNER,
+    py = build_fmu("controller", tmp_path_factory.mktemp("py_drnn"), start_values=PLANNER, platforms="host",
                    resources={"planner.json": json.dumps(model.to_dict()).encode()})
-    c = build_c_fmu("controller", tmp_path_factory.mktemp("c_drnn"), **baked(model))
+    c = build_c_fmu("controller", tmp_path_factory.mktemp("c_drnn"), platforms="host", **baked(model))
     return {"python": py, "c": c}
 
 
@@ -193,7 +193,7 @@ def test_the_c_loop_equals_the_python_loop_with_trim_sensor_noise_and_a_plant_va
                            "V": [[0.001, -0.002, 0.0005], [0.0, 0.001, -0.001]]}),
 ], ids=["pi", "rbf-pi", "drnn-pi-with-rbf-part"])
 def test_baked_pi_rbf_pi_and_superset_drnn_pi_planners_plan_as_the_python_models(model, tmp_path, python_runs):
-    path = build_c_fmu("controller", tmp_path, **baked(model))
+    path = build_c_fmu("controller", tmp_path, platforms="host", **baked(model))
     run = {n: v[:3000] for n, v in python_runs["static", "multisine"].items()}
     got = replay_controller(path, run)
     reference = GrindingControllerModel(inverse=type(model).from_dict(model.to_dict()))
@@ -241,7 +241,7 @@ def test_the_model_description_comes_from_the_same_spec_as_the_python_fmu(model,
 
 
 def test_grindfmu_build_runtime_c_writes_the_same_bytes_as_build_c_fmu(c_fmus, tmp_path, capsys):
-    assert main(["build", "--runtime", "c", "--out", str(tmp_path)]) == 0
+    assert main(["build", "--runtime", "c", "--platforms", "host", "--out", str(tmp_path)]) == 0
     assert "validation problems" not in capsys.readouterr().out
     for path in c_fmus.values():
         assert (tmp_path / Path(path).name).read_bytes() == Path(path).read_bytes()
@@ -348,18 +348,20 @@ def test_the_native_c_master_runs_the_step_without_python_and_matches_fmpy(c_fmu
     assert 30.0 < run.force < 40.0
 
 
-def test_an_fmu_rebuilt_from_its_sources_with_the_documented_command_runs_identically(c_fmus, c_loop, tmp_path):
+def test_an_fmu_rebuilt_from_its_sources_with_the_documented_commands_runs_identically(c_fmus, c_loop, tmp_path):
     rebuilt = {}
     for model, fmu in c_fmus.items():
         folder = unzip(fmu, tmp_path / model)
         readme = (folder / "sources" / "README.txt").read_text()
         commands = [line.strip() for line in readme.splitlines() if line.strip().startswith("gcc ")]
-        assert commands == [gcc_command(model)]  # one line, the one the builder ran
+        assert commands == [gcc_command(model)]  # one line for the importer's own compiler
         binary = folder / "binaries" / "linux64" / f"{MODELS[model].name}.so"
         original = binary.read_bytes()
         binary.unlink()
-        subprocess.run(shlex.split(commands[0]), cwd=folder, check=True)
+        run_compiler(documented_zig_command(readme, "linux64"), folder, model)  # the one the builder ran
         assert binary.read_bytes() == original  # a deterministic build
+        binary.unlink()
+        subprocess.run(shlex.split(commands[0]), cwd=folder, check=True)
         entries = {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
         rebuilt[model] = pack_fmu(entries, tmp_path / "rebuilt" / f"{model}.fmu")
     signals = get_case("step").signals

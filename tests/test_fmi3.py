@@ -2,14 +2,13 @@
 import ctypes
 import io
 import json
-import shlex
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
 import pytest
-from fmi_harness import unzip
+from fmi_harness import documented_zig_command, unzip
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
@@ -19,7 +18,7 @@ from grindfmu.build_tools.cosim.master import cosimulate
 from grindfmu.build_tools.cosim.native import compile_master, run_master
 from grindfmu.build_tools.experiments.cases import CASES, get_case
 from grindfmu.build_tools.export.fmus import build_all
-from grindfmu.build_tools.export.sources import pack_fmu
+from grindfmu.build_tools.export.sources import pack_fmu, run_compiler
 from grindfmu.fmu_src.registry import MODELS
 from grindfmu.modeldescription import fmu_problems
 
@@ -31,8 +30,8 @@ OK, ERROR = 0, 3
 @pytest.fixture(scope="module")
 def fmi3(tmp_path_factory):
     """runtime -> model -> FMI 3.0 FMU, for the embedded-Python runtime and the C twins."""
-    return {"python": build_all(tmp_path_factory.mktemp("py3"), fmi_version=3),
-            "c": build_all(tmp_path_factory.mktemp("c3"), runtime="c", fmi_version=3)}
+    return {"python": build_all(tmp_path_factory.mktemp("py3"), fmi_version=3, platforms="host"),
+            "c": build_all(tmp_path_factory.mktemp("c3"), runtime="c", fmi_version=3, platforms="host")}
 
 
 @pytest.fixture(scope="module")
@@ -129,13 +128,12 @@ def test_an_fmi3_fmu_rebuilt_from_its_sources_runs_identically(fmi3, runtime, tm
     from fmpy.build import build_platform_binary
     rebuilt = {}
     for model, fmu in fmi3[runtime].items():
-        folder = unzip(fmu, tmp_path / "gcc" / model)
+        folder = unzip(fmu, tmp_path / "zig" / model)
         readme = (folder / "sources" / "README.txt").read_text()
-        command = next(line.strip() for line in readme.splitlines() if line.strip().startswith("gcc "))
         binary = folder / "binaries" / "x86_64-linux" / f"{MODELS[model].name}.so"
         original = binary.read_bytes()
         binary.unlink()
-        subprocess.run(shlex.split(command), cwd=folder, check=True)
+        run_compiler(documented_zig_command(readme, "x86_64-linux"), folder, model)
         assert binary.read_bytes() == original  # the documented command is the one the builder ran
         tool = unzip(fmu, tmp_path / "fmpy" / model)  # and a tool that compiles from buildDescription.xml
         (tool / "binaries" / "x86_64-linux" / f"{MODELS[model].name}.so").unlink()

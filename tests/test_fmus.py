@@ -65,7 +65,7 @@ def test_model_description_matches_the_spec_the_slave_registers(fmus):
 
 
 def test_builds_are_reproducible(fmus, tmp_path):
-    again = build_fmu("plant", tmp_path)
+    again = build_fmu("plant", tmp_path, platforms="host")
     assert again.read_bytes() == Path(fmus["plant"]).read_bytes()
 
 
@@ -99,7 +99,7 @@ def _package_of(fmu):
 
 
 def test_two_controllers_and_a_plant_in_one_process_each_return_their_own_outputs(fmus, tmp_path):
-    other = build_fmu("controller", tmp_path, start_values={"kp": 5.0})
+    other = build_fmu("controller", tmp_path, start_values={"kp": 5.0}, platforms="host")
     comps = [FmuInstance(fmus["controller"], "a"), FmuInstance(other, "b"), FmuInstance(fmus["plant"], "plant")]
     try:
         inputs, (va, vb) = _drive(comps[:2], comps[2], 400)
@@ -209,7 +209,7 @@ def test_a_bad_parameter_is_rejected_at_initialization_naming_it_and_the_host_su
 def test_state_round_trip_covers_the_drnn_planner_inside_the_fmu(fmus, tmp_path):
     import json
     model = drnn_planner()
-    controller = build_fmu("controller", tmp_path, start_values={"planner_model": "planner.json"},
+    controller = build_fmu("controller", tmp_path, start_values={"planner_model": "planner.json"}, platforms="host",
                            resources={"planner.json": json.dumps(model.to_dict()).encode()})
     prefix, first, second = state_round_trip({"controller": controller, "plant": fmus["plant"]},
                                              get_case("multisine"), 1.0)

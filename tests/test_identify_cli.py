@@ -124,16 +124,17 @@ def test_a_record_too_short_for_the_search_gives_one_line_and_exit_code_2(tmp_pa
 
 @pytest.mark.integration
 def test_build_ships_the_default_drnn_pi_and_selects_a_given_planner(tmp_path):
-    assert main(["build", "--out", str(tmp_path / "default")]) == 0
+    assert main(["build", "--platforms", "host", "--out", str(tmp_path / "default")]) == 0
     with zipfile.ZipFile(tmp_path / "default" / "GrindingController.fmu") as z:
         assert z.read(f"resources/{DEFAULT_PLANNER.name}") == DEFAULT_PLANNER.read_bytes()
-    assert main(["build", "--out", str(tmp_path / "chosen"), "--planner", str(DEFAULT_PLANNER)]) == 0
+    assert main(["build", "--platforms", "host", "--out", str(tmp_path / "chosen"),
+                 "--planner", str(DEFAULT_PLANNER)]) == 0
     from fmpy import read_model_description
     md = read_model_description(str(tmp_path / "chosen" / "GrindingController.fmu"))
     assert {v.name: v.start for v in md.modelVariables}["planner_model"] == PLANNER_RESOURCE
     bad = tmp_path / "bad.json"
     bad.write_text('{"model": "nope"}')
-    assert main(["build", "--out", str(tmp_path / "bad"), "--planner", str(bad)]) == 2
+    assert main(["build", "--platforms", "host", "--out", str(tmp_path / "bad"), "--planner", str(bad)]) == 2
 
 
 def test_the_default_planner_loads_and_is_a_drnn_pi_with_its_rbf_part():

@@ -38,6 +38,7 @@ def test_package_data_covers_the_c_sources_the_shipped_resources_and_the_sweep_f
     resources = [ROOT / "fmu_src" / r for entry in MODELS.values() for r in entry.resources]
     assert resources and all(path.is_file() for path in resources)
     needed = [p for p in ROOT.glob("fmu_src/**/*.[ch]")] + resources + [ROOT / "build_tools/cosim/native_master.c",
+                                                                        ROOT / "build_tools/bench/alloc_counter.c",
                                                                         *ROOT.glob("examples/*.toml")]
     for path in needed:
         package = next(p for p in sorted(CONFIG["packages"], key=len, reverse=True)

@@ -9,7 +9,7 @@ import threading
 from pathlib import Path
 
 import pytest
-from fmi_harness import ERROR, OK, H, Slave, binary_in, unzip
+from fmi_harness import ERROR, OK, H, Slave, binary_in, documented_zig_command, unzip
 from fmpy import read_model_description
 
 from grindfmu.build_tools.cosim.master import cosimulate
@@ -17,7 +17,7 @@ from grindfmu.build_tools.cosim.native import compile_master, run_master
 from grindfmu.build_tools.errors import SimulationError
 from grindfmu.build_tools.experiments.cases import get_case
 from grindfmu.build_tools.export.python_fmu import build_fmu, gcc_command
-from grindfmu.build_tools.export.sources import pack_fmu
+from grindfmu.build_tools.export.sources import pack_fmu, run_compiler
 from grindfmu.fmu_src.registry import MODELS
 
 pytestmark = pytest.mark.integration
@@ -82,7 +82,7 @@ class FaultyController(GrindingController):
 
 @pytest.fixture(scope="module")
 def faulty(tmp_path_factory):
-    return build_fmu("controller", tmp_path_factory.mktemp("faulty"),
+    return build_fmu("controller", tmp_path_factory.mktemp("faulty"), platforms="host",
                      slave=("faulty", "FaultyController"), modules={"faulty.py": FAULTY})
 
 
@@ -311,7 +311,9 @@ def test_a_library_that_is_not_python_is_skipped(master, unzipped, fmpy_force):
     assert abs(run.force - fmpy_force) <= 1e-9
 
 
-def test_a_python_fmu_rebuilt_from_its_sources_with_the_documented_command_is_byte_identical(fmus, tmp_path):
+def test_a_python_fmu_rebuilt_from_its_sources_with_the_documented_commands_is_byte_identical_or_runs_the_same(
+        fmus, master, fmpy_force, tmp_path):
+    gcc_built = {}
     for model, fmu in fmus.items():
         folder = unzip(fmu, tmp_path / model)
         readme = (folder / "sources" / "README.txt").read_text()
@@ -320,10 +322,14 @@ def test_a_python_fmu_rebuilt_from_its_sources_with_the_documented_command_is_by
         binary = folder / "binaries" / "linux64" / f"{MODELS[model].name}.so"
         original = binary.read_bytes()
         binary.unlink()
-        subprocess.run(shlex.split(commands[0]), cwd=folder, check=True)
+        run_compiler(documented_zig_command(readme, "linux64"), folder, model)
         assert binary.read_bytes() == original
         entries = {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
         assert pack_fmu(entries, tmp_path / "rebuilt" / Path(fmu).name).read_bytes() == Path(fmu).read_bytes()
+        gcc_built[model] = unzip(fmu, tmp_path / "gcc" / model)  # the importer's own compiler
+        (gcc_built[model] / "binaries" / "linux64" / binary.name).unlink()
+        subprocess.run(shlex.split(commands[0]), cwd=gcc_built[model], check=True)
+    assert abs(run_master(master, gcc_built["controller"], gcc_built["plant"]).force - fmpy_force) <= 1e-9
 
 
 @pytest.mark.parametrize("model", list(MODELS))

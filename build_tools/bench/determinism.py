@@ -125,9 +125,11 @@ def instruction_counts(command: list[str], fmi_version: int, n_steps: int, out: 
     return {CONTROLLER: StepCost(tuple(counts[0::2])), PLANT: StepCost(tuple(counts[1::2]))}
 
 
-def allocations(command: list[str], counter: Path) -> int:
-    """The heap allocations between the first and the last doStep of the master's ``command``."""
-    result = _run(command, "the master with the allocation counter", {**BARE_ENVIRONMENT, "LD_PRELOAD": str(counter)})
+def allocations(command: list[str], counter: Path, env: Mapping[str, str] | None = None) -> int:
+    """The heap allocations between the first and the last doStep of the master's ``command``
+    (``env``: more environment variables of the run)."""
+    result = _run(command, "the master with the allocation counter",
+                  {**BARE_ENVIRONMENT, **(env or {}), "LD_PRELOAD": str(counter)})
     for line in result.stdout.splitlines():
         if line.startswith("allocations in the loop = "):
             return int(line.split("=")[1])
