@@ -39,7 +39,6 @@ if [ ! -x "$work/install/fmuCheck.linux64" ]; then
      && make -j2 install >make.log 2>&1) || { echo "the checker did not build; see $work/build" >&2; exit 2; }
 fi
 checker="$work/install/fmuCheck.linux64"
-"$checker" -h 2>&1 | head -3 || true
 
 status=0
 for runtime in c python; do
@@ -52,10 +51,12 @@ for runtime in c python; do
       -e "$work/$runtime-$model.check.log" "$dir/$model.fmu" >"$log" 2>&1
     code=$?
     set -e
-    summary=$(grep -E "FMU reported|Checker reported" "$work/$runtime-$model.check.log" | tr -s ' ' | tr '\n' ' ')
-    echo "$runtime $model: exit $code; $summary"
-    if [ $code -ne 0 ] || ! grep -q "Checker reported: 0 Warning(s) and Error(s)\|Checker reported:.* 0 Error(s)" \
-        "$work/$runtime-$model.check.log"; then status=1; fi
+    # the summary: "FMU reported: N warning(s) and error(s)", "Checker reported: N Warning(s), N Error(s)"
+    summary=$(sed -n '/FMU check summary:/,$p' "$work/$runtime-$model.check.log" | tr -s ' \t\n' ' ')
+    echo "$runtime $model: exit $code;$summary"
+    if [ $code -ne 0 ] || ! echo "$summary" | grep -q "FMU reported: 0 warning(s) and error(s) Checker reported: 0 Warning(s) 0 Error(s)"; then
+      status=1
+    fi
   done
 done
 exit $status
