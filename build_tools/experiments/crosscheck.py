@@ -20,7 +20,8 @@ simulated alone by fmpy on those inputs, as an importing tool does it.
 fmpy's cross-check helpers: :func:`fmpy.cross_check.validate_vendor_repo.validate_repo` (the
 layout, the sizes, the model description against the schema, the options file, the CSV
 columns), then it simulates every FMU of this machine's platform from its ``_in.csv`` and
-``_ref.opt`` and compares the result with ``_ref.csv`` (:func:`fmpy.cross_check.validate_result`).
+``_ref.opt`` and compares the result with ``_ref.csv`` (:func:`fmpy.cross_check.validate_result`);
+and every cell of those CSVs must be a finite number (fmpy reads any other cell as NaN).
 """
 from __future__ import annotations
 
@@ -142,6 +143,10 @@ def validate_crosscheck(out: str | Path) -> tuple[int, list[str]]:
         if not (folder / f"{name}.fmu").is_file():
             problems.append(f"{folder}: no {name}.fmu")
             continue
+        for suffix in ("_in.csv", "_ref.csv"):  # fmpy reads a cell that is not a number as NaN, silently
+            table = read_csv(str(folder / f"{name}{suffix}"))
+            problems += [f"{folder / (name + suffix)}: column {n} holds a cell that is not a finite number"
+                         for n in table.dtype.names if not np.isfinite(table[n]).all()]
         options = read_ref_opt_file(str(folder / f"{name}_ref.opt"))
         inputs = read_csv(str(folder / f"{name}_in.csv"))
         result = _alone(folder / f"{name}.fmu", {n: list(inputs[n]) for n in inputs.dtype.names},
