@@ -28,3 +28,10 @@ def test_bench_json_is_one_object_on_the_last_line(fmus, capsys):
                  "--json"]) == 0
     last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert set(LABELS) <= set(last) and last["repeats"] == 1
+
+
+def test_the_worst_do_step_row_is_the_c_twins_worst_do_step_in_instructions(result, c_fmus):
+    from grindfmu.build_tools.bench.determinism import measure
+    run, = measure(["step"], stop_time=0.05, fmus=c_fmus)
+    assert result["doStep_instructions_max"] == max(cost.worst for cost in run.costs.values())
+    assert result["doStep_instructions_max"] == run.costs["plant"].worst > run.costs["controller"].worst > 1000

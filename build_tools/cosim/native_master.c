@@ -550,7 +550,8 @@ int main(int argc, char **argv) {
         run_loop(&r);
     }
 
-    printf("40 N step, %g s at %g s, %ld steps, FMI %d.0 and %d.0%s\n", r.stop_time, r.step, r.n, controller.version,
+    printf("%s, %g s at %g s, %ld steps, FMI %d.0 and %d.0%s\n", input != NULL ? input : "40 N step", r.stop_time,
+           r.step, r.n, controller.version,
            plant.version, threaded ? ", in a second thread" : "");
     printf("force = %.17g N\n", r.p_values[1]);
     printf("pressure = %.17g bar\n", r.p_values[0]);
