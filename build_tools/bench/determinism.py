@@ -20,6 +20,7 @@ Linux only (valgrind, strace and LD_PRELOAD are).
 from __future__ import annotations
 
 import dataclasses
+import shlex
 import shutil
 import statistics
 import subprocess
@@ -91,7 +92,7 @@ def _tool(name: str, install: str) -> str:
 def compile_counter(folder: str | Path) -> Path:
     """Compile :data:`COUNTER_SOURCE` into ``folder/alloc_counter.so`` with zig cc."""
     run_compiler(f"python -m ziglang cc -target x86_64-linux-gnu.2.17 -std=c99 -O2 -shared -fPIC "
-                 f"-o alloc_counter.so {COUNTER_SOURCE}", folder, "the allocation counter")
+                 f"-o alloc_counter.so {shlex.quote(str(COUNTER_SOURCE))}", folder, "the allocation counter")
     return Path(folder) / "alloc_counter.so"
 
 

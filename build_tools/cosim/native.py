@@ -13,7 +13,9 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+import shlex
 import shutil
+import struct
 import subprocess
 import zipfile
 from collections.abc import Callable, Mapping, Sequence
@@ -65,7 +67,7 @@ def compile_master(folder: str | Path, fmi_headers: str | Path = FMI_HEADER_DIR,
     master.parent.mkdir(parents=True, exist_ok=True)
     libraries = "-lm -lpthread" if windows else "-ldl -lm -lpthread"
     command = (f"python -m ziglang cc -target {MASTER_TARGETS[platform]} -std=c99 -O2 -Wall -Wextra "
-               f"-I {fmi_headers} -o {master.name} {MASTER_SOURCE} {libraries}")
+               f"-I {shlex.quote(str(fmi_headers))} -o {master.name} {shlex.quote(str(MASTER_SOURCE))} {libraries}")
     run_compiler(command, master.parent, f"the native master for {platform}")
     return master
 
@@ -103,7 +105,6 @@ def write_inputs(path: str | Path, signals: Callable[[float], Mapping[str, float
     """The master's input file (``input=FILE``): the experiment inputs at every communication point,
     as the 16 hex digits of their IEEE-754 bits (exact in any C library), the times of
     :meth:`build_tools.cosim.master.ClosedLoop.run`."""
-    import struct
     n = int(round(stop_time / step)) + 1
     lines = [" ".join(EXPERIMENT_INPUTS)]
     for k in range(n):
@@ -115,7 +116,6 @@ def write_inputs(path: str | Path, signals: Callable[[float], Mapping[str, float
 
 def read_series(path: str | Path) -> dict[str, list[float]]:
     """The master's series file (``series=FILE``), column name -> values."""
-    import struct
     lines = Path(path).read_text().split("\n")
     if tuple(lines[0].split()) != SERIES_COLUMNS:
         raise SimulationError(f"{path} is not a series of the native master")

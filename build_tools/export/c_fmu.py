@@ -78,7 +78,7 @@ Build the binary from these sources alone. In the folder the FMU was unzipped in
 then zip that folder again (modelDescription.xml at the top of the zip) to get the FMU.
 -ffp-contract=off and no -ffast-math keep the arithmetic the Python twin's, bit for bit;
 -fvisibility=hidden exports the fmi{fmi_version} functions only.{BUILD_DESCRIPTION if fmi_version == 3 else ""}
-{fmu_build.build_notes(commands, fmi_version)}
+{fmu_build.build_notes(commands)}
 Files:
   framework.c/.h       the framework: state machine, argument checks, FMU states, logging
   {fmu_build.FRONT_ENDS[fmi_version]:<20} the FMI {fmi_version}.0 functions

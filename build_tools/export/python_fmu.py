@@ -116,7 +116,7 @@ Build the binary from these sources alone. In the folder the FMU was unzipped in
 
 then zip that folder again (modelDescription.xml at the top of the zip) to get the FMU.
 No Python headers are needed: the CPython functions are looked up at run time.
-{fmu_build.build_notes(commands, fmi_version)}
+{fmu_build.build_notes(commands)}
 Files:
   framework.c/.h       the framework: state machine, argument checks, FMU states, logging
   {fmu_build.FRONT_ENDS[fmi_version]:<20} the FMI {fmi_version}.0 functions

@@ -407,7 +407,8 @@ def source_build(spec: ModelSpec, *, fmi_version: int, digest: str, back_end: tu
     headers : tuple of str
         The back end's headers (names in :data:`C_FILES`).
     libraries : sequence of str, or mapping
-        Linker flags (``-lm``, ...), or operating system (:data:`EXTENSIONS`) -> its linker flags.
+        Linker flags (``-lm``, ...), or operating system (``linux``, ``windows``, ``darwin``: :func:`os_of`)
+        -> its linker flags.
     model_header, defines
         As :func:`config_header` takes them.
     """
@@ -436,7 +437,7 @@ def source_build(spec: ModelSpec, *, fmi_version: int, digest: str, back_end: tu
     return SourceBuild(files, guid, gcc_command(spec.model_name, fmi_version, sources, linux), commands)
 
 
-def build_notes(commands: Mapping[str, str], fmi_version: int) -> str:
+def build_notes(commands: Mapping[str, str]) -> str:
     """The README's paragraph on the binaries of every platform: the ``zig cc`` command of each."""
     lines = "".join(f"    {command}\n" for command in commands.values())
     return f"""
