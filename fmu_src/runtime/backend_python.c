@@ -120,7 +120,9 @@ static const struct { const char *name; void (**slot)(void); } API_TABLE[] = {
     API(PyList_Size), API(PyList_GetItem), API(PyList_SetSlice), API(PyErr_Occurred), API(PyErr_Fetch),
     API(PyErr_NormalizeException), API(PyException_SetTraceback), API(PyErr_Clear), API(PyThreadState_Clear),
     API(PyThreadState_Delete), API(Py_IncRef), API(Py_DecRef), API(PyLong_FromVoidPtr), API(PyLong_AsVoidPtr),
+#ifndef _WIN32  /* Windows has no fork, and its python3.dll does not export Python's fork hooks */
     API(PyOS_BeforeFork), API(PyOS_AfterFork_Parent), API(PyOS_AfterFork_Child),
+#endif
 };
 #define N_API (sizeof API_TABLE / sizeof API_TABLE[0])
 
@@ -232,6 +234,7 @@ static int interpreter_gone(volatile unsigned char *cell) {
  * thread takes the GIL and Python's fork hooks run around the fork, as os.fork() does, so the child's
  * interpreter is whole even if another host thread was inside it. In any host, the child forgets the
  * thread states of exited threads: the interpreter deletes every other thread's state in a child. */
+#ifndef _WIN32
 static __thread Gil fork_gil;
 static __thread int fork_entered;
 
@@ -261,6 +264,7 @@ static void after_fork_in_child(void) {
     leave(&fork_gil);
     pthread_mutex_unlock(&load_lock);
 }
+#endif
 
 /* ======================================================================= finding Python */
 
@@ -622,7 +626,9 @@ static int load_python(ModelInstance *comp, const char *resources) {
     }
     if (!thread_key_made) {
         thread_key_made = pthread_key_create(&thread_key, thread_exit) == 0;
+#ifndef _WIN32
         pthread_atfork(before_fork, after_fork_in_parent, after_fork_in_child);  /* once per load of this library */
+#endif
     }
     enter(&g);
     code = py.Py_CompileString(BOOTSTRAP, "<grindfmu runtime>", PY_FILE_INPUT);
