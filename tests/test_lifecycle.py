@@ -196,6 +196,29 @@ def test_a_multiprocessing_fork_of_an_fmpy_host_steps_the_instance_in_the_child(
     assert child == parent and exitcode == "0"
 
 
+UNLOAD_THEN_FORK_SCRIPT = r'''
+import os, sys
+sys.path.insert(0, sys.argv[2])
+from fmi_harness import Slave
+s = Slave(sys.argv[1])
+s.start(force_ref=40.0, pressure=1.0)
+assert s.step(0.0) == 0
+s.free()  # fmi2FreeInstance and fmpy's dlclose of the library
+pid = os.fork()  # runs every fork hook still registered
+if pid == 0:
+    os._exit(7)
+print(os.waitpid(pid, 0)[1] >> 8)
+'''
+
+
+def test_a_host_that_forks_after_unloading_the_fmu_runs_no_hook_of_the_unloaded_library(fmus):
+    """The runtime's fork hooks go with the library (ecos's fmilib forks after fmpy freed an FMU)."""
+    result = subprocess.run([sys.executable, "-c", UNLOAD_THEN_FORK_SCRIPT, str(fmus["controller"]),
+                             str(Path(__file__).parent)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, (result.returncode, result.stderr[-3000:])  # -11: a hook in unmapped memory
+    assert result.stdout.split() == ["7"]
+
+
 def test_host_threads_that_exit_holding_kept_thread_states_leave_the_others_going(hosts, controller):
     result = run(hosts["native"], "thread_exit", controller)
     assert result.returncode == 0, result.stderr[-3000:]

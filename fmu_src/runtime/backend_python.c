@@ -218,10 +218,19 @@ static void thread_exit(void *state) {
     pthread_mutex_unlock(&graveyard_lock);
 }
 
-/* the library is unloaded: no thread may call thread_exit in it any more (the states stay valid) */
+#ifdef __GLIBC__
+extern void *__dso_handle;
+extern void __cxa_finalize(void *dso) __attribute__((weak));
+#endif
+
+/* the library is unloaded: no thread may call thread_exit in it any more (the states stay valid), and no
+ * fork may call its fork hooks (register_fork_hooks) */
 __attribute__((destructor)) static void unload(void) {
     if (thread_key_made) pthread_key_delete(thread_key);
     thread_key_made = 0;
+#ifdef __GLIBC__
+    if (__cxa_finalize != NULL) __cxa_finalize(__dso_handle);
+#endif
 }
 
 /* whether the interpreter an instance was made in has been finalized (the host's Py_FinalizeEx, or the
@@ -264,6 +273,27 @@ static void after_fork_in_child(void) {
     leave(&fork_gil);
     pthread_mutex_unlock(&load_lock);
 }
+
+/* The hooks must go when the host unloads this library (fmpy's freeLibrary, a host that reloads an
+ * FMU), or the host's next fork() calls into unmapped memory. glibc forgets the hooks registered with a
+ * library's __dso_handle when __cxa_finalize(that handle) runs. gcc's pthread_atfork (libc_nonshared.a)
+ * passes the handle and gcc's start files call __cxa_finalize at dlclose; a zig cc build does neither
+ * (it links libc.so's pthread_atfork), so this library names its handle here and unload() finalizes
+ * it (a second call does nothing). Other C libraries cannot unregister them: there the library stays
+ * mapped for the life of the process. */
+#ifdef __GLIBC__
+extern int __register_atfork(void (*)(void), void (*)(void), void (*)(void), void *dso);
+static void register_fork_hooks(void) {
+    __register_atfork(before_fork, after_fork_in_parent, after_fork_in_child, __dso_handle);
+}
+#else
+static void register_fork_hooks(void) {
+    Dl_info self;
+    if (dladdr((void *)register_fork_hooks, &self) && self.dli_fname != NULL)
+        dlopen(self.dli_fname, RTLD_NOW | RTLD_NODELETE);  /* never unloaded: the hooks stay valid */
+    pthread_atfork(before_fork, after_fork_in_parent, after_fork_in_child);
+}
+#endif
 #endif
 
 /* ======================================================================= finding Python */
@@ -627,7 +657,7 @@ static int load_python(ModelInstance *comp, const char *resources) {
     if (!thread_key_made) {
         thread_key_made = pthread_key_create(&thread_key, thread_exit) == 0;
 #ifndef _WIN32
-        pthread_atfork(before_fork, after_fork_in_parent, after_fork_in_child);  /* once per load of this library */
+        register_fork_hooks();  /* once per load of this library */
 #endif
     }
     enter(&g);
