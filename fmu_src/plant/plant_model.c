@@ -219,6 +219,9 @@ static void plant_problems(const ModelInstance *comp, char *out, size_t size) {
     if (VALUE_I(comp, contact_mode) != CONTACT_MODE_WORKPIECE && VALUE_I(comp, contact_mode) != CONTACT_MODE_LOAD_CELL)
         fw_append(out, size, "parameter contact_mode = %d is not 0 (workpiece) or 1 (load_cell)",
                   (int)VALUE_I(comp, contact_mode));
+    if (VALUE_I(comp, sensor_noise) != SENSOR_NOISE_OFF && VALUE_I(comp, sensor_noise) != SENSOR_NOISE_GAUSSIAN)
+        fw_append(out, size, "parameter sensor_noise = %d is not 0 (off) or 1 (gaussian)",
+                  (int)VALUE_I(comp, sensor_noise));
 }
 
 static int take_parameters(ModelInstance *comp, char *why, size_t size) {
