@@ -208,23 +208,32 @@ FW_INTERNAL void fw_apply_group(ModelInstance *comp, int group) {
     }
 }
 
-FW_INTERNAL int fw_refuse_step(const ModelInstance *comp, double step_size, char *why, size_t size) {
+/* 1 with "input <name> = <value> is not finite" in why if an input is NaN or +-inf, else 0 */
+static int non_finite_input(const ModelInstance *comp, char *why, size_t size) {
     char a[REPR_LENGTH];
     int k;
-    if (!(step_size > 0.0 && step_size < HUGE_VAL)) {
-        snprintf(why, size, "communication step %s s must be positive and finite", fw_repr(step_size, a));
-        return 1;
-    }
     for (k = 0; k < N_INPUTS; k++) {
         const VariableInfo *v = &VARIABLES[INPUT_VRS[k]];
         double value = comp->d.values.r[v->index];
         if (value - value != 0.0) {  /* NaN or +-inf */
-            snprintf(why, size, "input %s = %s is not finite; the outputs hold their last values",
-                     v->name, fw_repr(value, a));
+            snprintf(why, size, "input %s = %s is not finite", v->name, fw_repr(value, a));
             return 1;
         }
     }
     return 0;
+}
+
+FW_INTERNAL int fw_refuse_step(const ModelInstance *comp, double step_size, char *why, size_t size) {
+    char a[REPR_LENGTH];
+    size_t n;
+    if (!(step_size > 0.0 && step_size < HUGE_VAL)) {
+        snprintf(why, size, "communication step %s s must be positive and finite", fw_repr(step_size, a));
+        return 1;
+    }
+    if (!non_finite_input(comp, why, size)) return 0;
+    n = strlen(why);
+    snprintf(why + n, size - n, "; the outputs hold their last values");
+    return 1;
 }
 
 FW_INTERNAL void fw_warn_once(ModelInstance *comp, unsigned key, const char *format, ...) {
@@ -431,7 +440,8 @@ FW_INTERNAL FwStatus fw_exit_initialization(ModelInstance *comp, const char *fun
     comp->d.params_changed = 0;
     comp->d.failed = 0;
     comp->d.failure[0] = '\0';
-    if (model_start(comp, why, sizeof why) != 0) {
+    /* the model starts from its inputs: a non-finite one would give non-finite outputs */
+    if (non_finite_input(comp, why, sizeof why) || model_start(comp, why, sizeof why) != 0) {
         comp->d.failed = 1;
         comp->d.started = 0;
         snprintf(comp->d.failure, sizeof comp->d.failure, "initialization failed: %s", why);
