@@ -208,19 +208,31 @@ FW_INTERNAL void fw_apply_group(ModelInstance *comp, int group) {
     }
 }
 
-/* 1 with "input <name> = <value> is not finite" in why if an input is NaN or +-inf, else 0 */
-static int non_finite_input(const ModelInstance *comp, char *why, size_t size) {
+/* 1 with "<causality> <name> = <value> is not finite" in why if one of the n variables vrs[k] (VARIABLES[k]
+ * if vrs is NULL) that is a Real of this causality is NaN or +-inf, else 0 */
+static int non_finite(const ModelInstance *comp, Causality causality, const unsigned *vrs, int n, char *why,
+                      size_t size) {
     char a[REPR_LENGTH];
     int k;
-    for (k = 0; k < N_INPUTS; k++) {
-        const VariableInfo *v = &VARIABLES[INPUT_VRS[k]];
-        double value = comp->d.values.r[v->index];
+    for (k = 0; k < n; k++) {
+        const VariableInfo *v = &VARIABLES[vrs != NULL ? vrs[k] : (unsigned)k];
+        double value;
+        if (v->causality != causality || v->type != TYPE_REAL) continue;
+        value = comp->d.values.r[v->index];
         if (value - value != 0.0) {  /* NaN or +-inf */
-            snprintf(why, size, "input %s = %s is not finite", v->name, fw_repr(value, a));
+            snprintf(why, size, "%s %s = %s is not finite", CAUSALITY_NAMES[causality], v->name, fw_repr(value, a));
             return 1;
         }
     }
     return 0;
+}
+
+static int non_finite_input(const ModelInstance *comp, char *why, size_t size) {
+    return non_finite(comp, CAUSALITY_INPUT, INPUT_VRS, N_INPUTS, why, size);
+}
+
+static int non_finite_output(const ModelInstance *comp, char *why, size_t size) {
+    return non_finite(comp, CAUSALITY_OUTPUT, NULL, NUMBER_OF_VARIABLES, why, size);
 }
 
 FW_INTERNAL int fw_refuse_step(const ModelInstance *comp, double step_size, char *why, size_t size) {
@@ -441,7 +453,8 @@ FW_INTERNAL FwStatus fw_exit_initialization(ModelInstance *comp, const char *fun
     comp->d.failed = 0;
     comp->d.failure[0] = '\0';
     /* the model starts from its inputs: a non-finite one would give non-finite outputs */
-    if (non_finite_input(comp, why, sizeof why) || model_start(comp, why, sizeof why) != 0) {
+    if (non_finite_input(comp, why, sizeof why) || model_start(comp, why, sizeof why) != 0
+        || non_finite_output(comp, why, sizeof why)) {
         comp->d.failed = 1;
         comp->d.started = 0;
         snprintf(comp->d.failure, sizeof comp->d.failure, "initialization failed: %s", why);
@@ -490,6 +503,12 @@ FW_INTERNAL FwStatus fw_do_step(ModelInstance *comp, const char *function, doubl
         comp->d.params_changed = 0;
     }
     status = model_do_step(comp, current_time, step_size);
+    if (status == FW_OK && non_finite_output(comp, why, sizeof why)) {  /* finite inputs beyond the model's range */
+        char message[MESSAGE_LENGTH + 64];
+        snprintf(message, sizeof message, "doStep at t = %s failed: %s", fw_repr(current_time, t), why);
+        fw_fail(comp, message);  /* safe outputs; refused until reset or setFMUstate */
+        return FW_ERROR;
+    }
     if (status == FW_OK) comp->d.time = current_time + step_size;
     return status;
 }
