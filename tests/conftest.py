@@ -36,10 +36,31 @@ def c_loop(c_fmus):
     return c_fmus
 
 
+@pytest.fixture(scope="session")
+def fmus3(tmp_path_factory):
+    """The two default Python-backed FMUs as FMI 3.0 FMUs: component name -> path."""
+    from grindfmu.build_tools.export.fmus import build_all
+    return build_all(tmp_path_factory.mktemp("fmus3"), fmi_version=3)
+
+
+@pytest.fixture(scope="session")
+def c_fmus3(tmp_path_factory):
+    """Both default C twins as FMI 3.0 FMUs: component name -> path."""
+    from grindfmu.build_tools.export.fmus import build_all
+    return build_all(tmp_path_factory.mktemp("c_fmus3"), runtime="c", fmi_version=3)
+
+
 @pytest.fixture(params=["python", "c"])
-def runtime_fmus(request, fmus, c_fmus):
-    """The default FMUs of each runtime in turn (the embedded-Python one and the C twins)."""
-    return fmus if request.param == "python" else c_fmus
+def runtime_fmus(request):
+    """The default FMUs of each runtime in turn (the embedded-Python one and the C twins); only the runtime a
+    test runs on is built (``-k c`` builds no Python-backed FMU)."""
+    return request.getfixturevalue("fmus" if request.param == "python" else "c_fmus")
+
+
+@pytest.fixture(params=["python", "c"])
+def runtime_fmus3(request):
+    """The FMI 3.0 FMUs of each runtime in turn, as :func:`runtime_fmus`."""
+    return request.getfixturevalue("fmus3" if request.param == "python" else "c_fmus3")
 
 
 @pytest.fixture

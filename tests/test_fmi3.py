@@ -18,7 +18,6 @@ from grindfmu.build_tools.cli import main
 from grindfmu.build_tools.cosim.master import cosimulate
 from grindfmu.build_tools.cosim.native import compile_master, run_master
 from grindfmu.build_tools.experiments.cases import CASES, get_case
-from grindfmu.build_tools.export.fmus import build_all
 from grindfmu.build_tools.export.sources import pack_fmu
 from grindfmu.fmu_src.registry import MODELS
 from grindfmu.modeldescription import fmu_problems
@@ -29,10 +28,9 @@ OK, ERROR = 0, 3
 
 
 @pytest.fixture(scope="module")
-def fmi3(tmp_path_factory):
+def fmi3(fmus3, c_fmus3):
     """runtime -> model -> FMI 3.0 FMU, for the embedded-Python runtime and the C twins."""
-    return {"python": build_all(tmp_path_factory.mktemp("py3"), fmi_version=3),
-            "c": build_all(tmp_path_factory.mktemp("c3"), runtime="c", fmi_version=3)}
+    return {"python": fmus3, "c": c_fmus3}
 
 
 @pytest.fixture(scope="module")
