@@ -678,7 +678,7 @@ def test_the_controller_refuses_a_step_of_more_than_1e15_periods_and_one_off_the
 
 @pytest.mark.parametrize("angle", [4.0, -3.5, 123456.789, 1e15 + 0.5, 1e16, -1.2345678901234567e16, 1.5e300,
                                    math.nextafter(3.2, 4.0), 7e22, 1e-5 + 4.0, 1.7976931348623157e308])
-def test_the_messages_give_each_value_as_python_writes_it(runtime_fmus, slaves, angle):
+def test_the_messages_give_each_value_as_its_shortest_repr(runtime_fmus, slaves, angle):
     c = running(slaves, runtime_fmus["controller"])
     c.set(angle=angle)
     assert c.step() == ERROR
