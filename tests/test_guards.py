@@ -7,6 +7,7 @@ serialized FMU state (crafted bytes with their checksum recomputed as framework.
 FMU states; the clamps and refusals of both twins, measured in their outputs. Every test runs on both runtimes.
 """
 import ctypes
+import json
 import math
 import zipfile
 from pathlib import Path
@@ -629,6 +630,16 @@ def test_a_state_with_the_right_checksum_and_records_but_bytes_the_back_end_refu
         empty = sealed(body[:record] + (0).to_bytes(8, "little"))  # the fixed part alone
         assert len(empty) == fields["fixed"] and c.deserialize(empty) == ERROR
         assert "not a serialized slave state" in c.errors()[-2]
+        for other in ({"format": "grindfmu-slave-state-0", "model": None}, {"format": "grindfmu-slave-state-1"},
+                      {"format": "grindfmu-slave-state-1", "model": [1]}, ["grindfmu-slave-state-1"]):
+            data = json.dumps(other).encode()  # JSON, but not a state this runtime made
+            crafted = sealed(body[:record] + len(data).to_bytes(8, "little") + data)
+            assert c.deserialize(crafted) == ERROR
+            assert c.errors()[-2] == "the model state in the serialized state is refused: not a serialized slave " \
+                                     "state of this runtime", other
+        data = json.dumps({"format": "grindfmu-slave-state-1", "model": None}).encode()  # a state before the start
+        assert isinstance(c.deserialize(sealed(body[:record] + len(data).to_bytes(8, "little") + data)),
+                          ctypes.c_void_p)
     else:  # a native state has no back-end bytes
         assert c.errors()[-2] == "a native FMU state carries no back-end bytes, this one has 1"
         assert len(blob) == fields["fixed"]

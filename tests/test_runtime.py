@@ -32,8 +32,12 @@ import os
 from .controller.slave import GrindingController
 
 
+def _wants(name):
+    return name in os.environ.get("GRINDFMU_TEST_FAULT", "").split(",")
+
+
 def _fault(name):
-    if name in os.environ.get("GRINDFMU_TEST_FAULT", "").split(","):
+    if _wants(name):
         raise RuntimeError(f"injected fault in {name}")
 
 
@@ -52,7 +56,10 @@ class FaultyController(GrindingController):
 
     def do_step(self):
         _fault("do_step")
-        return super().do_step()
+        status = super().do_step()
+        if _wants("bad_message"):
+            self.messages.append(("not a status", "text"))
+        return 7 if _wants("bad_status") else status
 
     def safe_outputs(self):
         _fault("safe_outputs")
@@ -64,7 +71,7 @@ class FaultyController(GrindingController):
 
     def get_state(self):
         _fault("get_state")
-        return super().get_state()
+        return "not bytes" if _wants("state_type") else super().get_state()
 
     def set_state(self, blob):
         _fault("set_state")
@@ -174,6 +181,24 @@ def test_exceptions_in_reset_and_the_fmu_state_calls_are_errors_and_the_state_is
         assert call() == ERROR, entry
         assert traceback_of(s, entry), entry
         fault()
+    assert s.call("reset") == OK and s.start(pressure=1.0) == OK and s.step() == OK
+    free_and_collect(s)
+
+
+def test_a_slave_that_answers_what_the_runtime_cannot_take_is_refused_naming_what(faulty, fault):
+    s = running(faulty)
+    fault("bad_message")
+    assert s.step(H) == OK  # the step itself went well; the message is reported
+    assert s.errors()[-1] == "the Python slave logged a message that is not (status, text)"
+    fault("state_type")
+    assert s.call("getFMUstate") == ERROR
+    assert s.errors()[-1] == "saving the FMU state: get_state did not return bytes"
+    fault("bad_status")
+    assert s.step(2 * H) == ERROR
+    assert s.errors()[-1] == "doStep at t = 0.002 failed: do_step returned 7, not a status 0 (OK) to 3 (Error)"
+    assert s.get("voltage") == 0.0  # failed: the valve vents, and steps wait for a reset
+    fault()
+    assert s.step(3 * H) == ERROR and "refused: doStep at t = 0.002 failed" in s.errors()[-1]
     assert s.call("reset") == OK and s.start(pressure=1.0) == OK and s.step() == OK
     free_and_collect(s)
 
