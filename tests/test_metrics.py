@@ -211,3 +211,40 @@ def test_the_step_metrics_of_a_known_response_and_none_without_a_step():
     assert all(math.isnan(flat[k]) for k in ("force_overshoot_pct", "rise_time_s", "settling_time_s",
                                               "voltage_kick_V"))
     assert flat["steady_state_force_error_N"] == m["steady_state_force_error_N"]
+
+
+def test_the_edges_of_each_definition_from_the_second_mutation_pass():
+    from grindfmu.build_tools.experiments.metrics import final_value
+    t = np.round(np.arange(0.0, 1.0, 0.1), 12)
+    # final value: the last sample of a short series (10 % of 2 rounds to 0 samples: one is taken)
+    assert final_value([0.0, 10.0]) == 10.0
+    # a flat response has neither overshoot nor rise; one that moves on its first sample is measured from t = 0
+    assert overshoot_pct(t, np.full(10, 3.0)) == 0.0 and rise_time(t, np.full(10, 3.0)) == 0.0
+    assert overshoot_pct(t, [0.0, 12.0] + [10.0] * 8) == pytest.approx(20.0)
+    # a small downward step (a change of -0.5): its undershoot, not the level it left
+    assert overshoot_pct(t, [1.0, 0.7, 0.4] + [0.5] * 7) == pytest.approx(20.0)
+    # exactly 10 % at a sample is the 10 % crossing
+    assert rise_time(t, [0.0, 0.1, 0.5, 0.9] + [1.0] * 6) == pytest.approx(0.2)
+    # the zig-zag filter starts from the first sample, at any level, and only beyond (not at) the threshold
+    assert reversals([3.0, 2.95, 3.2, 2.95]) == 1
+    assert reversals([0.0, 0.1, -0.05]) == 0
+
+
+def test_the_chatter_rate_is_the_count_over_the_duration_after_the_skip_even_below_one_second():
+    t = np.round(np.arange(0.0, 1.2005, 1e-3), 12)  # 0.7 s after the skip
+    u = np.where((np.round(t * 1e3).astype(int) // 100) % 2 == 0, 3.0, 3.5)  # turns every 0.1 s
+    series = {"time": t, "force_ref": np.full_like(t, 40.0), "force": np.full_like(t, 40.0),
+              "pressure_ref": np.full_like(t, 2.0), "pressure": np.full_like(t, 2.0), "voltage": u}
+    late = u[t >= 0.5]
+    assert reversals(late) == 6  # at 0.6, 0.7, ..., 1.1 s (the first move, at 0.5 s, sets the direction)
+    assert tracking_metrics(series, is_step=False)["voltage_reversals_per_s"] == pytest.approx(6 / 0.7, rel=1e-12)
+    with pytest.raises(TypeError):
+        tracking_metrics(series, False)  # is_step is always named
+
+
+def test_a_disturbance_ending_one_sample_before_the_next_recovers_on_that_sample():
+    t = np.round(np.arange(0.0, 2.0, 1e-3), 12)
+    ok = {"time": t, "force_ref": np.full_like(t, 40.0), "force": np.full_like(t, 40.0),
+          "pressure_ref": np.full_like(t, 2.0), "pressure": np.full_like(t, 2.0)}
+    m = disturbance_metrics(ok, [(1.0, 1.2), (1.201, 1.3)])  # the first window's recovery has one sample, 1.2 s
+    assert m["force_recovery_time_s"] == 0.0 and m["pressure_recovery_time_s"] == 0.0
