@@ -14,7 +14,12 @@ from pathlib import Path
 
 import pytest
 from fmi_harness import DISCARD, ERROR, OK, WARNING, H, Slave, unzip
-from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.fmi2 import (
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
 from fmpy.fmi3 import fmi3LogMessageCallback
 
 from grindfmu.build_tools.cosim.instance import FmuInstance
@@ -430,6 +435,29 @@ def test_fmi2_instantiation_takes_every_local_resource_uri_and_refuses_a_missing
     lib.fmi2FreeInstance(handle)
     assert not _fmi2_instantiate(c, b"silent", forms[0].encode(), guid="{wrong}", callbacks=silent)
     assert "silent cannot be instantiated: fmi2Instantiate: argument fmuGUID does not match" in capfd.readouterr().err
+
+
+def test_the_instance_memory_comes_from_the_host_and_goes_back_to_it_at_free(runtime_fmus):
+    libc = ctypes.CDLL(None)
+    libc.calloc.restype, libc.calloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t, ctypes.c_size_t]
+    libc.free.argtypes = [ctypes.c_void_p]
+    taken, given_back = [], []
+
+    def allocate(n, size):
+        taken.append(libc.calloc(n, size))
+        return taken[-1]
+    c = Slave(runtime_fmus["controller"], name="memory")
+    try:
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = c.callbacks.logger
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(allocate)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(lambda p: (given_back.append(p), libc.free(p)))
+        for _ in range(3):
+            assert _fmi2_instantiate(c, b"memory", (Path(c.unzipdir) / "resources").as_uri().encode(),
+                                     callbacks=callbacks)
+        assert len(taken) == 3 and given_back == taken  # each instance's one allocation, released at free
+    finally:
+        c.free()
 
 
 def test_fmi3_instantiation_refuses_event_mode_intermediate_variables_and_a_wrong_token(runtime_fmus3, slaves):
