@@ -12,6 +12,7 @@
  */
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -649,14 +650,15 @@ FW_INTERNAL FwStatus fw_set_string(ModelInstance *comp, const char *function, un
 
 /* ======================================================================= FMU states */
 
-/* index of a state of this instance's pool, or -1 */
+/* index of a state of this instance's pool, or -1: by address, so that a pointer into the middle of a state
+ * is none (a pointer difference would divide as if the offset were a whole number of states) */
 static int slot_of(const ModelInstance *comp, const void *state) {
-    const Snapshot *s = (const Snapshot *)state;
-    ptrdiff_t k;
-    if (s < comp->pool || s >= comp->pool + MAX_FMU_STATES) return -1;
-    k = s - comp->pool;
-    if ((const void *)&comp->pool[k] != state || !comp->pool_used[k]) return -1;
-    return (int)k;
+    uintptr_t address = (uintptr_t)state, first = (uintptr_t)comp->pool;
+    size_t k;
+    if (address < first || address - first >= sizeof comp->pool || (address - first) % sizeof(Snapshot) != 0)
+        return -1;
+    k = (address - first) / sizeof(Snapshot);
+    return comp->pool_used[k] ? (int)k : -1;
 }
 
 /* index of the state FMUstate of this instance's pool, or -1 after logging that it is not one */
