@@ -174,6 +174,17 @@ def test_fmi3_variables_of_the_other_integer_types_are_refused_by_name(runtime_f
 
 
 # ------------------------------------------------------------------ ranges, lengths, NULL arrays
+def test_a_boolean_is_stored_as_0_or_1_whatever_true_the_host_passes(runtime_fmus, slaves):
+    c = make(slaves, runtime_fmus["controller"])
+    vr, one = refs(c.vr("angle_compensation")), ctypes.c_size_t(1)
+    for given, stored in ((2, 1), (-1, 1), (0, 0)):
+        assert raw(c, "fmi2SetBoolean", vr, one, (ctypes.c_int * 1)(given)) == OK
+        assert c.enter_initialization() == OK
+        out = (ctypes.c_int * 1)(7)
+        assert raw(c, "fmi2GetBoolean", vr, one, out) == OK and out[0] == stored
+        assert c.call("reset") == OK
+
+
 def _strings_too_long_or_null_are_refused(c, setter, *count):
     """planner_model set to 255 characters, to 256 and to NULL (``count``: FMI 3.0's nValues)."""
     assert c.set(planner_model="a" * 255) == OK
@@ -354,6 +365,8 @@ def test_warnings_reach_the_logger_only_with_logging_on_and_their_category_and_e
     assert warned(c, 900)  # unchanged: every category
     assert raw(c, "fmi2SetDebugLogging", 1, ctypes.c_size_t(1), None) == ERROR
     assert last(c) == "fmi2SetDebugLogging: argument categories is NULL"
+    assert raw(c, "fmi2SetDebugLogging", 1, ctypes.c_size_t(2), (ctypes.c_char_p * 2)(b"logAll", None)) == ERROR
+    assert last(c) == "fmi2SetDebugLogging: NULL is not a log category of GrindingController; logging unchanged"
     assert c.call("setDebugLogging", False, []) == OK and not warned(c, 950)
 
 
@@ -510,6 +523,8 @@ def test_the_pool_of_fmu_states_is_bounded_and_foreign_or_freed_states_are_refus
     assert last(c) == "fmi2FreeFMUstate: argument FMUstate is not a state of this instance"
     assert raw(c, "fmi2SerializedFMUstateSize", foreign, ctypes.byref(ctypes.c_size_t())) == ERROR
     assert last(c) == "fmi2SerializedFMUstateSize: argument FMUstate is not a state of this instance"
+    inside = ctypes.c_void_p(states[5].value + 8)  # inside the pool, but not where a state starts
+    assert c.set_state(inside) == ERROR and "is not a state of this instance" in last(c)
     freed = ctypes.c_void_p(states[3].value)
     assert c.free_state(states[3]) == OK and states[3].value is None
     assert c.set_state(freed) == ERROR and "is not a state of this instance" in last(c)  # freed: no longer one
@@ -550,6 +565,11 @@ def test_fmu_state_arguments_null_or_too_small_are_errors_naming_them(runtime_fm
     voltage = c.get("voltage")
     assert c.step(H) == OK and c.get("voltage") != voltage
     assert c.set_state(state) == OK and c.get("voltage") == voltage  # the overwritten one, not the first
+    blob = c.serialize(state)
+    assert c.step(2 * H) == OK
+    again = ctypes.c_void_p(state.value)  # deserialized into a state it has: that one is replaced
+    assert raw(c, "fmi2DeSerializeFMUstate", blob, ctypes.c_size_t(len(blob)), ctypes.byref(again)) == OK
+    assert again.value == state.value and c.set_state(again) == OK and c.get("voltage") == voltage
 
 
 # ------------------------------------------------------------------ FMU states: the serialized bytes
@@ -703,6 +723,9 @@ def test_the_controller_clamps_pressure_below_its_range_and_warns_once_per_episo
     assert warnings[1:] == ["t = 0.004: input pressure = 6.6 bar is outside the valve range [0.0, 6.5] bar; clamped",
                             "t = 0.007: input force_ref = -1e-300 N is negative (a contact force cannot pull); using "
                             "0 N"]
+    assert c.call("reset") == OK and c.start(pressure=1.0) == OK  # a reset starts a new episode
+    run(c, 1, force_ref=-1e-300, pressure=1.0)
+    assert [m for st, m in c.messages if st == WARNING][-1].startswith("t = 0.0: input force_ref = -1e-300 N")
 
 
 def test_the_controller_refuses_a_step_of_more_than_1e15_periods_and_one_off_the_period_grid(runtime_fmus, slaves):

@@ -173,6 +173,9 @@ def test_exceptions_in_reset_and_the_fmu_state_calls_are_errors_and_the_state_is
     s = running(faulty)
     state = s.fmu.getFMUstate()
     blob = s.fmu.serializeFMUstate(state)
+    s.set(force_ref=20.0)
+    assert s.step(H) == OK
+    now = (s.get("voltage"), s.get("force_ref"))
     for entry, call in (("get_state", lambda: s.call("getFMUstate")),
                         ("set_state", lambda: s.call("setFMUstate", state)),
                         ("check_state", lambda: s.call("deSerializeFMUstate", blob)),
@@ -181,6 +184,8 @@ def test_exceptions_in_reset_and_the_fmu_state_calls_are_errors_and_the_state_is
         assert call() == ERROR, entry
         assert traceback_of(s, entry), entry
         fault()
+        if entry != "reset":  # a refused restore leaves the values as they were, not the state's
+            assert (s.get("voltage"), s.get("force_ref")) == now, entry
     assert s.call("reset") == OK and s.start(pressure=1.0) == OK and s.step() == OK
     free_and_collect(s)
 
