@@ -214,24 +214,31 @@ def test_fmi3_an_integer_beyond_the_int_range_and_a_bad_string_are_refused_namin
     assert c.get("planner_model") == "a" * 255
 
 
-def test_null_arrays_and_a_count_mismatch_are_errors_naming_the_argument(runtime_fmus, runtime_fmus3, slaves):
-    two, three = make(slaves, runtime_fmus["controller"], "two"), make(slaves, runtime_fmus3["controller"], "three")
-    for s in (two, three):
-        assert s.start() == OK
-    one, zero, d = ctypes.c_size_t(1), ctypes.c_size_t(0), (ctypes.c_double * 2)()
-    for s, version, extra, vr_name, values_name in ((two, 2, (), "vr", "value"),
-                                                    (three, 3, (one,), "valueReferences", "values")):
-        for function in (f"fmi{version}GetReal" if version == 2 else "fmi3GetFloat64",
-                         f"fmi{version}SetReal" if version == 2 else "fmi3SetFloat64"):
-            assert raw(s, function, None, one, d, *extra) == ERROR
-            assert last(s) == f"{function}: argument {vr_name} is NULL"
-            assert raw(s, function, refs(1), one, None, *extra) == ERROR
-            assert last(s) == f"{function}: argument {values_name} is NULL"
-            assert raw(s, function, None, zero, None, *((zero,) if version == 3 else ())) == OK  # nothing to do
-    assert raw(three, "fmi3GetFloat64", refs(1), one, d, ctypes.c_size_t(2)) == ERROR
-    assert last(three) == "fmi3GetFloat64: nValues = 2 but nValueReferences = 1; this FMU has no arrays"
-    assert raw(three, "fmi3GetFloat32", refs(1), one, d, ctypes.c_size_t(2)) == ERROR
-    assert last(three) == "fmi3GetFloat32: nValues = 2 but nValueReferences = 1; this FMU has no arrays"
+def _null_arrays_are_refused(s, get, set_, extra, vr_name, values_name):
+    one, d = ctypes.c_size_t(1), (ctypes.c_double * 2)()
+    for function in (get, set_):
+        assert raw(s, function, None, one, d, *extra) == ERROR
+        assert last(s) == f"{function}: argument {vr_name} is NULL"
+        assert raw(s, function, refs(1), one, None, *extra) == ERROR
+        assert last(s) == f"{function}: argument {values_name} is NULL"
+        assert raw(s, function, None, ctypes.c_size_t(0), None, *[ctypes.c_size_t(0)] * len(extra)) == OK  # none
+
+
+def test_fmi2_null_arrays_are_errors_naming_the_argument(runtime_fmus, slaves):
+    s = make(slaves, runtime_fmus["controller"])
+    assert s.start() == OK
+    _null_arrays_are_refused(s, "fmi2GetReal", "fmi2SetReal", (), "vr", "value")
+
+
+def test_fmi3_null_arrays_and_a_count_mismatch_are_errors_naming_the_argument(runtime_fmus3, slaves):
+    s = make(slaves, runtime_fmus3["controller"])
+    assert s.start() == OK
+    one, d = ctypes.c_size_t(1), (ctypes.c_double * 2)()
+    _null_arrays_are_refused(s, "fmi3GetFloat64", "fmi3SetFloat64", (one,), "valueReferences", "values")
+    assert raw(s, "fmi3GetFloat64", refs(1), one, d, ctypes.c_size_t(2)) == ERROR
+    assert last(s) == "fmi3GetFloat64: nValues = 2 but nValueReferences = 1; this FMU has no arrays"
+    assert raw(s, "fmi3GetFloat32", refs(1), one, d, ctypes.c_size_t(2)) == ERROR
+    assert last(s) == "fmi3GetFloat32: nValues = 2 but nValueReferences = 1; this FMU has no arrays"
 
 
 # ------------------------------------------------------------------ the states a call may be made in

@@ -274,6 +274,9 @@ def run_tests(pytest_args: list[str], timeout: float) -> tuple[str, float, str]:
             os.killpg(process.pid, signal.SIGKILL)
             process.communicate()
             return "killed (timeout)", time.monotonic() - started, ""
+        except BaseException:  # this run is stopped: its session too
+            os.killpg(process.pid, signal.SIGKILL)
+            raise
     outcome = "survived" if process.returncode == 0 else f"killed (exit {process.returncode})"
     return outcome, time.monotonic() - started, output[-1500:]
 
@@ -287,6 +290,8 @@ def clean_tree() -> bool:
 def run(module: str, out: Path, sample: int, seed: int, pytest_args: list[str], again: bool = False) -> None:
     """Run the sample of ``module``'s mutants not in ``out`` yet (``again``: and its survivors once more)."""
     path = RUNTIME / module
+    for stop in (signal.SIGTERM, signal.SIGHUP):  # stopped: the finally below puts the original back
+        signal.signal(stop, lambda number, frame: sys.exit(f"stopped by signal {number}"))
     if not clean_tree():
         sys.exit(f"{ROOT} has uncommitted changes: run the mutants in a scratch clone (tests/mutation/README.md)")
     original = path.read_text()

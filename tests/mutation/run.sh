@@ -26,11 +26,15 @@ declare -A C_MODULE=(
 declare -A C_TESTS=(
   [framework]="tests/test_guards.py tests/test_reliability.py $EVERY3 tests/test_runtime.py $STATES
                tests/test_planner.py::test_both_fmu_twins_plan_the_closed_form_cylinder_force_at_every_angle"
-  [fmi2]="tests/test_guards.py tests/test_reliability.py $STATES tests/test_runtime.py"
+  [fmi2]="tests/test_guards.py tests/test_reliability.py $STATES
+          tests/test_runtime.py::test_the_native_c_master_runs_the_python_fmus_without_any_python_setup"
   [fmi3]="tests/test_guards.py $EVERY3 tests/test_fmi3.py::test_the_native_master_runs_the_fmi3_fmus_without_python_as_fmpy"
   [backend_native]="tests/test_guards.py tests/test_reliability.py $STATES"
-  [backend_python]="tests/test_guards.py tests/test_runtime.py tests/test_lifecycle.py $STATES")
-declare -A C_FILTER=([backend_native]="not python")  # pytest -k: the C twins' FMUs only
+  [backend_python]="tests/test_guards.py tests/test_runtime.py tests/test_lifecycle.py
+                    tests/test_fmus.py::test_fmu_state_round_trip_is_bit_identical")
+# pytest -k: only the tests of the FMUs the module is in (the C twins' or the Python-backed ones, FMI 2.0 or 3.0)
+declare -A C_FILTER=([backend_native]="not python" [backend_python]="python or not test_guards" [fmi2]="not fmi3"
+                     [fmi3]="fmi3")
 mkdir -p "$OUT"
 for name in "${@:-trackers planner hysteresis plant metrics framework fmi2 fmi3 backend_native backend_python}"; do
   for n in $name; do
