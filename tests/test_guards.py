@@ -407,26 +407,39 @@ def test_the_host_logger_gets_the_category_of_each_status(runtime_fmus):
 
 
 # ------------------------------------------------------------------ instantiation
-def _fmi2_instantiate(c, name, resource_uri, *, kind=1, guid=None, callbacks=None):
+def _fmi2_instantiate(c, name, resource_uri, *, kind=1, guid=None, callbacks=None, planner=False):
+    """Whether the controller instantiates from this resource URI (with ``planner``: and initializes with the
+    planner model it ships in its resources folder, read from there by the Python runtime)."""
     lib = c.fmu.dll
     lib.fmi2Instantiate.restype = ctypes.c_void_p
-    lib.fmi2FreeInstance.argtypes = [ctypes.c_void_p]
+    for function in ("fmi2FreeInstance", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode"):
+        getattr(lib, function).argtypes = [ctypes.c_void_p]
     handle = lib.fmi2Instantiate(name, kind, (guid or c.description.guid).encode(), resource_uri,
                                  ctypes.byref(callbacks or c.callbacks), 0, 0)
-    if handle:
+    if not handle:
+        return False
+    try:
+        if not planner:
+            return True
+        model = (ctypes.c_char_p * 1)(SHIPPED.name.encode())
+        return (lib.fmi2SetString(ctypes.c_void_p(handle), refs(c.vr("planner_model")), ctypes.c_size_t(1), model),
+                lib.fmi2EnterInitializationMode(handle), lib.fmi2ExitInitializationMode(handle)) == (OK, OK, OK)
+    finally:
         lib.fmi2FreeInstance(handle)
-    return handle is not None
 
 
 def test_fmi2_instantiation_takes_every_local_resource_uri_and_refuses_a_missing_name(runtime_fmus, slaves,
                                                                                      tmp_path, capfd):
     c = make(slaves, runtime_fmus["controller"])
     resources = Path(c.unzipdir).resolve() / "resources"
-    forms = [resources.as_uri(), resources.as_uri() + "//", "file://localhost" + str(resources),
-             "file:" + str(resources), resources.as_uri().replace("/resources", "/%72esources")]
-    for uri in forms:
-        assert _fmi2_instantiate(c, b"uri", uri.encode()), uri
     python = "sources/backend_python.c" in zipfile.ZipFile(c.path).namelist()
+    forms = [resources.as_uri(), resources.as_uri() + "//", "file://localhost" + str(resources),
+             "file:" + str(resources), resources.as_uri().replace("/resources", "/%72esources"),
+             resources.as_uri() + "%2F"]
+    for uri in forms:  # the Python runtime reads the planner model from the folder the URI names
+        assert _fmi2_instantiate(c, b"uri", uri.encode(), planner=True), uri
+    for uri in ("file:" + str(resources.parent), resources.as_uri() + "%2"):  # another folder, a bad escape
+        assert _fmi2_instantiate(c, b"uri", uri.encode(), planner=True) != python, uri
     for uri in (b"http://example.com/resources", None):  # not a local file: only the Python runtime needs one
         assert _fmi2_instantiate(c, b"uri", uri) != python
     if python:
@@ -486,18 +499,32 @@ def test_fmi3_instantiation_refuses_event_mode_intermediate_variables_and_a_wron
     log = fmi3LogMessageCallback(lambda env, status, category, message: messages.append((status, message.decode())))
     f = c.fmu.dll["fmi3InstantiateCoSimulation"]
     f.restype = ctypes.c_void_p
-    free = c.fmu.dll["fmi3FreeInstance"]
-    free.argtypes = [ctypes.c_void_p]
+    lib = c.fmu.dll
+    for function in ("fmi3FreeInstance", "fmi3ExitInitializationMode"):
+        getattr(lib, function).argtypes = [ctypes.c_void_p]
     token = c.description.guid.encode()
     path = (str(Path(c.unzipdir).resolve() / "resources") + "/").encode()
+    python = "sources/backend_python.c" in zipfile.ZipFile(c.path).namelist()
 
-    def instantiate(name=b"x", token=token, path=path, event_mode=False, required=0):
+    def instantiate(name=b"x", token=token, path=path, event_mode=False, required=0, planner=False):
+        """Whether it instantiates (with ``planner``: and initializes with the planner model of its resources)."""
         handle = f(name, token, path, ctypes.c_bool(False), ctypes.c_bool(False), ctypes.c_bool(event_mode),
                    ctypes.c_bool(False), refs(0), ctypes.c_size_t(required), None, log, None)
-        if handle:
-            free(handle)
-        return handle is not None
-    assert instantiate() and instantiate(path=path + b"//")
+        if not handle:
+            return False
+        try:
+            model = (ctypes.c_char_p * 1)(SHIPPED.name.encode())
+            one = ctypes.c_size_t(1)
+            return not planner or (
+                lib.fmi3SetString(ctypes.c_void_p(handle), refs(c.vr("planner_model")), one, model, one),
+                lib.fmi3EnterInitializationMode(ctypes.c_void_p(handle), ctypes.c_bool(False), ctypes.c_double(0.0),
+                                                ctypes.c_double(0.0), ctypes.c_bool(False), ctypes.c_double(0.0)),
+                lib.fmi3ExitInitializationMode(handle)) == (OK, OK, OK)
+        finally:
+            lib.fmi3FreeInstance(handle)
+    for resources in (path, path + b"//", path[:-1]):  # the folder, with or without trailing separators
+        assert instantiate(path=resources, planner=True), resources
+    assert instantiate(path=path + b"../", planner=True) != python  # the FMU's folder: no planner there
     for kwargs, why in (({"event_mode": True}, "this FMU has no event mode (hasEventMode is false), so eventModeUsed "
                                                "must be false"),
                         ({"required": 1}, "this FMU provides no intermediate variables"),
@@ -506,7 +533,6 @@ def test_fmi3_instantiation_refuses_event_mode_intermediate_variables_and_a_wron
                         ({"name": b""}, "argument instanceName is NULL or empty")):
         assert not instantiate(**kwargs)
         assert messages[-1][1].endswith(f"fmi3InstantiateCoSimulation: {why}"), messages[-1]
-    python = "sources/backend_python.c" in zipfile.ZipFile(c.path).namelist()
     assert instantiate(path=None) != python  # only the Python runtime reads its resources
 
 
