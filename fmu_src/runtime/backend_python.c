@@ -408,7 +408,8 @@ static int load_python(ModelInstance *comp, const char *resources) {
             candidates[n++] = names[k];
         }
         for (k = 0; k < n && handle == NULL; k++) {
-            handle = dlopen(candidates[k], RTLD_NOW | RTLD_GLOBAL);
+            /* local until it is taken: a refused library in the global scope would interpose its Py* symbols */
+            handle = dlopen(candidates[k], RTLD_NOW | RTLD_LOCAL);
             if (handle == NULL) {
                 fw_append(tried, sizeof tried, "%s (%s)", candidates[k], "not found");
                 continue;
@@ -419,6 +420,8 @@ static int load_python(ModelInstance *comp, const char *resources) {
                 fw_append(tried, sizeof tried, "%s (%s)", candidates[k],
                           missing != NULL ? "not a CPython library" : "older than Python 3.10");
                 handle = NULL;   /* never dlclose a libpython: its atexit handlers may be registered */
+            } else {             /* global: extension modules resolve their Py* symbols there */
+                handle = dlopen(candidates[k], RTLD_NOW | RTLD_NOLOAD | RTLD_GLOBAL);
             }
         }
         if (handle == NULL) {
