@@ -342,6 +342,26 @@ def test_a_library_that_is_not_python_is_skipped(master, unzipped, fmpy_force):
     assert abs(run.force - fmpy_force) <= 1e-9
 
 
+def test_a_python_older_than_3_10_is_skipped(master, unzipped, fmpy_force, tmp_path):
+    """A library with every function the runtime resolves, whose Py_GetVersion says 3.9: it falls back."""
+    names = re.findall(r"API\((\w+)\)", (ROOT / "fmu_src" / "runtime" / "backend_python.c").read_text())
+    assert "Py_GetVersion" in names and len(names) > 40
+    stub = tmp_path / "old_python.c"
+    stub.write_text("".join(f"void {n}(void) {{}}\n" for n in names if n != "Py_GetVersion")
+                    + 'const char *Py_GetVersion(void) { return "3.9.18 (a stub)"; }\n')
+    subprocess.run(["gcc", "-shared", "-fPIC", "-o", str(tmp_path / "libpython3.9.so"), str(stub)], check=True)
+    env = {"PATH": "/usr/bin:/bin", "GRINDFMU_PYTHON_LIBRARY": str(tmp_path / "libpython3.9.so")}
+    assert abs(run_master(master, unzipped["controller"], unzipped["plant"], env=env).force - fmpy_force) <= 1e-9
+
+
+def test_a_pythonhome_without_a_standard_library_fails_the_instantiation_naming_it(master, unzipped):
+    env = {"PATH": "/usr/bin:/bin", "PYTHONHOME": "/nonexistent"}
+    with pytest.raises(SimulationError, match=r"cannot be instantiated: the standard library of Python 3\.\d+ \(\S+\) "
+                                              r"is not where it should be \(/nonexistent/lib/python3\.\d+/os\.py\); "
+                                              "set PYTHONHOME to that Python's prefix"):
+        run_master(master, unzipped["controller"], unzipped["plant"], env=env)
+
+
 def test_a_python_fmu_rebuilt_from_its_sources_with_the_documented_command_is_byte_identical(fmus, tmp_path):
     for model, fmu in fmus.items():
         folder = unzip(fmu, tmp_path / model)
