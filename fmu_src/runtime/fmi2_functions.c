@@ -252,14 +252,14 @@ static fmi2Status no_status(ModelInstance *comp, const char *function, const voi
 }
 
 /* STATUS(Kind, T, kind, known, why) defines fmi2Get<Kind>Status: *value = known and fmi2OK for the status kind
- * `kind` (none: -1), no_status with why for the others */
+ * `kind` (none: -1, which no kind the host passes matches), no_status with why for the others */
 #define STATUS(Kind, T, kind, known, why) \
     fmi2Status fmi2Get##Kind##Status(fmi2Component c, const fmi2StatusKind s, T *value) { \
         const char *function = "fmi2Get" #Kind "Status"; \
         ModelInstance *comp = fw_instance(c); \
         if (comp == NULL) return fmi2Error; \
         if (!fw_allowed(comp, FW_GET_STATUS, function)) return fmi2Error; \
-        if (value != NULL && (int)s == (kind)) { \
+        if (value != NULL && (kind) >= 0 && (int)s == (kind)) { \
             *value = known; \
             return fmi2OK; \
         } \
