@@ -316,8 +316,9 @@ def test_fmi2_status_getters_give_the_two_statuses_there_are_and_discard_the_oth
             ("fmi2GetIntegerStatus", LAST_SUCCESSFUL_TIME, integer, "no Integer status is available"),
             ("fmi2GetBooleanStatus", LAST_SUCCESSFUL_TIME, boolean, "only fmi2Terminated is available"),
             ("fmi2GetStringStatus", PENDING_STATUS, string, "no String status is available")):
-        assert raw(c, function, kind, ctypes.byref(value)) == DISCARD, function
-        assert last(c, DISCARD) == f"{function}: {why}"
+        for asked in (kind, -1, 4):  # and kinds that do not exist
+            assert raw(c, function, asked, ctypes.byref(value)) == DISCARD, (function, asked)
+            assert last(c, DISCARD) == f"{function}: {why}"
         assert raw(c, function, kind, None) == ERROR and last(c) == f"{function}: argument value is NULL"
     assert raw(c, "fmi2GetRealStatus", LAST_SUCCESSFUL_TIME, None) == ERROR
 
