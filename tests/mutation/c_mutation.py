@@ -14,7 +14,8 @@ inverse, ``&&`` and ``||`` swapped, ``& | << >>`` and ``&= |=`` swapped, a ``~``
 floating constant moved by +1 and by -1, and a statement deleted (a ``return``, ``break``, call or assignment).
 Comments, strings and preprocessor lines other than the bodies of ``#define`` are left alone.
 
-``run`` permutes the mutants with ``SEED`` (in source order first, as ``sample.py`` does for cosmic-ray),
+``run`` orders the mutants by a hash of ``SEED`` and each mutant's key (its line's text, its place in the line,
+the operator and the replacement: an edit elsewhere in the file moves no other mutant in or out of the sample),
 and takes them in that order until ``SAMPLE`` of them compile (``gcc -fsyntax-only`` with the FMUs' flags
 against the generated headers of a built FMU; the others are counted as stillborn). Each is written over the
 module in ``fmu_src/runtime``, and ``python -m pytest PYTEST ARGUMENTS`` runs: its session fixtures build the
@@ -26,9 +27,9 @@ from __future__ import annotations
 
 import bisect
 import difflib
+import hashlib
 import json
 import os
-import random
 import re
 import signal
 import subprocess
@@ -41,7 +42,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 RUNTIME = ROOT / "fmu_src" / "runtime"
-TRIAGE = Path(__file__).with_name("equivalent.json")  #: module -> mutant id -> why it is equivalent
+TRIAGE = Path(__file__).with_name("equivalent.json")  #: module -> mutant key -> why it is equivalent
 
 TOKEN = re.compile(r"""
     (?P<space>\s+|\\\n)
@@ -76,7 +77,8 @@ class Token:
 
 @dataclass
 class Mutant:
-    id: str          #: line:column:operator:replacement, stable for one version of the source
+    id: str          #: line:column:operator:replacement, for people
+    key: str         #: the same by the line's text: unchanged when other lines change (sampling, runs, triage)
     operator: str
     line: int
     start: int
@@ -143,11 +145,20 @@ def mutants(source: str) -> list[Mutant]:
     closes_header = {pairs[k + 1] for k, t in enumerate(toks[:-1])
                      if t.text in ("if", "while", "for", "switch") and toks[k + 1].text == "(" and k + 1 in pairs}
     out = []
+    lines = source.splitlines()
+    seen, nth = {}, []  # the how-many-th line of the same text each line is
+    for text in lines:
+        nth.append(seen.get(text.strip(), 0))
+        seen[text.strip()] = nth[-1] + 1
+
+    def mutant(operator, t, start, end, replacement, shown):
+        text = lines[t.line - 1]
+        key = f"{text.strip()} #{nth[t.line - 1]} @{t.col - (len(text) - len(text.lstrip()))} {operator} {shown}"
+        return Mutant(f"{t.line}:{t.col}:{operator}:{shown}", key, operator, t.line, start, end, replacement)
 
     def add(operator, first, last, replacement):
         start, end = toks[first].start, toks[last].start + len(toks[last].text)
-        t = toks[first]
-        out.append(Mutant(f"{t.line}:{t.col}:{operator}:{replacement}", operator, t.line, start, end, replacement))
+        out.append(mutant(operator, toks[first], start, end, replacement, replacement))
     depth = 0
     for k, t in enumerate(toks):
         before = toks[k - 1] if k > 0 else None
@@ -168,8 +179,7 @@ def mutants(source: str) -> list[Mutant]:
         elif t.text in ("if", "while") and k + 1 in pairs and toks[k + 1].text == "(":
             close = pairs[k + 1]
             inner = source[toks[k + 2].start:toks[close].start]
-            out.append(Mutant(f"{t.line}:{t.col}:negation:!(...)", "negation", t.line, toks[k + 1].start,
-                              toks[close].start + 1, f"(!({inner}))"))
+            out.append(mutant("negation", t, toks[k + 1].start, toks[close].start + 1, f"(!({inner}))", "!(...)"))
         # a statement starts here: delete it (up to its ';' at the same depth)
         if depth == 0 and _statement_start(toks, k, closes_header) and _deletable(toks, k):
             end = _statement_end(toks, k)
@@ -232,10 +242,9 @@ def _statement_end(toks, k) -> int | None:
 
 
 def sample_order(all_mutants: list[Mutant], seed: int) -> list[Mutant]:
-    """The mutants in a seeded random order (from source order, so a seed picks the same ones every time)."""
-    order = list(all_mutants)
-    random.Random(seed).shuffle(order)
-    return order
+    """The mutants in a seeded random order: by a hash of the seed and each one's key, so that a seed picks the
+    same mutants every time, and an edit elsewhere in the file changes none of the others' places."""
+    return sorted(all_mutants, key=lambda m: hashlib.sha256(f"{seed}:{m.key}".encode()).hexdigest())
 
 
 # ------------------------------------------------------------------ running
@@ -297,7 +306,7 @@ def run(module: str, out: Path, sample: int, seed: int, pytest_args: list[str], 
     original = path.read_text()
     done = {}
     if out.exists():
-        done = {r["id"]: r for r in map(json.loads, out.read_text().splitlines())}
+        done = {r["key"]: r for r in map(json.loads, out.read_text().splitlines())}
         if again:
             done = {k: r for k, r in done.items() if r["outcome"] != "survived"}
             out.write_text("".join(json.dumps(r) + "\n" for r in done.values()))
@@ -316,7 +325,7 @@ def run(module: str, out: Path, sample: int, seed: int, pytest_args: list[str], 
                 stillborn += 1
                 continue
             kept += 1
-            if m.id in done:
+            if m.key in done:
                 continue
             try:
                 path.write_text(mutated)
@@ -341,10 +350,10 @@ def report(paths: list[Path]) -> str:
     for path in paths:
         records = [json.loads(line) for line in path.read_text().splitlines()]
         module = records[0]["module"]
-        equivalent = set(triage.get(module, {}))
+        equivalent = set(triage.get(module, {}))  # keys
         killed = sum(r["outcome"].startswith("killed") for r in records)
         survivors = [r for r in records if r["outcome"] == "survived"]
-        eq = sum(r["id"] in equivalent for r in survivors)
+        eq = sum(r["key"] in equivalent for r in survivors)
         alive = len(survivors) - eq
         score = killed / (killed + alive) if killed + alive else 1.0
         rows.append(f"| {module} | {len(records)} | {killed} | {eq} | {alive} | {100 * score:.1f} % |")
@@ -355,7 +364,7 @@ def main(argv: list[str]) -> None:
     command, *args = argv
     if command == "list":
         for m in mutants((RUNTIME / args[0]).read_text()):
-            print(m.id)
+            print(f"{m.id}  [{m.key}]")
     elif command in ("run", "again"):
         module, out, sample, seed, dashes, *pytest_args = args
         assert dashes == "--", f"usage: {command} MODULE OUT SAMPLE SEED -- PYTEST ARGUMENTS"
