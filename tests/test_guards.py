@@ -380,10 +380,11 @@ def test_warnings_reach_the_logger_only_with_logging_on_and_their_category_and_e
 
 def test_the_host_logger_gets_the_category_of_each_status(runtime_fmus):
     c = Slave(runtime_fmus["controller"], name="categories")
-    got = []
+    got, environment = [], ctypes.c_int(42)
     callbacks = fmi2CallbackFunctions()
     callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: got.append(
-        (name, status, category)))
+        (env, name, status, category)))
+    callbacks.componentEnvironment = ctypes.cast(ctypes.byref(environment), ctypes.c_void_p)
     callbacks.allocateMemory, callbacks.freeMemory = c.callbacks.allocateMemory, c.callbacks.freeMemory
     lib = c.fmu.dll
     lib.fmi2Instantiate.restype = ctypes.c_void_p
@@ -400,8 +401,9 @@ def test_the_host_logger_gets_the_category_of_each_status(runtime_fmus):
         assert lib.fmi2DoStep(handle, ctypes.c_double(0.0), ctypes.c_double(H), 1) == OK
         assert lib.fmi2GetStatus(handle, DO_STEP_STATUS, ctypes.byref(ctypes.c_int())) == DISCARD
         assert lib.fmi2DoStep(handle, ctypes.c_double(0.0), ctypes.c_double(0.0), 1) == ERROR
-        assert got == [(b"mine", WARNING, b"logStatusWarning"), (b"mine", DISCARD, b"logStatusDiscard"),
-                       (b"mine", ERROR, b"logStatusError")]
+        env = ctypes.addressof(environment)  # the host's environment comes back with every message
+        assert got == [(env, b"mine", WARNING, b"logStatusWarning"), (env, b"mine", DISCARD, b"logStatusDiscard"),
+                       (env, b"mine", ERROR, b"logStatusError")]
         lib.fmi2FreeInstance(handle)
     finally:
         c.free()
@@ -496,8 +498,9 @@ def test_the_instance_memory_comes_from_the_host_and_goes_back_to_it_at_free(run
 
 def test_fmi3_instantiation_refuses_event_mode_intermediate_variables_and_a_wrong_token(runtime_fmus3, slaves):
     c = make(slaves, runtime_fmus3["controller"])
-    messages = []
-    log = fmi3LogMessageCallback(lambda env, status, category, message: messages.append((status, message.decode())))
+    messages, environment = [], ctypes.c_int(42)
+    log = fmi3LogMessageCallback(lambda env, status, category, message: messages.append(
+        (status, message.decode(), env, category)))
     f = c.fmu.dll["fmi3InstantiateCoSimulation"]
     f.restype = ctypes.c_void_p
     lib = c.fmu.dll
@@ -510,7 +513,7 @@ def test_fmi3_instantiation_refuses_event_mode_intermediate_variables_and_a_wron
     def instantiate(name=b"x", token=token, path=path, event_mode=False, required=0, planner=False):
         """Whether it instantiates (with ``planner``: and initializes with the planner model of its resources)."""
         handle = f(name, token, path, ctypes.c_bool(False), ctypes.c_bool(False), ctypes.c_bool(event_mode),
-                   ctypes.c_bool(False), refs(0), ctypes.c_size_t(required), None, log, None)
+                   ctypes.c_bool(False), refs(0), ctypes.c_size_t(required), ctypes.byref(environment), log, None)
         if not handle:
             return False
         try:
@@ -534,6 +537,7 @@ def test_fmi3_instantiation_refuses_event_mode_intermediate_variables_and_a_wron
                         ({"name": b""}, "argument instanceName is NULL or empty")):
         assert not instantiate(**kwargs)
         assert messages[-1][1].endswith(f"fmi3InstantiateCoSimulation: {why}"), messages[-1]
+        assert messages[-1][0] == ERROR and messages[-1][2:] == (ctypes.addressof(environment), b"logStatusError")
     assert instantiate(path=None) != python  # only the Python runtime reads its resources
 
 
