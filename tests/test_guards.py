@@ -304,6 +304,43 @@ def test_fmi3_start_time_configuration_mode_and_step_outputs_are_guarded(runtime
     assert last(c) == "fmi3EnterConfigurationMode: this FMU has no tunable structural parameters to reconfigure"
 
 
+def test_fmi3_logging_booleans_and_fmu_states_go_through_the_fmi3_functions(runtime_fmus3, slaves):
+    quiet = make(slaves, runtime_fmus3["controller"], "quiet", logging_on=False)
+    c = make(slaves, runtime_fmus3["controller"], "loud")
+    assert c.fmu.getBoolean([c.vr("angle_compensation")]) == [True]
+    assert c.call("setBoolean", [c.vr("angle_compensation")], [False]) == OK
+    assert c.fmu.getBoolean([c.vr("angle_compensation")]) == [False]
+    for s in (quiet, c):
+        assert s.start(pressure=1.0) == OK
+        s.set(force_ref=-1.0)
+        assert s.step() != ERROR
+    assert not [m for st, m in quiet.messages if st == WARNING]  # logging off: the clamp's warning stays in
+    assert [m for st, m in c.messages if st == WARNING] == [
+        "t = 0.0: input force_ref = -1.0 N is negative (a contact force cannot pull); using 0 N"]
+    state = c.get_state()
+    size = ctypes.c_size_t()
+    assert raw(c, "fmi3SerializedFMUStateSize", state, ctypes.byref(size)) == OK
+    blob = c.serialize(state)
+    assert len(blob) == size.value and blob[:8] == b"GRINDFMU"
+    assert raw(c, "fmi3SerializedFMUStateSize", state, None) == ERROR
+    assert last(c) == "fmi3SerializedFMUStateSize: argument size is NULL"
+    buffer = ctypes.create_string_buffer(size.value)
+    assert raw(c, "fmi3SerializeFMUState", state, buffer, ctypes.c_size_t(size.value - 1)) == ERROR
+    assert last(c).startswith(f"fmi3SerializeFMUState: argument size = {size.value - 1} is below")
+    assert c.deserialize(blob[:-1]) == ERROR
+    assert last(c).startswith("fmi3DeserializeFMUState: the serialized state is refused: ")
+    assert raw(c, "fmi3GetFMUState", None) == ERROR and last(c) == "fmi3GetFMUState: argument FMUstate is NULL"
+    voltage = c.get("voltage")
+    c.set(force_ref=40.0)
+    assert c.step(H) != ERROR and c.get("voltage") != voltage
+    restored = c.deserialize(blob)
+    assert c.set_state(restored) == OK and c.get("voltage") == voltage
+    foreign = quiet.get_state()
+    assert c.set_state(foreign) == ERROR and last(c).startswith("fmi3SetFMUState: argument FMUstate is not a state")
+    assert c.free_state(foreign) == ERROR and last(c).startswith("fmi3FreeFMUState: argument FMUstate is not a state")
+    assert c.free_state(restored) == OK and c.free_state(state) == OK
+
+
 def test_fmi2_status_getters_give_the_two_statuses_there_are_and_discard_the_others(runtime_fmus, slaves):
     c = make(slaves, runtime_fmus["controller"])
     status, real, integer, boolean = ctypes.c_int(7), ctypes.c_double(-1.0), ctypes.c_int(7), ctypes.c_int(1)
