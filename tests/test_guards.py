@@ -9,6 +9,7 @@ FMU states; the clamps and refusals of both twins, measured in their outputs. Ev
 import ctypes
 import json
 import math
+import re
 import zipfile
 from pathlib import Path
 
@@ -70,6 +71,34 @@ def refs(*vrs):
 def last(s, status=ERROR):
     """The last message logged with ``status``."""
     return [m for st, m in s.messages if st == status][-1]
+
+
+# ------------------------------------------------------------------ the instance handle
+#: the functions that take no instance (or make or free one)
+NO_INSTANCE = {"GetVersion", "GetTypesPlatform", "Instantiate", "InstantiateModelExchange", "InstantiateCoSimulation",
+               "InstantiateScheduledExecution", "FreeInstance"}
+
+
+def _no_instance_is_an_error_for_every_function(s, fmi):
+    names = sorted(n for n in dir(s.fmu) if re.fullmatch(rf"fmi{fmi}[A-Z]\w+", n) and n[4:] not in NO_INSTANCE)
+    assert len(names) >= (30 if fmi == 2 else 70), names
+    other = ctypes.create_string_buffer(4096)  # memory that is not an instance of this FMU
+    for name in names:
+        function = getattr(s.fmu.dll, name)  # with fmpy's argument types
+        args = [t() for t in function.argtypes[1:]]  # 0, false, NULL
+        for handle in (None, ctypes.addressof(other)):
+            assert function(handle, *args) == ERROR, (name, handle)
+    for handle in (None, ctypes.addressof(other)):
+        getattr(s.fmu.dll, f"fmi{fmi}FreeInstance")(handle)  # a no-op
+    assert s.start() == OK and s.step() != ERROR  # the FMU's own instance is untouched
+
+
+def test_fmi2_every_function_given_no_instance_or_a_pointer_to_something_else_is_an_error(runtime_fmus, slaves):
+    _no_instance_is_an_error_for_every_function(make(slaves, runtime_fmus["controller"]), 2)
+
+
+def test_fmi3_every_function_given_no_instance_or_a_pointer_to_something_else_is_an_error(runtime_fmus3, slaves):
+    _no_instance_is_an_error_for_every_function(make(slaves, runtime_fmus3["controller"]), 3)
 
 
 # ------------------------------------------------------------------ value references, FMI 2.0
