@@ -537,6 +537,11 @@ def test_fmi2_instantiation_takes_every_local_resource_uri_and_refuses_a_missing
     lib.fmi2FreeInstance(handle)
     assert not _fmi2_instantiate(c, b"silent", forms[0].encode(), guid="{wrong}", callbacks=silent)
     assert "silent cannot be instantiated: fmi2Instantiate: argument fmuGUID does not match" in capfd.readouterr().err
+    lib.fmi2Instantiate.argtypes = None
+    assert lib.fmi2Instantiate(b"none", 1, c.description.guid.encode(), forms[0].encode(), None, 0, 0) is None
+    assert "[GrindingController] fmi2Instantiate: argument functions is NULL" in capfd.readouterr().err
+    long = (resources.as_uri() + "/" + "x" * 5000).encode()  # beyond the FMU's 4 kB for a path: cut, never overrun
+    assert _fmi2_instantiate(c, b"long", long, planner=True) != python
 
 
 def test_the_instance_memory_comes_from_the_host_and_goes_back_to_it_at_free(runtime_fmus):
@@ -594,6 +599,7 @@ def test_fmi3_instantiation_refuses_event_mode_intermediate_variables_and_a_wron
             lib.fmi3FreeInstance(handle)
     for resources in (path, path + b"//", path[:-1]):  # the folder, with or without trailing separators
         assert instantiate(path=resources, planner=True), resources
+    assert instantiate(path=path + b"x" * 5000, planner=True) != python  # beyond 4 kB: cut, never overrun
     assert instantiate(path=path + b"../", planner=True) != python  # the FMU's folder: no planner there
     for kwargs, why in (({"event_mode": True}, "this FMU has no event mode (hasEventMode is false), so eventModeUsed "
                                                "must be false"),

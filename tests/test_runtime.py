@@ -56,6 +56,8 @@ class FaultyController(GrindingController):
 
     def do_step(self):
         _fault("do_step")
+        if _wants("percent"):
+            raise RuntimeError("%" * 3000)
         status = super().do_step()
         if _wants("bad_message"):
             self.messages.append(("not a status", "text"))
@@ -205,6 +207,9 @@ def test_a_slave_that_answers_what_the_runtime_cannot_take_is_refused_naming_wha
     fault()
     assert s.step(3 * H) == ERROR and "refused: doStep at t = 0.002 failed" in s.errors()[-1]
     assert s.call("reset") == OK and s.start(pressure=1.0) == OK and s.step() == OK
+    fault("percent")  # 3000 '%' after 0.5 kB of traceback: FMI 2.0's logger takes the message as a format
+    assert s.step(H) == ERROR
+    assert s.errors()[-1].endswith("RuntimeError: " + "%" * 3000)
     free_and_collect(s)
 
 
