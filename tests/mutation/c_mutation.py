@@ -6,6 +6,7 @@ Usage (in a scratch clone, as tests/mutation/run.sh runs it; tests/mutation/READ
     python tests/mutation/c_mutation.py again MODULE.c OUT.jsonl SAMPLE SEED -- ...   # the survivors once more
     python tests/mutation/c_mutation.py list MODULE.c            # every mutant, one a line
     python tests/mutation/c_mutation.py report OUT.jsonl ...     # the table, with tests/mutation/equivalent.json
+    python tests/mutation/c_mutation.py try MODULE.c ID -- PYTEST ARGUMENTS...  # one mutant, by its id or key
 
 The operators are the usual ones for C, each applied alone at one place of the source: a relational
 operator moved across its boundary (``<`` and ``<=``, ``>`` and ``>=``), ``==`` and ``!=`` swapped, an ``if``
@@ -371,6 +372,17 @@ def main(argv: list[str]) -> None:
         run(module, Path(out), int(sample), int(seed), pytest_args, again=command == "again")
     elif command == "report":
         print(report([Path(a) for a in args]))
+    elif command == "try":  # one mutant by its id or key, against the tests given: try MODULE ID -- PYTEST ARGS
+        module, wanted, dashes, *pytest_args = args
+        path = RUNTIME / module
+        original = path.read_text()
+        m = next(m for m in mutants(original) if wanted in (m.id, m.key))
+        try:
+            path.write_text(m.apply(original))
+            outcome, seconds, tail = run_tests(pytest_args, timeout=3600)
+        finally:
+            path.write_text(original)
+        print(f"{m.id} [{m.key}]: {outcome} ({seconds:.0f} s)\n{tail if outcome == 'survived' else ''}")
     else:
         sys.exit(__doc__)
 
