@@ -335,6 +335,8 @@ static void *open_library(const char *name) {
     return (void *)LoadLibraryExA(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
 }
 
+static void *take_library(const char *name, void *handle) { (void)name; return handle; }  /* no global scope */
+
 static void *library_symbol(void *handle, const char *name) {
     void *p;
     FARPROC f = GetProcAddress((HMODULE)handle, name);
@@ -400,7 +402,14 @@ static int system_libraries(LibraryName *names, int capacity, const char **note)
 #else
 #define SEPARATORS "/"
 
-static void *open_library(const char *name) { return dlopen(name, RTLD_NOW | RTLD_GLOBAL); }
+/* local until it is taken: a refused library in the global scope would interpose its Py* symbols */
+static void *open_library(const char *name) { return dlopen(name, RTLD_NOW | RTLD_LOCAL); }
+
+/* the library taken, into the global scope: extension modules resolve their Py* symbols there */
+static void *take_library(const char *name, void *handle) {
+    void *global = dlopen(name, RTLD_NOW | RTLD_NOLOAD | RTLD_GLOBAL);
+    return global != NULL ? global : handle;
+}
 
 static void *library_symbol(void *handle, const char *name) { return dlsym(handle, name); }
 
@@ -623,6 +632,8 @@ static int load_python(ModelInstance *comp, const char *resources) {
                           missing != NULL ? "not a CPython library: no " : "older than Python 3.10",
                           missing != NULL ? missing : "");
                 handle = NULL;   /* never dlclose a libpython: its atexit handlers may be registered */
+            } else {
+                handle = take_library(candidates[k], handle);
             }
         }
         if (handle == NULL) {
