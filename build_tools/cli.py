@@ -296,36 +296,49 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from grindfmu.build_tools.identification.evaluators import rmse
     from grindfmu.build_tools.identification.fitters import fit_model
     from grindfmu.build_tools.identification.recording import read_bench_csv
+    from grindfmu.build_tools.identification.scores import coverage
     from grindfmu.build_tools.identification.search import search_model
-    from grindfmu.build_tools.identification.training_record import VALIDATION
+    from grindfmu.build_tools.identification.training_record import FOLD_BLOCK, FOLDS
     columns = (args.input_column, args.output_column)
     train = read_bench_csv(args.data, columns)
     checks = {Path(v).name: read_bench_csv(v, columns) for v in args.validate}
     period = float(train["time"][1] - train["time"][0])
-    options = {"sample_period": period}
-    if args.model == "drnn-pi":
-        options.update(progress=not args.quiet, seed=args.seed)
     force, pressure = train[args.input_column], train[args.output_column]
     if args.no_search:
-        fit = fit_model(args.model, force, pressure, **options)
+        fit = fit_model(args.model, force, pressure, sample_period=period)
     else:
-        options.setdefault("progress", not args.quiet)
-        fit = search_model(args.model, force, pressure, **options)
+        fit = search_model(args.model, force, pressure, sample_period=period, progress=not args.quiet,
+                           validate={name: (d[args.input_column], d[args.output_column]) for name, d in checks.items()}
+                           or None)
     fit.model.save(args.out)
     scores = {name: rmse(fit.model, d[args.input_column], d[args.output_column], sample_period=period)
               for name, d in checks.items()}
+    covered = {name: coverage(force, d[args.input_column], period) for name, d in checks.items()}
     if fit.search:
-        print(f"{args.model}: {len(fit.search)} candidate settings fitted on the first {1 - VALIDATION:.0%} of "
-              f"{Path(args.data).name} and scored on its last {VALIDATION:.0%}; chosen (score "
-              f"{fit.validation_score:.4f} bar, RMSE {fit.validation_rmse:.4f} bar there): "
-              + ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}"
-                          for k, v in fit.settings.items()))
+        print(f"{args.model}: {len(fit.search)} candidate settings scored by {FOLDS}-fold validation on "
+              f"{Path(args.data).name} (folds interleaved in {FOLD_BLOCK:g} s blocks, each predicted by the fit on "
+              "the others); chosen: " + ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}"
+                                                  for k, v in fit.settings.items()))
+        bands = fit.search[[c["validation_score_bar"] for c in fit.search].index(fit.validation_score)]
+        print(f"  held-out RMSE on {Path(args.data).name}: {fit.validation_rmse:.4f} bar (slow / middle / fast "
+              "motion " + " / ".join(f"{x:.4f}" for x in bands["validation_bands_bar"]) + " bar)")
+        est = fit.regret["in_record"]
+        print(f"  regret of the choice, estimated on the folds: {est['mean']:.3f} (largest {est['max']:.3f}); "
+              "1 means the validation chose the best candidate")
+        if "validate" in fit.regret:
+            v = fit.regret["validate"]
+            print(f"  regret on {', '.join(checks)}: {v['ratio']:.3f} (the chosen candidate's error there "
+                  f"{v['chosen_bar']:.4f} bar, the best candidate's {v['oracle_bar']:.4f} bar; geometric means of "
+                  "the files' RMSEs)")
     print(f"{args.model}: {args.input_column} -> {args.output_column}, refitted on all {fit.n_samples} samples; "
           f"{fit.fit_time:.2f} s in all; RMSE after the first {SKIP:g} s of each file, every model started "
           "at rest at the file's first input:")
     print(f"  {Path(args.data).name + ' (training)':<40} {fit.train_rmse:.4f} bar")
     for name, value in scores.items():
         print(f"  {name:<40} {value:.4f} bar")
+    for name, c in covered.items():
+        for line in c["warnings"]:
+            print(f"warning: {name}: {line} (the model extrapolates there)", file=sys.stderr)
     print(f"wrote {args.out}")
     if args.plot:
         from grindfmu.build_tools.identification.evaluators import evaluate
@@ -337,11 +350,14 @@ def cmd_identify(args: argparse.Namespace) -> int:
                             title=f"{args.model} on {name}" + (" (training)" if d is train else " (held out)"))
             print(f"wrote {path}")
     if args.json:
+        best = next((c for c in fit.search if c["validation_score_bar"] == fit.validation_score), {})
         print(json.dumps({"model": args.model, "train_rmse_bar": fit.train_rmse,
                           "validate_rmse_bar": scores, "fit_time_s": fit.fit_time,
-                          "settings": fit.settings, "holdout_fraction": VALIDATION if fit.search else None,
+                          "settings": fit.settings,
+                          "holdout": {"folds": FOLDS, "block_s": FOLD_BLOCK} if fit.search else None,
                           "holdout_score_bar": fit.validation_score, "holdout_rmse_bar": fit.validation_rmse,
-                          "candidates": fit.search, "info": fit.info}, allow_nan=False))
+                          "holdout_bands_bar": best.get("validation_bands_bar"), "regret": fit.regret,
+                          "coverage": covered, "candidates": fit.search, "info": fit.info}, allow_nan=False))
     return 0
 
 
@@ -497,12 +513,11 @@ def build_parser() -> argparse.ArgumentParser:
     ident.add_argument("--validate", nargs="*", default=[], metavar="CSV", help="files to score the fit on")
     ident.add_argument("--input-column", default="cylinder_force", help="model input (force) column")
     ident.add_argument("--output-column", default="pressure", help="model output (pressure) column")
-    ident.add_argument("--seed", type=natural_int, default=0, help="seed of the dRNN-PI's initial guess")
     ident.add_argument("--no-search", action="store_true",
-                       help="fit with the default settings instead of choosing them by validation on the last "
-                            "quarter of the training record")
+                       help="fit with the default settings instead of choosing them by 5-fold validation on the "
+                            "training record")
     ident.add_argument("--plot", metavar="DIR", help="write PNGs per file: measured and fitted pressure against "
-                       "time, force-pressure loops, error histogram")
+                       "time, force-pressure loops against the data, error histogram")
     ident.add_argument("--quiet", action="store_true", help="no progress bar")
     ident.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     ident.set_defaults(func=cmd_identify)

@@ -11,7 +11,6 @@ from grindfmu.build_tools.experiments.plant_variants import plant_params, plant_
 from grindfmu.build_tools.identification.data import SKIP
 from grindfmu.build_tools.identification.evaluators import evaluate, input_rate, play_outputs, rmse
 from grindfmu.build_tools.identification.fitters import (
-    ALPHA_MAX,
     KINDS,
     _rbf_as_drnn,
     fit_drnn_pi,
@@ -19,6 +18,7 @@ from grindfmu.build_tools.identification.fitters import (
     fit_pi,
     fit_rbf_pi,
 )
+from grindfmu.build_tools.identification.least_squares import _Ridge
 from grindfmu.build_tools.identification.recording import (
     COLUMNS,
     force_range,
@@ -28,16 +28,24 @@ from grindfmu.build_tools.identification.recording import (
     target_force,
     write_bench_csv,
 )
-from grindfmu.build_tools.identification.scores import band_rmse, local_speed, speed_balanced_rmse, speed_weights
-from grindfmu.build_tools.identification.search import (
-    CENTER_GRID,
-    HIDDEN_GRID,
-    RIDGES,
-    THRESHOLD_GRID,
-    search_model,
-    search_models,
+from grindfmu.build_tools.identification.scores import (
+    band_rmse,
+    coverage,
+    local_speed,
+    speed_balanced_rmse,
+    speed_weights,
 )
-from grindfmu.build_tools.identification.training_record import _Record, default_thresholds
+from grindfmu.build_tools.identification.search import RIDGES, candidates, search_model, search_models
+from grindfmu.build_tools.identification.training_record import (
+    FOLD_BLOCK,
+    FOLDS,
+    LEVEL_BIASES,
+    RATE_GAIN,
+    RATE_TIME_CONSTANTS,
+    _Record,
+    _Reservoir,
+    default_thresholds,
+)
 from grindfmu.fmu_src.controller.hysteresis import DRNNPIModel, PIModel, RBFPIModel
 from grindfmu.fmu_src.plant.model import LOAD_CELL
 
@@ -189,32 +197,62 @@ def test_fit_drnn_pi_learns_the_rate_memory_an_rbf_pi_cannot_have():
     v = excitation(20000, seed=3, scale=3.0)
     p = lagged_rate_plant(v)
     rbf = fit_rbf_pi(v, p, n_operators=4, n_centers=7, sample_period=T)
-    drnn = fit_drnn_pi(v, p, n_operators=4, n_centers=7, n_hidden=4, seed=0, progress=False,
-                       sample_period=T)
-    assert drnn.info["correction_kept"] and len(drnn.model.alpha) == 4
-    assert drnn.validation_score < rbf.train_rmse  # held out, below the RBF-PI's own training error
+    drnn = fit_drnn_pi(v, p, n_operators=4, n_centers=7, sample_period=T)
+    m = len(RATE_TIME_CONSTANTS) + len(LEVEL_BIASES)
+    assert drnn.settings["n_hidden"] == m == len(drnn.model.alpha)
     v2 = excitation(8000, seed=8, scale=3.0)
-    held_out = {name: rmse(res.model, v2, lagged_rate_plant(v2)) for name, res in
-                (("rbf", rbf), ("drnn", drnn))}
+    held_out = {name: rmse(res.model, v2, lagged_rate_plant(v2)) for name, res in (("rbf", rbf), ("drnn", drnn))}
     assert held_out["drnn"] < 0.8 * held_out["rbf"], held_out
-    assert all(0.0 <= a <= ALPHA_MAX for a in drnn.model.alpha)
-    assert all(row[0] == 0.0 for row in drnn.model.w_hx)  # driven by the rate only
+    # the rate units are leaky memories of the rate (input gain 0), the level units static sigmoids of the input
+    rate_units = len(RATE_TIME_CONSTANTS)
+    assert drnn.model.alpha[:rate_units] == pytest.approx([math.exp(-T / tau) for tau in RATE_TIME_CONSTANTS])
+    assert all(row[0] == 0.0 for row in drnn.model.w_hx[:rate_units])
+    assert list(drnn.model.alpha[rate_units:]) == [0.0] * len(LEVEL_BIASES)
+    assert all(row[1] == 0.0 for row in drnn.model.w_hx[rate_units:])
 
 
-def test_fit_drnn_pi_is_deterministic_for_a_seed():
-    v = excitation(4000, seed=3, scale=3.0)
+def test_the_rate_units_hold_the_rate_and_the_level_units_the_level():
+    """Against closed forms: in steady motion at a small scaled rate x1 a rate unit settles at its fixed point
+    h = tanh(g x1 + alpha h), about RATE_GAIN x1; a level unit is tanh(x0 + beta) at every sample."""
+    t = np.arange(4000) * T
+    swing = 20.0 + 30.0 * np.sin(2 * np.pi * 2.0 * t)  # sets the rate scale: about 377 N/s at its peak
+    v = np.concatenate([swing, swing[-1] + 2.0 * T * np.arange(1, 3001)])  # then 2 N/s for 3 s
+    rec = _Record(v, v / 35.0, T, 0.0)
+    res = _Reservoir(rec)
+    H = res.hidden(v) + res.hbar
+    x1 = 2.0 / res.s_r
+    assert x1 < 0.01
+    for j, tau in enumerate(RATE_TIME_CONSTANTS):
+        a = math.exp(-T / tau)
+        g = (1.0 - a) * RATE_GAIN
+        h = 0.0
+        for _ in range(2000):  # the fixed point of the unit in steady motion
+            h = math.tanh(g * x1 + a * h)
+        assert H[-1, j] == pytest.approx(h, rel=1e-9)
+        assert h == pytest.approx(RATE_GAIN * x1, rel=1e-3)
+    x0 = (v - res.v_off) / res.s_v
+    for j, beta in enumerate(LEVEL_BIASES):
+        assert H[:, len(RATE_TIME_CONSTANTS) + j] == pytest.approx(np.tanh(x0 + beta), abs=1e-15)
+
+
+def test_a_drnn_pi_without_correction_is_its_rbf_pi_and_the_correction_only_adds():
+    v = excitation(6000, seed=3, scale=3.0)
     p = lagged_rate_plant(v)
-    a = fit_drnn_pi(v, p, n_operators=2, n_hidden=2, seed=1, max_nfev=5, progress=False, validation=0.0)
-    b = fit_drnn_pi(v, p, n_operators=2, n_hidden=2, seed=1, max_nfev=5, progress=False, validation=0.0)
-    assert a.model.to_dict() == b.model.to_dict()
+    rbf = fit_rbf_pi(v, p, n_operators=4, n_centers=5)
+    off = fit_drnn_pi(v, p, n_operators=4, n_centers=5, ridge_hidden=None)
+    on = fit_drnn_pi(v, p, n_operators=4, n_centers=5, ridge_hidden=1e-8)
+    assert evaluate(off.model, v).tolist() == evaluate(rbf.model, v).tolist()
+    assert len(off.model.alpha) == 0 and off.settings["n_hidden"] == 0
+    # a superset fitted on the same record with a small ridge: on this plant with memory, more than a third
+    # of the RBF-PI's error goes
+    assert on.train_rmse < 2 / 3 * rbf.train_rmse
 
 
 def test_fitted_models_round_trip_through_their_dict_and_evaluate_exactly():
     v = excitation(4000, seed=3, scale=3.0)
     p = lagged_rate_plant(v)
     for kind in KINDS:
-        extra = {"n_hidden": 2, "max_nfev": 3, "progress": False, "validation": 0.0} if kind == "drnn-pi" else {}
-        res = fit_model(kind, v, p, n_operators=3, **extra)
+        res = fit_model(kind, v, p, n_operators=3, **({"n_centers": 4} if kind != "pi" else {}))
         back = type(res.model).from_dict(res.model.to_dict())
         expected = res.model.evaluate(v[:300].tolist())
         assert back.evaluate(v[:300].tolist()) == expected
@@ -239,10 +277,11 @@ def test_fitters_reject_bad_signals_with_one_line_data_error(force, pressure, ma
     assert "\n" not in str(info.value)
 
 
-def test_a_record_too_short_to_hold_a_block_out_is_refused_naming_the_need():
-    with pytest.raises(DataError, match="too few to hold 0.25 of them out") as info:
+def test_a_record_too_short_for_the_folds_is_refused_naming_the_need():
+    with pytest.raises(DataError, match=f"too few for {FOLDS} validation folds of {FOLD_BLOCK:g} s blocks") as info:
         search_model("pi", excitation(1200), excitation(1200) / 35.0)
     assert "\n" not in str(info.value)
+    fit_pi(excitation(1200), excitation(1200) / 35.0)  # a fit with fixed settings needs no folds
 
 
 def test_errors_belong_to_the_grindfmu_hierarchy():
@@ -282,65 +321,103 @@ def test_local_speed_rates_a_fast_swing_as_fast_at_its_turning_points():
     assert s[turning] > 100.0 * s[1000]
 
 
+def test_coverage_counts_what_lies_outside_the_training_range_and_speeds():
+    t = np.arange(20000) * T
+    train = 50.0 + 50.0 * np.sin(2 * np.pi * 1.0 * t)
+    inside = coverage(train, train[5000:13000], T)  # a part of the training record itself
+    assert inside == {**inside, "outside_force_range": 0.0, "faster": 0.0, "uncovered": 0.0, "warnings": []}
+    slower = coverage(train, 50.0 + 50.0 * np.sin(2 * np.pi * 0.3 * t[:8000]), T)  # never this slow at any force
+    assert slower["outside_force_range"] == 0.0 and slower["uncovered"] > 0.9 and len(slower["warnings"]) == 1
+    shifted = coverage(train, 60.0 + 50.0 * np.sin(2 * np.pi * 1.0 * t[:7500]), T)  # 7 periods past the skip
+    # above 100 N while sin > 0.8: (pi - 2 asin 0.8) / (2 pi) of the time
+    assert shifted["outside_force_range"] == pytest.approx((math.pi - 2 * math.asin(0.8)) / (2 * math.pi), abs=2e-3)
+    assert shifted["faster"] == 0.0 and "outside the training record's force range" in shifted["warnings"][0]
+    faster = coverage(train, 50.0 + 50.0 * np.sin(2 * np.pi * 2.0 * t[:8000]), T)
+    assert faster["faster"] > 0.9 and any("faster than the training record" in w for w in faster["warnings"])
+
+
 # --------------------------------------------------------------------------- the search
 
-def test_the_held_out_block_is_the_end_of_the_record_and_starts_from_rest():
-    v = excitation(8000, seed=1)
-    rec = _Record(v, v / 35.0, T, SKIP, 0.25)
-    fit, val = rec.rows("fit"), rec.rows("val")
-    assert fit[0] == 500 and fit[-1] + 1 == rec.k_val == 8000 - 1875 and val[0] == rec.k_val + 500
-    assert val[-1] == 7999
-    D = rec.offsets([5.0, 20.0])
-    assert np.all(D[rec.k_val] == 0.0)  # every operator at rest at the block's first input
-    assert rec.rate[rec.k_val] == 0.0 and rec.rate[rec.k_val + 1] != 0.0
-    assert not np.all(D[rec.k_val - 1] == 0.0)  # the fitting block has its history
-    assert np.array_equal(rec.whole().offsets([5.0]), play_outputs(v, [5.0]) - v[:, None])
+def test_the_folds_interleave_blocks_cover_every_speed_band_and_the_features_run_as_one_file():
+    v = excitation(12000, seed=1)
+    rec = _Record(v, v / 35.0, T, SKIP)
+    rows = rec.rows()
+    assert rows[0] == 500 and rows[-1] == 11999
+    assert sorted(np.concatenate(rec.folds).tolist()) == list(range(len(rows)))  # a partition of the rows
+    block = round(FOLD_BLOCK / T)
+    for k, f in enumerate(rec.folds):
+        assert set((f // block) % FOLDS) == {k}  # block b in fold b % FOLDS
+        slow, fast = np.quantile(rec.speed[rows], [1 / 3, 2 / 3])
+        speeds = rec.speed[rows[f]]
+        assert min(np.mean(speeds < slow), np.mean(speeds > fast)) > 0.15  # every fold holds slow and fast motion
+    # the operators run over the whole record from rest at its first sample, as the model runs over it
+    assert np.array_equal(rec.offsets([5.0, 20.0]), play_outputs(v, [5.0, 20.0]) - v[:, None])
 
 
-def test_candidates_are_fitted_without_the_held_out_block(bench):
-    """Shift the held-out block's pressure by +c and -c: if no candidate fit used it, each candidate's errors
-    there just move by -+c, so RMSE(+c)**2 + RMSE(-c)**2 = 2 RMSE(0)**2 + 2 c**2 exactly."""
-    v, p = bench["train"]
-    rec = _Record(v, p, T, SKIP, 0.25)
-    c = 0.5
-    runs = []
-    for shift in (0.0, c, -c):
-        q = p.copy()
-        q[rec.k_val:] += shift
-        runs.append(search_model("pi", v, q, progress=False).search)
-    assert len(runs[0]) == len(THRESHOLD_GRID)
-    for r0, rp, rm in zip(*runs):
-        assert r0["settings"] == rp["settings"] == rm["settings"]
-        lhs = rp["validation_rmse_bar"] ** 2 + rm["validation_rmse_bar"] ** 2
-        assert lhs == pytest.approx(2.0 * r0["validation_rmse_bar"] ** 2 + 2.0 * c * c, rel=1e-9)
+def test_a_fit_without_a_fold_is_the_fit_on_the_other_rows():
+    """_Ridge's leave-one-fold-out solve against an independent least squares on the rows left."""
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(900, 6)) * [1.0, 3.0, 0.1, 10.0, 1.0, 1.0]
+    b = A @ rng.normal(size=6) + rng.normal(size=900)
+    folds = [np.arange(k, 900, 3) for k in range(3)]
+    ridge = _Ridge(A, b, free=[0], folds=folds)
+    lam = 0.05
+    for k, f in enumerate(folds):
+        keep = np.setdiff1d(np.arange(900), f)
+        s = np.sqrt(np.mean(A * A, axis=0))
+        weights = np.full(6, math.sqrt(lam * len(keep)))
+        weights[0] = 0.0
+        aug = np.vstack([A[keep] / s, np.diag(weights)])  # ridge as extra rows, on the standardised columns
+        expected = np.linalg.lstsq(aug, np.concatenate([b[keep], np.zeros(6)]), rcond=None)[0] / s
+        assert ridge.solve(lam, without=k) == pytest.approx(expected, rel=1e-9)
+    assert ridge.solve(lam, columns=4) == pytest.approx(_Ridge(A[:, :4], b, free=[0]).solve(lam), rel=1e-12)
 
 
 def test_the_search_chooses_the_best_scoring_candidate_and_refits_on_the_whole_record(bench):
     v, p = bench["train"]
     fit = search_model("rbf-pi", v, p, progress=False)
-    assert len(fit.search) == (len(THRESHOLD_GRID) + len(CENTER_GRID)) * len(RIDGES)
+    assert [c["settings"] for c in fit.search] == [{k: x for k, x in c.items() if x is not None}
+                                                   for c in candidates("rbf-pi")]
+    assert len(fit.search) == len(RIDGES)  # the same structure, the ridge searched
     best = min(fit.search, key=lambda c: c["validation_score_bar"])
     assert fit.settings == best["settings"] and fit.validation_score == best["validation_score_bar"]
     assert fit.n_samples == len(v) - 500  # the refit uses the whole record past the skip
     refit = fit_rbf_pi(v, p, **{k: fit.settings[k] for k in ("n_operators", "span", "threshold_power",
                                                              "n_centers", "rate_quantile", "ridge")})
-    assert refit.model.to_dict() == fit.model.to_dict()
+    assert refit.model.to_dict() == fit.model.to_dict()  # bit for bit: the search's refit is fit_rbf_pi's
     assert fit.train_rmse == pytest.approx(rmse(fit.model, v, p), rel=1e-12)
+    # a held-out sample is predicted without its own pressure: the held-out error exceeds the training error
+    assert fit.validation_rmse > fit.train_rmse
+
+
+def test_the_oracle_on_the_training_record_itself_is_the_least_ridge(bench):
+    """Validated on its own training record, every candidate is scored where it was fitted: the least ridge fits
+    it best, so that is the oracle, and the regret of the validation's choice is its error over that one's."""
+    v, p = bench["train"]
+    fit = search_model("rbf-pi", v, p, validate={"itself": (v, p)}, progress=False)
+    regret = fit.regret["validate"]
+    assert regret["oracle_settings"]["ridge"] == min(RIDGES)
+    errors = [c["validate_rmse_bar"]["itself"] for c in fit.search]
+    assert errors == sorted(errors)  # the in-sample error grows with the ridge
+    assert regret["oracle_bar"] == min(errors) and regret["ratio"] >= 1.0
+    assert regret["chosen_bar"] == pytest.approx(fit.train_rmse, rel=1e-9)  # the chosen one, refitted, is the model
+    estimate = fit.regret["in_record"]
+    assert len(estimate["per_fold"]) == FOLDS and min(estimate["per_fold"]) >= 1.0
 
 
 def test_the_drnn_pi_is_never_worse_than_its_rbf_pi_on_validation_and_is_it_when_the_correction_is_dropped(bench):
     v, p = bench["train"]
     fits = search_models(v, p, kinds=("rbf-pi", "drnn-pi"), progress=False)
     rbf, drnn = fits["rbf-pi"], fits["drnn-pi"]
-    assert drnn.info["rbf_pi_validation_score_bar"] == rbf.validation_score
-    assert drnn.validation_score <= rbf.validation_score
-    assert {k: drnn.settings[k] for k in rbf.settings} == rbf.settings  # the correction sits on that RBF-PI
-    corrections = [c for c in drnn.search if c["settings"].get("n_hidden")]
-    assert [c["settings"]["n_hidden"] for c in corrections] == list(HIDDEN_GRID)
+    # the dRNN-PI's candidates are the RBF-PI's, with the correction off and on: the same search
+    assert [c["settings"] for c in rbf.search] == [{k: x for k, x in c["settings"].items() if k != "ridge_hidden"}
+                                                   for c in drnn.search if "ridge_hidden" not in c["settings"]]
+    # scored in another regression (the correction's columns beside), so equal to rounding
+    assert drnn.validation_score <= rbf.validation_score * (1 + 1e-9)
     if drnn.info["correction_kept"]:
-        assert drnn.validation_score == min(c["validation_score_bar"] for c in corrections)
+        assert len(drnn.model.alpha) > 0 and "ridge_hidden" in drnn.settings
     else:
-        assert evaluate(drnn.model, v).tolist() == evaluate(rbf.model, v).tolist()
+        assert evaluate(drnn.model, v) == pytest.approx(evaluate(rbf.model, v), abs=1e-9)
 
 
 def test_an_rbf_pi_as_a_drnn_pi_without_hidden_units_gives_the_same_outputs_bit_for_bit():

@@ -2,7 +2,7 @@
 
 The training record is the seeded ``train`` excitation of the load-cell bench;
 each size takes its first N samples. Every fit is :func:`~build_tools.identification.search.search_model`,
-the hyperparameter search by blocked validation and the refit on the whole
+the hyperparameter search by K-fold validation and the refit on the whole
 record, as ``grindfmu identify`` runs it. The fits run one after another in one
 process, so their times compare side by side, and each prints a line as it
 finishes. It prints numbers; it tests nothing.
@@ -30,7 +30,7 @@ def fit_benchmark(sizes=SIZES, *, seed: int = 0, report: Callable[[str], None] |
     sizes : sequence of int
         Numbers of training samples.
     seed : int
-        Seed of the training excitation and of the dRNN-PI's initial parameters.
+        Seed of the training excitation.
     report : callable, optional
         Called with one line per finished fit (None: silent).
     """
@@ -39,7 +39,7 @@ def fit_benchmark(sizes=SIZES, *, seed: int = 0, report: Callable[[str], None] |
     times: dict[str, dict[int, float]] = {kind: {} for kind in KINDS}
     for n in sizes:
         for kind in KINDS:
-            fit = search_model(kind, force[:n], pressure[:n], seed=seed, progress=False)
+            fit = search_model(kind, force[:n], pressure[:n], progress=False)
             times[kind][n] = fit.fit_time
             if report is not None:
                 report(f"  {kind:<8} {n:>6d} samples: {fit.fit_time:6.2f} s, {len(fit.search)} candidates, "
@@ -48,7 +48,7 @@ def fit_benchmark(sizes=SIZES, *, seed: int = 0, report: Callable[[str], None] |
 
 
 def _brief(settings: dict) -> str:
-    keys = ("n_operators", "span", "n_centers", "ridge", "n_hidden")
+    keys = ("n_operators", "span", "n_centers", "ridge", "ridge_hidden", "n_hidden")
     return ", ".join(f"{k} {settings[k]:g}" for k in keys if k in settings)
 
 

@@ -5,6 +5,7 @@ import functools
 from collections.abc import Sequence
 
 import numpy as np
+import scipy.linalg
 from threadpoolctl import threadpool_limits
 
 
@@ -29,28 +30,48 @@ class _Ridge:
     Minimises :math:`\|A c - b\|^2 + N \sum_j \lambda_j (s_j c_j)^2` with
     :math:`s_j` the RMS of column j, so a ridge weight is relative to the
     data. ``free`` columns are not penalised.
+
+    With ``folds`` (lists of row positions of ``A``), :meth:`solve` can also
+    leave one fold out: the Gram matrix of each fold is kept, and the fit on
+    the other rows is the full one minus that fold's (``N`` then counts the rows used).
+    The fit on every row uses the full Gram matrix itself, so it is the same with or without folds.
     """
 
-    def __init__(self, A: np.ndarray, b: np.ndarray, free: Sequence[int] = ()):
+    def __init__(self, A: np.ndarray, b: np.ndarray, free: Sequence[int] = (),
+                 folds: Sequence[np.ndarray] = ()):
         s = np.sqrt(np.mean(A * A, axis=0))
         s[s == 0.0] = 1.0
         self.s = s
         As = A / s
-        self.G = As.T @ As
-        self.g = As.T @ b
         self.n_rows = len(A)
         self.free = list(free)
+        self.folds = [np.asarray(f) for f in folds]
+        self.G = As.T @ As
+        self.g = As.T @ b
+        self.G_fold = [As[f].T @ As[f] for f in self.folds]
+        self.g_fold = [As[f].T @ b[f] for f in self.folds]
 
-    def solve(self, ridge: float | np.ndarray) -> np.ndarray:
-        pen = np.broadcast_to(np.asarray(ridge, dtype=float), self.s.shape).copy() * self.n_rows
-        pen[self.free] = 0.0
-        G = self.G.copy()
+    def solve(self, ridge: float | np.ndarray, without: int | None = None, columns: int | None = None
+              ) -> np.ndarray:
+        """The coefficients for ``ridge`` (one weight, or one per column used).
+
+        ``without``: fitted without that fold. ``columns``: on the first ``columns`` columns alone
+        (the others' coefficients are 0 and left out of the result).
+        """
+        G, g, n = self.G, self.g, self.n_rows
+        if without is not None:
+            G, g, n = G - self.G_fold[without], g - self.g_fold[without], n - len(self.folds[without])
+        c = len(self.s) if columns is None else columns
+        s = self.s[:c]
+        pen = np.broadcast_to(np.asarray(ridge, dtype=float), s.shape).copy() * n
+        pen[[j for j in self.free if j < c]] = 0.0
+        G = G[:c, :c].copy()
         G[np.diag_indices_from(G)] += pen
         try:
-            c = np.linalg.solve(G, self.g)
+            sol = scipy.linalg.solve(G, g[:c], assume_a="pos", check_finite=False)
         except np.linalg.LinAlgError:
-            c = np.linalg.lstsq(G, self.g, rcond=None)[0]
-        return c / self.s
+            sol = np.linalg.lstsq(G, g[:c], rcond=None)[0]
+        return sol / s
 
 
 def _offset_design(v: np.ndarray, D: np.ndarray, G: np.ndarray | None) -> np.ndarray:

@@ -107,6 +107,8 @@ TRAIN_RATE_MAX = 3200.0  #: highest peak rate of a training segment [N/s]
 TRAIN_RATE_POWER = 0.5  #: fast segments: peak rate = low + (high - low) * U**power, U uniform on [0, 1]
 TRAIN_ALTERNATE = True  #: alternate slow and fast segments
 TRAIN_FAST_LO = 0.5  #: fast segments: least peak rate, as a fraction of the range from low to high [-]
+TRAIN_ENVELOPE = True  #: each round's upper-half fast segment spans the whole range, one sine (see train_force)
+TRAIN_ENVELOPE_LO = 0.75  #: those segments' least peak rate, as TRAIN_FAST_LO [-]
 TRAIN_SLOW_F = 1.0  #: slow segments: mean frequency log-uniform in [TRAIN_F_LO, this] [Hz]
 TRAIN_SPREAD = 3.0  #: frequency ratio between the components of a segment [-]
 TRAIN_SEGMENT = (1.0, 2.5)  #: segment length range of the training signal [s]
@@ -193,11 +195,16 @@ def train_force(t: np.ndarray, seed: int = 0) -> np.ndarray:
         half = halves.pop(0)
         b = a + rng.uniform(*TRAIN_SEGMENT)
         n_comp = int(rng.integers(TRAIN_COMPONENTS[0], TRAIN_COMPONENTS[1] + 1))
+        envelope = TRAIN_ENVELOPE and half == 1 and not slow
+        if envelope:
+            n_comp = 1
         ratios = np.exp(rng.uniform(0.0, math.log(TRAIN_SPREAD), n_comp))
         phases = rng.uniform(0.0, 2.0 * np.pi, n_comp)
         gains = rng.uniform(0.3, 1.0, n_comp)
         amp = TRAIN_AMPLITUDE[0] + (TRAIN_AMPLITUDE[1] - TRAIN_AMPLITUDE[0]) * 0.5 * (half + rng.uniform())
         mean = rng.uniform(TRAIN_F_MIN + amp, TRAIN_F_MAX - amp)
+        if envelope:
+            amp, mean = 0.5 * (TRAIN_F_MAX - TRAIN_F_MIN), 0.5 * (TRAIN_F_MAX + TRAIN_F_MIN)
         # peak rate drawn uniformly up to what the band allows at this amplitude, so the
         # segments fill the (force, rate) plane of the operating range
         rate_max = min(TRAIN_RATE_MAX, 2.0 * np.pi * TRAIN_F_HI * amp)
@@ -207,7 +214,8 @@ def train_force(t: np.ndarray, seed: int = 0) -> np.ndarray:
             # slow segment: gain-weighted mean frequency log-uniform in the slow band
             f_eff = math.exp(math.log(TRAIN_F_LO) + u * math.log(TRAIN_SLOW_F / TRAIN_F_LO))
         else:
-            rate_pk = rate_lo + (rate_max - rate_lo) * (TRAIN_FAST_LO + (1.0 - TRAIN_FAST_LO) * u ** TRAIN_RATE_POWER)
+            low = TRAIN_ENVELOPE_LO if envelope else TRAIN_FAST_LO
+            rate_pk = rate_lo + (rate_max - rate_lo) * (low + (1.0 - low) * u ** TRAIN_RATE_POWER)
             f_eff = rate_pk / (2.0 * np.pi * amp)  # gain-weighted mean frequency [Hz]
         slow = not slow if TRAIN_ALTERNATE else False
         freqs = np.clip(f_eff * ratios / (gains @ ratios / gains.sum()), TRAIN_F_LO, TRAIN_F_HI)

@@ -8,6 +8,7 @@ import numpy as np
 from grindfmu.build_tools.identification.evaluators import rmse
 from grindfmu.build_tools.identification.fitters import KINDS
 from grindfmu.build_tools.identification.recording import record
+from grindfmu.build_tools.identification.scores import coverage
 from grindfmu.build_tools.identification.search import search_models
 
 #: the paper's Table 1: RMSE [bar] per case and model
@@ -32,12 +33,13 @@ def table1(*, seed: int = 0, plant: Mapping[str, float] | None = None,
     (:func:`build_tools.identification.recording.record`, the signals scaled to its range),
     fits the three models on ``train`` with the search of :func:`~build_tools.identification.search.search_models`,
     and evaluates each on both cases with :func:`~build_tools.identification.evaluators.rmse` (from
-    ``reset(first input)``, the first 0.5 s skipped). The cases are never fitted on.
+    ``reset(first input)``, the first 0.5 s skipped). The cases are never fitted on; the search
+    scores every candidate on them too, to measure its regret.
 
     Parameters
     ----------
     seed : int
-        Seed of the training signal and of the dRNN-PI's initial parameters.
+        Seed of the training signal.
     plant : mapping, optional
         Plant parameters by FMI name that differ from the design cylinder's.
     durations : mapping, optional
@@ -55,7 +57,13 @@ def table1(*, seed: int = 0, plant: Mapping[str, float] | None = None,
         ``paper``: the paper's Table 1 and its reductions, same layout;
         ``goals``: ``{check: bool}`` for the ordering and the reductions;
         ``fit_time``: ``{kind: s}``; ``models``: ``{kind: model.to_dict()}``;
-        ``settings``: ``{kind: chosen settings}``; ``info``: ``{kind: FitResult.info}``.
+        ``settings``: ``{kind: chosen settings}``; ``regret``: ``{kind: the search's regret on the two
+        cases}`` and ``regret_estimate``: ``{kind: its estimate from the training record}``
+        (:attr:`FitResult.regret`); ``holdout_rmse``: ``{kind: held-out RMSE on the training record}``;
+        ``candidates``: ``{kind: [{"settings", "validation_score_bar", "case_rmse_bar": {case: RMSE}}]}``, every
+        candidate's validation score and its RMSE on the cases;
+        ``info``: ``{kind: FitResult.info}``; ``coverage``: ``{case: coverage of the case by the training
+        record}`` (:func:`~build_tools.identification.scores.coverage`).
     """
     durations = dict(durations or {})
     data = dict(cases or {})
@@ -63,7 +71,7 @@ def table1(*, seed: int = 0, plant: Mapping[str, float] | None = None,
         if name not in data:
             rec = record(signal, seed=seed, plant=plant, duration=durations.get(signal))
             data[name] = (np.array(rec["cylinder_force"]), np.array(rec["pressure"]))
-    fits = search_models(*data["train"], seed=seed, progress=progress)
+    fits = search_models(*data["train"], validate={c: data[c] for c in ("case1", "case2")}, progress=progress)
     table = {name: {kind: rmse(fits[kind].model, *data[name]) for kind in KINDS} for name in data}
     red = {case: {f"vs_{b}": reduction_pct(table[case]["drnn-pi"], table[case][b])
                   for b in ("pi", "rbf-pi")} for case in ("case1", "case2")}
@@ -80,4 +88,10 @@ def table1(*, seed: int = 0, plant: Mapping[str, float] | None = None,
             "goals": goals, "fit_time": {k: f.fit_time for k, f in fits.items()},
             "models": {k: f.model.to_dict() for k, f in fits.items()},
             "settings": {k: f.settings for k, f in fits.items()},
-            "info": {k: f.info for k, f in fits.items()}}
+            "regret": {k: f.regret["validate"] for k, f in fits.items()},
+            "regret_estimate": {k: f.regret["in_record"] for k, f in fits.items()},
+            "holdout_rmse": {k: f.validation_rmse for k, f in fits.items()},
+            "candidates": {k: [{"settings": c["settings"], "validation_score_bar": c["validation_score_bar"],
+                                "case_rmse_bar": c["validate_rmse_bar"]} for c in f.search] for k, f in fits.items()},
+            "info": {k: f.info for k, f in fits.items()},
+            "coverage": {c: coverage(data["train"][0], data[c][0], 1e-3) for c in ("case1", "case2")}}
