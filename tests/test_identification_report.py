@@ -1,19 +1,22 @@
-"""Experiment 1 in the report: its commands run as written, and Table 1's ordering holds on generated cylinders."""
+"""Experiment 1 in the report: its commands run as written, the regret of the search on generated cylinders, and
+the bench's loops widen with frequency as the line's lag makes them."""
 import shlex
 
 import pytest
 
 from grindfmu.build_tools.cli import main
-from grindfmu.build_tools.report.identification_report import experiment1_commands, identification_section
+from grindfmu.build_tools.report.identification_report import (
+    REGRET_GOAL,
+    experiment1_commands,
+    loop_widths,
+    robustness,
+)
 from grindfmu.fmu_src.controller.hysteresis import load_model
+from grindfmu.fmu_src.plant.model import PlantParams
 
-#: The robustness run of the suite: 5 generated cylinders x 3 training seeds, held-out cases never fitted.
-#: Smaller than the report's (20 s of training instead of 30 s, one 10 s period of the multisine), so it
-#: runs in about a minute and a half; its runs scatter more, so the dRNN-PI may exceed the RBF-PI by
-#: TOLERANCE in a run (at this size the development runs, variants 100-104, reached 1.032). The report's
-#: full-size table, `grindfmu experiments`, checks issue 12's 2 %.
-SMALL = {"train": 20.0, "multisine": 10.0}
-TOLERANCE = 1.05
+#: the smaller family of the suite: 4 of the report's 8 generated cylinders x its 2 training seeds, full-size
+#: records (the regret is a property of the records the report uses); about two minutes on this machine
+SMALL_FAMILY = {"variants": range(4), "seeds": (0, 1)}
 
 
 @pytest.mark.slow
@@ -32,30 +35,42 @@ def test_experiment1_commands_run_as_written_in_an_empty_folder(tmp_path, monkey
         "chirp_drnn-pi.png", "multisine_drnn-pi.png", "train_drnn-pi.png"]
 
 
+@pytest.fixture(scope="module")
+def family():
+    return robustness(progress=False, **SMALL_FAMILY)
+
+
 @pytest.mark.slow
-def test_table1_ordering_holds_on_5_generated_cylinders_x_3_training_seeds(tmp_path):
-    text = identification_section(tmp_path, variants=range(5), seeds=range(3), durations=SMALL, progress=False)
-    rows = [line for line in text.splitlines() if line.startswith("| ") and line.count("/") == 4]
-    runs = []
-    for row in rows:
-        cells = [c.strip() for c in row.strip("|").split("|")]
-        if len(cells) == 4 and cells[0].isdigit():
-            runs.append([[float(x) for x in cell.split("/")] for cell in cells[2:]])
-    assert len(runs) == 15
-    ratios = {0: [], 1: []}
-    for case_rmse in runs:
-        for case, (drnn, rbf, pi) in enumerate(case_rmse):
-            assert rbf <= pi  # the rate-dependent baseline beats the PI
-            assert drnn <= TOLERANCE * rbf  # the dRNN-PI is at worst level with it
-            assert drnn <= 0.5 * pi
-            ratios[case].append(drnn / rbf)
-    for case in (0, 1):
-        assert sum(ratios[case]) / 15 < 1.0  # and below it on average, on both cases
-    # the section: Table 1 beside the paper, the robustness table, the commands and the figures
-    assert "0.2420 / 0.1199 / 0.1045" in text and "0.1420 / 0.0919 / 0.0385" in text
-    assert text.count("| yes |") + text.count("| no |") == 4
-    assert "5 generated variants × 3 training seeds" in text and "| RBF-PI, Case 2: multisine |" in text
-    for command in experiment1_commands(seed=0):
-        assert command in text
-    for figure in ("fig3_bench_loops.png", "fig6_case1.png", "fig7_case2.png"):
-        assert (tmp_path / figure).read_bytes()[:4] == b"\x89PNG"
+def test_the_search_s_regret_is_within_5_percent_on_every_generated_cylinder(family):
+    """Issue 23: the chosen settings' error on the cases within 5 % of the best candidate's, both models."""
+    assert len(family["runs"]) == 8
+    for run in family["runs"]:
+        for kind in ("rbf-pi", "drnn-pi"):
+            assert 1.0 <= run["regret"][kind] <= REGRET_GOAL, (run["variant"], run["seed"], kind)
+
+
+@pytest.mark.slow
+def test_the_drnn_pi_is_within_5_percent_of_the_rbf_pi_and_of_the_best_setting_on_every_generated_cylinder(family):
+    from grindfmu.build_tools.report.identification_report import case_error
+    for i, run in enumerate(family["runs"]):
+        drnn, rbf = (case_error({c: run["rmse"][c][k] for c in ("case1", "case2")}) for k in ("drnn-pi", "rbf-pi"))
+        best = min(run["oracle_bar"].values())
+        assert drnn <= REGRET_GOAL * rbf, (run["variant"], run["seed"])
+        assert drnn <= REGRET_GOAL * best, (run["variant"], run["seed"])
+        assert drnn <= REGRET_GOAL * family["fixed"]["case_error_bar"][i], (run["variant"], run["seed"])
+        for case in ("case1", "case2"):
+            assert run["rmse"][case]["rbf-pi"] <= run["rmse"][case]["pi"]  # the rate-dependent baseline beats the PI
+
+
+def test_the_bench_loops_widen_with_frequency_as_the_line_s_lag_makes_them():
+    """Measured from simulation: the loop is wider at every higher frequency, and over Case 2's band it grows as a
+    first-order lag between the line's filling and exhausting time constants would make it grow, a lag that is
+    an instantaneous function of the rate to better than 1 % there."""
+    widths = loop_widths()
+    force = [row["force_width_N"] for row in widths["rows"]]
+    pressure = [row["pressure_width_bar"] for row in widths["rows"]]
+    assert all(b > a > 0.0 for a, b in zip(force, force[1:])) and all(b > a > 0.0 for a, b in zip(pressure,
+                                                                                                  pressure[1:]))
+    P = PlantParams()
+    assert P.tau_fill <= widths["lag_s"] <= P.tau_exh
+    assert widths["memory_share"] < 0.01

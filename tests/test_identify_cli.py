@@ -1,5 +1,6 @@
 """grindfmu record / identify / build --planner, end to end, and their one-line errors."""
 import json
+import math
 import zipfile
 
 import numpy as np
@@ -10,6 +11,8 @@ from grindfmu.build_tools.experiments.plant_variants import plant_variant
 from grindfmu.build_tools.export.python_fmu import DEFAULT_PLANNER, PLANNER_RESOURCE
 from grindfmu.build_tools.identification.evaluators import rmse
 from grindfmu.build_tools.identification.recording import read_bench_csv
+from grindfmu.build_tools.identification.search import candidates
+from grindfmu.build_tools.identification.training_record import FOLD_BLOCK, FOLDS
 from grindfmu.fmu_src.controller.hysteresis import load_model
 
 #: the keys identify --json had before the search; they stay
@@ -39,7 +42,8 @@ def test_identify_searches_prints_rmse_per_file_and_reports_the_search_as_json(b
     out = tmp_path / "rbf.json"
     assert main(["identify", str(bench / "train.csv"), "--model", "rbf-pi", "--out", str(out),
                  "--validate", str(bench / "ms.csv"), str(bench / "chirp.csv"), "--json", "--quiet"]) == 0
-    text = capsys.readouterr().out
+    captured = capsys.readouterr()
+    text = captured.out
     result = _last_json(text)
     assert OLD_KEYS <= set(result)
     assert result["model"] == "rbf-pi" and 0.0 < result["train_rmse_bar"] < 0.5 and result["fit_time_s"] > 0.0
@@ -50,13 +54,26 @@ def test_identify_searches_prints_rmse_per_file_and_reports_the_search_as_json(b
         d = read_bench_csv(bench / name, ["cylinder_force", "pressure"])
         expected[name] = rmse(model, d["cylinder_force"], d["pressure"])
     assert result["validate_rmse_bar"] == pytest.approx(expected, rel=1e-12)
-    # the search: every candidate with its score, the chosen settings among them and the best score
+    # the search: every candidate with its held-out score, the chosen settings among them and the best score
     scores = [c["validation_score_bar"] for c in result["candidates"]]
-    assert len(scores) > 100 and result["holdout_score_bar"] == min(scores)
+    assert len(scores) == len(candidates("rbf-pi")) and result["holdout_score_bar"] == min(scores)
     best = result["candidates"][scores.index(min(scores))]
-    assert result["settings"] == best["settings"] and result["holdout_fraction"] == 0.25
+    assert result["settings"] == best["settings"] and result["holdout"] == {"folds": FOLDS, "block_s": FOLD_BLOCK}
+    assert result["holdout_rmse_bar"] == best["validation_rmse_bar"] > result["train_rmse_bar"]
     assert {"n_operators", "span", "n_centers", "rate_quantile", "ridge"} <= set(result["settings"])
-    assert "after the first 0.5 s" in text and "candidate settings" in text
+    # the regret on the validation files: the chosen candidate's error there over the best candidate's
+    regret = result["regret"]["validate"]
+    errors = [math.sqrt(c["validate_rmse_bar"]["ms.csv"] * c["validate_rmse_bar"]["chirp.csv"])
+              for c in result["candidates"]]
+    assert regret["oracle_bar"] == pytest.approx(min(errors), rel=1e-12)
+    assert regret["ratio"] == pytest.approx(errors[scores.index(min(scores))] / min(errors), rel=1e-12)
+    assert f"regret on ms.csv, chirp.csv: {regret['ratio']:.3f}" in text
+    assert f"held-out RMSE on train.csv: {result['holdout_rmse_bar']:.4f} bar" in text
+    assert "after the first 0.5 s" in text and "5-fold validation" in text
+    # 6 s of training do not reach the chirp's force range: a warning on stderr, with the share
+    chirp = result["coverage"]["chirp.csv"]
+    assert chirp["outside_force_range"] > 0.01
+    assert f"warning: chirp.csv: {100 * chirp['outside_force_range']:.1f} % of its samples lie outside" in captured.err
 
 
 def test_identify_no_search_fits_the_defaults_and_keeps_the_keys(bench, tmp_path, capsys):
@@ -64,7 +81,8 @@ def test_identify_no_search_fits_the_defaults_and_keeps_the_keys(bench, tmp_path
                  "--validate", str(bench / "ms.csv"), "--json", "--no-search"]) == 0
     result = _last_json(capsys.readouterr().out)
     assert OLD_KEYS <= set(result) and result["candidates"] == [] and result["holdout_score_bar"] is None
-    assert set(result["validate_rmse_bar"]) == {"ms.csv"} and result["settings"]["n_operators"] == 10
+    assert result["regret"] is None and result["holdout"] is None
+    assert set(result["validate_rmse_bar"]) == {"ms.csv"} and result["settings"]["n_operators"] == 32
     assert load_model(tmp_path / "pi.json").to_dict()["model"] == "pi"  # the stdlib evaluator loads it
 
 
@@ -118,7 +136,7 @@ def test_a_record_too_short_for_the_search_gives_one_line_and_exit_code_2(tmp_pa
     assert main(["record", "--signal", "train", "--duration", "1", "--out", str(tmp_path / "t.csv")]) == 0
     assert main(["identify", str(tmp_path / "t.csv"), "--model", "pi", "--out", str(tmp_path / "p.json")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "too few to hold 0.25 of them out" in err[0]
+    assert len(err) == 1 and "too few for 5 validation folds of 1 s blocks" in err[0]
 
 
 @pytest.mark.integration
