@@ -48,11 +48,14 @@ def _findings() -> str:
 def identification_findings(summary: dict) -> str:
     """The README's paragraph on Experiment 1, from the ``experiment1`` figures of a ``summary.json``.
 
-    Every figure is formatted at the precision the README states it (RMSE to 0.1 mbar, reductions to
-    0.1 %, ratios to 0.001, fit times to 0.1 s).
+    Every figure is formatted at the precision the README states it: RMSEs to 0.1 mbar, reductions to
+    0.1 %, ratios to 0.001, fit times to 0.1 s. The fitted figures move across BLAS kernels and SIMD levels by
+    at most :data:`~build_tools.identification.table1.FIT_SPREAD_BAR`, far below those precisions.
     """
+    from grindfmu.build_tools.identification.table1 import FIT_SPREAD_BAR
     from grindfmu.build_tools.report.experiments_report import EXPERIMENT1
-    t1, robust = summary[EXPERIMENT1]["table1"], summary[EXPERIMENT1]["robustness"]
+    fig = summary[EXPERIMENT1]
+    t1, robust, widths, ablation = fig["table1"], fig["robustness"], fig["loop_widths"], fig["hidden_ablation"]
     r, red, paper = t1["rmse"], t1["reduction_pct"], t1["paper"]["reduction_pct"]
     s = robust["summary"]
     n_variants = len({run["variant"] for run in robust["runs"]})
@@ -65,27 +68,43 @@ def identification_findings(summary: dict) -> str:
     def pct(case, base, key):
         return f"{s[case][f'vs_{base}'][key]:.1f} %".replace("-", "−")
     fit = t1["fit_time_s"]
+    regret = t1["regret"]
     return (
-        "Measured (`grindfmu experiments`, Experiment 1), the cases never fitted on. On the design\n"
-        f"cylinder (RMSE in bar, PI / RBF-PI / dRNN-PI): Case 1 (chirp) {rmse('case1')},\n"
+        "Measured (`grindfmu experiments`, Experiment 1; a recorded run), the cases never fitted on. On the\n"
+        f"design cylinder (RMSE in bar, PI / RBF-PI / dRNN-PI): Case 1 (chirp) {rmse('case1')},\n"
         f"Case 2 (multisine) {rmse('case2')}, so the dRNN-PI is {red['case1']['vs_pi']:.1f} % and "
         f"{red['case1']['vs_rbf-pi']:.1f} % below the\n"
         f"PI and the RBF-PI on Case 1, {red['case2']['vs_pi']:.1f} % and {red['case2']['vs_rbf-pi']:.1f} % on "
-        f"Case 2. On {n_variants} generated cylinders × {n_seeds}\n"
-        f"training seeds it is below the RBF-PI by {pct('case1', 'rbf-pi', 'mean_pct')} on average on Case 1 "
-        f"(worst run {pct('case1', 'rbf-pi', 'worst_pct')}) and\n"
-        f"by {pct('case2', 'rbf-pi', 'mean_pct')} on Case 2 (worst run {pct('case2', 'rbf-pi', 'worst_pct')}, "
-        f"a ratio of {s['case2']['vs_rbf-pi']['worst_ratio']:.3f}), and below the PI by "
-        f"{pct('case1', 'pi', 'mean_pct')} and\n"
-        f"{pct('case2', 'pi', 'mean_pct')} on average (worst runs {pct('case1', 'pi', 'worst_pct')} and "
-        f"{pct('case2', 'pi', 'worst_pct')}). The paper's {paper['case2']['vs_rbf-pi']:.0f} % below the "
-        "RBF-PI on\n"
-        "Case 2 is not reached: Case 2 is slow motion, where the correction is held at zero. Let\n"
-        "loose there, it lowered Case 2 on the design cylinder but made it worse than the RBF-PI's on\n"
-        "other generated cylinders in development runs. The previous fitter, whose settings were tuned\n"
-        "on the design cylinder, was further below the PI and the RBF-PI there, with an RBF-PI that was\n"
-        "not searched and a correction driven by the input level at every speed; it lost to the RBF-PI\n"
-        "on other cylinders. In the same run the fits, their search included, took "
+        f"Case 2 (the paper: {paper['case1']['vs_pi']:.1f} and {paper['case1']['vs_rbf-pi']:.1f} %,\n"
+        f"{paper['case2']['vs_pi']:.1f} and {paper['case2']['vs_rbf-pi']:.1f} %). The search's regret there is "
+        f"{regret['rbf-pi']['ratio']:.3f} (RBF-PI) and {regret['drnn-pi']['ratio']:.3f} (dRNN-PI).\n"
+        f"On {n_variants} generated cylinders × {n_seeds} training seeds the largest regret is "
+        f"{s['regret']['rbf-pi']:.3f} (RBF-PI) and\n"
+        f"{s['regret']['drnn-pi']:.3f} (dRNN-PI); the dRNN-PI is below the RBF-PI by "
+        f"{pct('case1', 'rbf-pi', 'mean_pct')} on average on Case 1 (worst\n"
+        f"run {pct('case1', 'rbf-pi', 'worst_pct')}) and by {pct('case2', 'rbf-pi', 'mean_pct')} on Case 2 (worst run "
+        f"{pct('case2', 'rbf-pi', 'worst_pct')}), and at most {s['drnn_vs_best_setting']:.3f}\n"
+        "times the error of the best candidate of either model on the run.\n"
+        "**Case 2, slow motion.** Its frequencies, 0.3–0.8 Hz, are where this plant's loops widen as the\n"
+        f"line's lag makes them ({widths['lag_s'] * 1e3:.1f} ms, measured from the loop widths over "
+        "0.1–0.8 Hz), and there\n"
+        f"that lag is an instantaneous function of the rate to {100 * widths['memory_share']:.2f} %, which the "
+        "RBF-PI's rate\n"
+        "functions hold. So a memory of the rate has little to add there: on the design cylinder the\n"
+        f"dRNN-PI with its rate units alone leaves {ablation['rate']['case2']:.4f} bar on Case 2, "
+        f"{100 * (1 - ablation['rate']['case2'] / ablation['none']['case2']):.0f} % below its RBF-PI\n"
+        f"({ablation['none']['case2']:.4f}), with its level units alone {ablation['level']['case2']:.4f}; "
+        f"on Case 1 the rate units take it from {ablation['none']['case1']:.4f}\n"
+        f"to {ablation['rate']['case1']:.4f}. The paper's {paper['case2']['vs_rbf-pi']:.0f} % below the "
+        "RBF-PI on Case 2 is a rate memory its cylinder has\n"
+        "in slow motion and this plant does not. A real chamber would give it one: its air exchanges\n"
+        "heat with the wall within the order of a second, so it fills nearly adiabatically in fast motion and\n"
+        "nearly isothermally in slow motion, and the line's lag grows with the time the pressure took to\n"
+        "get where it is. The plant models the chamber without it; adding it would move every figure of\n"
+        "the project and is left as a proposal.\n"
+        f"Every RMSE here is the same on every machine to {FIT_SPREAD_BAR:.0e} bar "
+        "(`tests/identification_spread.py`; every\n"
+        "fit is linear). In the same run the fits, their search included, took "
         f"{fit['pi']:.1f} s (PI),\n"
         f"{fit['rbf-pi']:.1f} s (RBF-PI) and {fit['drnn-pi']:.1f} s (dRNN-PI) on the {t1['train_samples']:,} "
         "samples of the training\n"

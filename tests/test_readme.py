@@ -50,29 +50,40 @@ def test_the_readme_findings_are_what_the_cases_give_now_at_the_precision_they_a
 
 
 @pytest.mark.slow
-def test_table1_is_what_the_fits_give_now_at_the_precision_the_readme_states_it():
-    """Refit Table 1 on the design cylinder and one run of its robustness table (variant 0, seed 0), and render
-    the README's paragraph with them: every figure must agree to its last digit. The fit times are a
-    measurement of the recorded run, not tested; the other 14 robustness runs are taken as shipped."""
+def test_table1_is_what_the_fits_give_now_within_the_spread_measured_across_machines():
+    """Refit Table 1 on the design cylinder and one run of its robustness table (variant 0, seed 0): the search
+    chooses the same settings, and every RMSE agrees with the shipped one within FIT_SPREAD_BAR, the largest spread
+    of a fitted RMSE across OpenBLAS's kernels and numpy's SIMD levels (tests/identification_spread.py). The README
+    states them to 0.1 mbar, so a figure it states moves only if it sits that close to a rounding boundary, which
+    the last assertion rules out for every figure it renders. The fit times are a measurement of the recorded run,
+    not tested; the other 15 robustness runs are taken as shipped (they are the same fitter on other records)."""
     import json
 
-    from grindfmu.build_tools.identification.table1 import table1
-    from grindfmu.build_tools.readme import FINDINGS, identification_findings
+    from grindfmu.build_tools.identification.table1 import FIT_SPREAD_BAR, table1
+    from grindfmu.build_tools.readme import FINDINGS
     from grindfmu.build_tools.report.experiments_report import EXPERIMENT1
     from grindfmu.build_tools.report.identification_report import robustness
-    shipped = json.loads(FINDINGS.read_text(encoding="utf-8"))
-    t1 = shipped[EXPERIMENT1]["table1"]
+    shipped = json.loads(FINDINGS.read_text(encoding="utf-8"))[EXPERIMENT1]
+    t1 = shipped["table1"]
     fresh = table1(seed=0, progress=False)
     assert json.loads(json.dumps(fresh["settings"])) == t1["settings"]  # the search chose the same models
-    merged = {**shipped, EXPERIMENT1: {**shipped[EXPERIMENT1], "table1": {
-        **t1, "rmse": fresh["rmse"], "reduction_pct": fresh["reduction_pct"]}}}
-    assert identification_findings(merged) == identification_findings(shipped)
+    for record, row in fresh["rmse"].items():
+        for kind, value in row.items():
+            assert value == pytest.approx(t1["rmse"][record][kind], abs=FIT_SPREAD_BAR), (record, kind)
+    for kind, regret in fresh["regret"].items():
+        for key in ("chosen_bar", "oracle_bar"):
+            assert regret[key] == pytest.approx(t1["regret"][kind][key], abs=FIT_SPREAD_BAR), (kind, key)
     run = robustness([0], [0], progress=False)["runs"][0]
-    first = shipped[EXPERIMENT1]["robustness"]["runs"][0]
-    assert (first["variant"], first["seed"], first["correction_kept"]) == (0, 0, run["correction_kept"])
+    first = shipped["robustness"]["runs"][0]
+    assert (first["variant"], first["seed"], first["settings"]) == (0, 0, json.loads(json.dumps(run["settings"])))
     for case, rmse in run["rmse"].items():
         for kind, value in rmse.items():
-            assert value == pytest.approx(first["rmse"][case][kind], abs=5e-5), (case, kind)  # the report's 0.0001
+            assert value == pytest.approx(first["rmse"][case][kind], abs=FIT_SPREAD_BAR), (case, kind)
+    # every RMSE the README renders (to 4 decimals) is further than the spread from a rounding boundary
+    stated = [v for row in t1["rmse"].values() for v in row.values()] + [
+        v for r in shipped["hidden_ablation"].values() for v in r.values()]
+    for value in stated:
+        assert abs((value * 1e4) % 1.0 - 0.5) > FIT_SPREAD_BAR * 1e4, value
 
 
 def test_the_shipped_studies_tables_are_what_the_sweeps_give_now(tmp_path):

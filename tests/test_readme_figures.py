@@ -148,15 +148,27 @@ def test_the_design_facts_of_the_identification_and_the_runtime_are_the_code_s()
     from pathlib import Path
 
     import grindfmu.fmu_src.runtime
+    from grindfmu.build_tools.identification import recording
+    from grindfmu.build_tools.identification import training_record as record
     from grindfmu.build_tools.identification.recording import force_range
-    from grindfmu.build_tools.identification.search import HIDDEN_GRID
-    from grindfmu.build_tools.identification.training_record import VALIDATION
+    from grindfmu.build_tools.identification.search import HIDDEN_RIDGES, RIDGES, candidates
     from grindfmu.fmu_src.plant.model import PlantParams
     low, high = stated(r"from the design cylinder's force range, −(\d+) to (\d+) N, to this cylinder's")
     assert force_range(PlantParams()) == pytest.approx((-float(low), float(high)), abs=1e-9)
-    assert stated(r"for the dRNN-PI: (\d+), (\d+) or (\d+) hidden units") == tuple(str(n) for n in HIDDEN_GRID)
-    first, last = stated(r"on the first (\d+) % of the training record, and scores it on the last (\d+) %")
-    assert (int(first), int(last)) == (round(100 * (1 - VALIDATION)), round(100 * VALIDATION))
+    rate, first, last, level = stated(r"(\w+) rate units,\s+leaky memories of the input rate with time constants "
+                                      r"of (\d+) to (\d+) ms .*? and (\w+)\s+level units")
+    words = {"three": 3, "eight": 8}
+    assert (words[rate], words[level]) == (len(record.RATE_TIME_CONSTANTS), len(record.LEVEL_BIASES))
+    assert (float(first), float(last)) == pytest.approx((1e3 * record.RATE_TIME_CONSTANTS[0],
+                                                         1e3 * record.RATE_TIME_CONSTANTS[-1]))
+    folds, block = stated(r"scored by (\d+)-fold\s+validation on the training record: the folds are (\d+) s blocks")
+    assert (int(folds), float(block)) == (record.FOLDS, record.FOLD_BLOCK)
+    lo, hi, ops, centres = stated(r"the ridge of the RBF-PI's weights \((\S+) to\s+(\S+)\).*?the number of "
+                                  r"operators \((\d+)\) and of rate centres \((\d+)\)")
+    assert (float(lo), float(hi)) == (min(RIDGES), max(RIDGES)) and len(HIDDEN_RIDGES) == 1
+    assert {(c["n_operators"], c["n_centers"]) for c in candidates("drnn-pi")} == {(int(ops), int(centres))}
+    (rate_max,) = stated(r"one fast segment sweeps the whole force range at up to (\d+) N/s")
+    assert float(rate_max) == recording.TRAIN_RATE_MAX and recording.TRAIN_ENVELOPE
     (pool,) = stated(r"a fixed pool of (\d+) FMU states per instance")
     header = (Path(grindfmu.fmu_src.runtime.__file__).parent / "framework.h").read_text(encoding="utf-8")
     assert re.search(r"#define MAX_FMU_STATES (\d+)", header).group(1) == pool

@@ -148,9 +148,10 @@ class _Scored:
 
     def add(self, settings: Mapping, prediction: np.ndarray, refit: tuple, validate: dict | None) -> None:
         entry = {"settings": dict(settings), **self.rec.scores(prediction, self.rows)}
+        inside, outside = self.folds.fold_scores(prediction - self.rec.p[self.rows])
+        entry["fold_scores_bar"] = inside
         if validate is not None:
             entry["validate_rmse_bar"] = validate
-        inside, outside = self.folds.fold_scores(prediction - self.rec.p[self.rows])
         self.inside.append(inside)
         self.outside.append(outside)
         self.list.append(entry)

@@ -499,7 +499,7 @@ def section_markdown(fig: dict, *, seed: int = 0, durations: dict | None = None)
               f"chamber (8 ms filling, 12 ms exhausting). At {SLOW_BAND[1]:g} Hz such a lag differs from an "
               f"instantaneous function of the rate by (ωτ)² = {100 * widths['memory_share']:.2f} % of its effect, so "
               "in slow motion this plant's rate dependence is what the RBF-PI's rate functions already hold, and a "
-              "memory of the rate has nothing to add there. The paper gives its loops as figures only (its Fig. 3, "
+              "memory of the rate has little to add there. The paper gives its loops as figures only (its Fig. 3, "
               "0–5 Hz, and Figs. 6–7), no widths; what its Table 1 shows is a rate memory that persists in slow "
               "motion on its cylinder: on Case 2 its RBF-PI leaves "
               f"{100 * paper['rmse']['case2']['rbf-pi'] / paper['rmse']['case2']['pi']:.0f} % of the PI's error and "
@@ -509,9 +509,9 @@ def section_markdown(fig: dict, *, seed: int = 0, durations: dict | None = None)
               "What each kind of hidden unit adds on the design cylinder (the chosen dRNN-PI refitted with one "
               "kind only; RMSE [bar], Case 1 / Case 2): " + ", ".join(
                   f"{name} {v['case1']:.4f} / {v['case2']:.4f}" for name, v in fig["hidden_ablation"].items())
-              + ". The rate units follow the line's lag where it is not instantaneous, in fast motion; the level "
-              "units let the operators' weights follow the force level, as the seal's Coulomb friction grows "
-              "with the chamber pressure.", "",
+              + ". The rate units carry the memory the line's lag has where it is not instantaneous, in fast "
+              "motion; the level units let the operators' weights follow the force level, as the seal's Coulomb "
+              "friction grows with the chamber pressure.", "",
               "Fit times [s], search included: " + ", ".join(f"{LABELS[k]} {t1['fit_time_s'][k]:.2f}" for k in KINDS)
               + f" (training record of {t1['train_samples']} samples). `grindfmu bench --fits` measures them against "
               "the number of samples.", "",
