@@ -50,9 +50,9 @@ def identification_findings(summary: dict) -> str:
 
     Every figure is formatted at the precision the README states it: RMSEs to 0.1 mbar, reductions to
     0.1 %, ratios to 0.001, fit times to 0.1 s. The fitted figures move across BLAS kernels and SIMD levels by
-    at most :data:`~build_tools.identification.table1.FIT_SPREAD_BAR`, far below those precisions.
+    :data:`~build_tools.identification.table1.MEASURED_SPREAD_BAR`, far below those precisions.
     """
-    from grindfmu.build_tools.identification.table1 import FIT_SPREAD_BAR
+    from grindfmu.build_tools.identification.table1 import FIT_SPREAD_BAR, MEASURED_SPREAD_BAR
     from grindfmu.build_tools.report.experiments_report import EXPERIMENT1
     fig = summary[EXPERIMENT1]
     t1, robust, widths, ablation = fig["table1"], fig["robustness"], fig["loop_widths"], fig["hidden_ablation"]
@@ -102,9 +102,11 @@ def identification_findings(summary: dict) -> str:
         "nearly isothermally in slow motion, and the line's lag grows with the time the pressure took to\n"
         "get where it is. The plant models the chamber without it; adding it would move every figure of\n"
         "the project and is left as a proposal.\n"
-        f"Every RMSE here is the same on every machine to {FIT_SPREAD_BAR:.0e} bar "
-        "(`tests/identification_spread.py`; every\n"
-        "fit is linear). In the same run the fits, their search included, took "
+        "Every fit is linear, so these figures do not depend on the machine: refitted under OpenBLAS's\n"
+        "five kernels and numpy's AVX-512, AVX2 and SSE4.2 paths (`tests/identification_spread.py`), every\n"
+        f"RMSE agreed to {MEASURED_SPREAD_BAR:.1e} bar and every choice was the same; the tests allow "
+        f"{FIT_SPREAD_BAR:.0e} bar.\n"
+        "In the same run the fits, their search included, took "
         f"{fit['pi']:.1f} s (PI),\n"
         f"{fit['rbf-pi']:.1f} s (RBF-PI) and {fit['drnn-pi']:.1f} s (dRNN-PI) on the {t1['train_samples']:,} "
         "samples of the training\n"

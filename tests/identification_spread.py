@@ -16,7 +16,8 @@ and the robustness runs of ``--variants`` x ``--seeds``
 (:func:`~build_tools.report.identification_report.robustness`) and prints every fitted figure: the
 RMSEs [bar], the regret ratios and the chosen settings. The parent prints, per figure, the spread
 (largest minus smallest) over the configurations, and fails if a chosen setting differs.
-``build_tools.identification.table1.FIT_SPREAD_BAR`` is set from the largest RMSE spread this gives.
+``build_tools.identification.table1.FIT_SPREAD_BAR`` is set from the largest RMSE spread this gives
+(a run of ``--variants 0 5 --seeds 0 1`` takes about 10 minutes on two idle cores).
 """
 from __future__ import annotations
 
@@ -87,7 +88,7 @@ def _child(variants: list[int], seeds: list[int]) -> dict:
     openblas = {str(i.get("filepath", "")).rsplit("/", 1)[-1]: i.get("architecture")
                 for i in threadpoolctl.threadpool_info() if i.get("internal_api") == "openblas"}
     return {"figures": {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in figures.items()},
-            "openblas": openblas, "numpy_simd": [k for k in ("AVX2", "AVX512F", "AVX512_ICL") if features.get(k)]}
+            "openblas": openblas, "numpy_simd": [k for k in ("X86_V3", "X86_V4", "AVX512_ICL") if features.get(k)]}
 
 
 def main() -> int:

@@ -9,12 +9,14 @@ those above it:
 * ``evaluators``: numpy batch evaluators that reproduce the models' step-by-step
   updates bit for bit, and the RMSE of Experiment 1;
 * ``least_squares``: the ridge and offset-form regressions;
-* ``scores``: the speed-balanced validation score;
+* ``scores``: the speed-balanced validation score, and how far a record covers another
+  (:func:`~build_tools.identification.scores.coverage`);
 * ``training_record``: the training record prepared for fitting (thresholds, the
-  blocked validation split, the RBF-PI's regression);
-* ``fitters``: the three fitters and
+  interleaved validation folds, the dRNN-PI's constructed hidden layer, the RBF-PI's and
+  dRNN-PI's regression);
+* ``fitters``: the three fitters with fixed settings and
   :func:`~build_tools.identification.fitters.fit_model`;
-* ``search``: the search that chooses each model's settings from the data
+* ``search``: the search that chooses each model's settings from the data, and its regret
   (:func:`~build_tools.identification.search.search_model`);
 * ``table1``: :func:`~build_tools.identification.table1.table1`, which records the
   bench, fits on the training excitation and reports on the two held-out paper cases.

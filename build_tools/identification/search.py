@@ -300,7 +300,6 @@ def search_models(force: Any, pressure: Any, *, kinds: Sequence[str] = KINDS, sa
     files = None if validate is None else {
         name: (np.asarray(f, dtype=float), np.asarray(p, dtype=float)) for name, (f, p) in validate.items()}
     k0 = skip_samples(skip, sample_period)
-    reservoir = _Reservoir(rec) if "drnn-pi" in kinds else None
     prepared = time.perf_counter() - t0  # every kind's fit time includes the preparation
     n_structures = {k: len({(c["n_operators"], c.get("n_centers")) for c in candidates(k)}) for k in kinds}
     bar = tqdm(total=sum(n_structures[k] for k in kinds), desc="hysteresis search", unit="structure",
@@ -313,7 +312,7 @@ def search_models(force: Any, pressure: Any, *, kinds: Sequence[str] = KINDS, sa
             if kind == "pi":
                 _pi_pass(rec, scored, files, k0, bar)
             else:
-                _linear_pass(kind, rec, scored, reservoir if kind == "drnn-pi" else None, files, k0, bar)
+                _linear_pass(kind, rec, scored, _Reservoir(rec) if kind == "drnn-pi" else None, files, k0, bar)
             out[kind] = _chosen(kind, rec, scored, start, files)
     finally:
         bar.close()

@@ -14,10 +14,14 @@ from grindfmu.build_tools.identification.search import search_models
 #: the paper's Table 1: RMSE [bar] per case and model
 PAPER_TABLE1 = {"case1": {"drnn-pi": 0.1045, "rbf-pi": 0.1199, "pi": 0.2420},
                 "case2": {"drnn-pi": 0.0385, "rbf-pi": 0.0919, "pi": 0.1420}}
-#: The largest difference of a fitted RMSE of Table 1 or of the robustness runs between two arithmetics: OpenBLAS's
-#: kernels (OPENBLAS_CORETYPE) and numpy's SIMD levels (NPY_DISABLE_CPU_FEATURES), as tests/identification_spread.py
-#: measures it (its table is in build_tools/data/README.md), rounded up to a power of ten [bar]. The tests compare
-#: refitted RMSEs with the shipped ones within it; the README states them to 1e-4 bar.
+#: The largest difference of a fitted RMSE between the arithmetics this machine runs [bar]:
+#: tests/identification_spread.py refits Table 1 and four robustness runs under OpenBLAS's five kernels here
+#: (OPENBLAS_CORETYPE) and numpy's AVX-512, AVX2 and SSE4.2 paths (NPY_DISABLE_CPU_FEATURES); every choice was
+#: the same (its table: build_tools/data/README.md).
+MEASURED_SPREAD_BAR = 9.2e-12
+#: The tolerance of a fitted RMSE across machines [bar]: 100 times the measured spread, rounded up, for what this
+#: machine cannot emulate (another libm's tanh and exp, another numpy's summation order), which moves the same last
+#: bits. The tests compare refitted RMSEs with the shipped ones within it; the README states them to 1e-4 bar.
 FIT_SPREAD_BAR = 1e-9
 #: acceptance goals: least reduction of the dRNN-PI's RMSE below each baseline [%]
 GOALS = {"case1": {"pi": 57.0, "rbf-pi": 13.0}, "case2": {"pi": 73.0, "rbf-pi": 58.0}}
