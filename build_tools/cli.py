@@ -314,14 +314,14 @@ def cmd_identify(args: argparse.Namespace) -> int:
     scores = {name: rmse(fit.model, d[args.input_column], d[args.output_column], sample_period=period)
               for name, d in checks.items()}
     covered = {name: coverage(force, d[args.input_column], period) for name, d in checks.items()}
+    best = next((c for c in fit.search if c["validation_score_bar"] == fit.validation_score), {})
     if fit.search:
         print(f"{args.model}: {len(fit.search)} candidate settings scored by {FOLDS}-fold validation on "
               f"{Path(args.data).name} (folds interleaved in {FOLD_BLOCK:g} s blocks, each predicted by the fit on "
               "the others); chosen: " + ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}"
                                                   for k, v in fit.settings.items()))
-        bands = fit.search[[c["validation_score_bar"] for c in fit.search].index(fit.validation_score)]
         print(f"  held-out RMSE on {Path(args.data).name}: {fit.validation_rmse:.4f} bar (slow / middle / fast "
-              "motion " + " / ".join(f"{x:.4f}" for x in bands["validation_bands_bar"]) + " bar)")
+              "motion " + " / ".join(f"{x:.4f}" for x in best["validation_bands_bar"]) + " bar)")
         est = fit.regret["in_record"]
         print(f"  regret of the choice, estimated on the folds: {est['mean']:.3f} (largest {est['max']:.3f}); "
               "1 means the validation chose the best candidate")
@@ -350,7 +350,6 @@ def cmd_identify(args: argparse.Namespace) -> int:
                             title=f"{args.model} on {name}" + (" (training)" if d is train else " (held out)"))
             print(f"wrote {path}")
     if args.json:
-        best = next((c for c in fit.search if c["validation_score_bar"] == fit.validation_score), {})
         print(json.dumps({"model": args.model, "train_rmse_bar": fit.train_rmse,
                           "validate_rmse_bar": scores, "fit_time_s": fit.fit_time,
                           "settings": fit.settings,
@@ -510,7 +509,8 @@ def build_parser() -> argparse.ArgumentParser:
     ident.add_argument("data", help="training CSV, as grindfmu record writes it")
     ident.add_argument("--model", choices=["pi", "rbf-pi", "drnn-pi"], required=True, help="hysteresis model")
     ident.add_argument("--out", required=True, help="parameter JSON, loadable by the controller FMU")
-    ident.add_argument("--validate", nargs="*", default=[], metavar="CSV", help="files to score the fit on")
+    ident.add_argument("--validate", nargs="*", default=[], metavar="CSV",
+                       help="files to score the fit on (never fitted on), and to measure the search's regret on")
     ident.add_argument("--input-column", default="cylinder_force", help="model input (force) column")
     ident.add_argument("--output-column", default="pressure", help="model output (pressure) column")
     ident.add_argument("--no-search", action="store_true",

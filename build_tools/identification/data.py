@@ -53,4 +53,3 @@ def _check_int(name: str, value: Any, low: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
         raise ValueError(f"{name} = {value!r} must be an integer >= {low}")
     return int(value)
-

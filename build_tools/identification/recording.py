@@ -160,9 +160,17 @@ def train_force(t: np.ndarray, seed: int = 0) -> np.ndarray:
     0.1-1 Hz, and *fast* ones, whose peak rate is drawn (biased upward,
     ``U**0.5``) up to the least of 3200 N/s and what 6 Hz allows at that
     amplitude, so that together they fill the force-rate plane of the operating
-    range, slow minor loops as well as large fast swings. All frequencies lie in
-    0.1-6 Hz. It contains neither a chirp nor Case 2's frequencies: everything
-    is drawn at random.
+    range, slow minor loops as well as large fast swings. In each round of four
+    segments the fast one of the upper amplitude half is an *envelope* segment:
+    one sine over the whole training range, -55...140 N, at a peak rate in the
+    top quarter of what it may have (up to 3200 N/s), so every record holds the
+    cylinder's whole range at the valve's speeds (without them the 30 s record
+    of seed 0 held nothing as fast as a fifth of the paper's chirp, and the
+    choice of settings rested on an extrapolation no validation fold sees).
+    The recorded force falls short of the target's extremes at those speeds,
+    so a case may still reach a little beyond the record's range;
+    ``grindfmu identify`` says so. All frequencies lie in 0.1-6 Hz. It contains neither a chirp nor Case
+    2's frequencies: everything is drawn at random.
 
     Parameters
     ----------
