@@ -17,7 +17,7 @@ from grindfmu.build_tools.identification.fitters import KINDS
 from grindfmu.build_tools.identification.recording import record
 from grindfmu.build_tools.identification.search import search_model
 
-SIZES = (5000, 10000, 20000, 30000)  #: training samples; 30000 is the default 30 s record
+SIZES = (6000, 10000, 20000, 30000)  #: training samples (5.5 s at least: 5 folds of 1 s past the skip); 30000: 30 s
 GOAL = {"drnn-pi": (20000, 60.0)}  #: the fit-time goal: (samples, s), see issue 12
 
 
