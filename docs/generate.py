@@ -331,7 +331,7 @@ def identification_findings(summary: dict) -> str:
     :data:`~build_tools.identification.table1.MEASURED_SPREAD_BAR`, far below those precisions.
     """
     from grindfmu.build_tools.identification.table1 import FIT_SPREAD_BAR, MEASURED_SPREAD_BAR
-    from grindfmu.build_tools.report.experiments_report import EXPERIMENT1
+    from grindfmu.build_tools.report.identification_report import EXPERIMENT1
     fig = summary[EXPERIMENT1]
     t1, robust, widths, ablation = fig["table1"], fig["robustness"], fig["loop_widths"], fig["hidden_ablation"]
     r, red, paper = t1["rmse"], t1["reduction_pct"], t1["paper"]["reduction_pct"]

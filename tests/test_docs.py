@@ -272,8 +272,7 @@ def test_table1_is_what_the_fits_give_now_within_the_spread_measured_across_mach
     the last assertion rules out for every figure it renders. The fit times are a measurement of the recorded run,
     not tested; the other 15 robustness runs are taken as shipped (they are the same fitter on other records)."""
     from grindfmu.build_tools.identification.table1 import FIT_SPREAD_BAR, table1
-    from grindfmu.build_tools.report.experiments_report import EXPERIMENT1
-    from grindfmu.build_tools.report.identification_report import robustness
+    from grindfmu.build_tools.report.identification_report import EXPERIMENT1, robustness
     shipped = json.loads(gen.FINDINGS.read_text(encoding="utf-8"))[EXPERIMENT1]
     t1 = shipped["table1"]
     fresh = table1(seed=0, progress=False)

@@ -25,7 +25,7 @@ from grindfmu.build_tools.experiments.run import (
     run_case,
 )
 from grindfmu.build_tools.files import write_csv, write_text
-from grindfmu.build_tools.report.identification_report import identification_section
+from grindfmu.build_tools.report.identification_report import EXPERIMENT1, identification_section
 from grindfmu.build_tools.report.lag_budget import lag_budget
 from grindfmu.build_tools.report.plots import plot_tracking
 from grindfmu.build_tools.report.sweep_report import studies_section
@@ -48,9 +48,6 @@ FIGURES = {"step": "fig8a_step.png", "disturbance": "fig8b_disturbance.png",
 WINDOWS = {"step": (0.0, 0.4), "disturbance": (0.8, 2.0), "chirp": (7.0, 10.0), "multisine": (0.5, 10.0)}
 TRIM_FIGURE, NOISE_FIGURE = "fig_trim_chirp.png", "fig_noise_chirp.png"
 SUMMARY = "summary.json"  #: every run's metrics, by "case/label" (the docs' findings come from it)
-#: the key of Experiment 1's figures in the summary (Table 1, its robustness, the fit times), without identification
-#: absent; :func:`~build_tools.report.identification_report.experiment1_figures` gives its layout
-EXPERIMENT1 = "experiment1"
 TILT_FIGURE = "fig_tilt.png"  #: case 5, the paper's trackers and the PSMC without its angle compensation
 NO_ANGLE = {"angle_compensation": False}  #: the planner's angle compensation off: the ablation of case 5
 

@@ -31,6 +31,9 @@ from grindfmu.build_tools.report.plots import save_png, subplots
 from grindfmu.fmu_src.controller.hysteresis import load_model
 from grindfmu.fmu_src.plant.model import LOAD_CELL, PlantParams, PneumaticPlantModel
 
+#: the key of Experiment 1's figures in the experiments' summary.json (Table 1, its robustness, the fit times;
+#: absent without identification): :func:`experiment1_figures` gives its layout
+EXPERIMENT1 = "experiment1"
 LABELS = {"drnn-pi": "dRNN-PI", "rbf-pi": "RBF-PI", "pi": "PI"}
 CASES = {"case1": ("chirp", "Case 1: chirp 2–5 Hz"), "case2": ("multisine", "Case 2: multisine")}
 LOOP_FREQUENCIES = (0.5, 2.0, 5.0)
@@ -521,7 +524,6 @@ def update_summary(out_dir: str | Path, summary: str | Path | None = None, *, pr
     import json
 
     from grindfmu.build_tools.files import write_text
-    from grindfmu.build_tools.report.experiments_report import EXPERIMENT1
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     figures: dict = {}
