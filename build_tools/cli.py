@@ -26,6 +26,7 @@ from grindfmu.build_tools.experiments.run import (
 )
 from grindfmu.build_tools.experiments.signals import case_from_csv
 from grindfmu.build_tools.export.fmus import RUNTIMES
+from grindfmu.build_tools.export.sources import PLATFORMS
 from grindfmu.fmu_src.controller.trackers import TRACKERS
 from grindfmu.fmu_src.registry import MODELS
 
@@ -134,13 +135,27 @@ def cmd_build(args: argparse.Namespace) -> int:
     from grindfmu.modeldescription import fmu_problems
     options = {CONTROLLER: given_planner(args.planner)} if args.planner else {}
     bad = 0
-    for path in build_all(args.out, runtime=args.runtime, fmi_version=args.fmi_version, options=options).values():
+    for path in build_all(args.out, runtime=args.runtime, fmi_version=args.fmi_version, options=options,
+                          platforms=args.platforms).values():
         problems = fmu_problems(path)
         bad += len(problems)
         print(f"wrote {path}" + (f" ({len(problems)} validation problems)" if problems else ""))
         for p in problems:
             print(f"  {p}")
     return 1 if bad else 0
+
+
+def cmd_crosscheck(args: argparse.Namespace) -> int:
+    from grindfmu.build_tools.experiments.crosscheck import validate_crosscheck, write_crosscheck
+    folders = write_crosscheck(args.out, runtime=args.runtime, stop_time=args.stop)
+    for folder in folders:
+        print(f"wrote {folder}")
+    count, problems = validate_crosscheck(args.out)
+    print(f"validated {count} FMUs of {args.out} with fmpy's cross-check helpers: "
+          + ("no problems found" if not problems else f"{len(problems)} problems"))
+    for problem in problems:
+        print(f"  {problem}")
+    return 1 if problems else 0
 
 
 def readable_fmu(path: str) -> Path:
@@ -307,36 +322,49 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from grindfmu.build_tools.identification.evaluators import rmse
     from grindfmu.build_tools.identification.fitters import fit_model
     from grindfmu.build_tools.identification.recording import read_bench_csv
+    from grindfmu.build_tools.identification.scores import coverage
     from grindfmu.build_tools.identification.search import search_model
-    from grindfmu.build_tools.identification.training_record import VALIDATION
+    from grindfmu.build_tools.identification.training_record import FOLD_BLOCK, FOLDS
     columns = (args.input_column, args.output_column)
     train = read_bench_csv(args.data, columns)
     checks = {Path(v).name: read_bench_csv(v, columns) for v in args.validate}
     period = float(train["time"][1] - train["time"][0])
-    options = {"sample_period": period}
-    if args.model == "drnn-pi":
-        options.update(progress=not args.quiet, seed=args.seed)
     force, pressure = train[args.input_column], train[args.output_column]
     if args.no_search:
-        fit = fit_model(args.model, force, pressure, **options)
+        fit = fit_model(args.model, force, pressure, sample_period=period)
     else:
-        options.setdefault("progress", not args.quiet)
-        fit = search_model(args.model, force, pressure, **options)
+        fit = search_model(args.model, force, pressure, sample_period=period, progress=not args.quiet,
+                           validate={name: (d[args.input_column], d[args.output_column]) for name, d in checks.items()}
+                           or None)
     fit.model.save(args.out)
     scores = {name: rmse(fit.model, d[args.input_column], d[args.output_column], sample_period=period)
               for name, d in checks.items()}
+    covered = {name: coverage(force, d[args.input_column], period) for name, d in checks.items()}
+    best = next((c for c in fit.search if c["validation_score_bar"] == fit.validation_score), {})
     if fit.search:
-        print(f"{args.model}: {len(fit.search)} candidate settings fitted on the first {1 - VALIDATION:.0%} of "
-              f"{Path(args.data).name} and scored on its last {VALIDATION:.0%}; chosen (score "
-              f"{fit.validation_score:.4f} bar, RMSE {fit.validation_rmse:.4f} bar there): "
-              + ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}"
-                          for k, v in fit.settings.items()))
+        print(f"{args.model}: {len(fit.search)} candidate settings scored by {FOLDS}-fold validation on "
+              f"{Path(args.data).name} (folds interleaved in {FOLD_BLOCK:g} s blocks, each predicted by the fit on "
+              "the others); chosen: " + ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}"
+                                                  for k, v in fit.settings.items()))
+        print(f"  held-out RMSE on {Path(args.data).name}: {fit.validation_rmse:.4f} bar (slow / middle / fast "
+              "motion " + " / ".join(f"{x:.4f}" for x in best["validation_bands_bar"]) + " bar)")
+        est = fit.regret["in_record"]
+        print(f"  regret of the choice, estimated on the folds: {est['mean']:.3f} (largest {est['max']:.3f}); "
+              "1 means the validation chose the best candidate")
+        if "validate" in fit.regret:
+            v = fit.regret["validate"]
+            print(f"  regret on {', '.join(checks)}: {v['ratio']:.3f} (the chosen candidate's error there "
+                  f"{v['chosen_bar']:.4f} bar, the best candidate's {v['oracle_bar']:.4f} bar; geometric means of "
+                  "the files' RMSEs)")
     print(f"{args.model}: {args.input_column} -> {args.output_column}, refitted on all {fit.n_samples} samples; "
           f"{fit.fit_time:.2f} s in all; RMSE after the first {SKIP:g} s of each file, every model started "
           "at rest at the file's first input:")
     print(f"  {Path(args.data).name + ' (training)':<40} {fit.train_rmse:.4f} bar")
     for name, value in scores.items():
         print(f"  {name:<40} {value:.4f} bar")
+    for name, c in covered.items():
+        for line in c["warnings"]:
+            print(f"warning: {name}: {line} (the model extrapolates there)", file=sys.stderr)
     print(f"wrote {args.out}")
     if args.plot:
         from grindfmu.build_tools.identification.evaluators import evaluate
@@ -350,9 +378,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"model": args.model, "train_rmse_bar": fit.train_rmse,
                           "validate_rmse_bar": scores, "fit_time_s": fit.fit_time,
-                          "settings": fit.settings, "holdout_fraction": VALIDATION if fit.search else None,
+                          "settings": fit.settings,
+                          "holdout": {"folds": FOLDS, "block_s": FOLD_BLOCK} if fit.search else None,
                           "holdout_score_bar": fit.validation_score, "holdout_rmse_bar": fit.validation_rmse,
-                          "candidates": fit.search, "info": fit.info}, allow_nan=False))
+                          "holdout_bands_bar": best.get("validation_bands_bar"), "regret": fit.regret,
+                          "coverage": covered, "candidates": fit.search, "info": fit.info}, allow_nan=False))
     return 0
 
 
@@ -377,6 +407,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.sweep or args.fits or not args.hil:
+        args.stop = args.stop or 2.0
     if args.sweep:
         from grindfmu.build_tools.bench.sweep import format_sweep_benchmark, sweep_benchmark
         result = sweep_benchmark(args.fmu_dir, samples=args.samples, stop_time=args.stop, repeats=args.repeats or 3,
@@ -393,6 +425,18 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(format_fit_benchmark(times))
         if args.json:
             print(json.dumps(times))
+        return 0
+    if args.hil:
+        from grindfmu.build_tools.bench.determinism import STOP_TIME, format_determinism, measure
+        stop = args.stop or STOP_TIME
+        print(f"C twins in the native master, every case for {stop:g} s at 1 ms: instructions per doStep "
+              "(valgrind), allocations and system calls between the first and the last doStep", flush=True)
+        results = measure(stop_time=stop, progress=not args.quiet)
+        print(format_determinism(results))
+        if args.json:
+            print(json.dumps([{"case": r.case, "allocations": r.allocations, "system_calls": len(r.system_calls),
+                               **{f"{c}_doStep_instructions_{k}": getattr(cost, k) for c, cost in r.costs.items()
+                                  for k in ("mean", "worst")}} for r in results]))
         return 0
     from grindfmu.build_tools.bench.loop import benchmark, format_benchmark
     repeats = args.repeats or 5
@@ -469,8 +513,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--fmu-dir", metavar="DIR", help=FMU_DIR_HELP)
     exp.add_argument("--quiet", action="store_true", help="no progress bar")
     exp.add_argument("--no-identification", action="store_true",
-                     help="leave out Experiment 1 (Table 1, its robustness over 5 generated cylinders x 3 "
-                          "training seeds, and the loop figures: about three minutes of fitting)")
+                     help="leave out Experiment 1 (Table 1, its robustness over 8 generated cylinders x 2 training "
+                          "seeds, and the loop figures: minutes of fitting)")
     exp.add_argument("--variants", type=positive_int, default=8, help="seeded plant variants of the robustness table")
     exp.set_defaults(func=cmd_experiments)
 
@@ -490,9 +534,21 @@ def build_parser() -> argparse.ArgumentParser:
                        f"planner_model = \"{START['planner_model']}\")")
     build.add_argument("--runtime", choices=RUNTIMES, default="python",
                        help="python: Python-backed FMUs on the embedded-Python runtime; "
-                            "c: their C-source twins (both compiled with gcc)")
+                            "c: their C-source twins (both compiled with zig cc)")
     build.add_argument("--fmi-version", type=int, choices=[2, 3], default=2, help="FMI version of the FMUs")
+    build.add_argument("--platforms", default="all", metavar="host|all|LIST",
+                       help="the binaries each FMU carries: all (FMI 2.0: " + ", ".join(PLATFORMS[2])
+                            + "; FMI 3.0: " + ", ".join(PLATFORMS[3]) + "), host (this machine's), "
+                            "or a comma-separated list of those")
     build.set_defaults(func=cmd_build)
+
+    xc = sub.add_parser("crosscheck", help="write the FMI cross-check tree of the FMI 2.0 FMUs "
+                        "(fmus/2.0/cs/<platform>/grindfmu/<version>/<Model>/) and validate it with fmpy")
+    xc.add_argument("--out", required=True, help="folder of the tree (the root of a cross-check repository)")
+    xc.add_argument("--runtime", choices=RUNTIMES, default="c",
+                    help="c: the C twins (an importing tool needs no Python); python: the Python-backed FMUs")
+    xc.add_argument("--stop", type=positive_float, default=2.0, help="simulated time of the 40 N step [s]")
+    xc.set_defaults(func=cmd_crosscheck)
 
     validate = sub.add_parser("validate", help="check FMUs against the FMI schema and with fmpy (exit 1 on problems)")
     validate.add_argument("fmu", nargs="+", help="FMU files or extracted FMU folders")
@@ -505,7 +561,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--duration", type=positive_float, default=None,
                      help="recorded time [s] (default: the signal's)")
     rec.add_argument("--plant-params", metavar="JSON", help="plant parameters by FMI name that differ from "
-                     "the design cylinder (a JSON object, e.g. one of build_tools.experiments.plant_variants)")
+                     "the design cylinder (a JSON object, e.g. one of build_tools.cosim.variants)")
     rec.add_argument("--scale", choices=["range", "none"], default="range",
                      help="range: scale the signal from the design cylinder's force range to this "
                           "cylinder's; none: drive the design cylinder's newtons as they are")
@@ -516,15 +572,15 @@ def build_parser() -> argparse.ArgumentParser:
     ident.add_argument("data", help="training CSV, as grindfmu record writes it")
     ident.add_argument("--model", choices=["pi", "rbf-pi", "drnn-pi"], required=True, help="hysteresis model")
     ident.add_argument("--out", required=True, help="parameter JSON, loadable by the controller FMU")
-    ident.add_argument("--validate", nargs="*", default=[], metavar="CSV", help="files to score the fit on")
+    ident.add_argument("--validate", nargs="*", default=[], metavar="CSV",
+                       help="files to score the fit on (never fitted on), and to measure the search's regret on")
     ident.add_argument("--input-column", default="cylinder_force", help="model input (force) column")
     ident.add_argument("--output-column", default="pressure", help="model output (pressure) column")
-    ident.add_argument("--seed", type=natural_int, default=0, help="seed of the dRNN-PI's initial guess")
     ident.add_argument("--no-search", action="store_true",
-                       help="fit with the default settings instead of choosing them by validation on the last "
-                            "quarter of the training record")
+                       help="fit with the default settings instead of choosing them by 5-fold validation on the "
+                            "training record")
     ident.add_argument("--plot", metavar="DIR", help="write PNGs per file: measured and fitted pressure against "
-                       "time, force-pressure loops, error histogram")
+                       "time, force-pressure loops against the data, error histogram")
     ident.add_argument("--quiet", action="store_true", help="no progress bar")
     ident.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     ident.set_defaults(func=cmd_identify)
@@ -540,7 +596,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="per-step costs: FMU loop vs plain-Python loop, each FMU, real-time factor")
     bench.add_argument("--fmu-dir", metavar="DIR", help="prebuilt Python FMUs to time, never rebuilt (default: "
                        "grindfmu's cache); the C twins and the FMI 3.0 rows come from the cache")
-    bench.add_argument("--stop", type=positive_float, default=2.0, help="simulated time per run [s]")
+    bench.add_argument("--stop", type=positive_float, default=None, help="simulated time per run [s] (default: 2; "
+                       "20 with --hil)")
     bench.add_argument("--repeats", type=positive_int, default=None, help="interleaved runs of each configuration "
                        "(default: 5; 3 with --sweep)")
     bench.add_argument("--fits", action="store_true",
@@ -549,6 +606,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--sweep", action="store_true",
                        help="instead: samples per second of grindfmu sweep, serially and on a LocalCluster of "
                             "1 .. cores workers, Python FMUs and C twins, and its per-sample overhead over a bare run")
+    bench.add_argument("--hil", action="store_true",
+                       help="instead: the C twins' doSteps on every case (HIL determinism): instructions per doStep "
+                            "(mean, worst; valgrind), allocations (an LD_PRELOAD counter) and system calls (strace) "
+                            "between the first and the last doStep")
     bench.add_argument("--samples", type=positive_int, default=32, help="samples per sweep of --sweep")
     bench.add_argument("--quiet", action="store_true", help="no progress bar")
     bench.add_argument("--json", action="store_true", help="print a JSON object on the last line")

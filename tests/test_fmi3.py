@@ -2,14 +2,13 @@
 import ctypes
 import io
 import json
-import shlex
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
 import pytest
-from fmi_harness import unzip
+from fmi_harness import documented_zig_command, unzip
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
@@ -18,8 +17,7 @@ from grindfmu.build_tools.cli import main
 from grindfmu.build_tools.cosim.master import cosimulate
 from grindfmu.build_tools.cosim.native import compile_master, run_master
 from grindfmu.build_tools.experiments.cases import CASES, get_case
-from grindfmu.build_tools.export.fmus import build_all
-from grindfmu.build_tools.export.sources import pack_fmu
+from grindfmu.build_tools.export.sources import pack_fmu, run_compiler
 from grindfmu.fmu_src.registry import MODELS
 from grindfmu.modeldescription import fmu_problems
 
@@ -29,10 +27,9 @@ OK, ERROR = 0, 3
 
 
 @pytest.fixture(scope="module")
-def fmi3(tmp_path_factory):
+def fmi3(fmus3, c_fmus3):
     """runtime -> model -> FMI 3.0 FMU, for the embedded-Python runtime and the C twins."""
-    return {"python": build_all(tmp_path_factory.mktemp("py3"), fmi_version=3),
-            "c": build_all(tmp_path_factory.mktemp("c3"), runtime="c", fmi_version=3)}
+    return {"python": fmus3, "c": c_fmus3}
 
 
 @pytest.fixture(scope="module")
@@ -124,18 +121,18 @@ def test_the_native_master_runs_the_fmi3_fmus_without_python_as_fmpy(fmi3, fmi2,
     assert run.force == cosimulate(loop(fmi3[runtime]), get_case("step").signals, 2.0)["force"][-1]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("runtime", ["python", "c"])
 def test_an_fmi3_fmu_rebuilt_from_its_sources_runs_identically(fmi3, runtime, tmp_path):
     from fmpy.build import build_platform_binary
     rebuilt = {}
     for model, fmu in fmi3[runtime].items():
-        folder = unzip(fmu, tmp_path / "gcc" / model)
+        folder = unzip(fmu, tmp_path / "zig" / model)
         readme = (folder / "sources" / "README.txt").read_text()
-        command = next(line.strip() for line in readme.splitlines() if line.strip().startswith("gcc "))
         binary = folder / "binaries" / "x86_64-linux" / f"{MODELS[model].name}.so"
         original = binary.read_bytes()
         binary.unlink()
-        subprocess.run(shlex.split(command), cwd=folder, check=True)
+        run_compiler(documented_zig_command(readme, "x86_64-linux"), folder, model)
         assert binary.read_bytes() == original  # the documented command is the one the builder ran
         tool = unzip(fmu, tmp_path / "fmpy" / model)  # and a tool that compiles from buildDescription.xml
         (tool / "binaries" / "x86_64-linux" / f"{MODELS[model].name}.so").unlink()

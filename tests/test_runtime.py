@@ -9,7 +9,7 @@ import threading
 from pathlib import Path
 
 import pytest
-from fmi_harness import ERROR, OK, H, Slave, binary_in, unzip
+from fmi_harness import ERROR, OK, H, Slave, binary_in, documented_zig_command, unzip
 from fmpy import read_model_description
 
 from grindfmu.build_tools.cosim.master import cosimulate
@@ -17,7 +17,7 @@ from grindfmu.build_tools.cosim.native import compile_master, run_master
 from grindfmu.build_tools.errors import SimulationError
 from grindfmu.build_tools.experiments.cases import get_case
 from grindfmu.build_tools.export.python_fmu import build_fmu, gcc_command
-from grindfmu.build_tools.export.sources import pack_fmu
+from grindfmu.build_tools.export.sources import pack_fmu, run_compiler
 from grindfmu.fmu_src.registry import MODELS
 
 pytestmark = pytest.mark.integration
@@ -32,8 +32,12 @@ import os
 from .controller.slave import GrindingController
 
 
+def _wants(name):
+    return name in os.environ.get("GRINDFMU_TEST_FAULT", "").split(",")
+
+
 def _fault(name):
-    if name in os.environ.get("GRINDFMU_TEST_FAULT", "").split(","):
+    if _wants(name):
         raise RuntimeError(f"injected fault in {name}")
 
 
@@ -52,7 +56,12 @@ class FaultyController(GrindingController):
 
     def do_step(self):
         _fault("do_step")
-        return super().do_step()
+        if _wants("percent"):
+            raise RuntimeError("%" * 3000)
+        status = super().do_step()
+        if _wants("bad_message"):
+            self.messages.append(("not a status", "text"))
+        return 7 if _wants("bad_status") else status
 
     def safe_outputs(self):
         _fault("safe_outputs")
@@ -64,7 +73,7 @@ class FaultyController(GrindingController):
 
     def get_state(self):
         _fault("get_state")
-        return super().get_state()
+        return "not bytes" if _wants("state_type") else super().get_state()
 
     def set_state(self, blob):
         _fault("set_state")
@@ -82,7 +91,7 @@ class FaultyController(GrindingController):
 
 @pytest.fixture(scope="module")
 def faulty(tmp_path_factory):
-    return build_fmu("controller", tmp_path_factory.mktemp("faulty"),
+    return build_fmu("controller", tmp_path_factory.mktemp("faulty"), platforms="host",
                      slave=("faulty", "FaultyController"), modules={"faulty.py": FAULTY})
 
 
@@ -166,6 +175,9 @@ def test_exceptions_in_reset_and_the_fmu_state_calls_are_errors_and_the_state_is
     s = running(faulty)
     state = s.fmu.getFMUstate()
     blob = s.fmu.serializeFMUstate(state)
+    s.set(force_ref=20.0)
+    assert s.step(H) == OK
+    now = (s.get("voltage"), s.get("force_ref"))
     for entry, call in (("get_state", lambda: s.call("getFMUstate")),
                         ("set_state", lambda: s.call("setFMUstate", state)),
                         ("check_state", lambda: s.call("deSerializeFMUstate", blob)),
@@ -174,7 +186,30 @@ def test_exceptions_in_reset_and_the_fmu_state_calls_are_errors_and_the_state_is
         assert call() == ERROR, entry
         assert traceback_of(s, entry), entry
         fault()
+        if entry != "reset":  # a refused restore leaves the values as they were, not the state's
+            assert (s.get("voltage"), s.get("force_ref")) == now, entry
     assert s.call("reset") == OK and s.start(pressure=1.0) == OK and s.step() == OK
+    free_and_collect(s)
+
+
+def test_a_slave_that_answers_what_the_runtime_cannot_take_is_refused_naming_what(faulty, fault):
+    s = running(faulty)
+    fault("bad_message")
+    assert s.step(H) == OK  # the step itself went well; the message is reported
+    assert s.errors()[-1] == "the Python slave logged a message that is not (status, text)"
+    fault("state_type")
+    assert s.call("getFMUstate") == ERROR
+    assert s.errors()[-1] == "saving the FMU state: get_state did not return bytes"
+    fault("bad_status")
+    assert s.step(2 * H) == ERROR
+    assert s.errors()[-1] == "doStep at t = 0.002 failed: do_step returned 7, not a status 0 (OK) to 3 (Error)"
+    assert s.get("voltage") == 0.0  # failed: the valve vents, and steps wait for a reset
+    fault()
+    assert s.step(3 * H) == ERROR and "refused: doStep at t = 0.002 failed" in s.errors()[-1]
+    assert s.call("reset") == OK and s.start(pressure=1.0) == OK and s.step() == OK
+    fault("percent")  # 3000 '%' after 0.5 kB of traceback: FMI 2.0's logger takes the message as a format
+    assert s.step(H) == ERROR
+    assert s.errors()[-1].endswith("RuntimeError: " + "%" * 3000)
     free_and_collect(s)
 
 
@@ -248,6 +283,7 @@ print(before, rss_mb())
 '''
 
 
+@pytest.mark.slow
 def test_300_instantiate_and_free_cycles_grow_memory_by_less_than_10_MB(fmus):
     result = subprocess.run([sys.executable, "-c", RSS_CYCLES, str(fmus["controller"]),
                              str(Path(__file__).parent)], capture_output=True, text=True, timeout=300)
@@ -311,7 +347,29 @@ def test_a_library_that_is_not_python_is_skipped(master, unzipped, fmpy_force):
     assert abs(run.force - fmpy_force) <= 1e-9
 
 
-def test_a_python_fmu_rebuilt_from_its_sources_with_the_documented_command_is_byte_identical(fmus, tmp_path):
+def test_a_python_older_than_3_10_is_skipped(master, unzipped, fmpy_force, tmp_path):
+    """A library with every function the runtime resolves, whose Py_GetVersion says 3.9: it falls back."""
+    names = re.findall(r"API\((\w+)\)", (ROOT / "fmu_src" / "runtime" / "backend_python.c").read_text())
+    assert "Py_GetVersion" in names and len(names) > 40
+    stub = tmp_path / "old_python.c"
+    stub.write_text("".join(f"void {n}(void) {{}}\n" for n in names if n != "Py_GetVersion")
+                    + 'const char *Py_GetVersion(void) { return "3.9.18 (a stub)"; }\n')
+    subprocess.run(["gcc", "-shared", "-fPIC", "-o", str(tmp_path / "libpython3.9.so"), str(stub)], check=True)
+    env = {"PATH": "/usr/bin:/bin", "GRINDFMU_PYTHON_LIBRARY": str(tmp_path / "libpython3.9.so")}
+    assert abs(run_master(master, unzipped["controller"], unzipped["plant"], env=env).force - fmpy_force) <= 1e-9
+
+
+def test_a_pythonhome_without_a_standard_library_fails_the_instantiation_naming_it(master, unzipped):
+    env = {"PATH": "/usr/bin:/bin", "PYTHONHOME": "/nonexistent"}
+    with pytest.raises(SimulationError, match=r"cannot be instantiated: the standard library of Python 3\.\d+ \(\S+\) "
+                                              r"is not where it should be \(/nonexistent/lib/python3\.\d+/os\.py\); "
+                                              "set PYTHONHOME to that Python's prefix"):
+        run_master(master, unzipped["controller"], unzipped["plant"], env=env)
+
+
+def test_a_python_fmu_rebuilt_from_its_sources_with_the_documented_commands_is_byte_identical_or_runs_the_same(
+        fmus, master, fmpy_force, tmp_path):
+    gcc_built = {}
     for model, fmu in fmus.items():
         folder = unzip(fmu, tmp_path / model)
         readme = (folder / "sources" / "README.txt").read_text()
@@ -320,10 +378,14 @@ def test_a_python_fmu_rebuilt_from_its_sources_with_the_documented_command_is_by
         binary = folder / "binaries" / "linux64" / f"{MODELS[model].name}.so"
         original = binary.read_bytes()
         binary.unlink()
-        subprocess.run(shlex.split(commands[0]), cwd=folder, check=True)
+        run_compiler(documented_zig_command(readme, "linux64"), folder, model)
         assert binary.read_bytes() == original
         entries = {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
         assert pack_fmu(entries, tmp_path / "rebuilt" / Path(fmu).name).read_bytes() == Path(fmu).read_bytes()
+        gcc_built[model] = unzip(fmu, tmp_path / "gcc" / model)  # the importer's own compiler
+        (gcc_built[model] / "binaries" / "linux64" / binary.name).unlink()
+        subprocess.run(shlex.split(commands[0]), cwd=gcc_built[model], check=True)
+    assert abs(run_master(master, gcc_built["controller"], gcc_built["plant"]).force - fmpy_force) <= 1e-9
 
 
 @pytest.mark.parametrize("model", list(MODELS))

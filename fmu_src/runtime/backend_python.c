@@ -6,18 +6,28 @@
  * per fmi2DoStep, and in the initialization, reset, FMU-state and free calls.
  *
  * Finding Python. If the host process has an initialized interpreter (fmpy,
- * libcosimpy, ecospy, a Dask worker), it is used. Otherwise a libpython is loaded
- * with RTLD_GLOBAL (extension modules resolve their Py* symbols there), trying in
- * order: $GRINDFMU_PYTHON_LIBRARY; the library of the interpreter that built the FMU
- * (resources/python_runtime.txt); the usual names of Python 3.14 down to 3.10. It is
+ * libcosimpy, ecospy, a Dask worker), it is used. Otherwise a Python library is loaded
+ * (on Linux and macOS with RTLD_GLOBAL: extension modules resolve their Py* symbols
+ * there), trying in order: $GRINDFMU_PYTHON_LIBRARY; the library of the interpreter that
+ * built the FMU (resources/python_runtime.txt); then the platform's own places for
+ * Python 3.14 down to 3.10 (system_libraries: libpython3.X.so.1.0 by name on Linux;
+ * libpython3.X.dylib and the framework installs on macOS; on Windows the stable-ABI
+ * python3.dll of each install in the registry, PEP 514, then python3.dll on PATH). It is
  * initialized with its own home, without the user site directory, and never
  * finalized (other FMUs in the process may use it). The CPython functions are
- * resolved with dlsym and are all in the stable ABI, so one binary serves every
- * Python >= 3.10, and the library does not link libpython.
+ * resolved at run time (dlsym, GetProcAddress) and are all in the stable ABI, so one
+ * binary serves every Python >= 3.10, and the library does not link libpython.
  *
  * Threads. Every entry takes the GIL. A host thread that has no Python thread state
  * gets one at its first call, kept until the thread exits (never one per call). So
  * instances stepped from several host threads give the results of sequential runs.
+ *
+ * Lifecycles (README.md beside this file). The runtime never enters a finalized
+ * interpreter (interpreter_gone: Py_IsInitialized and a byte set by the interpreter's
+ * atexit hook); then model_unavailable refuses every call but Terminate and
+ * FreeInstance, and model_free releases only what C owns. The helpers live in one module
+ * per interpreter, so that a library loaded again after dlclose adds nothing. In a host
+ * without Python, fork() is wrapped in Python's fork hooks (before_fork ...).
  *
  * Errors. A Python exception becomes fmi2Error, with its traceback in the log
  * (logStatusError; for an error the model expects, such as a bad parameter, its
@@ -27,7 +37,11 @@
  * every reference is dropped, so freeing and collecting in any order is safe.
  */
 #define _GNU_SOURCE
+#ifdef _WIN32
+#include <windows.h>
+#else
 #include <dlfcn.h>
+#endif
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -87,6 +101,11 @@ static struct {
     void (*PyThreadState_Delete)(PyThreadState *);
     void (*Py_IncRef)(PyObject *);
     void (*Py_DecRef)(PyObject *);
+    PyObject *(*PyLong_FromVoidPtr)(void *);
+    void *(*PyLong_AsVoidPtr)(PyObject *);
+    void (*PyOS_BeforeFork)(void);
+    void (*PyOS_AfterFork_Parent)(void);
+    void (*PyOS_AfterFork_Child)(void);
 } py;
 
 #define API(name) {#name, (void (**)(void))&py.name}
@@ -100,35 +119,53 @@ static const struct { const char *name; void (**slot)(void); } API_TABLE[] = {
     API(PyBytes_FromStringAndSize), API(PyBytes_AsStringAndSize), API(PyMemoryView_FromMemory),
     API(PyList_Size), API(PyList_GetItem), API(PyList_SetSlice), API(PyErr_Occurred), API(PyErr_Fetch),
     API(PyErr_NormalizeException), API(PyException_SetTraceback), API(PyErr_Clear), API(PyThreadState_Clear),
-    API(PyThreadState_Delete), API(Py_IncRef), API(Py_DecRef),
+    API(PyThreadState_Delete), API(Py_IncRef), API(Py_DecRef), API(PyLong_FromVoidPtr), API(PyLong_AsVoidPtr),
+#ifndef _WIN32  /* Windows has no fork, and its python3.dll does not export Python's fork hooks */
+    API(PyOS_BeforeFork), API(PyOS_AfterFork_Parent), API(PyOS_AfterFork_Child),
+#endif
 };
 #define N_API (sizeof API_TABLE / sizeof API_TABLE[0])
 
-/* the module-level helpers, run in the embedded interpreter (see load_python) */
+/* The runtime's helpers in the interpreter: one module per interpreter, made by the first copy of this
+ * library that loads (any FMU), and found in sys.modules by every later one, so that a library loaded
+ * again after dlclose adds nothing. `finalized` is the address of a byte in C memory that the module's
+ * atexit handler sets to 1 when the interpreter is finalized (see load_python). */
 static const char BOOTSTRAP[] =
-    "import importlib, importlib.util, sys, traceback\n"
-    "def load(package, directory, module, name):\n"
-    "    if package not in sys.modules:\n"
-    "        spec = importlib.util.spec_from_file_location(\n"
-    "            package, directory + '/__init__.py', submodule_search_locations=[directory])\n"
-    "        if spec is None:\n"
-    "            raise ImportError(f'no Python package {package} in {directory}')\n"
-    "        mod = importlib.util.module_from_spec(spec)\n"
-    "        sys.modules[package] = mod\n"
-    "        try:\n"
-    "            spec.loader.exec_module(mod)\n"
-    "        except BaseException:\n"
-    "            del sys.modules[package]\n"
-    "            raise\n"
-    "    return getattr(importlib.import_module(package + '.' + module), name)\n"
-    "def describe(exc):\n"
-    "    if getattr(exc, 'fmi_expected', False):\n"
-    "        return str(exc)\n"
-    "    return ''.join(traceback.format_exception(type(exc), exc, exc.__traceback__)).rstrip()\n";
+    "import sys\n"
+    "runtime = sys.modules.get('_grindfmu_runtime_1')\n"
+    "if runtime is None:\n"
+    "    import atexit, importlib, importlib.util, traceback, types\n"
+    "    runtime = types.ModuleType('_grindfmu_runtime_1', \"grindfmu's embedded-Python runtime, for every FMU\")\n"
+    "    def load(package, directory, module, name):\n"
+    "        if package not in sys.modules:\n"
+    "            spec = importlib.util.spec_from_file_location(\n"
+    "                package, directory + '/__init__.py', submodule_search_locations=[directory])\n"
+    "            if spec is None:\n"
+    "                raise ImportError(f'no Python package {package} in {directory}')\n"
+    "            mod = importlib.util.module_from_spec(spec)\n"
+    "            sys.modules[package] = mod\n"
+    "            try:\n"
+    "                spec.loader.exec_module(mod)\n"
+    "            except BaseException:\n"
+    "                del sys.modules[package]\n"
+    "                raise\n"
+    "        return getattr(importlib.import_module(package + '.' + module), name)\n"
+    "    def describe(exc):\n"
+    "        if getattr(exc, 'fmi_expected', False):\n"
+    "            return str(exc)\n"
+    "        return ''.join(traceback.format_exception(type(exc), exc, exc.__traceback__)).rstrip()\n"
+    "    def watch(view, address):\n"
+    "        runtime.finalized = address\n"
+    "        atexit.register(view.__setitem__, 0, 1)\n"
+    "    runtime.load, runtime.describe, runtime.watch, runtime.finalized = load, describe, watch, None\n"
+    "    sys.modules['_grindfmu_runtime_1'] = runtime\n";
 
 static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
 static int python_ready;             /* py is resolved and the interpreter initialized */
+static int own_interpreter;          /* this library initialized it (the host has no Python of its own) */
 static PyObject *boot_load, *boot_describe;
+/* the byte the interpreter sets at its exit (never freed: the interpreter may outlive this library) */
+static volatile unsigned char *finalized;
 static pthread_key_t thread_key;     /* the thread state this library made for a host thread */
 static int thread_key_made;
 /* thread states of host threads that have exited, deleted at the next entry (with the GIL) */
@@ -181,21 +218,253 @@ static void thread_exit(void *state) {
     pthread_mutex_unlock(&graveyard_lock);
 }
 
-/* the library is unloaded: no thread may call thread_exit in it any more (the states stay valid) */
+#ifdef __GLIBC__
+extern void *__dso_handle;
+extern void __cxa_finalize(void *dso) __attribute__((weak));
+#endif
+
+/* the library is unloaded: no thread may call thread_exit in it any more (the states stay valid), and no
+ * fork may call its fork hooks (register_fork_hooks) */
 __attribute__((destructor)) static void unload(void) {
     if (thread_key_made) pthread_key_delete(thread_key);
     thread_key_made = 0;
+#ifdef __GLIBC__
+    if (__cxa_finalize != NULL) __cxa_finalize(__dso_handle);
+#endif
 }
+
+/* whether the interpreter an instance was made in has been finalized (the host's Py_FinalizeEx, or the
+ * exit of a Python host): then nothing may enter it any more. No Python call: safe at any time. */
+static int interpreter_gone(volatile unsigned char *cell) {
+    return !py.Py_IsInitialized() || (cell != NULL && *cell != 0);
+}
+
+/* fork(). In a host without Python of its own (this library initialized the interpreter), the forking
+ * thread takes the GIL and Python's fork hooks run around the fork, as os.fork() does, so the child's
+ * interpreter is whole even if another host thread was inside it. In any host, the child forgets the
+ * thread states of exited threads: the interpreter deletes every other thread's state in a child. */
+#ifndef _WIN32
+static __thread Gil fork_gil;
+static __thread int fork_entered;
+
+static void before_fork(void) {
+    fork_entered = own_interpreter && python_ready && !interpreter_gone(finalized);
+    if (fork_entered) {
+        pthread_mutex_lock(&load_lock);
+        enter(&fork_gil);
+        py.PyOS_BeforeFork();
+    }
+    pthread_mutex_lock(&graveyard_lock);
+}
+
+static void after_fork_in_parent(void) {
+    pthread_mutex_unlock(&graveyard_lock);
+    if (!fork_entered) return;
+    py.PyOS_AfterFork_Parent();
+    leave(&fork_gil);
+    pthread_mutex_unlock(&load_lock);
+}
+
+static void after_fork_in_child(void) {
+    graveyard_count = 0;
+    pthread_mutex_unlock(&graveyard_lock);
+    if (!fork_entered) return;
+    py.PyOS_AfterFork_Child();
+    leave(&fork_gil);
+    pthread_mutex_unlock(&load_lock);
+}
+
+/* The hooks must go when the host unloads this library (fmpy's freeLibrary, a host that reloads an
+ * FMU), or the host's next fork() calls into unmapped memory. glibc forgets the hooks registered with a
+ * library's __dso_handle when __cxa_finalize(that handle) runs. gcc's pthread_atfork (libc_nonshared.a)
+ * passes the handle and gcc's start files call __cxa_finalize at dlclose; a zig cc build does neither
+ * (it links libc.so's pthread_atfork), so this library names its handle here and unload() finalizes
+ * it (a second call does nothing). Other C libraries cannot unregister them: there the library stays
+ * mapped for the life of the process. */
+#ifdef __GLIBC__
+extern int __register_atfork(void (*)(void), void (*)(void), void (*)(void), void *dso);
+static void register_fork_hooks(void) {
+    __register_atfork(before_fork, after_fork_in_parent, after_fork_in_child, __dso_handle);
+}
+#else
+static void register_fork_hooks(void) {
+    Dl_info self;
+    if (dladdr((void *)register_fork_hooks, &self) && self.dli_fname != NULL)
+        dlopen(self.dli_fname, RTLD_NOW | RTLD_NODELETE);  /* never unloaded: the hooks stay valid */
+    pthread_atfork(before_fork, after_fork_in_parent, after_fork_in_child);
+}
+#endif
+#endif
 
 /* ======================================================================= finding Python */
 
 static void decref(PyObject *o) { if (o != NULL) py.Py_DecRef(o); }
 
+static int is_file(const char *path) { return access(path, R_OK) == 0; }
+
+/* The platform's loader: open_library (a path, or a name found the platform's way), library_symbol,
+ * host_library (a Python library the host process has already), library_file (the file a function
+ * was loaded from), set_variable and unset_variable (the environment Py_InitializeEx reads), and
+ * system_libraries (the platform's own places of Python 3.14 down to 3.10, newest first). */
+#define SYSTEM_LIBRARIES 24          /* at most this many places of system_libraries */
+#define NAME_LENGTH 600
+typedef char LibraryName[NAME_LENGTH];
+
+#ifdef _WIN32
+#define SEPARATORS "\\/"
+#define LIBRARY_HINT "a python3.dll (python -c \"import sys; print(sys.base_prefix + '\\\\python3.dll')\")"
+
+/* A path is loaded with what it needs found beside it first (LOAD_WITH_ALTERED_SEARCH_PATH, which takes
+ * a full path with backslashes). python3.dll forwards its functions to python3X.dll, which Windows looks
+ * for on the search path of the process only, so the python3X.dll beside it is loaded first. */
+static void *open_library(const char *name) {
+    char path[NAME_LENGTH];
+    char *file = NULL;
+    DWORD n;
+    if (strpbrk(name, SEPARATORS) == NULL) return (void *)LoadLibraryA(name);
+    n = GetFullPathNameA(name, sizeof path, path, &file);
+    if (n == 0 || n >= sizeof path - 16 || file == NULL) return NULL;
+    if (_stricmp(file, "python3.dll") == 0) {
+        int minor;
+        for (minor = 14; minor >= 10; minor--) {
+            snprintf(file, sizeof path - (size_t)(file - path), "python3%d.dll", minor);
+            if (is_file(path) && LoadLibraryExA(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH) != NULL) break;
+        }
+        snprintf(file, sizeof path - (size_t)(file - path), "%s", "python3.dll");
+    }
+    return (void *)LoadLibraryExA(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
+}
+
+static void *take_library(const char *name, void *handle) { (void)name; return handle; }  /* no global scope */
+
+static void *library_symbol(void *handle, const char *name) {
+    void *p;
+    FARPROC f = GetProcAddress((HMODULE)handle, name);
+    memcpy(&p, &f, sizeof p);
+    return p;
+}
+
+/* python3.dll, or python3X.dll of a host that embeds Python without the stable ABI */
+static int host_library(void **handle) {
+    char name[32];
+    int minor;
+    HMODULE module = GetModuleHandleA("python3.dll");
+    for (minor = 14; module == NULL && minor >= 10; minor--) {
+        snprintf(name, sizeof name, "python3%d.dll", minor);
+        module = GetModuleHandleA(name);
+    }
+    *handle = (void *)module;
+    return module != NULL;
+}
+
+static int library_file(void *function, char *out, size_t size) {
+    HMODULE module;
+    DWORD n;
+    if (!GetModuleHandleExA(GET_MODULE_HANDLE_EX_FLAG_FROM_ADDRESS | GET_MODULE_HANDLE_EX_FLAG_UNCHANGED_REFCOUNT,
+                            (LPCSTR)function, &module))
+        return 0;
+    n = GetModuleFileNameA(module, out, (DWORD)size);
+    return n > 0 && n < size;
+}
+
+/* the C runtime's copy of the environment (getenv, Python's) and the process's */
+static void set_variable(const char *name, const char *value) {
+    _putenv_s(name, value);
+    SetEnvironmentVariableA(name, value);
+}
+
+static void unset_variable(const char *name) {
+    _putenv_s(name, "");
+    SetEnvironmentVariableA(name, NULL);
+}
+
+/* PEP 514: InstallPath of Software\Python\PythonCore\3.X, for the user, then the machine; then PATH */
+static int system_libraries(LibraryName *names, int capacity, const char **note) {
+    static const HKEY roots[2] = {HKEY_CURRENT_USER, HKEY_LOCAL_MACHINE};
+    int n = 0, r, minor;
+    for (r = 0; r < 2; r++) {
+        for (minor = 14; minor >= 10 && n < capacity - 1; minor--) {
+            char key[80], folder[MAX_PATH];
+            DWORD bytes = sizeof folder;
+            size_t length;
+            snprintf(key, sizeof key, "Software\\Python\\PythonCore\\3.%d\\InstallPath", minor);
+            if (RegGetValueA(roots[r], key, NULL, RRF_RT_REG_SZ, NULL, folder, &bytes) != ERROR_SUCCESS) continue;
+            length = strlen(folder);
+            while (length > 0 && strchr(SEPARATORS, folder[length - 1]) != NULL) folder[--length] = '\0';
+            snprintf(names[n++], NAME_LENGTH, "%s\\python3.dll", folder);
+        }
+    }
+    if (n == 0) *note = "the registry has no Software\\Python\\PythonCore\\3.10 to 3.14 in HKEY_CURRENT_USER or "
+                        "HKEY_LOCAL_MACHINE (PEP 514)";
+    snprintf(names[n++], NAME_LENGTH, "%s", "python3.dll");   /* the DLL search order, PATH last */
+    return n;
+}
+#else
+#define SEPARATORS "/"
+
+/* local until it is taken: a refused library in the global scope would interpose its Py* symbols */
+static void *open_library(const char *name) { return dlopen(name, RTLD_NOW | RTLD_LOCAL); }
+
+/* the library taken, into the global scope: extension modules resolve their Py* symbols there */
+static void *take_library(const char *name, void *handle) {
+    void *global = dlopen(name, RTLD_NOW | RTLD_NOLOAD | RTLD_GLOBAL);
+    return global != NULL ? global : handle;
+}
+
+static void *library_symbol(void *handle, const char *name) { return dlsym(handle, name); }
+
+static int host_library(void **handle) {
+    *handle = RTLD_DEFAULT;
+    return dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL;
+}
+
+static int library_file(void *function, char *out, size_t size) {
+    Dl_info info;
+    if (!dladdr(function, &info) || info.dli_fname == NULL) return 0;
+    snprintf(out, size, "%s", info.dli_fname);
+    return 1;
+}
+
+static void set_variable(const char *name, const char *value) { setenv(name, value, 1); }
+
+static void unset_variable(const char *name) { unsetenv(name); }
+
+#ifdef __APPLE__
+#define LIBRARY_HINT "a libpython3.X.dylib (python3 -c \"import sys; print(sys.base_prefix)\" names the prefix; " \
+    "the library is lib/libpython3.X.dylib under it, or Python for a framework build)"
+
+/* libpython3.X.dylib by name (dyld's search, DYLD_LIBRARY_PATH first), then the frameworks of
+ * python.org's installer and of Homebrew (Apple silicon, then Intel) */
+static int system_libraries(LibraryName *names, int capacity, const char **note) {
+    static const char *const places[4] = {
+        "libpython3.%d.dylib", "/Library/Frameworks/Python.framework/Versions/3.%d/Python",
+        "/opt/homebrew/opt/python@3.%1$d/Frameworks/Python.framework/Versions/3.%1$d/Python",
+        "/usr/local/opt/python@3.%1$d/Frameworks/Python.framework/Versions/3.%1$d/Python"};
+    int n = 0, minor, k;
+    (void)note;
+    for (minor = 14; minor >= 10; minor--)
+        for (k = 0; k < 4 && n < capacity; k++) snprintf(names[n++], NAME_LENGTH, places[k], minor);
+    return n;
+}
+#else
+#define LIBRARY_HINT "a libpython3.X.so (python3 -c \"import sysconfig as s; print(s.get_config_var('LIBDIR') " \
+    "+ '/' + s.get_config_var('INSTSONAME'))\")"
+
+/* libpython3.X.so.1.0 by name: the dynamic loader's search (LD_LIBRARY_PATH, the ld.so cache) */
+static int system_libraries(LibraryName *names, int capacity, const char **note) {
+    int n = 0, minor;
+    (void)note;
+    for (minor = 14; minor >= 10 && n < capacity; minor--) snprintf(names[n++], NAME_LENGTH, "libpython3.%d.so.1.0", minor);
+    return n;
+}
+#endif
+#endif
+
 /* resolve every function of the table in handle; NULL, or the name of the first missing one */
 static const char *resolve(void *handle) {
     size_t k;
     for (k = 0; k < N_API; k++) {
-        void *p = dlsym(handle, API_TABLE[k].name);
+        void *p = library_symbol(handle, API_TABLE[k].name);
         if (p == NULL) return API_TABLE[k].name;
         memcpy(API_TABLE[k].slot, &p, sizeof p);
     }
@@ -209,17 +478,28 @@ static int version_of(const char *text) {
     return major * 100 + minor;
 }
 
-static int is_file(const char *path) { return access(path, R_OK) == 0; }
+/* whether the standard library of Python `version` is under the prefix `home` (probe: the file looked for).
+ * POSIX: lib/pythonX.Y/os.py. Windows: Lib\os.py, or the zipped library pythonXY.zip of an embeddable
+ * distribution. */
+static int has_stdlib(const char *home, int version, char *probe, size_t size) {
+#ifdef _WIN32
+    snprintf(probe, size, "%s\\python%d%d.zip", home, version / 100, version % 100);
+    if (is_file(probe)) return 1;
+    snprintf(probe, size, "%s\\Lib\\os.py", home);
+#else
+    snprintf(probe, size, "%s/lib/python%d.%d/os.py", home, version / 100, version % 100);
+#endif
+    return is_file(probe);
+}
 
-/* the home (prefix) of a libpython: the nearest parent folder with lib/pythonX.Y/os.py */
+/* the home (prefix) of a Python library: the nearest parent folder with its standard library */
 static int home_of_library(const char *library, int version, char *home, size_t size) {
     char path[4096], probe[4200];
     char *slash;
     snprintf(path, sizeof path, "%s", library);
-    while ((slash = strrchr(path, '/')) != NULL) {
+    while ((slash = strrchr(path, SEPARATORS[0])) != NULL || (slash = strrchr(path, '/')) != NULL) {
         *slash = '\0';
-        snprintf(probe, sizeof probe, "%s/lib/python%d.%d/os.py", path[0] ? path : "", version / 100, version % 100);
-        if (is_file(probe)) {
+        if (has_stdlib(path, version, probe, sizeof probe)) {
             snprintf(home, size, "%s", path[0] ? path : "/");
             return 1;
         }
@@ -257,41 +537,90 @@ static void initialize(const char *home) {
     for (k = 0; k < 2; k++) {
         const char *old = getenv(names[k]);
         saved[k] = old != NULL ? strdup(old) : NULL;
-        if (old == NULL && values[k][0] != '\0') setenv(names[k], values[k], 1);
+        if (old == NULL && values[k][0] != '\0') set_variable(names[k], values[k]);
     }
     py.Py_InitializeEx(0);           /* 0: the host's signal handlers stay */
     for (k = 0; k < 2; k++) {
-        if (saved[k] != NULL) { setenv(names[k], saved[k], 1); free(saved[k]); }
-        else unsetenv(names[k]);
+        if (saved[k] != NULL) { set_variable(names[k], saved[k]); free(saved[k]); }
+        else unset_variable(names[k]);
     }
     py.PyEval_SaveThread();          /* this thread keeps its thread state and releases the GIL */
+}
+
+/* finalized = the byte the runtime module's atexit handler sets: the module's, or a new one; 0, or 1 with
+ * the Python error set. The caller holds the GIL. */
+static int watch_finalization(PyObject *runtime) {
+    PyObject *address = py.PyObject_GetAttrString(runtime, "finalized"), *view, *result = NULL;
+    unsigned char *cell;
+    if (address == NULL) return 1;
+    cell = (unsigned char *)py.PyLong_AsVoidPtr(address);   /* NULL for None: no byte yet */
+    py.PyErr_Clear();
+    decref(address);
+    if (cell != NULL) {
+        finalized = cell;
+        return 0;
+    }
+    cell = (unsigned char *)calloc(1, 1);
+    if (cell == NULL) return 1;
+    view = py.PyMemoryView_FromMemory((char *)cell, 1, PYBUF_WRITE);
+    address = py.PyLong_FromVoidPtr(cell);
+    if (view != NULL && address != NULL) {
+        PyObject *watch = py.PyObject_GetAttrString(runtime, "watch"), *args = py.PyTuple_New(2);
+        if (watch != NULL && args != NULL) {
+            py.PyTuple_SetItem(args, 0, view);
+            py.PyTuple_SetItem(args, 1, address);
+            view = address = NULL;   /* the tuple has them */
+            result = py.PyObject_CallObject(watch, args);
+        }
+        decref(args);
+        decref(watch);
+    }
+    decref(view);
+    decref(address);
+    if (result == NULL) {
+        free(cell);
+        return 1;
+    }
+    decref(result);
+    finalized = cell;
+    return 0;
 }
 
 /* make py usable: the host's interpreter, or a libpython found and initialized here; 0 or 1 (logged) */
 static int load_python(ModelInstance *comp, const char *resources) {
     char tried[3000] = "", library[4096], home[4096], env_home[4096];
-    const char *candidates[8], *missing;
-    char names[5][32];
-    void *handle = NULL;
+    const char *candidates[SYSTEM_LIBRARIES + 2], *missing, *note = NULL;
+    LibraryName names[SYSTEM_LIBRARIES];
+    void *handle = NULL, *host;
     int n = 0, k, version = 0, from_host = 0;
     Gil g;
-    PyObject *code = NULL, *globals = NULL, *result = NULL;
+    PyObject *code = NULL, *globals = NULL, *result = NULL, *runtime;
 
     pthread_mutex_lock(&load_lock);
+    if (python_ready && interpreter_gone(finalized)) {
+        if (!py.Py_IsInitialized()) {
+            pthread_mutex_unlock(&load_lock);
+            fw_report_error(comp, "%s cannot be instantiated: the Python interpreter of this process has been "
+                            "finalized", MODEL_NAME);
+            return 1;
+        }
+        python_ready = 0;    /* the host initialized a new interpreter: bootstrap in it (the old one's objects are gone) */
+        finalized = NULL;
+    }
     if (python_ready) { pthread_mutex_unlock(&load_lock); return 0; }
-    missing = dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL ? resolve(RTLD_DEFAULT) : "Py_IsInitialized";
+    missing = host_library(&host) ? resolve(host) : "Py_IsInitialized";
     if (missing == NULL && py.Py_IsInitialized()) {
         from_host = 1;
     } else {
         recorded(resources, "library", library, sizeof library);
         if (getenv("GRINDFMU_PYTHON_LIBRARY") != NULL) candidates[n++] = getenv("GRINDFMU_PYTHON_LIBRARY");
         if (library[0] != '\0') candidates[n++] = library;
-        for (k = 0; k < 5; k++) {
-            snprintf(names[k], sizeof names[k], "libpython3.%d.so.1.0", 14 - k);
-            candidates[n++] = names[k];
+        {
+            int found = system_libraries(names, SYSTEM_LIBRARIES, &note);
+            for (k = 0; k < found; k++) candidates[n++] = names[k];
         }
         for (k = 0; k < n && handle == NULL; k++) {
-            handle = dlopen(candidates[k], RTLD_NOW | RTLD_GLOBAL);
+            handle = open_library(candidates[k]);
             if (handle == NULL) {
                 fw_append(tried, sizeof tried, "%s (%s)", candidates[k], "not found");
                 continue;
@@ -299,31 +628,32 @@ static int load_python(ModelInstance *comp, const char *resources) {
             missing = resolve(handle);
             version = version_of(missing == NULL ? py.Py_GetVersion() : NULL);
             if (missing != NULL || version < 310) {
-                fw_append(tried, sizeof tried, "%s (%s)", candidates[k],
-                          missing != NULL ? "not a CPython library" : "older than Python 3.10");
+                fw_append(tried, sizeof tried, "%s (%s%s)", candidates[k],
+                          missing != NULL ? "not a CPython library: no " : "older than Python 3.10",
+                          missing != NULL ? missing : "");
                 handle = NULL;   /* never dlclose a libpython: its atexit handlers may be registered */
+            } else {
+                handle = take_library(candidates[k], handle);
             }
         }
         if (handle == NULL) {
             fw_report_error(comp, "%s cannot be instantiated: no Python 3.10 or newer shared library was found "
-                            "in this process or on this machine; tried: %s. Set GRINDFMU_PYTHON_LIBRARY to the path "
-                            "of a libpython3.X.so (python3 -c \"import sysconfig as s; print(s.get_config_var('LIBDIR') "
-                            "+ '/' + s.get_config_var('INSTSONAME'))\")", MODEL_NAME, tried);
+                            "in this process or on this machine; tried: %s%s%s. Set GRINDFMU_PYTHON_LIBRARY to the "
+                            "path of " LIBRARY_HINT, MODEL_NAME, tried, note != NULL ? "; " : "", note != NULL ? note : "");
             pthread_mutex_unlock(&load_lock);
             return 1;
         }
         if (!py.Py_IsInitialized()) {
-            Dl_info info;
+            char file[4096];
             const char *user_home = getenv("PYTHONHOME");
             home[0] = '\0';
             recorded(resources, "home", env_home, sizeof env_home);
             if (user_home != NULL) snprintf(home, sizeof home, "%s", user_home);
             else if (k - 1 < n && candidates[k - 1] == library && env_home[0] != '\0')
                 snprintf(home, sizeof home, "%s", env_home);
-            else if (dladdr((void *)py.Py_IsInitialized, &info) && info.dli_fname != NULL)
-                home_of_library(info.dli_fname, version, home, sizeof home);
-            snprintf(env_home, sizeof env_home, "%s/lib/python%d.%d/os.py", home, version / 100, version % 100);
-            if (home[0] == '\0' || !is_file(env_home)) {
+            else if (library_file((void *)py.Py_IsInitialized, file, sizeof file))
+                home_of_library(file, version, home, sizeof home);
+            if (home[0] == '\0' || !has_stdlib(home, version, env_home, sizeof env_home)) {
                 fw_report_error(comp, "%s cannot be instantiated: the standard library of Python %d.%d (%s) is not "
                                 "where it should be (%s); set PYTHONHOME to that Python's prefix",
                                 MODEL_NAME, version / 100, version % 100, candidates[k - 1],
@@ -332,23 +662,27 @@ static int load_python(ModelInstance *comp, const char *resources) {
                 return 1;
             }
             initialize(home);
+            own_interpreter = 1;
         }
     }
-    if (!thread_key_made) thread_key_made = pthread_key_create(&thread_key, thread_exit) == 0;
+    if (!thread_key_made) {
+        thread_key_made = pthread_key_create(&thread_key, thread_exit) == 0;
+#ifndef _WIN32
+        register_fork_hooks();  /* once per load of this library */
+#endif
+    }
     enter(&g);
     code = py.Py_CompileString(BOOTSTRAP, "<grindfmu runtime>", PY_FILE_INPUT);
     globals = code != NULL ? py.PyDict_New() : NULL;
     if (globals != NULL && py.PyDict_SetItemString(globals, "__builtins__", py.PyEval_GetBuiltins()) == 0)
         result = py.PyEval_EvalCode(code, globals, globals);
-    if (result != NULL) {
-        boot_load = py.PyDict_GetItemString(globals, "load");
-        boot_describe = py.PyDict_GetItemString(globals, "describe");
-        py.Py_IncRef(boot_load);
-        py.Py_IncRef(boot_describe);
-        python_ready = 1;
-    } else {
-        py.PyErr_Clear();
+    runtime = result != NULL ? py.PyDict_GetItemString(globals, "runtime") : NULL;
+    if (runtime != NULL && watch_finalization(runtime) == 0) {
+        boot_load = py.PyObject_GetAttrString(runtime, "load");
+        boot_describe = py.PyObject_GetAttrString(runtime, "describe");
+        python_ready = boot_load != NULL && boot_describe != NULL;
     }
+    if (!python_ready) py.PyErr_Clear();
     decref(result);
     decref(globals);
     decref(code);
@@ -364,12 +698,16 @@ static int load_python(ModelInstance *comp, const char *resources) {
 
 /* ======================================================================= the instance */
 
+#define FINALIZED "the Python interpreter of this process has been finalized, so this instance cannot run any more " \
+                  "(only Terminate and FreeInstance still work)"
+
 typedef struct {
     PyObject *slave;                 /* the slave object */
     PyObject *do_step;               /* its bound do_step, called without arguments */
     PyObject *messages;              /* its list of (status, text), drained after every call */
     PyObject *states[MAX_FMU_STATES];  /* the model-state bytes beside each pool slot */
     double call[2];                  /* t and h of the running doStep (slave.call) */
+    volatile unsigned char *finalized; /* the byte of the interpreter the slave lives in */
 } Backend;
 
 /* log the pending Python exception as "<prefix>: <description>" into out (and clear it) */
@@ -458,6 +796,7 @@ FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resources) {
         return 1;
     }
     snprintf(package_dir, sizeof package_dir, "%s/%s", resources, PY_PACKAGE);
+    b->finalized = finalized;
     enter(&g);
     args = py.PyTuple_New(4);
     if (args != NULL) {
@@ -510,12 +849,22 @@ FW_INTERNAL int model_instantiate(ModelInstance *comp, const char *resources) {
     return 0;
 }
 
+FW_INTERNAL const char *model_unavailable(ModelInstance *comp) {
+    Backend *b = (Backend *)comp->backend;
+    return b != NULL && interpreter_gone(b->finalized) ? FINALIZED : NULL;
+}
+
 FW_INTERNAL int model_free(ModelInstance *comp) {
     Backend *b = (Backend *)comp->backend;
     char why[MESSAGE_LENGTH];
     PyObject *result;
     Gil g;
     if (b == NULL) return 0;
+    if (interpreter_gone(b->finalized)) {   /* what Python owned went with it; release what C owns */
+        comp->backend = NULL;
+        free(b);
+        return 0;
+    }
     enter(&g);
     result = call_slave(b, "close", NULL, why, sizeof why);  /* releases the memoryviews on this instance */
     drain(comp, b, 0);

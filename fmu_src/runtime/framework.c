@@ -12,6 +12,7 @@
  */
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -208,23 +209,44 @@ FW_INTERNAL void fw_apply_group(ModelInstance *comp, int group) {
     }
 }
 
-FW_INTERNAL int fw_refuse_step(const ModelInstance *comp, double step_size, char *why, size_t size) {
+/* 1 with "<causality> <name> = <value> is not finite" in why if one of the n variables vrs[k] (VARIABLES[k]
+ * if vrs is NULL) that is a Real of this causality is NaN or +-inf, else 0 */
+static int non_finite(const ModelInstance *comp, Causality causality, const unsigned *vrs, int n, char *why,
+                      size_t size) {
     char a[REPR_LENGTH];
     int k;
-    if (!(step_size > 0.0 && step_size < HUGE_VAL)) {
-        snprintf(why, size, "communication step %s s must be positive and finite", fw_repr(step_size, a));
-        return 1;
-    }
-    for (k = 0; k < N_INPUTS; k++) {
-        const VariableInfo *v = &VARIABLES[INPUT_VRS[k]];
-        double value = comp->d.values.r[v->index];
+    for (k = 0; k < n; k++) {
+        const VariableInfo *v = &VARIABLES[vrs != NULL ? vrs[k] : (unsigned)k];
+        double value;
+        if (v->causality != causality || v->type != TYPE_REAL) continue;
+        value = comp->d.values.r[v->index];
         if (value - value != 0.0) {  /* NaN or +-inf */
-            snprintf(why, size, "input %s = %s is not finite; the outputs hold their last values",
-                     v->name, fw_repr(value, a));
+            snprintf(why, size, "%s %s = %s is not finite", CAUSALITY_NAMES[causality], v->name, fw_repr(value, a));
             return 1;
         }
     }
     return 0;
+}
+
+static int non_finite_input(const ModelInstance *comp, char *why, size_t size) {
+    return non_finite(comp, CAUSALITY_INPUT, INPUT_VRS, N_INPUTS, why, size);
+}
+
+static int non_finite_output(const ModelInstance *comp, char *why, size_t size) {
+    return non_finite(comp, CAUSALITY_OUTPUT, NULL, NUMBER_OF_VARIABLES, why, size);
+}
+
+FW_INTERNAL int fw_refuse_step(const ModelInstance *comp, double step_size, char *why, size_t size) {
+    char a[REPR_LENGTH];
+    size_t n;
+    if (!(step_size > 0.0 && step_size < HUGE_VAL)) {
+        snprintf(why, size, "communication step %s s must be positive and finite", fw_repr(step_size, a));
+        return 1;
+    }
+    if (!non_finite_input(comp, why, size)) return 0;
+    n = strlen(why);
+    snprintf(why + n, size - n, "; the outputs hold their last values");
+    return 1;
 }
 
 FW_INTERNAL void fw_warn_once(ModelInstance *comp, unsigned key, const char *format, ...) {
@@ -278,8 +300,13 @@ FW_INTERNAL ModelInstance *fw_instance(void *handle) {
 }
 
 FW_INTERNAL int fw_allowed(ModelInstance *comp, FwFunction fn, const char *function) {
-    if (comp->state & ALLOWED[fn][comp->front->version == 3]) return 1;
-    fw_log(comp, FW_ERROR, "%s is not allowed in state %s", function, state_name(comp->state));
+    const char *why;
+    if (!(comp->state & ALLOWED[fn][comp->front->version == 3])) {
+        fw_log(comp, FW_ERROR, "%s is not allowed in state %s", function, state_name(comp->state));
+        return 0;
+    }
+    if (fn == FW_TERMINATE || (why = model_unavailable(comp)) == NULL) return 1;
+    fw_log(comp, FW_ERROR, "%s: %s", function, why);
     return 0;
 }
 
@@ -426,7 +453,9 @@ FW_INTERNAL FwStatus fw_exit_initialization(ModelInstance *comp, const char *fun
     comp->d.params_changed = 0;
     comp->d.failed = 0;
     comp->d.failure[0] = '\0';
-    if (model_start(comp, why, sizeof why) != 0) {
+    /* the model starts from its inputs: a non-finite one would give non-finite outputs */
+    if (non_finite_input(comp, why, sizeof why) || model_start(comp, why, sizeof why) != 0
+        || non_finite_output(comp, why, sizeof why)) {
         comp->d.failed = 1;
         comp->d.started = 0;
         snprintf(comp->d.failure, sizeof comp->d.failure, "initialization failed: %s", why);
@@ -453,8 +482,9 @@ FW_INTERNAL FwStatus fw_reset(ModelInstance *comp, const char *function) {
 }
 
 FW_INTERNAL FwStatus fw_do_step(ModelInstance *comp, const char *function, double current_time, double step_size) {
-    char t[REPR_LENGTH], why[MESSAGE_LENGTH] = "";
+    char t[REPR_LENGTH], why[MESSAGE_LENGTH];
     FwStatus status;
+    why[0] = '\0';  /* not = "": that would clear all 4 kB on every step */
     if (comp->state & (FW_INSTANTIATED | FW_INITIALIZATION)) {
         fw_log(comp, FW_ERROR, "doStep at t = %s refused: exitInitializationMode was not called",
                fw_repr(current_time, t));
@@ -474,6 +504,12 @@ FW_INTERNAL FwStatus fw_do_step(ModelInstance *comp, const char *function, doubl
         comp->d.params_changed = 0;
     }
     status = model_do_step(comp, current_time, step_size);
+    if (status == FW_OK && non_finite_output(comp, why, sizeof why)) {  /* finite inputs beyond the model's range */
+        char message[MESSAGE_LENGTH + 64];
+        snprintf(message, sizeof message, "doStep at t = %s failed: %s", fw_repr(current_time, t), why);
+        fw_fail(comp, message);  /* safe outputs; refused until reset or setFMUstate */
+        return FW_ERROR;
+    }
     if (status == FW_OK) comp->d.time = current_time + step_size;
     return status;
 }
@@ -614,14 +650,15 @@ FW_INTERNAL FwStatus fw_set_string(ModelInstance *comp, const char *function, un
 
 /* ======================================================================= FMU states */
 
-/* index of a state of this instance's pool, or -1 */
+/* index of a state of this instance's pool, or -1: by address, so that a pointer into the middle of a state
+ * is none (a pointer difference would divide as if the offset were a whole number of states) */
 static int slot_of(const ModelInstance *comp, const void *state) {
-    const Snapshot *s = (const Snapshot *)state;
-    ptrdiff_t k;
-    if (s < comp->pool || s >= comp->pool + MAX_FMU_STATES) return -1;
-    k = s - comp->pool;
-    if ((const void *)&comp->pool[k] != state || !comp->pool_used[k]) return -1;
-    return (int)k;
+    uintptr_t address = (uintptr_t)state, first = (uintptr_t)comp->pool;
+    size_t k;
+    if (address < first || address - first >= sizeof comp->pool || (address - first) % sizeof(Snapshot) != 0)
+        return -1;
+    k = (address - first) / sizeof(Snapshot);
+    return comp->pool_used[k] ? (int)k : -1;
 }
 
 /* index of the state FMUstate of this instance's pool, or -1 after logging that it is not one */
