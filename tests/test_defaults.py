@@ -13,7 +13,6 @@ from grindfmu.build_tools.cosim.variants import plant_variant
 from grindfmu.build_tools.experiments.cases import STEP_FORCE, Case
 from grindfmu.build_tools.experiments.metrics import final_value, overshoot_pct
 from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
-from grindfmu.build_tools.export.fmus import build_all
 
 STOP, H = 2.0, 1e-3
 SETTLE_N = 0.5  #: the acceptance: the end force within this of the 40 N reference [N]
@@ -29,17 +28,10 @@ SHAPES = {
 ROBUST = ("valve_omega", "tau_fill", "tau_exh", "seal_friction", "tool_mass")
 
 
-@pytest.fixture(scope="module")
-def fmi3(tmp_path_factory):
-    """runtime -> the FMI 3.0 FMUs."""
-    return {"python": build_all(tmp_path_factory.mktemp("py3"), fmi_version=3),
-            "c": build_all(tmp_path_factory.mktemp("c3"), runtime="c", fmi_version=3)}
-
-
 @pytest.fixture
-def every_fmu(request, fmus, c_fmus, fmi3):
+def every_fmu(request, fmus, c_fmus, fmus3, c_fmus3):
     runtime, version = request.param
-    return {2: {"python": fmus, "c": c_fmus}, 3: fmi3}[version][runtime]
+    return {2: {"python": fmus, "c": c_fmus}, 3: {"python": fmus3, "c": c_fmus3}}[version][runtime]
 
 
 def loop_run(fmus, at_init: float, reference, stop: float = STOP) -> dict:

@@ -261,7 +261,7 @@ def test_the_findings_are_what_the_cases_give_now_at_the_precision_they_are_stat
     )
     shipped = json.loads(gen.FINDINGS.read_text(encoding="utf-8"))
     cited = {"psmc", "pid", "pd", "psmc + trim", "psmc + noise", "psmc + trim + noise", "pid + noise", "pd + noise",
-             "psmc no angle", "variant 0", "variant 0 + trim",  # the variants 1 to 7 are taken as shipped
+             "psmc no angle", "variant 0", "variant 0 + trim",  # the variants 1 to 7: the next test
              "classic_psmc"}  # the model page's figures of the classic PSMC
     settings = SimulationSettings(engine="python")
     plants = [plant_variant(0, spread=ROBUST_SPREAD, properties=ROBUST_PROPERTIES)]
@@ -271,6 +271,31 @@ def test_the_findings_are_what_the_cases_give_now_at_the_precision_they_are_stat
     for render in (gen.experiment2_findings, gen.findings_notes, gen.classic_psmc, gen.readme_step):
         assert render({**shipped, **fresh}) == render(shipped), render.__name__
     for key, metrics in fresh.items():  # every cited metric, not only the pages' choice of them
+        for name, value in metrics.items():
+            assert value == pytest.approx(shipped[key][name], rel=1e-9, abs=1e-12) if value is not None \
+                else shipped[key][name] is None, (key, name)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("k", range(1, 8))
+def test_every_plant_variant_the_findings_take_their_maxima_from_gives_the_shipped_metrics_now(k):
+    """The variants' sentence of the findings states maxima over the 8 variants (the pressure overshoot, the RMS
+    ratio, the trim's chirp error): variant 0 is rerun above, each other one here, every metric to 1e-9."""
+    from grindfmu.build_tools.cosim.variants import plant_variant
+    from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
+    from grindfmu.build_tools.report.experiments_report import (
+        ROBUST_PROPERTIES,
+        ROBUST_SPREAD,
+        experiment_jobs,
+        summary,
+    )
+    shipped = json.loads(gen.FINDINGS.read_text(encoding="utf-8"))
+    plants = [{}] * k + [plant_variant(k, spread=ROBUST_SPREAD, properties=ROBUST_PROPERTIES)]
+    jobs = [(key, kwargs) for key, kwargs in experiment_jobs(plants) if key[1].startswith(f"variant {k}")]
+    assert len(jobs) == 4
+    fresh = summary({key: run_case(kwargs.pop("case"), kwargs.pop("tracker"), SimulationSettings(engine="python"),
+                                   **kwargs) for key, kwargs in jobs})
+    for key, metrics in fresh.items():
         for name, value in metrics.items():
             assert value == pytest.approx(shipped[key][name], rel=1e-9, abs=1e-12) if value is not None \
                 else shipped[key][name] is None, (key, name)

@@ -53,7 +53,7 @@ def test_run_fmpy_master_reproduces_the_project_master(fmu_dir, loop_fmus):
 def test_run_fmpy_master_runs_the_fmi3_c_twins_as_they_are(tmp_path):
     """A prebuilt folder of either runtime and FMI version runs; FMI 3.0's doStep returns its output arguments."""
     from grindfmu.build_tools.export.fmus import build_all
-    fmus = build_all(tmp_path, runtime="c", fmi_version=3)
+    fmus = build_all(tmp_path, runtime="c", fmi_version=3, platforms="host")
     result = load("run_fmpy_master").main(show_plot=False, fmu_dir=tmp_path)
     assert abs(result["final_force_N"] - 40.0) <= 0.5
     reference = cosimulate(fmus, get_case("step").signals, 2.0, step=1e-3)

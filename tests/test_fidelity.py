@@ -53,16 +53,29 @@ def test_without_the_trim_the_psmc_holds_the_papers_5_newtons(case):
     assert metrics(case)["max_abs_force_error_N"] <= 5.0
 
 
+#: issue 11's goal for the trim's max |F error| on cases 3-4: 2.0 N without noise; 3.0 N with the sensor noise
+TRIM_GOAL_N = {False: 2.0, True: 3.0}
+CHIRP_MISSES = pytest.mark.xfail(strict=True, reason="the goal is missed on the chirp: 2.18 N with the shipped "
+                                 "planner (identified by the earlier fitter, less exact on this cylinder than the one "
+                                 "issue 11 was tuned with); the multisine reaches 1.91 N")
+
+
+#: how much the trim may add to the voltage's total variation: without and with the sensor noise
+TV_RATIO = {False: 1.5, True: 2.0}
+
+
+@pytest.mark.parametrize("noise", [False, True], ids=["clean", "noise"])
 @pytest.mark.parametrize("case", ["chirp", "multisine"])
-# issue 11 asks 2.0 N without noise; with the planner that issue 12's search identifies (which
-# generalises to other cylinders but is less exact on this one) the tuning rule reaches 2.18 N
-# on the chirp, 1.94 N on the multisine: the bound is what docs/findings.md states, not the goal
-@pytest.mark.parametrize("noise, max_error, tv_ratio", [(False, 2.25, 1.5), (True, 3.0, 2.0)])
-def test_the_force_trim_cuts_the_force_error_without_making_the_voltage_chatter(case, noise, max_error, tv_ratio):
+def test_the_force_trim_cuts_the_force_error_without_making_the_voltage_chatter(case, noise):
     off, on = metrics(case, noise=noise), metrics(case, trim=True, noise=noise)
-    assert on["max_abs_force_error_N"] <= max_error
     assert on["max_abs_force_error_N"] < 0.75 * off["max_abs_force_error_N"]
-    assert on["voltage_total_variation_V"] <= tv_ratio * off["voltage_total_variation_V"]
+    assert on["voltage_total_variation_V"] <= TV_RATIO[noise] * off["voltage_total_variation_V"]
+
+
+@pytest.mark.parametrize("case, noise", [pytest.param("chirp", False, marks=CHIRP_MISSES), ("multisine", False),
+                                         ("chirp", True), ("multisine", True)])
+def test_with_the_trim_the_force_error_is_within_the_goal(case, noise):
+    assert metrics(case, trim=True, noise=noise)["max_abs_force_error_N"] <= TRIM_GOAL_N[noise]
 
 
 def test_after_the_disturbances_the_pressure_recovers_and_with_the_trim_the_force_too():

@@ -56,7 +56,7 @@ def test_run_s_defaults_are_the_fmu_s_start_values_and_a_prebuilt_fmu_s_own(tmp_
     assert result["planner"] == "drnn_pi" and result["paper_configuration"] is False and result["tracker"] == "psmc"
     assert result["steady_state_force_error_N"] == pytest.approx(0.0, abs=0.5)  # the trim: at the reference
     prebuilt = tmp_path / "fmus"
-    build_all(prebuilt, runtime="c", fmi_version=2, options={"controller": given_planner(SHIPPED)})
+    build_all(prebuilt, runtime="c", fmi_version=2, options={"controller": given_planner(SHIPPED)}, platforms="host")
     assert main(args + ["--fmu-dir", str(prebuilt)]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["planner"] == "planner"
 
