@@ -162,7 +162,7 @@ def test_fmi3_value_references_beyond_the_last_variable_are_errors_for_every_typ
     assert s.fmu.getFloat64([n]) == [0.0]
     assert raw(s, "fmi3SetFloat64", refs(n), one, (ctypes.c_double * 1)(1.0), one) == ERROR
     assert last(s) == f"fmi3SetFloat64: the independent variable time (value reference {n}) cannot be set; ignored"
-    assert s.step() == (False, False, False, 1e-3)  # fmpy's fmi3DoStep gives the output arguments
+    assert s.call("doStep", 0.0, 1e-3) == (False, False, False, 1e-3)  # fmpy's fmi3DoStep: the output arguments
     assert s.fmu.getFloat64([n]) == [1e-3]
 
 
@@ -340,7 +340,7 @@ def test_fmi3_logging_booleans_and_fmu_states_go_through_the_fmi3_functions(runt
     assert c.call("setBoolean", [c.vr("angle_compensation")], [False]) == OK
     assert c.fmu.getBoolean([c.vr("angle_compensation")]) == [False]
     for s in (quiet, c):
-        assert s.start(pressure=1.0) == OK
+        assert s.start(pressure=1.0, paper_configuration=True) == OK  # the voltage moves at the reference's step
         s.set(force_ref=-1.0)
         assert s.step() != ERROR
     assert not [m for st, m in quiet.messages if st == WARNING]  # logging off: the clamp's warning stays in
@@ -647,7 +647,7 @@ def test_the_pool_of_fmu_states_is_bounded_and_foreign_or_freed_states_are_refus
 
 def test_fmu_state_arguments_null_or_too_small_are_errors_naming_them(runtime_fmus, slaves):
     c = make(slaves, runtime_fmus["controller"])
-    assert c.start(pressure=1.0) == OK
+    assert c.start(pressure=1.0, paper_configuration=True) == OK  # the voltage moves at the reference's step
     state = c.get_state()
     size = ctypes.c_size_t()
     assert raw(c, "fmi2SerializedFMUstateSize", state, ctypes.byref(size)) == OK
@@ -733,7 +733,8 @@ def layout(runtime_fmus, slaves):
     assert [int.from_bytes(blob[fields["flags"] + 4 * k:fields["flags"] + 4 * k + 4], "little") for k in range(3)] \
         == [1, 0, 0]
     assert blob[string:string + len(SHIPPED.name) + 1] == SHIPPED.name.encode() + b"\0"
-    assert blob[fields["active string"]] == 0  # planner_model is taken over by no parameter group: "" there
+    start = MODELS["controller"].start_values()["planner_model"]  # no parameter group takes planner_model over:
+    assert blob[fields["active string"]:fields["active string"] + len(start) + 1] == start.encode() + b"\0"
     return c, blob, fields
 
 
@@ -804,6 +805,11 @@ def test_a_state_with_the_right_checksum_and_records_but_bytes_the_back_end_refu
 
 
 # ------------------------------------------------------------------ the controller's clamps and refusals
+#: the paper's configuration on the static line: the plan follows its inputs sample by sample (no reference shaper,
+#: no trim), so a clamp shows in the first samples
+PLAIN = {"paper_configuration": True, "planner_model": ""}
+
+
 def running(slaves, path, name="c", **start):
     c = make(slaves, path, name)
     assert c.start(**{"pressure": 1.0, **start}) == OK
@@ -872,11 +878,12 @@ def test_a_non_finite_input_at_initialization_is_refused_naming_it(runtime_fmus,
 
 def test_finite_inputs_that_drive_an_output_to_nan_fail_the_step_naming_it_and_the_voltage_goes_safe(runtime_fmus,
                                                                                                         slaves):
-    c = running(slaves, runtime_fmus["controller"], force_trim_gain=20.0, force_trim_kp=0.5)
+    # the lead overflows: the planned force is inf, and the dRNN-PI's weights of both signs make inf - inf of it
+    c = running(slaves, runtime_fmus["controller"], paper_configuration=True, lead_time=1e308, lead_limit=1e308)
     run(c, 10, force_ref=40.0, pressure=1.0, force=30.0)
     state = c.get_state()
     status = OK
-    for k in range(10, 20):  # the force error overflows to inf, the trim's integral to NaN: 0 weight * inf error
+    for k in range(10, 20):
         c.set(force_ref=1.7e308, force=-1.7e308)
         status = c.step(k * H)
         if status != OK:
@@ -908,13 +915,16 @@ def test_the_initial_voltage_is_the_holding_voltage_clamped_to_the_valve_range(r
 
 
 def test_the_planned_pressure_is_clamped_to_p_min_and_p_max(runtime_fmus, slaves):
-    high = run(running(slaves, runtime_fmus["controller"], "high"), 3, force_ref=1000.0, pressure=1.0)
+    high = run(running(slaves, runtime_fmus["controller"], "high", **PLAIN), 3, force_ref=1000.0, pressure=1.0)
     assert high.get("pressure_ref") == 6.5  # (1000 N + F0 - m g) / A = 30 bar
-    capped = run(running(slaves, runtime_fmus["controller"], "capped", p_max=3.0), 3, force_ref=1000.0, pressure=1.0)
+    capped = run(running(slaves, runtime_fmus["controller"], "capped", p_max=3.0, **PLAIN), 3, force_ref=1000.0,
+                 pressure=1.0)
     assert capped.get("pressure_ref") == 3.0
-    heavy = run(running(slaves, runtime_fmus["controller"], "heavy", m_l=10.0), 3, force_ref=0.0, pressure=1.0)
+    heavy = run(running(slaves, runtime_fmus["controller"], "heavy", m_l=10.0, **PLAIN), 3, force_ref=0.0,
+                pressure=1.0)
     assert heavy.get("pressure_ref") == 0.0 and heavy.get("cylinder_force_ref") < -60.0  # below F0: negative
-    floor = run(running(slaves, runtime_fmus["controller"], "floor", p_min=2.0), 3, force_ref=0.0, pressure=2.0)
+    floor = run(running(slaves, runtime_fmus["controller"], "floor", p_min=2.0, **PLAIN), 3, force_ref=0.0,
+                pressure=2.0)
     assert floor.get("pressure_ref") == 2.0
 
 
@@ -925,11 +935,12 @@ def test_the_lead_and_the_trim_integral_are_clamped_to_their_limits(runtime_fmus
             run(c, 1, k, force_ref=force_ref, force=force)
         return c.get("cylinder_force_ref")
     for jump in ((0.0, 40.0), (40.0, 0.0)):  # 800 N of lead asked for, either way
-        five, six = (cylinder_force(f"lead{limit}", jump, lead_limit=limit) for limit in (5.0, 6.0))
+        five, six = (cylinder_force(f"lead{limit}", jump, lead_limit=limit, **PLAIN) for limit in (5.0, 6.0))
         assert six - five == pytest.approx(math.copysign(1.0, jump[1] - jump[0]), abs=1e-12)
-    no_lead = {"lead_time": 0.0, "force_filter_time": 0.0}
+    # the trim on a reference the shaper passes within a sample (no bound to speak of), the lead and filters off
+    no_lead = {"lead_time": 0.0, "force_filter_time": 0.0, "force_rate_limit": 1e12, "force_time_constant": 1e-6}
     for force, sign in ((0.0, 1.0), (80.0, -1.0)):  # a force error of 40 N either way
-        plain = cylinder_force("plain", [40.0] * 5, force, **no_lead)
+        plain = cylinder_force("plain", [40.0] * 5, force, force_trim_gain=0.0, **no_lead)
         trimmed = cylinder_force("trimmed", [40.0] * 5, force, force_trim_gain=1e6, trim_limit=3.0, **no_lead)
         assert trimmed - plain == pytest.approx(sign * 3.0, abs=1e-12)
 
