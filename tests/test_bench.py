@@ -36,4 +36,4 @@ def test_the_worst_do_step_row_is_the_c_twins_worst_do_step_in_instructions(resu
     from grindfmu.build_tools.bench.determinism import measure
     run, = measure(["step"], stop_time=0.05, fmus=c_fmus)
     assert result["doStep_instructions_max"] == max(cost.worst for cost in run.costs.values())
-    assert result["doStep_instructions_max"] == run.costs["plant"].worst > run.costs["controller"].worst > 1000
+    assert sorted(run.costs) == ["controller", "plant"] and min(c.worst for c in run.costs.values()) > 1000

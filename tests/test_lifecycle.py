@@ -26,9 +26,10 @@ OK, ERROR = 0, 3
 FINALIZED = "the Python interpreter of this process has been finalized"
 #: resident memory a host may gain over 90 more host threads after the first 10 [kB]
 THREAD_GROWTH_KB = 64
-#: ... and over 90 more dlopen cycles: each instance leaves garbage that Python's collector frees in its own
-#: time, some 100 kB after 100 cycles and at most 0.7 MB after 1000 (flat after that, measured to 4000); a
-#: library that kept its bootstrap for every load grew by 3.6 kB a cycle, 330 kB over these 90
+#: ... and over the 150 dlopen cycles after the first 100: each instance leaves garbage that Python's collector frees
+#: in its own time, and the allocator's arenas settle over the first hundred cycles (680 kB at 100, 870 kB at 400,
+#: measured); after that a cycle costs some 0.6 kB. A library that kept its bootstrap for every load grew by 3.6 kB a
+#: cycle, 540 kB over these 150
 CYCLE_GROWTH_KB = 192
 
 
@@ -148,12 +149,12 @@ def test_an_fmpy_script_that_fails_without_freeing_exits_with_its_own_error(fmus
 
 
 # ------------------------------------------------------------------ dlclose, fork, threads
-def test_100_dlclose_and_dlopen_cycles_give_the_same_results_and_do_not_leak(hosts, controller, reference):
-    result = run(hosts["native"], "cycles", controller, 100, timeout=300)
+def test_250_dlclose_and_dlopen_cycles_give_the_same_results_and_do_not_leak(hosts, controller, reference):
+    result = run(hosts["native"], "cycles", controller, 250, timeout=600)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert printed(result, "voltage") == [reference] * 100
-    (after_10,), (after_100,) = printed(result, "rss10"), printed(result, "rss")
-    assert after_100 - after_10 <= CYCLE_GROWTH_KB, (after_10, after_100)
+    assert printed(result, "voltage") == [reference] * 250
+    (after_100,), (after_250,) = printed(result, "rss100"), printed(result, "rss")
+    assert after_250 - after_100 <= CYCLE_GROWTH_KB, (after_100, after_250)
 
 
 @pytest.mark.parametrize("mode", ["fork", "fork_busy"])

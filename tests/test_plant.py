@@ -125,7 +125,9 @@ def test_default_internal_step_is_as_accurate_as_a_25us_reference_within_1mN():
     default = run_closed_loop(case.signals, case.stop_time)
     fine = run_closed_loop(case.signals, case.stop_time, plant=PneumaticPlantModel(PlantParams(internal_step=2.5e-5)))
     assert max(abs(a - b) for a, b in zip(default["force"], fine["force"])) < 1e-3
-    assert max(abs(a - b) for a, b in zip(default["pressure"], fine["pressure"])) < 1e-6
+    # the pressure to the same 1 mN, of piston force: 1 mN / A = 2.9e-5 bar
+    bound_bar = 1e-3 / PlantParams().area / 1e5
+    assert max(abs(a - b) for a, b in zip(default["pressure"], fine["pressure"])) < bound_bar
 
 
 def test_sensor_noise_generator_is_splitmix64_with_box_muller():

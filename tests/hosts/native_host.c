@@ -75,7 +75,7 @@ int main(int argc, char **argv) {
             printf("voltage %.17g\n", controller_steps(&fmu, &ports, 0, 50));
             fmu.free_instance(fmu.instance);
             if (dlclose(fmu.library) != 0) die("dlclose failed");
-            if (k == 10) printf("rss10 %ld\n", rss_kb());
+            if (k == 10 || k == 100) printf("rss%d %ld\n", k, rss_kb());
         }
         printf("rss %ld\n", rss_kb());
         return 0;
