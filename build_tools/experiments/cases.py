@@ -24,10 +24,13 @@ so the angle, its rate and its acceleration are continuous, and the motion is ir
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
+
+import numpy as np
 
 STEP_FORCE = 40.0  #: contact force of the step cases [N]
 
@@ -113,6 +116,37 @@ def tilt_angle(segments: list[tuple[float, float, float, float]]) -> Callable[[f
 
 _TILT = tilt_segments()
 
+#: the commissioning drive of case ``commission``: the identification's training signal in closed loop [s]
+COMMISSION_TIME = 40.0
+#: the contact forces the commissioning drive spans: the training signal's range mapped onto them [N]
+COMMISSION_RANGE = (5.0, 55.0)
+COMMISSION_FADE = 1.0  #: the drive's last stretch, a raised-cosine blend into the chirp's first value [s]
+COMMISSION_SEED = 0  #: the seed of the drive's training signal
+_COMMISSION_STEP = 1e-3  # the drive is tabulated on this grid and interpolated linearly
+
+
+@functools.lru_cache(maxsize=4)
+def _commission_drive(seed: int) -> tuple[float, ...]:
+    from grindfmu.build_tools.identification.recording import TRAIN_F_MAX, TRAIN_F_MIN, train_force
+    t = np.arange(0.0, COMMISSION_TIME + 0.5 * _COMMISSION_STEP, _COMMISSION_STEP)
+    lo, hi = COMMISSION_RANGE
+    drive = lo + (train_force(t, seed) - TRAIN_F_MIN) * (hi - lo) / (TRAIN_F_MAX - TRAIN_F_MIN)
+    s = np.clip((t - (COMMISSION_TIME - COMMISSION_FADE)) / COMMISSION_FADE, 0.0, 1.0)
+    blend = 0.5 * (1.0 - np.cos(np.pi * s))
+    return tuple(((1.0 - blend) * drive + blend * chirp_force(0.0)).tolist())
+
+
+def commission_force(t: float, seed: int = COMMISSION_SEED) -> float:
+    """Case ``commission``: the training signal of ``grindfmu record --signal train`` mapped onto
+    :data:`COMMISSION_RANGE` for :data:`COMMISSION_TIME`, blended over its last :data:`COMMISSION_FADE`
+    into case 3's chirp, which then runs for its 10 s from its own t = 0."""
+    if t >= COMMISSION_TIME:
+        return chirp_force(t - COMMISSION_TIME)
+    drive = _commission_drive(seed)
+    x = max(t, 0.0) / _COMMISSION_STEP
+    k = min(int(x), len(drive) - 2)
+    return drive[k] + (x - k) * (drive[k + 1] - drive[k])
+
 
 @dataclass(frozen=True)
 class Case:
@@ -134,6 +168,9 @@ class Case:
         Whether the step metrics (overshoot, rise, settling) apply.
     signals_function : callable, optional
         Replaces the signals above (a case read from a CSV file).
+    metrics_from : float
+        The metrics are those of the run from this time on, as if it started there [s]
+        (the chirp after the commissioning drive).
     """
 
     name: str
@@ -146,6 +183,7 @@ class Case:
     disturbances: tuple[tuple[float, float], ...] = ()
     is_step: bool = False
     signals_function: Callable[[float], dict[str, float]] | None = None
+    metrics_from: float = 0.0
 
     def signals(self, t: float) -> dict[str, float]:
         """The experiment inputs at time ``t``."""
@@ -164,6 +202,8 @@ CASES = {c.name: c for c in (
     Case("multisine", "Case 4: multisine + 30 N", 10.0, multisine_force),
     Case("tilt", "Case 5: 40 N held while the tool tilts 0 -> 60 -> -30 -> 45 deg (up to 90 deg/s)",
          round(_TILT[-1][1] + 0.5, 1), step_force, angle=tilt_angle(_TILT)),
+    Case("commission", f"Commissioning: {COMMISSION_TIME:g} s of the training signal in closed loop, then case 3's "
+         "chirp (metrics on the chirp)", COMMISSION_TIME + 10.0, commission_force, metrics_from=COMMISSION_TIME),
 )}
 
 

@@ -146,6 +146,16 @@ def planner_choice(planner: str | None) -> str | None:
     return str(path.resolve())
 
 
+def series_from(series: dict[str, list[float]], start: float) -> dict[str, list[float]]:
+    """The series from ``start`` [s] on, its time shifted to start at 0 (all of it for ``start = 0``)."""
+    if start <= 0.0:
+        return series
+    k = next((i for i, t in enumerate(series["time"]) if t >= start - 1e-9), len(series["time"]))
+    out = {name: list(values[k:]) for name, values in series.items()}
+    out["time"] = [t - start for t in out["time"]]
+    return out
+
+
 def check_timing(step: float, stop: float, period: float) -> int:
     """Controller samples per communication step; DataError for a step or a stop time that cannot run.
 
@@ -228,7 +238,8 @@ def run_case(case: Case | str, tracker: str | None = None, settings: SimulationS
     finally:
         if own:
             engine.close()
-    metrics = tracking_metrics(series, is_step=case.is_step, disturbances=case.disturbances)
+    metrics = tracking_metrics(series_from(series, case.metrics_from), is_step=case.is_step,
+                               disturbances=case.disturbances)
     metrics.update(sim_time_s=stop, wall_time_s=wall)
     return RunResult(case, name, series, metrics, planner=planner_label(effective["planner_model"]),
                      paper=bool(effective["paper_configuration"]), sensor_noise=bool(plant_values.get("sensor_noise")),

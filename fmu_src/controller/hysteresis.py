@@ -219,6 +219,25 @@ class HysteresisModel(_Sampled):
 
     name = "model"
     thresholds: tuple[float, ...]
+    #: the field of the rate-independent operator weights, the "PI weights"
+    pi_field = "weights"
+
+    # ------------------------------------------------------------------ the linear output layer
+    def linear_weights(self) -> list[float]:
+        """``[w0, w_1 ... w_n, bias]``: the weights the output is linear in whatever the state
+        (the PI weights are :attr:`pi_field`) [bar/N, bar/N ..., bar].
+
+        Their regressor after a :meth:`step` on ``v`` is ``[v, y_1 ... y_n, 1]`` (the input and the
+        play outputs, :attr:`v_prev` and :attr:`y`); :class:`~fmu_src.controller.adaptation.Adaptation`
+        moves them online.
+        """
+        return [self.w0, *getattr(self, self.pi_field), self.bias]
+
+    def set_linear_weights(self, weights: Sequence[float]) -> None:
+        """Set ``[w0, w_1 ... w_n, bias]`` (as :meth:`linear_weights` gives them), unchecked."""
+        self.w0 = weights[0]
+        setattr(self, self.pi_field, tuple(weights[1:-1]))
+        self.bias = weights[-1]
 
     def _init_state(self) -> None:
         self.y = [0.0] * len(self.thresholds)
@@ -486,6 +505,7 @@ class RBFPIModel(HysteresisModel):
     """
 
     name = "rbf-pi"
+    pi_field = "c"
 
     w0: float
     thresholds: Sequence[float]
@@ -603,6 +623,7 @@ class DRNNPIModel(HysteresisModel):
     """
 
     name = "drnn-pi"
+    pi_field = "b_g"
 
     w0: float
     thresholds: Sequence[float]

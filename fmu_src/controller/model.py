@@ -82,7 +82,9 @@ class GrindingControllerModel:
         float
             Valve voltage [V].
         """
-        p_ref = self.planner.step(force_ref, angle, force, pressure, self.period)
+        limits = self.tracker.params
+        p_ref = self.planner.step(force_ref, angle, force, pressure, self.period,
+                                  limits.u_min < self.voltage < limits.u_max)
         self.voltage = self.tracker.step(p_ref, pressure)
         return self.voltage
 

@@ -115,6 +115,7 @@ import math
 from dataclasses import dataclass
 
 from ..parameters import param
+from .adaptation import Adaptation
 from .hysteresis import play, static_inverse
 
 
@@ -159,6 +160,20 @@ class PlannerParams:
     force_filter_time: float = param(0.0015, "s", "time constant of each of the two low-pass stages on the "
                                      "measured force (force trim)", min=0.0, tunable=True)
     trim_limit: float = param(20.0, "N", "bound on the force trim's integral", min=0.0, tunable=True)
+    planner_adaptation: bool = param(False, None, "adapt the inverse model's linear output layer (its gain, PI "
+                                     "weights and offset) online to the measured pressure and contact force "
+                                     "(self-commissioning; off: the model as shipped)", tunable=True)
+    adaptation_gain: float = param(5.0, "1/s", "adaptation: rate of the normalized gradient step", min=0.0,
+                                   tunable=True)
+    adaptation_deadzone: float = param(0.5, "N", "adaptation: force errors below it teach nothing (noise, "
+                                       "stiction)", min=0.0, tunable=True)
+    adaptation_leakage: float = param(0.001, "1/s", "adaptation: leakage of the weights toward the shipped ones",
+                                      min=0.0, tunable=True)
+    adaptation_bound: float = param(0.5, None, "adaptation: bound on each weight's change, as a fraction of the "
+                                    "static line's gain 1/(A 1e5) (the offset's: of p_max - p_min)", min=0.0,
+                                    tunable=True)
+    adaptation_min_force: float = param(2.0, "N", "adaptation: least measured force taken as the tool in contact",
+                                        min=0.0, tunable=True)
     paper_configuration: bool = param(False, None, "the paper's exact configuration: the force reference planned "
                                       "as it comes (not shaped) and the force trim off, open loop in force")
 
@@ -235,6 +250,7 @@ class ForcePlanner:
     def __init__(self, params: PlannerParams | None = None, inverse=None):
         self.params = params if params is not None else PlannerParams()
         self.inverse = inverse if inverse is not None else static_inverse(self.params.area, self.params.f_0)
+        self.adaptation = Adaptation(self.inverse)
         self.reset()
         self.cylinder_force_ref = 0.0
         self.pressure_ref = 0.0
@@ -253,6 +269,7 @@ class ForcePlanner:
         self.started = False
         for f in self._state_fields[:-2]:
             setattr(self, f, 0.0)
+        self.adaptation.reset()
         self.inverse.restart()
 
     def start(self, angle: float, force: float, pressure: float) -> None:
@@ -268,7 +285,8 @@ class ForcePlanner:
         self.inverse.rest_at(self.cylinder_force_for(force, angle), pressure)
         self.started = True
 
-    def step(self, force_ref: float, angle: float, force: float, pressure: float, T: float) -> float:
+    def step(self, force_ref: float, angle: float, force: float, pressure: float, T: float,
+             valve_free: bool = True) -> float:
         """One planner period.
 
         Parameters
@@ -280,9 +298,11 @@ class ForcePlanner:
         force : float
             Measured contact force [N]: the start and the force trim.
         pressure : float
-            Measured pressure [bar]: the start only.
+            Measured pressure [bar]: the start and the adaptation.
         T : float
             Period [s].
+        valve_free : bool
+            The last voltage was strictly inside its limits (the adaptation learns only then).
 
         Returns
         -------
@@ -310,6 +330,8 @@ class ForcePlanner:
         c = T / (P.force_filter_time + T)
         self.error_filtered += c * (self.shaped - force - self.error_filtered)
         self.error_filtered2 += c * (self.error_filtered - self.error_filtered2)
+        if P.planner_adaptation:
+            self.adaptation.update(P, force, pressure, self.error_filtered2, valve_free, T)
         if not P.paper_configuration:
             error, band, dead = self.error_filtered2, P.force_trim_band, P.force_trim_deadband
             x = error / band
@@ -323,13 +345,14 @@ class ForcePlanner:
         self.cylinder_force_ref = (self.cylinder_force_for(self.planned, angle) + P.guide_friction * direction
                                    + self.trim)
         p = self.inverse.step(self.cylinder_force_ref)
+        self.adaptation.remember(p)
         self.pressure_ref = min(max(p, P.p_min), P.p_max)
         return self.pressure_ref
 
     def get_state(self) -> dict:
         """The complete internal state, including the inverse model's."""
         state = {f: getattr(self, f) for f in self._state_fields}
-        state.update(started=self.started, inverse=self.inverse.get_state())
+        state.update(started=self.started, inverse=self.inverse.get_state(), adaptation=self.adaptation.get_state())
         return state
 
     def set_state(self, state: dict) -> None:
@@ -338,3 +361,4 @@ class ForcePlanner:
             setattr(self, f, float(state[f]))
         self.started = bool(state["started"])
         self.inverse.set_state(state["inverse"])
+        self.adaptation.set_state(state["adaptation"])
