@@ -17,7 +17,7 @@ from pathlib import Path
 from grindfmu.build_tools.cosim.parameters import read_plant_params
 from grindfmu.build_tools.cosim.system import CONTROLLER, PLANT
 from grindfmu.build_tools.errors import DataError, GrindfmuError
-from grindfmu.build_tools.experiments.cases import CASES
+from grindfmu.build_tools.experiments.cases import RUN_CASES
 from grindfmu.build_tools.experiments.run import (
     PLANNERS,
     SENSOR_NOISE,
@@ -244,12 +244,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.sensor_noise:
         plant_values.update(SENSOR_NOISE)
     plant_values.update(set_plant)
+    if args.save_planner and args.engine != "python":
+        raise DataError("--save-planner needs --engine python: the FMUs keep the adapted weights inside their state")
     result = run_case(case, args.tracker, settings, planner=args.planner, paper=args.paper or None,
                       controller_values=controller_values, plant_values=plant_values, progress=not args.quiet)
     print(f"{result.title} ({args.engine} engine, step {args.step:g} s)")
     print(format_metrics(result.metrics))
     for path in write_run(result, args.out):
         print(f"wrote {path}")
+    if args.save_planner:
+        from grindfmu.fmu_src.controller.hysteresis import load_model
+        load_model(result.planner_model).save(args.save_planner)
+        print(f"wrote {args.save_planner}")
     if args.json:
         print(json.dumps(_json_safe(result.summary())))
     return 0
@@ -418,7 +424,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = sub.add_parser("run", help="simulate one tracking case and print its metrics")
-    run.add_argument("--case", choices=list(CASES), default="step", help="tracking case of Experiment 2")
+    run.add_argument("--case", choices=list(RUN_CASES), default="step", help="tracking case of Experiment 2, or "
+                     "commission: the commissioning drive, then the chirp (planner_adaptation)")
     run.add_argument("--input", metavar="CSV", help="experiment inputs from a CSV with a time column "
                      "(force_ref, angle, surface_offset, disturbance_force, valve_disturbance; no other column); "
                      "replaces --case")
@@ -457,6 +464,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="FMI version of the FMUs the fmu engine runs")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--json", action="store_true", help="print a JSON object on the last line")
+    run.add_argument("--save-planner", metavar="FILE", help="write the controller's inverse model at the run's "
+                     "end (adapted, with --set planner_adaptation=true) as a planner JSON that identify, run "
+                     "--planner and build --planner take (needs --engine python)")
     run.set_defaults(func=cmd_run)
 
     exp = sub.add_parser("experiments", help="run the 5 cases with every tracker (and the trim, noise, static "

@@ -299,10 +299,10 @@ def findings_notes(summary: dict[str, dict]) -> str:
 
 
 def cases_table() -> str:
-    """The cases of Experiment 2, from ``build_tools/experiments/cases.py``."""
-    from grindfmu.build_tools.experiments.cases import CASES
+    """The cases of Experiment 2 and the commissioning drive, from ``build_tools/experiments/cases.py``."""
+    from grindfmu.build_tools.experiments.cases import RUN_CASES
     lines = ["| case | what it is | stop time | disturbance windows |", "|---|---|---|---|"]
-    for c in CASES.values():
+    for c in RUN_CASES.values():
         windows = ", ".join(f"{a:g}–{b:g} s" for a, b in c.disturbances)
         lines.append(f"| `{c.name}` | {c.title.replace('->', '→').replace(' deg', '°')} | {c.stop_time:g} s | "
                      f"{windows} |")

@@ -122,6 +122,8 @@ class PythonEngine(_Context):
     def __init__(self, *, step: float = 1e-3):
         self.step = step
         self.stepping_s = 0.0
+        #: component -> the model of the last run, in its state at the run's end
+        self.models: dict[str, Any] = {}
 
     def simulate(self, signals: Signals, stop_time: float, start_values: StartValues | None = None) -> Series:
         start_values = check_start_values(start_values)
@@ -133,7 +135,13 @@ class PythonEngine(_Context):
         series = run_closed_loop(signals, stop_time, step=self.step, controller=models[CONTROLLER],
                                  plant=models[PLANT])
         self.stepping_s = time.perf_counter() - t0
+        self.models = models
         return _ordered(series)
+
+    def planner(self) -> dict:
+        """The controller's inverse model at the end of the last run, as a planner file holds it
+        (``to_dict``: with ``planner_adaptation`` on, the adapted weights)."""
+        return self.models[CONTROLLER].planner.inverse.to_dict()
 
     def start_values(self) -> dict[str, dict[str, Any]]:
         """The models' start values: their interface specs' (:meth:`fmu_src.registry.ModelEntry.start_values`)."""

@@ -119,7 +119,7 @@ _TILT = tilt_segments()
 #: the commissioning drive of case ``commission``: the identification's training signal in closed loop [s]
 COMMISSION_TIME = 40.0
 #: the contact forces the commissioning drive spans: the training signal's range mapped onto them [N]
-COMMISSION_RANGE = (5.0, 55.0)
+COMMISSION_RANGE = (10.0, 55.0)
 COMMISSION_FADE = 1.0  #: the drive's last stretch, a raised-cosine blend into the chirp's first value [s]
 COMMISSION_SEED = 0  #: the seed of the drive's training signal
 _COMMISSION_STEP = 1e-3  # the drive is tabulated on this grid and interpolated linearly
@@ -170,7 +170,7 @@ class Case:
         Replaces the signals above (a case read from a CSV file).
     metrics_from : float
         The metrics are those of the run from this time on, as if it started there [s]
-        (the chirp after the commissioning drive).
+        (the chirp after the commissioning drive); those of the whole run if it stops before.
     """
 
     name: str
@@ -202,14 +202,19 @@ CASES = {c.name: c for c in (
     Case("multisine", "Case 4: multisine + 30 N", 10.0, multisine_force),
     Case("tilt", "Case 5: 40 N held while the tool tilts 0 -> 60 -> -30 -> 45 deg (up to 90 deg/s)",
          round(_TILT[-1][1] + 0.5, 1), step_force, angle=tilt_angle(_TILT)),
-    Case("commission", f"Commissioning: {COMMISSION_TIME:g} s of the training signal in closed loop, then case 3's "
-         "chirp (metrics on the chirp)", COMMISSION_TIME + 10.0, commission_force, metrics_from=COMMISSION_TIME),
 )}
+#: the commissioning drive of a controller with ``planner_adaptation`` on (``grindfmu run --case commission``),
+#: not one of Experiment 2's cases
+COMMISSION = Case("commission", f"Commissioning: {COMMISSION_TIME:g} s of the training signal in closed loop, then "
+                  "case 3's chirp (metrics on the chirp)", COMMISSION_TIME + 10.0, commission_force,
+                  metrics_from=COMMISSION_TIME)
+#: every case ``grindfmu run --case`` takes
+RUN_CASES = {**CASES, COMMISSION.name: COMMISSION}
 
 
 def get_case(name: str) -> Case:
     """The case called ``name``; ValueError listing the choices otherwise."""
     try:
-        return CASES[name]
+        return RUN_CASES[name]
     except KeyError:
-        raise ValueError(f"unknown case {name!r}; choose one of {', '.join(CASES)}") from None
+        raise ValueError(f"unknown case {name!r}; choose one of {', '.join(RUN_CASES)}") from None

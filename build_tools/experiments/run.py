@@ -73,6 +73,8 @@ class RunResult:
     step: float = 1e-3
     parameters: dict = field(default_factory=dict)
     engine: str = "fmu"
+    #: the controller's inverse model at the run's end (``to_dict``), if the engine can give it (``python``)
+    planner_model: dict | None = None
 
     def summary(self) -> dict:
         """The JSON object of ``grindfmu run --json``."""
@@ -235,13 +237,14 @@ def run_case(case: Case | str, tracker: str | None = None, settings: SimulationS
             wall = time.perf_counter()
             series = engine.simulate(with_bar if progress else case.signals, stop, start_values)
             wall = time.perf_counter() - wall
+        planner_model = engine.planner() if hasattr(engine, "planner") else None
     finally:
         if own:
             engine.close()
-    metrics = tracking_metrics(series_from(series, case.metrics_from), is_step=case.is_step,
-                               disturbances=case.disturbances)
+    measured = series_from(series, case.metrics_from if stop > case.metrics_from else 0.0)
+    metrics = tracking_metrics(measured, is_step=case.is_step, disturbances=case.disturbances)
     metrics.update(sim_time_s=stop, wall_time_s=wall)
     return RunResult(case, name, series, metrics, planner=planner_label(effective["planner_model"]),
                      paper=bool(effective["paper_configuration"]), sensor_noise=bool(plant_values.get("sensor_noise")),
-                     step=settings.step, engine=engine.name,
+                     step=settings.step, engine=engine.name, planner_model=planner_model,
                      parameters={**(controller_values or {}), **{f"plant.{k}": v for k, v in plant_values.items()}})

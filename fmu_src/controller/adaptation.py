@@ -36,8 +36,9 @@ last voltage strictly inside ``[u_min, u_max]``) and the last plan was not clamp
 ``[p_min, p_max]``. The leakage runs on every sample the adaptation is not frozen.
 
 **Bad data freezes it.** The force measurement is invalid when it is not finite, when it
-jumps by more than :data:`FORCE_JUMP` in one sample (a step in the sensor's bias: no
-contact force on a moving tool jumps so), or when it is stuck: not changed at all while
+jumps by more than :data:`FORCE_JUMP` in one sample with the tool in contact before and after
+(a step in the sensor's bias: no contact force jumps so; the tool landing on the workpiece
+may), or when it is stuck: not changed at all while
 the measured pressure moved by more than :data:`STUCK_PRESSURE` (about 17 N on the design
 cylinder, well beyond the seal's stiction) with the tool in contact. At the first invalid sample the adaptation
 freezes until the next reset, the weights fall back to the last good ones (the snapshot
@@ -119,7 +120,7 @@ class Adaptation:
             return FAULT_NOT_FINITE
         prev = self.force_prev
         if prev == prev:  # not the first sample
-            if abs(force - prev) > FORCE_JUMP:
+            if abs(force - prev) > FORCE_JUMP and force > contact and prev > contact:  # not an impact
                 return FAULT_JUMP
             if force == prev and force > contact:  # out of contact the force is 0 whatever the pressure
                 self.pressure_moved += abs(pressure - self.pressure_prev)

@@ -1,0 +1,154 @@
+"""The planner's online adaptation (planner_adaptation): the law's guards, its bounds, its state, its faults,
+and the commissioning case."""
+import json
+import math
+
+import pytest
+
+from grindfmu.build_tools.experiments.cases import COMMISSION_TIME, get_case
+from grindfmu.build_tools.experiments.run import SimulationSettings, run_case, series_from
+from grindfmu.fmu_src.closed_loop import run_closed_loop
+from grindfmu.fmu_src.controller import adaptation as A
+from grindfmu.fmu_src.controller.hysteresis import load_model
+from grindfmu.fmu_src.controller.planner_files import SHIPPED
+from grindfmu.fmu_src.registry import MODELS
+
+T = 1e-3
+ON = {"planner_adaptation": True}
+TRIM_OFF = {"force_trim_gain": 0.0, "force_trim_kp": 0.0}
+
+
+def controller(**values):
+    return MODELS["controller"].model({**TRIM_OFF, **values})
+
+
+def drive(planner, samples, force_ref=40.0, force=lambda k: 30.0, pressure=lambda k: 2.5, valve_free=True):
+    """``samples`` planner samples at a constant reference with the given measurements."""
+    for k in range(samples):
+        planner.step(force_ref, 0.0, force(k), pressure(k), T, valve_free)
+
+
+def moved(planner):
+    a = planner.adaptation
+    return max(abs(w - w0) for w, w0 in zip(a.weights, a.shipped))
+
+
+def test_the_adaptation_is_off_by_default_and_the_shipped_weights_then_never_move():
+    assert MODELS["controller"].start_values()["planner_adaptation"] is False
+    m = controller()
+    shipped = m.planner.inverse.linear_weights()
+    drive(m.planner, 2000, force=lambda k: 20.0)  # a 20 N error the law would learn from
+    assert m.planner.inverse.linear_weights() == shipped
+
+
+def test_a_persistent_force_error_moves_the_weights_to_raise_the_plan():
+    m = controller(**ON)
+    p0 = None
+    for k in range(3000):
+        m.planner.step(40.0, 0.0, 30.0, 2.5, T, True)  # the force 10 N short of its reference
+        p0 = m.planner.pressure_ref if k == 0 else p0
+    assert m.planner.adaptation.updates > 2900
+    assert m.planner.pressure_ref > p0 + 0.05  # more pressure for the force that was lacking
+
+
+@pytest.mark.parametrize("why", ["no contact", "valve saturated", "inside the dead zone"])
+def test_uninformative_data_teaches_nothing(why):
+    m = controller(**ON, adaptation_leakage=0.0)
+    force = {"no contact": 1.0, "valve saturated": 30.0, "inside the dead zone": 39.6}[why]
+    ref = 40.0 if why != "no contact" else 5.0
+    drive(m.planner, 2000, force_ref=ref, force=lambda k: force, valve_free=why != "valve saturated")
+    assert m.planner.adaptation.updates == 0 and moved(m.planner) == 0.0
+
+
+def test_the_weights_stay_in_their_box_under_an_error_they_cannot_remove():
+    m = controller(**ON, adaptation_gain=1000.0)
+    P = m.planner.params
+    drive(m.planner, 5000, force_ref=60.0, force=lambda k: 10.0)  # 50 N short, forever
+    a = m.planner.adaptation
+    gain_bound = P.adaptation_bound / (P.area * 1e5)
+    offsets = [abs(w - w0) for w, w0 in zip(a.weights, a.shipped)]
+    assert max(offsets[:-1]) <= gain_bound * (1 + 1e-12)
+    assert offsets[-1] <= P.adaptation_bound * (P.p_max - P.p_min) * (1 + 1e-12)
+    assert max(offsets[:-1]) > 0.99 * gain_bound  # it got there (then the plan reached p_max: no more learning)
+
+
+def test_leakage_returns_the_weights_toward_the_shipped_ones():
+    m = controller(**ON, adaptation_leakage=1.0)
+    drive(m.planner, 2000, force=lambda k: 30.0)
+    before = moved(m.planner)
+    drive(m.planner, 2000, force=lambda k: 40.0)  # no error: only the leakage acts, for 2 s at 1/s
+    assert moved(m.planner) == pytest.approx(before * math.exp(-2.0), rel=0.01)
+
+
+def test_reset_restores_the_shipped_weights():
+    m = controller(**ON)
+    drive(m.planner, 2000)
+    assert moved(m.planner) > 0.0
+    m.reset()
+    assert m.planner.inverse.linear_weights() == load_model(SHIPPED).linear_weights()
+
+
+def test_the_state_round_trip_continues_the_adaptation_bit_for_bit():
+    case = get_case("commission")
+    signals = case.signals
+    m = controller(**ON)
+    run_closed_loop(signals, 3.0, controller=m, plant=MODELS["plant"].model({}))
+    state = json.loads(json.dumps(m.get_state()))  # as the Python FMU serializes it
+    a = [m.step(30.0, 2.5, 0.0, 25.0 + 0.01 * k) for k in range(500)]
+    m.set_state(state)
+    b = [m.step(30.0, 2.5, 0.0, 25.0 + 0.01 * k) for k in range(500)]
+    assert a == b
+    assert m.planner.adaptation.weights != m.planner.adaptation.shipped
+
+
+@pytest.mark.parametrize("fault", ["not finite", "jump", "stuck"])
+def test_a_bad_force_freezes_the_adaptation_on_the_last_good_weights_with_a_warning(fault):
+    m = controller(**ON)
+    planner = m.planner
+    drive(planner, 3 * A.SNAPSHOT_SAMPLES + 10, force=lambda k: 30.0 + math.sin(0.01 * k))
+    good_prev = list(planner.adaptation.good_prev)
+    assert good_prev != planner.adaptation.shipped
+    if fault == "not finite":
+        bad = {"force": lambda k: math.nan}
+    elif fault == "jump":
+        bad = {"force": lambda k: 30.0 + 25.0}  # a 25 N step in the sensor's bias
+    else:
+        bad = {"force": lambda k: 31.0, "pressure": lambda k: 2.0 + 0.01 * k}  # stuck while the pressure rises
+    drive(planner, 200, **bad)
+    a = planner.adaptation
+    assert a.fault and "frozen" in a.warning
+    assert a.weights == good_prev and planner.inverse.linear_weights() == good_prev
+    drive(planner, 500, force=lambda k: 20.0)  # good data again: still frozen until reset
+    assert a.weights == good_prev
+    m.reset()
+    assert not a.fault and a.weights == a.shipped
+
+
+def test_the_commission_case_drives_40_s_then_the_chirp_and_its_metrics_are_the_chirps():
+    case = get_case("commission")
+    assert case.stop_time == COMMISSION_TIME + 10.0 <= 60.0
+    chirp = get_case("chirp")
+    for t in (0.0, 0.3, 4.0, 9.99):
+        assert case.force_ref(COMMISSION_TIME + t) == pytest.approx(chirp.force_ref(t), rel=1e-12, abs=1e-12)
+    drive_values = [case.force_ref(0.01 * k) for k in range(int(100 * COMMISSION_TIME))]
+    assert 10.0 - 1e-9 <= min(drive_values) and max(drive_values) <= 55.0 + 1e-9
+    series = {"time": [0.0, 39.999, 40.0, 41.0], "force": [1.0, 2.0, 3.0, 4.0]}
+    assert series_from(series, COMMISSION_TIME) == {"time": [0.0, 1.0], "force": [3.0, 4.0]}
+
+
+def test_save_planner_writes_the_adapted_model_which_run_planner_accepts(tmp_path):
+    from grindfmu.build_tools.cli import main
+    out = tmp_path / "adapted.json"
+    code = main(["run", "--case", "commission", "--engine", "python", "--stop", "3", "--set", "planner_adaptation=true",
+                 "--save-planner", str(out), "--quiet", "--out", str(tmp_path)])
+    assert code == 0
+    saved = load_model(out)
+    assert saved.linear_weights() != load_model(SHIPPED).linear_weights()
+    result = run_case("chirp", settings=SimulationSettings(engine="python", stop_time=1.0), planner=str(out))
+    assert result.planner.startswith("adapted")
+
+
+def test_save_planner_needs_the_python_engine(tmp_path, capsys):
+    from grindfmu.build_tools.cli import main
+    code = main(["run", "--case", "commission", "--save-planner", str(tmp_path / "a.json"), "--quiet"])
+    assert code != 0 and "--save-planner needs --engine python" in capsys.readouterr().err
