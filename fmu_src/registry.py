@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .controller import planner_files
+from .controller import adaptation, planner_files
 from .controller.interface import CONTROLLER
 from .controller.model import STEP_TOLERANCE, GrindingControllerModel
 from .controller.planner import PlannerParams
@@ -177,7 +177,11 @@ MODELS: dict[str, ModelEntry] = {entry.component: entry for entry in (
     ModelEntry(CONTROLLER, "controller", {"pressure": ("plant", "pressure"), "force": ("plant", "force")},
                ("controller.slave", "GrindingController"), (TrackerParams, PlannerParams), _make_controller,
                ("controller/controller_model.c", "controller/controller_model.h"),
-               c_constants={"STEP_TOLERANCE": STEP_TOLERANCE},
+               c_constants={"STEP_TOLERANCE": STEP_TOLERANCE, "ADAPT_FORCE_SCALE": adaptation.FORCE_SCALE,
+                            "ADAPT_FORCE_JUMP": adaptation.FORCE_JUMP,
+                            "ADAPT_STUCK_PRESSURE": adaptation.STUCK_PRESSURE,
+                            "ADAPT_SNAPSHOT_SAMPLES": adaptation.SNAPSHOT_SAMPLES,
+                            "ADAPT_MAX_DELAY": adaptation.MAX_DELAY},
                resources=("controller/drnn_pi.json",), c_twin_sources=planner_files.c_twin_sources),
     ModelEntry(PLANT, "plant", {"voltage": ("controller", "voltage")},
                ("plant.slave", "PneumaticPlant"), (PlantParams,), _make_plant,

@@ -4,6 +4,7 @@ import json
 import math
 
 import pytest
+from fmi_harness import OK
 
 from grindfmu.build_tools.experiments.cases import COMMISSION_TIME, get_case
 from grindfmu.build_tools.experiments.run import SimulationSettings, run_case, series_from
@@ -152,3 +153,59 @@ def test_save_planner_needs_the_python_engine(tmp_path, capsys):
     from grindfmu.build_tools.cli import main
     code = main(["run", "--case", "commission", "--save-planner", str(tmp_path / "a.json"), "--quiet"])
     assert code != 0 and "--save-planner needs --engine python" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ the FMUs: both twins, bit for bit
+@pytest.mark.integration
+def test_the_c_twin_adapts_bit_for_bit_as_the_python_fmu_and_the_plain_python_loop(c_loop, loop_fmus):
+    from grindfmu.build_tools.cosim.engines import PythonEngine
+    from grindfmu.build_tools.cosim.master import cosimulate
+    from grindfmu.build_tools.cosim.variants import plant_variant
+    case = get_case("commission")
+    start = {"controller": {**ON, **TRIM_OFF, "adaptation_gain": 20.0}, "plant": plant_variant(1)}
+    c_run = cosimulate(c_loop, case.signals, 6.0, start_values=start)
+    assert c_run == cosimulate(loop_fmus, case.signals, 6.0, start_values=start)  # every column, bit for bit
+    plain = PythonEngine().simulate(case.signals, 6.0, start)
+    assert all(c_run[n] == plain[n] for n in plain)
+    fixed = cosimulate(c_loop, case.signals, 6.0, start_values={**start, "controller": TRIM_OFF})
+    assert max(abs(a - b) for a, b in zip(c_run["pressure_ref"], fixed["pressure_ref"])) > 0.05  # it adapted
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("serialized", [False, True])
+def test_the_state_round_trip_carries_the_adapted_weights_in_both_twins(c_loop, loop_fmus, serialized):
+    from loop_helpers import state_round_trip
+    case = get_case("commission")
+    start = {"controller": {**ON, "adaptation_gain": 50.0}}
+    for fmus in (c_loop, loop_fmus):
+        _, first, second = state_round_trip(fmus, case, 2.0, split_step=1500, serialized=serialized,
+                                            start_values=start)
+        assert first == second
+        _, fixed, _ = state_round_trip(fmus, case, 2.0, split_step=1500, start_values={"controller": {}})
+        assert first["pressure_ref"] != fixed["pressure_ref"]  # the weights that carried over had moved
+
+
+@pytest.mark.integration
+def test_a_stuck_force_sensor_freezes_both_twins_with_one_warning_and_reset_clears_it(runtime_fmus, slaves):
+    from fmi_harness import H, Slave
+    s = Slave(runtime_fmus["controller"])
+    slaves.append(s)
+
+    def run(steps, force):
+        outs = []
+        for k in range(steps):
+            s.set(force_ref=40.0, pressure=2.0 + 0.3 * math.sin(0.01 * k), angle=0.0, force=force(k))
+            assert s.step(k * H) == OK
+            outs.append(s.get("pressure_ref"))
+        return outs
+    assert s.start(pressure=2.0, force=30.0, **ON) == OK
+    run(1500, lambda k: 30.0 + math.sin(0.02 * k))
+    run(1000, lambda k: 31.0)  # stuck while the pressure swings
+    warnings = [text for status, text in s.messages if "adaptation is frozen" in text]
+    assert len(warnings) == 1 and "is stuck while the pressure moved by more than 0.5 bar" in warnings[0]
+    assert warnings[0].startswith("t = ")
+    run(300, lambda k: 20.0)
+    assert len([t for _, t in s.messages if "adaptation is frozen" in t]) == 1  # once, until reset
+    assert s.reset() == OK and s.start(pressure=2.0, force=30.0, **ON) == OK
+    run(1000, lambda k: 31.0)
+    assert len([t for _, t in s.messages if "adaptation is frozen" in t]) == 2  # reset cleared the fault and warning

@@ -26,7 +26,7 @@
 #define PI_RAD 3.141592653589793        /* math.pi */
 #define MAX_SAMPLES_PER_STEP 1e15       /* a longer step is refused instead of run for ages */
 
-enum { WARN_FORCE_REF = 0, WARN_PRESSURE = 1 };
+enum { WARN_FORCE_REF = 0, WARN_PRESSURE = 1, WARN_ADAPTATION = 2 };
 
 /* Python's max(a, b) and min(a, b): the first argument unless the second is strictly beyond it */
 static double py_max(double a, double b) { return b > a ? b : a; }
@@ -97,12 +97,10 @@ static int inverse_step(Inverse *inv, double v, double *out, char *why, size_t s
     int i, j;
     if (!inv->started && !inverse_reset(inv, v, why, size)) return 0;
     if (inv->kind == INVERSE_STATIC || PLANNER_MODEL == PLANNER_PI) {
-        double w0 = inv->kind == INVERSE_STATIC ? inv->w0 : PLANNER_W0;
-        double bias = inv->kind == INVERSE_STATIC ? inv->bias : PLANNER_BIAS;
         inv->v_prev = v;
         update_plays(inv, v);
-        for (i = 0; i < n_operators(inv); i++) acc += PLANNER_WEIGHTS[i] * inv->y[i];
-        *out = w0 * v + acc + bias;
+        for (i = 0; i < n_operators(inv); i++) acc += inv->pi_w[i] * inv->y[i];
+        *out = inv->w0 * v + acc + inv->bias;
     } else if (PLANNER_MODEL == PLANNER_RBF_PI) {
         double rate = (v - inv->v_prev) / PLANNER_SAMPLE_PERIOD;
         inv->v_prev = v;
@@ -114,9 +112,9 @@ static int inverse_step(Inverse *inv, double v, double *out, char *why, size_t s
         for (i = 0; i < PLANNER_N; i++) {
             double s = 0.0;
             for (j = 0; j < PLANNER_J; j++) s += PLANNER_RBF_W[i][j] * inv->phi[j];
-            acc += (s + PLANNER_C[i]) * inv->y[i];
+            acc += (s + inv->pi_w[i]) * inv->y[i];
         }
-        *out = PLANNER_W0 * v + acc + PLANNER_BIAS;
+        *out = inv->w0 * v + acc + inv->bias;
     } else {  /* PLANNER_DRNN_PI: the RBF-PI's rate weights (PLANNER_RBF_W = V) plus the recurrent correction */
         double rate = (v - inv->v_prev) / PLANNER_SAMPLE_PERIOD;
         double x0 = (v - PLANNER_INPUT_OFFSET) / PLANNER_INPUT_SCALE;
@@ -134,9 +132,9 @@ static int inverse_step(Inverse *inv, double v, double *out, char *why, size_t s
             double s = 0.0;
             for (j = 0; j < PLANNER_J; j++) s += PLANNER_RBF_W[i][j] * inv->phi[j];
             for (j = 0; j < PLANNER_M; j++) s += PLANNER_W[i][j] * inv->h[j];
-            acc += (s + PLANNER_B_G[i]) * inv->y[i];
+            acc += (s + inv->pi_w[i]) * inv->y[i];
         }
-        *out = PLANNER_W0 * v + acc + PLANNER_BIAS;
+        *out = inv->w0 * v + acc + inv->bias;
     }
     return 1;
 }
@@ -207,6 +205,119 @@ static int inverse_rest_at(Inverse *inv, double v0, double y0, char *why, size_t
     return 1;
 }
 
+/* ============================================================ adaptation.py */
+
+enum { FAULT_NONE = 0, FAULT_NOT_FINITE = 1, FAULT_JUMP = 2, FAULT_STUCK = 3 };
+static const char *const FAULT_TEXT[] = {"", "is not finite", "jumped by more than 10 N in one sample",
+                                         "is stuck while the pressure moved by more than 0.5 bar"};
+
+/* len(linear_weights()): w0, the PI weights, the bias */
+static int n_weights(const Inverse *inv) { return n_operators(inv) + 2; }
+
+/* HysteresisModel.set_linear_weights */
+static void set_linear_weights(Inverse *inv, const double *w) {
+    int i, n = n_operators(inv);
+    inv->w0 = w[0];
+    for (i = 0; i < n; i++) inv->pi_w[i] = w[1 + i];
+    inv->bias = w[n + 1];
+}
+
+/* Adaptation.reset: the shipped weights, no fault, no plan yet */
+static void adaptation_reset(Adaptation *a, Inverse *inv) {
+    int L = n_weights(inv);
+    memcpy(a->weights, a->shipped, L * sizeof(double));
+    memcpy(a->good, a->shipped, L * sizeof(double));
+    memcpy(a->good_prev, a->shipped, L * sizeof(double));
+    set_linear_weights(inv, a->weights);
+    memset(a->history, 0, sizeof a->history);
+    a->head = a->filled = 0;
+    a->force_prev = a->pressure_prev = NAN;
+    a->pressure_moved = 0.0;
+    a->fault = FAULT_NONE;
+    a->samples = a->updates = 0;
+}
+
+/* Adaptation.remember: the regressor and the unclamped plan of the sample just planned */
+static void adaptation_remember(Adaptation *a, const Inverse *inv, double planned) {
+    int i, n = n_operators(inv);
+    double *row = a->history[a->head];
+    row[0] = inv->v_prev;
+    for (i = 0; i < n; i++) row[1 + i] = inv->y[i];
+    row[n + 1] = 1.0;
+    row[n + 2] = planned;
+    a->head = (a->head + 1) % (int)ADAPT_MAX_DELAY;
+    a->filled = a->filled + 1 < (int)ADAPT_MAX_DELAY ? a->filled + 1 : (int)ADAPT_MAX_DELAY;
+}
+
+/* Adaptation._check: the fault the force measurement shows now */
+static int adaptation_check(Adaptation *a, double force, double pressure, double contact) {
+    double prev = a->force_prev;
+    if (!(force - force == 0.0 && pressure - pressure == 0.0)) return FAULT_NOT_FINITE;
+    if (prev == prev) {
+        if (fabs(force - prev) > ADAPT_FORCE_JUMP && force > contact && prev > contact) return FAULT_JUMP;
+        if (force == prev && force > contact) {
+            a->pressure_moved += fabs(pressure - a->pressure_prev);
+            if (a->pressure_moved > ADAPT_STUCK_PRESSURE) return FAULT_STUCK;
+        } else {
+            a->pressure_moved = 0.0;
+        }
+    }
+    return FAULT_NONE;
+}
+
+/* Adaptation.update: one sample of the law, before the planner plans */
+static void adaptation_update(ModelInstance *comp, double force, double pressure, double error, int valve_free,
+                             double T) {
+    ModelData *m = &comp->d.model;
+    Adaptation *a = &m->adaptation;
+    Inverse *inv = &m->inverse;
+    int fault, i, L = n_weights(inv), delay, n = n_operators(inv);
+    double *w = a->weights, *w0 = a->shipped, *reg = NULL;
+    double dead = PARAM_R(comp, adaptation_deadzone), e_force, k_force, leak, bound, bias_bound, wi;
+    double p_min = PARAM_R(comp, p_min), p_max = PARAM_R(comp, p_max);
+    if (a->fault) return;
+    fault = adaptation_check(a, force, pressure, PARAM_R(comp, adaptation_min_force));
+    a->force_prev = force;
+    a->pressure_prev = pressure;
+    if (fault) {
+        a->fault = fault;
+        memcpy(a->weights, a->good_prev, L * sizeof(double));
+        set_linear_weights(inv, a->weights);
+        return;
+    }
+    delay = (int)nearbyint(PARAM_R(comp, lead_time) / T);  /* Python's round(): half to even */
+    delay = delay < 1 ? 1 : delay > (int)ADAPT_MAX_DELAY ? (int)ADAPT_MAX_DELAY : delay;
+    if (delay <= a->filled)
+        reg = a->history[((a->head - delay) % (int)ADAPT_MAX_DELAY + (int)ADAPT_MAX_DELAY) % (int)ADAPT_MAX_DELAY];
+    e_force = error - py_min(py_max(error, -dead), dead);
+    k_force = 1.0 / (PARAM_R(comp, area) * BAR);
+    if (reg != NULL && e_force != 0.0 && valve_free && force > PARAM_R(comp, adaptation_min_force)
+        && p_min < reg[n + 2] && reg[n + 2] < p_max) {
+        double e_p = k_force * e_force, s = ADAPT_FORCE_SCALE, norm = 1.0, g;
+        for (i = 0; i < L - 1; i++) norm += (reg[i] / s) * (reg[i] / s);
+        g = T * PARAM_R(comp, adaptation_gain) * e_p / norm;
+        for (i = 0; i < L - 1; i++) w[i] += g * reg[i] / (s * s);
+        w[L - 1] += g;
+        a->updates += 1;
+    }
+    leak = T * PARAM_R(comp, adaptation_leakage);
+    bound = PARAM_R(comp, adaptation_bound) * k_force;
+    for (i = 0; i < L - 1; i++) {
+        wi = w[i] - leak * (w[i] - w0[i]);
+        w[i] = py_min(py_max(wi, w0[i] - bound), w0[i] + bound);
+    }
+    bias_bound = PARAM_R(comp, adaptation_bound) * (p_max - p_min);
+    wi = w[L - 1] - leak * (w[L - 1] - w0[L - 1]);
+    w[L - 1] = py_min(py_max(wi, w0[L - 1] - bias_bound), w0[L - 1] + bias_bound);
+    set_linear_weights(inv, w);
+    a->samples += 1;
+    if (a->samples >= (int)ADAPT_SNAPSHOT_SAMPLES) {
+        a->samples = 0;
+        memcpy(a->good_prev, a->good, L * sizeof(double));
+        memcpy(a->good, w, L * sizeof(double));
+    }
+}
+
 /* ============================================================ planner.py */
 
 /* hysteresis.play: one sample of the play operator */
@@ -262,7 +373,7 @@ static int planner_start(ModelInstance *comp, double angle, double force, double
 
 /* ForcePlanner.step: the desired pressure [bar]; 0 (why set) if the inverse refuses its input */
 static int planner_step(ModelInstance *comp, double force_ref, double angle, double force, double pressure, double T,
-                        char *why, size_t size) {
+                        int valve_free, char *why, size_t size) {
     ModelData *m = &comp->d.model;
     double p, rate, lead, target, direction, c, x;
     if (!m->planner_started && !planner_start(comp, angle, force, pressure, why, size)) return 0;
@@ -287,6 +398,7 @@ static int planner_step(ModelInstance *comp, double force_ref, double angle, dou
     c = T / (PARAM_R(comp, force_filter_time) + T);
     m->error_filtered += c * (m->shaped - force - m->error_filtered);
     m->error_filtered2 += c * (m->error_filtered - m->error_filtered2);
+    if (PARAM_B(comp, planner_adaptation)) adaptation_update(comp, force, pressure, m->error_filtered2, valve_free, T);
     if (!PARAM_B(comp, paper_configuration)) {
         double error = m->error_filtered2, band = PARAM_R(comp, force_trim_band);
         double dead = PARAM_R(comp, force_trim_deadband);
@@ -303,6 +415,7 @@ static int planner_step(ModelInstance *comp, double force_ref, double angle, dou
     m->cylinder_force_ref = cylinder_force_for(comp, m->planned, angle) + PARAM_R(comp, guide_friction) * direction
                             + m->trim;
     if (!inverse_step(&m->inverse, m->cylinder_force_ref, &p, why, size)) return 0;
+    adaptation_remember(&m->adaptation, &m->inverse, p);
     m->pressure_ref = py_min(py_max(p, PARAM_R(comp, p_min)), PARAM_R(comp, p_max));
     return 1;
 }
@@ -484,13 +597,21 @@ FW_INTERNAL int model_start(ModelInstance *comp, char *why, size_t size) {
     memset(m, 0, sizeof *m);
     m->inverse.kind = kind;
     if (kind == INVERSE_STATIC) {  /* static_inverse(area, f_0) */
-        m->inverse.w0 = 1.0 / (PARAM_R(comp, area) * BAR);
-        m->inverse.bias = PARAM_R(comp, f_0) / (PARAM_R(comp, area) * BAR);
+        m->adaptation.shipped[0] = 1.0 / (PARAM_R(comp, area) * BAR);
+        m->adaptation.shipped[1] = PARAM_R(comp, f_0) / (PARAM_R(comp, area) * BAR);
+    } else {  /* the baked model's linear_weights() */
+        int i;
+        m->adaptation.shipped[0] = PLANNER_W0;
+        for (i = 0; i < PLANNER_N; i++)
+            m->adaptation.shipped[1 + i] = PLANNER_MODEL == PLANNER_PI ? PLANNER_WEIGHTS[i]
+                                           : PLANNER_MODEL == PLANNER_RBF_PI ? PLANNER_C[i] : PLANNER_B_G[i];
+        m->adaptation.shipped[PLANNER_N + 1] = PLANNER_BIAS;
     }
+    adaptation_reset(&m->adaptation, &m->inverse);
     /* _initial_outputs: the plan for the current inputs, then the planner as it was */
     saved = *m;
     if (!planner_step(comp, VALUE_R(comp, force_ref), VALUE_R(comp, angle), VALUE_R(comp, force),
-                      VALUE_R(comp, pressure), PARAM_R(comp, T), why, size))
+                      VALUE_R(comp, pressure), PARAM_R(comp, T), 1, why, size))
         return 1;
     VALUE_R(comp, pressure_ref) = m->pressure_ref;
     VALUE_R(comp, cylinder_force_ref) = m->cylinder_force_ref;
@@ -556,7 +677,8 @@ FW_INTERNAL FwStatus model_do_step(ModelInstance *comp, double current_time, dou
     force = VALUE_R(comp, force);
     for (k = 0.0; k < n; k += 1.0) {
         /* GrindingControllerModel.step */
-        if (!planner_step(comp, force_ref, angle, force, pressure, period, why, sizeof why)) {
+        if (!planner_step(comp, force_ref, angle, force, pressure, period,
+                          PARAM_R(comp, u_min) < m->voltage && m->voltage < PARAM_R(comp, u_max), why, sizeof why)) {
             char message[MESSAGE_LENGTH];
             snprintf(message, sizeof message, "doStep at t = %s failed: ValueError: %s", fw_repr(current_time, t), why);
             fw_fail(comp, message);
@@ -568,5 +690,9 @@ FW_INTERNAL FwStatus model_do_step(ModelInstance *comp, double current_time, dou
     VALUE_R(comp, voltage) = voltage;
     VALUE_R(comp, pressure_ref) = m->pressure_ref;
     VALUE_R(comp, cylinder_force_ref) = m->cylinder_force_ref;
+    if (m->adaptation.fault) {  /* the slave's warning, once until reset */
+        fw_warn_once(comp, WARN_ADAPTATION, "t = %s: the measured force %s: the planner's adaptation is frozen until "
+                     "reset, with the last good weights", fw_repr(current_time, t), FAULT_TEXT[m->adaptation.fault]);
+    }
     return FW_OK;
 }

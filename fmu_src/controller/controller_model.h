@@ -17,11 +17,21 @@ typedef struct {
     int kind;
     int started;
     double v_prev;
-    double w0, bias;                      /* the static line: w0 v + b (a PI model without operators) */
+    double w0, bias;                      /* the linear gain and the offset (the static line: w0 v + b) */
+    double pi_w[PLANNER_MAX_OPERATORS];   /* the PI weights (weights, c or b_g); adapted online */
     double y[PLANNER_MAX_OPERATORS];
     double h[PLANNER_MAX_HIDDEN];
     double phi[PLANNER_MAX_CENTERS];      /* RBF-PI scratch */
 } Inverse;
+
+/* adaptation.Adaptation: [w0, PI weights, bias] as in HysteresisModel.linear_weights, and its memory */
+#define ADAPT_WEIGHTS (PLANNER_MAX_OPERATORS + 2)
+typedef struct {
+    double shipped[ADAPT_WEIGHTS], weights[ADAPT_WEIGHTS], good[ADAPT_WEIGHTS], good_prev[ADAPT_WEIGHTS];
+    double history[(int)ADAPT_MAX_DELAY][ADAPT_WEIGHTS + 1];  /* [v, y_1 .. y_n, 1, planned] per planned sample */
+    int head, filled, fault, samples, updates;
+    double force_prev, pressure_prev, pressure_moved;
+} Adaptation;
 
 typedef struct {
     /* ForcePlanner */
@@ -32,6 +42,7 @@ typedef struct {
     double cylinder_force_ref;
     double pressure_ref;
     Inverse inverse;
+    Adaptation adaptation;
     /* Tracker (PSMC, PID, PD or classic PSMC; the fields of the one in use) */
     int tracker_started;
     double tracker_voltage;

@@ -79,6 +79,8 @@ class GrindingController(SpecSlave):
         planner = self._planner
         r[_PRESSURE_REF] = planner.pressure_ref
         r[_CYLINDER_FORCE_REF] = planner.cylinder_force_ref
+        if planner.adaptation.fault:  # once until reset
+            self.warn_once("adaptation", f"t = {t!r}: {planner.adaptation.warning}")
         return OK
 
     def _why_refused(self, h: float, angle: float) -> str:
