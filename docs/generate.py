@@ -854,6 +854,16 @@ def _retries() -> int:
 
 
 #: value name -> its text, for the names that are not a start value (``controller.X``, ``plant.X``)
+def _adaptation():
+    from grindfmu.fmu_src.controller import adaptation
+    return adaptation
+
+
+def _cases():
+    from grindfmu.build_tools.experiments import cases
+    return cases
+
+
 VALUES: dict[str, Callable[[], str]] = {
     "valve.omega_n": lambda: f"{math.sqrt(_plant('c')):g}",
     "valve.zeta": lambda: f"{_plant('b') / (2 * math.sqrt(_plant('c'))):g}",
@@ -861,6 +871,13 @@ VALUES: dict[str, Callable[[], str]] = {
     "plant.start_pressure": lambda: f"{start_pressure():.3f}",
     "plant.substeps": lambda: f"{1e-3 / _plant('internal_step'):g}",
     "planner.turnover": lambda: _num(2 * start_values()["controller"]["friction_band"]),
+    "adaptation.force_jump": lambda: _num(_adaptation().FORCE_JUMP),
+    "adaptation.stuck_pressure": lambda: _num(_adaptation().STUCK_PRESSURE),
+    "adaptation.snapshot": lambda: str(_adaptation().SNAPSHOT_SAMPLES),
+    "adaptation.scale": lambda: _num(_adaptation().FORCE_SCALE),
+    "commission.drive": lambda: _num(_cases().COMMISSION_TIME),
+    "commission.range": lambda: "–".join(_num(x) for x in _cases().COMMISSION_RANGE),
+    "commission.total": lambda: _num(_cases().COMMISSION.stop_time),
     "tracker.smooth_rate": lambda: f"{math.ceil(smooth_reference_rate()):d}",
     "metrics.settling_pct": lambda: _num(_metrics("SETTLING_BAND") * 100),
     "metrics.final_pct": lambda: _num(_metrics("FINAL_FRACTION") * 100),

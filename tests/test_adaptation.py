@@ -11,7 +11,7 @@ from grindfmu.build_tools.experiments.run import SimulationSettings, run_case, s
 from grindfmu.fmu_src.closed_loop import run_closed_loop
 from grindfmu.fmu_src.controller import adaptation as A
 from grindfmu.fmu_src.controller.hysteresis import load_model
-from grindfmu.fmu_src.controller.planner_files import SHIPPED
+from grindfmu.fmu_src.controller.planner_files import SHIPPED, given_planner
 from grindfmu.fmu_src.registry import MODELS
 
 T = 1e-3
@@ -147,6 +147,9 @@ def test_save_planner_writes_the_adapted_model_which_run_planner_accepts(tmp_pat
     assert saved.linear_weights() != load_model(SHIPPED).linear_weights()
     result = run_case("chirp", settings=SimulationSettings(engine="python", stop_time=1.0), planner=str(out))
     assert result.planner.startswith("adapted")
+    options = given_planner(out)  # what build --planner ships
+    assert load_model(json.loads(options["resources"]["planner.json"])).to_dict() == saved.to_dict()
+    assert saved.to_dict().keys() == load_model(SHIPPED).to_dict().keys()  # identify's own format
 
 
 def test_save_planner_needs_the_python_engine(tmp_path, capsys):
