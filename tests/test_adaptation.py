@@ -48,7 +48,7 @@ def test_a_persistent_force_error_moves_the_weights_to_raise_the_plan():
     for k in range(3000):
         m.planner.step(40.0, 0.0, 30.0, 2.5, T, True)  # the force 10 N short of its reference
         p0 = m.planner.pressure_ref if k == 0 else p0
-    assert m.planner.adaptation.updates > 2900
+    assert m.planner.adaptation.updates > 2600  # all but the shaper's approach from 30 N
     assert m.planner.pressure_ref > p0 + 0.05  # more pressure for the force that was lacking
 
 

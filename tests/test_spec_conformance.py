@@ -123,7 +123,8 @@ CONTROLLER_SILENT = {
     "force_filter_time": (0.0015, "grindfmu tune's force-trim rule"),
     "trim_limit": (20.0, "bound on the trim's integral (planner.py)"),
     "planner_adaptation": (False, "issue 25: off by default; on, the inverse's output layer adapts (adaptation.py)"),
-    "adaptation_gain": (5.0, "the adaptation's rate, chosen on variants outside the tested family (adaptation.py)"),
+    "adaptation_gain": (20.0, "the adaptation's rate, chosen on variants 100-103 (outside the tested family 0-7) "
+                              "from 5, 10, 20, 40: 40 went unstable on one (adaptation.py)"),
     "adaptation_deadzone": (0.5, "above the sensor noise's 0.3 N standard deviation once low-passed (adaptation.py)"),
     "adaptation_leakage": (0.001, "a 1000 s pull toward the shipped weights: slow beside a 40 s commissioning"),
     "adaptation_bound": (0.5, "each weight within half the static line's gain of the shipped one (adaptation.py)"),

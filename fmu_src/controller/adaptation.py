@@ -28,12 +28,17 @@ the leakage toward the shipped weights :math:`\theta_0` (``adaptation_leakage``)
 :math:`\beta` the bound (``adaptation_bound``). The normalized step moves the prediction at
 the regressor by at most :math:`T\gamma e_p`, whatever the regressor's size, and the leakage
 with the projection keep the weights bounded for any data (the classical robust adaptive
-law: Ioannou and Sun, *Robust Adaptive Control*, ch. 8).
+law: Ioannou and Sun, *Robust Adaptive Control*, ch. 8). The gain was chosen on the variants of
+seeds 100-103 of :mod:`build_tools.cosim.variants` (outside the family the tests measure, seeds
+0-7), among 5, 10, 20 and 40 1/s: the worst chirp max |F error| after commissioning, trim off,
+was 5.10, 4.91, 4.84 and 12.4 N (40 1/s went unstable on seed 103).
 
 **Only informative data teaches.** A sample updates the weights only if the tool is in
 contact (measured force above ``adaptation_min_force``), the valve is not saturated (the
-last voltage strictly inside ``[u_min, u_max]``) and the last plan was not clamped to
-``[p_min, p_max]``. The leakage runs on every sample the adaptation is not frozen.
+last voltage strictly inside ``[u_min, u_max]``), the reference shaper passes the reference
+as it comes (while it limits the rate the force trails by the shaper's lag, which is no
+error of the inverse: learning from it made the chirp 36 % worse in RMS on the design
+cylinder) and the paired plan was not clamped to ``[p_min, p_max]``. The leakage runs on every sample the adaptation is not frozen.
 
 **Bad data freezes it.** The force measurement is invalid when it is not finite, when it
 jumps by more than :data:`FORCE_JUMP` in one sample with the tool in contact before and after
@@ -142,7 +147,7 @@ class Adaptation:
         error : float
             Low-passed shaped reference minus measured force [N].
         valve_free : bool
-            The last voltage was strictly inside its limits.
+            The last voltage was strictly inside its limits, and the shaper passes the reference.
         T : float
             Period [s].
         """

@@ -398,7 +398,8 @@ static int planner_step(ModelInstance *comp, double force_ref, double angle, dou
     c = T / (PARAM_R(comp, force_filter_time) + T);
     m->error_filtered += c * (m->shaped - force - m->error_filtered);
     m->error_filtered2 += c * (m->error_filtered - m->error_filtered2);
-    if (PARAM_B(comp, planner_adaptation)) adaptation_update(comp, force, pressure, m->error_filtered2, valve_free, T);
+    if (PARAM_B(comp, planner_adaptation))  /* the plan is what it is meant to be only while the shaper passes the reference */
+        adaptation_update(comp, force, pressure, m->error_filtered2, valve_free && m->shaped == force_ref, T);
     if (!PARAM_B(comp, paper_configuration)) {
         double error = m->error_filtered2, band = PARAM_R(comp, force_trim_band);
         double dead = PARAM_R(comp, force_trim_deadband);

@@ -163,7 +163,7 @@ class PlannerParams:
     planner_adaptation: bool = param(False, None, "adapt the inverse model's linear output layer (its gain, PI "
                                      "weights and offset) online to the measured pressure and contact force "
                                      "(self-commissioning; off: the model as shipped)", tunable=True)
-    adaptation_gain: float = param(5.0, "1/s", "adaptation: rate of the normalized gradient step", min=0.0,
+    adaptation_gain: float = param(20.0, "1/s", "adaptation: rate of the normalized gradient step", min=0.0,
                                    tunable=True)
     adaptation_deadzone: float = param(0.5, "N", "adaptation: force errors below it teach nothing (noise, "
                                        "stiction)", min=0.0, tunable=True)
@@ -331,7 +331,8 @@ class ForcePlanner:
         self.error_filtered += c * (self.shaped - force - self.error_filtered)
         self.error_filtered2 += c * (self.error_filtered - self.error_filtered2)
         if P.planner_adaptation:
-            self.adaptation.update(P, force, pressure, self.error_filtered2, valve_free, T)
+            # the plan is what it is meant to be only while the shaper passes the reference
+            self.adaptation.update(P, force, pressure, self.error_filtered2, valve_free and self.shaped == force_ref, T)
         if not P.paper_configuration:
             error, band, dead = self.error_filtered2, P.force_trim_band, P.force_trim_deadband
             x = error / band
