@@ -212,3 +212,117 @@ def test_a_stuck_force_sensor_freezes_both_twins_with_one_warning_and_reset_clea
     assert s.reset() == OK and s.start(pressure=2.0, force=30.0, **ON) == OK
     run(1000, lambda k: 31.0)
     assert len([t for _, t in s.messages if "adaptation is frozen" in t]) == 2  # reset cleared the fault and warning
+
+
+# ------------------------------------------------------------------ slow: the family, the design cylinder, the soak
+FAMILY = range(8)  #: the seeded family of generated cylinders the acceptance is measured on (variants.py)
+
+
+def commissioned(plant, **values):
+    """The chirp metrics after ``run --case commission`` on ``plant``, with the tool mass set on the controller."""
+    known = {"m_l": plant["m_l"]} if "m_l" in plant else {}
+    return run_case("commission", settings=SimulationSettings(engine="python"),
+                    controller_values={**known, **TRIM_OFF, **ON, **values}, plant_values=plant).metrics
+
+
+@pytest.mark.slow
+def test_on_the_design_cylinder_commissioning_does_not_make_the_chirp_worse():
+    shipped = run_case("chirp", settings=SimulationSettings(engine="python"), controller_values=TRIM_OFF).metrics
+    adapted = commissioned({})
+    for key in ("max_abs_force_error_N", "rms_force_error_N"):
+        assert adapted[key] <= 1.02 * shipped[key], key
+
+
+@pytest.mark.slow
+def test_sensor_noise_trips_no_fault_and_commissioning_still_helps():
+    from grindfmu.build_tools.cosim.engines import PythonEngine
+    from grindfmu.build_tools.experiments.run import SENSOR_NOISE
+    engine = PythonEngine()
+    case = get_case("commission")
+    series = engine.simulate(case.signals, case.stop_time, {"controller": {**TRIM_OFF, **ON}, "plant": SENSOR_NOISE})
+    assert engine.models["controller"].planner.adaptation.fault == 0  # noise is no stuck sensor, no jump
+    chirp = series_from(series, COMMISSION_TIME)
+    shipped = run_case("chirp", settings=SimulationSettings(engine="python"), controller_values=TRIM_OFF,
+                       plant_values=SENSOR_NOISE).series
+    error = [abs(r - f) for t, r, f in zip(chirp["time"], chirp["force_ref"], chirp["force"]) if t >= 0.5]
+    error0 = [abs(r - f) for t, r, f in zip(shipped["time"], shipped["force_ref"], shipped["force"]) if t >= 0.5]
+    assert sum(e * e for e in error) < sum(e * e for e in error0)
+
+
+def _offline_fit(plant, tmp_path):
+    from grindfmu.build_tools.report.commissioning_report import offline_fit
+    return offline_fit(plant, tmp_path / "fit.json")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", FAMILY)
+def test_after_commissioning_the_chirp_s_max_force_error_is_at_most_5_n_on_every_generated_cylinder(seed):
+    from grindfmu.build_tools.cosim.variants import plant_variant
+    assert commissioned(plant_variant(seed))["max_abs_force_error_N"] <= 5.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", FAMILY)
+def test_after_commissioning_the_chirp_s_rms_is_within_1_1_of_an_offline_fit_on_the_cylinder_s_own_data(seed,
+                                                                                                      tmp_path):
+    from grindfmu.build_tools.cosim.variants import plant_variant
+    plant = plant_variant(seed)
+    fit = _offline_fit(plant, tmp_path)
+    offline = run_case("chirp", settings=SimulationSettings(engine="python"), planner=str(fit),
+                       controller_values={"m_l": plant["m_l"], **TRIM_OFF}, plant_values=plant).metrics
+    assert commissioned(plant)["rms_force_error_N"] <= 1.1 * offline["rms_force_error_N"]
+
+
+def _c_weights(blob: bytes, shipped: list[float]) -> list[float]:
+    """The C twin's adapted weights in a serialized state: the array after the shipped ones (controller_model.h's
+    Adaptation: shipped[ADAPT_WEIGHTS], then weights[ADAPT_WEIGHTS]; for the shipped dRNN-PI ADAPT_WEIGHTS is
+    the number of its linear weights)."""
+    import struct
+    pattern = struct.pack(f"<{len(shipped)}d", *shipped)
+    at = blob.find(pattern)
+    assert at >= 0 and blob.find(pattern, at + 1) < 0  # exactly one copy of the shipped weights
+    start = at + len(pattern)
+    return list(struct.unpack_from(f"<{len(shipped)}d", blob, start))
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+def test_a_one_hour_noise_soak_keeps_the_weights_in_their_bounds_and_the_chirp_error_from_growing(c_loop):
+    """72 cycles of the commissioning case (50 s each: the drive, then the chirp) with sensor noise, on the C twins."""
+    from grindfmu.build_tools.cosim.master import ClosedLoop
+    from grindfmu.build_tools.experiments.metrics import tracking_metrics
+    from grindfmu.build_tools.experiments.run import SENSOR_NOISE
+    case = get_case("commission")
+    cycle = case.stop_time
+
+    def signals(t):
+        return case.signals(t % cycle)
+    loop = ClosedLoop(c_loop, start_values={"controller": {**ON, **TRIM_OFF}, "plant": SENSOR_NOISE})
+    P = MODELS["controller"].params({})[1]
+    shipped = load_model(SHIPPED).linear_weights()
+    gain_bound, bias_bound = P.adaptation_bound / (P.area * 1e5), P.adaptation_bound * (P.p_max - P.p_min)
+    chirps, offsets = [], []
+    try:
+        loop.initialize(signals(0.0))
+        n = int(round(cycle / loop.step_size))
+        for k in range(72):
+            out = {}
+            loop.run(signals, k * n, (k + 1) * n * loop.step_size - loop.step_size, out)
+            part = series_from({"time": [t - k * cycle for t in out["time"]], "force_ref": out["force_ref"],
+                                "force": out["force"], "pressure": out["pressure"],
+                                "pressure_ref": out["pressure_ref"], "voltage": out["voltage"]}, COMMISSION_TIME)
+            chirps.append(tracking_metrics(part))
+            comp = loop.components["controller"]
+            state = comp.get_state()
+            w = _c_weights(comp.serialize(state), shipped)
+            comp.free_state(state)
+            offsets.append([abs(a - b) for a, b in zip(w, shipped)])
+    finally:
+        loop.free()
+    for off in offsets:
+        assert max(off[:-1]) <= gain_bound * (1 + 1e-12) and off[-1] <= bias_bound * (1 + 1e-12)
+    assert max(offsets[-1]) > 0.0  # it adapted
+    rms = [c["rms_force_error_N"] for c in chirps]
+    worst = [c["max_abs_force_error_N"] for c in chirps]
+    assert all(v == v for v in rms + worst)  # finite
+    assert max(rms[-12:]) <= 1.1 * max(rms[:12]) and max(worst[-12:]) <= 1.1 * max(worst[:12])  # no growth
