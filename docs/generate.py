@@ -330,13 +330,16 @@ def readme_step(summary: dict[str, dict]) -> str:
 # --------------------------------------------------------------------------- Experiment 1 (recorded)
 
 def identification_findings(summary: dict) -> str:
-    """The README's paragraph on Experiment 1, from the ``experiment1`` figures of a ``summary.json``.
+    """The identification page's paragraph on Experiment 1, from the ``experiment1`` figures of a ``summary.json``.
 
-    Every figure is formatted at the precision the README states it (RMSE to 0.1 mbar, reductions to
-    0.1 %, ratios to 0.001, fit times to 0.1 s).
+    Every figure is formatted at the precision the page states it: RMSEs to 0.1 mbar, reductions to
+    0.1 %, ratios to 0.001, fit times to 0.1 s. The fitted figures move across BLAS kernels and SIMD levels by
+    :data:`~build_tools.identification.table1.MEASURED_SPREAD_BAR`, far below those precisions.
     """
-    from grindfmu.build_tools.report.experiments_report import EXPERIMENT1
-    t1, robust = summary[EXPERIMENT1]["table1"], summary[EXPERIMENT1]["robustness"]
+    from grindfmu.build_tools.identification.table1 import FIT_SPREAD_BAR, MEASURED_SPREAD_BAR
+    from grindfmu.build_tools.report.identification_report import EXPERIMENT1
+    fig = summary[EXPERIMENT1]
+    t1, robust, widths, ablation = fig["table1"], fig["robustness"], fig["loop_widths"], fig["hidden_ablation"]
     r, red, paper = t1["rmse"], t1["reduction_pct"], t1["paper"]["reduction_pct"]
     s = robust["summary"]
     n_variants = len({run["variant"] for run in robust["runs"]})
@@ -349,27 +352,45 @@ def identification_findings(summary: dict) -> str:
     def pct(case, base, key):
         return f"{s[case][f'vs_{base}'][key]:.1f} %".replace("-", "−")
     fit = t1["fit_time_s"]
+    regret = t1["regret"]
     return (
-        "Measured (`grindfmu experiments`, Experiment 1), the cases never fitted on. On the design\n"
-        f"cylinder (RMSE in bar, PI / RBF-PI / dRNN-PI): Case 1 (chirp) {rmse('case1')},\n"
+        "Measured (`grindfmu experiments`, Experiment 1; a recorded run), the cases never fitted on. On the\n"
+        f"design cylinder (RMSE in bar, PI / RBF-PI / dRNN-PI): Case 1 (chirp) {rmse('case1')},\n"
         f"Case 2 (multisine) {rmse('case2')}, so the dRNN-PI is {red['case1']['vs_pi']:.1f} % and "
         f"{red['case1']['vs_rbf-pi']:.1f} % below the\n"
         f"PI and the RBF-PI on Case 1, {red['case2']['vs_pi']:.1f} % and {red['case2']['vs_rbf-pi']:.1f} % on "
-        f"Case 2. On {n_variants} generated cylinders × {n_seeds}\n"
-        f"training seeds it is below the RBF-PI by {pct('case1', 'rbf-pi', 'mean_pct')} on average on Case 1 "
-        f"(worst run {pct('case1', 'rbf-pi', 'worst_pct')}) and\n"
-        f"by {pct('case2', 'rbf-pi', 'mean_pct')} on Case 2 (worst run {pct('case2', 'rbf-pi', 'worst_pct')}, "
-        f"a ratio of {s['case2']['vs_rbf-pi']['worst_ratio']:.3f}), and below the PI by "
-        f"{pct('case1', 'pi', 'mean_pct')} and\n"
-        f"{pct('case2', 'pi', 'mean_pct')} on average (worst runs {pct('case1', 'pi', 'worst_pct')} and "
-        f"{pct('case2', 'pi', 'worst_pct')}). The paper's {paper['case2']['vs_rbf-pi']:.0f} % below the "
-        "RBF-PI on\n"
-        "Case 2 is not reached: Case 2 is slow motion, where the correction is held at zero. Let\n"
-        "loose there, it lowered Case 2 on the design cylinder but made it worse than the RBF-PI's on\n"
-        "other generated cylinders in development runs. The previous fitter, whose settings were tuned\n"
-        "on the design cylinder, was further below the PI and the RBF-PI there, with an RBF-PI that was\n"
-        "not searched and a correction driven by the input level at every speed; it lost to the RBF-PI\n"
-        "on other cylinders. In the same run the fits, their search included, took "
+        f"Case 2 (the paper: {paper['case1']['vs_pi']:.1f} and {paper['case1']['vs_rbf-pi']:.1f} %,\n"
+        f"{paper['case2']['vs_pi']:.1f} and {paper['case2']['vs_rbf-pi']:.1f} %). The search's regret there is "
+        f"{regret['rbf-pi']['ratio']:.3f} (RBF-PI) and {regret['drnn-pi']['ratio']:.3f} (dRNN-PI).\n"
+        f"On {n_variants} generated cylinders × {n_seeds} training seeds the largest regret is "
+        f"{s['regret']['rbf-pi']:.3f} (RBF-PI) and\n"
+        f"{s['regret']['drnn-pi']:.3f} (dRNN-PI); the dRNN-PI is below the RBF-PI by "
+        f"{pct('case1', 'rbf-pi', 'mean_pct')} on average on Case 1 (worst\n"
+        f"run {pct('case1', 'rbf-pi', 'worst_pct')}) and by {pct('case2', 'rbf-pi', 'mean_pct')} on Case 2 (worst run "
+        f"{pct('case2', 'rbf-pi', 'worst_pct')}), and at most {s['drnn_vs_best_setting']:.3f}\n"
+        "times the error of the best candidate of either model on the run.\n"
+        "**Case 2, slow motion.** Its frequencies, 0.3–0.8 Hz, are where this plant's loops widen as the\n"
+        f"line's lag makes them ({widths['lag_s'] * 1e3:.1f} ms, measured from the loop widths over "
+        "0.1–0.8 Hz), and there\n"
+        f"that lag is an instantaneous function of the rate to {100 * widths['memory_share']:.2f} %, which the "
+        "RBF-PI's rate\n"
+        "functions hold. So a memory of the rate has little to add there: on the design cylinder the\n"
+        f"dRNN-PI with its rate units alone leaves {ablation['rate']['case2']:.4f} bar on Case 2, "
+        f"{100 * (1 - ablation['rate']['case2'] / ablation['none']['case2']):.0f} % below its RBF-PI\n"
+        f"({ablation['none']['case2']:.4f}), with its level units alone {ablation['level']['case2']:.4f}; "
+        f"on Case 1 the rate units take it from {ablation['none']['case1']:.4f}\n"
+        f"to {ablation['rate']['case1']:.4f}. The paper's {paper['case2']['vs_rbf-pi']:.0f} % below the "
+        "RBF-PI on Case 2 is a rate memory its cylinder has\n"
+        "in slow motion and this plant does not. A real chamber would give it one: its air exchanges\n"
+        "heat with the wall within the order of a second, so it fills nearly adiabatically in fast motion and\n"
+        "nearly isothermally in slow motion, and the line's lag grows with the time the pressure took to\n"
+        "get where it is. The plant models the chamber without it; adding it would move every figure of\n"
+        "the project and is left as a proposal.\n"
+        "Every fit is linear, so these figures do not depend on the machine: refitted under OpenBLAS's\n"
+        "five kernels and numpy's AVX-512, AVX2 and SSE4.2 paths (`tests/identification_spread.py`), every\n"
+        f"RMSE agreed to {MEASURED_SPREAD_BAR:.1e} bar and every choice was the same; the tests allow "
+        f"{FIT_SPREAD_BAR:.0e} bar.\n"
+        "In the same run the fits, their search included, took "
         f"{fit['pi']:.1f} s (PI),\n"
         f"{fit['rbf-pi']:.1f} s (RBF-PI) and {fit['drnn-pi']:.1f} s (dRNN-PI) on the {t1['train_samples']:,} "
         "samples of the training\n"
@@ -835,6 +856,16 @@ def _ident(module: str, name: str):
     return getattr(importlib.import_module(f"grindfmu.build_tools.identification.{module}"), name)
 
 
+def _word(n: int) -> str:
+    return ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")[n]
+
+
+def _one_setting(name: str) -> str:
+    """A setting the dRNN-PI's search holds fixed (every candidate has the same)."""
+    (value,) = {c[name] for c in _ident("search", "candidates")("drnn-pi")}
+    return str(value)
+
+
 def _force_range() -> tuple[float, float]:
     from grindfmu.build_tools.identification.recording import force_range
     from grindfmu.fmu_src.plant.model import PlantParams
@@ -900,10 +931,17 @@ VALUES: dict[str, Callable[[], str]] = {
     **{f"tuning.limit.{k}": (lambda k=k: _num(_tuning("PSMC_LIMITS")[k]))
        for k in ("pressure_overshoot_pct", "corner_overshoot_pct", "force_overshoot_pct", "voltage_kick_V",
                  "rise_vs_pd", "pressure_recovery_time_s", "corner_rms_ratio")},
-    "ident.train_pct": lambda: f"{round(100 * (1 - _ident('training_record', 'VALIDATION'))):d}",
-    "ident.holdout_pct": lambda: f"{round(100 * _ident('training_record', 'VALIDATION')):d}",
-    "ident.hidden": lambda: ", ".join(map(str, _ident("search", "HIDDEN_GRID")[:-1]))
-    + f" or {_ident('search', 'HIDDEN_GRID')[-1]}",
+    "ident.rate_units": lambda: _word(len(_ident("training_record", "RATE_TIME_CONSTANTS"))),
+    "ident.level_units": lambda: _word(len(_ident("training_record", "LEVEL_BIASES"))),
+    "ident.tau_first_ms": lambda: _num(round(1e3 * _ident("training_record", "RATE_TIME_CONSTANTS")[0], 6)),
+    "ident.tau_last_ms": lambda: _num(round(1e3 * _ident("training_record", "RATE_TIME_CONSTANTS")[-1], 6)),
+    "ident.folds": lambda: str(_ident("training_record", "FOLDS")),
+    "ident.fold_block_s": lambda: _num(_ident("training_record", "FOLD_BLOCK")),
+    "ident.ridge_low": lambda: f"{min(_ident('search', 'RIDGES')):g}",
+    "ident.ridge_high": lambda: f"{max(_ident('search', 'RIDGES')):g}",
+    "ident.operators": lambda: _one_setting("n_operators"),
+    "ident.centres": lambda: _one_setting("n_centers"),
+    "ident.train_rate_max": lambda: _num(_ident("recording", "TRAIN_RATE_MAX")),
     "ident.skip_s": lambda: _num(_ident("data", "SKIP")),
     "ident.range_low": lambda: _num(_force_range()[0]),
     "ident.range_high": lambda: _num(_force_range()[1]),

@@ -51,8 +51,6 @@ def test_a_stale_block_and_a_stale_value_are_seen_and_rewritten():
 
 # --------------------------------------------------------------------------- what the repository cites
 
-#: relative links to files that another branch adds (the runtime's developer notes, written beside this)
-PENDING = {"fmu_src/runtime/README.md"}
 _LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
 
 
@@ -80,9 +78,6 @@ def test_every_relative_link_of_the_docs_resolves_to_a_file_and_a_heading():
                 continue  # a web address
             file, _, anchor = target.partition("#")
             path = (page.parent / file).resolve() if file else page
-            rel = path.relative_to(ROOT).as_posix()
-            if rel in PENDING and not path.exists():
-                continue
             assert path.is_file(), f"{page.relative_to(ROOT)}: {target} does not exist"
             if anchor:
                 assert anchor in _anchors(path), f"{page.relative_to(ROOT)}: {target} has no such heading"
@@ -201,8 +196,16 @@ def test_at_the_start_values_the_step_ends_within_the_trim_s_dead_band_however_t
     assert len(ends) == len(gen.REFERENCE_SHAPES)
     dead = gen.start_values()["controller"]["force_trim_deadband"]
     assert max(abs(f - STEP_FORCE) for f in ends) <= 1.2 * dead
-    steps = [runs[("paper", name)] for name in ("step at t > 0", "40 N from t = 0")]
-    assert steps[0] == steps[1] and runs[("paper", "0.2 s ramp from t = 0")] > steps[0] + 1.0
+    # open loop in force, a step that arrives one sample later runs the same course one sample later (its end at
+    # 2 s differs by the last millisecond's drift, micronewtons); a ramp ends higher by more than a newton
+    from grindfmu.build_tools.experiments.cases import Case
+    from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
+    late, held = (run_case(Case(name, name, 2.0, gen.REFERENCE_SHAPES[name]), settings=SimulationSettings(
+        engine="python"), controller_values=gen.paper_start_values()["controller"]).series["force"]
+        for name in ("step at t > 0", "40 N from t = 0"))
+    assert late[0] == held[0] and late[1:] == pytest.approx(held[:-1], rel=1e-12, abs=1e-12)
+    assert late[-1] == runs[("paper", "step at t > 0")] and held[-1] == runs[("paper", "40 N from t = 0")]
+    assert runs[("paper", "0.2 s ramp from t = 0")] > held[-1] + 1.0
 
 
 def test_the_robustness_study_draws_every_parameter_within_the_stated_tolerance_of_its_default():
@@ -244,6 +247,7 @@ def test_the_fmpy_master_of_the_docs_gives_the_series_of_grindfmu_run_at_the_sta
 
 # --------------------------------------------------------------------------- the recorded figures, rerun
 
+@pytest.mark.slow
 def test_the_findings_are_what_the_cases_give_now_at_the_precision_they_are_stated():
     """Rerun every case the findings cite (the plain-Python loop gives the FMU loop's series bit for bit,
     tests/test_runner.py) and render them as the pages do: each figure must agree to its last digit."""
@@ -273,26 +277,36 @@ def test_the_findings_are_what_the_cases_give_now_at_the_precision_they_are_stat
 
 
 @pytest.mark.slow
-def test_table1_is_what_the_fits_give_now_at_the_precision_the_docs_state_it():
-    """Refit Table 1 on the design cylinder and one run of its robustness table (variant 0, seed 0), and render
-    the identification page's paragraph with them: every figure must agree to its last digit. The fit times are a
-    measurement of the recorded run, not tested; the other 14 robustness runs are taken as shipped."""
-    from grindfmu.build_tools.identification.table1 import table1
-    from grindfmu.build_tools.report.experiments_report import EXPERIMENT1
-    from grindfmu.build_tools.report.identification_report import robustness
-    shipped = json.loads(gen.FINDINGS.read_text(encoding="utf-8"))
-    t1 = shipped[EXPERIMENT1]["table1"]
+def test_table1_is_what_the_fits_give_now_within_the_spread_measured_across_machines():
+    """Refit Table 1 on the design cylinder and one run of its robustness table (variant 0, seed 0): the search
+    chooses the same settings, and every RMSE agrees with the shipped one within FIT_SPREAD_BAR, the largest spread
+    of a fitted RMSE across OpenBLAS's kernels and numpy's SIMD levels (tests/identification_spread.py). The docs
+    state them to 0.1 mbar, so a figure it states moves only if it sits that close to a rounding boundary, which
+    the last assertion rules out for every figure it renders. The fit times are a measurement of the recorded run,
+    not tested; the other 15 robustness runs are taken as shipped (they are the same fitter on other records)."""
+    from grindfmu.build_tools.identification.table1 import FIT_SPREAD_BAR, table1
+    from grindfmu.build_tools.report.identification_report import EXPERIMENT1, robustness
+    shipped = json.loads(gen.FINDINGS.read_text(encoding="utf-8"))[EXPERIMENT1]
+    t1 = shipped["table1"]
     fresh = table1(seed=0, progress=False)
     assert json.loads(json.dumps(fresh["settings"])) == t1["settings"]  # the search chose the same models
-    merged = {**shipped, EXPERIMENT1: {**shipped[EXPERIMENT1], "table1": {
-        **t1, "rmse": fresh["rmse"], "reduction_pct": fresh["reduction_pct"]}}}
-    assert gen.identification_findings(merged) == gen.identification_findings(shipped)
+    for record, row in fresh["rmse"].items():
+        for kind, value in row.items():
+            assert value == pytest.approx(t1["rmse"][record][kind], abs=FIT_SPREAD_BAR), (record, kind)
+    for kind, regret in fresh["regret"].items():
+        for key in ("chosen_bar", "oracle_bar"):
+            assert regret[key] == pytest.approx(t1["regret"][kind][key], abs=FIT_SPREAD_BAR), (kind, key)
     run = robustness([0], [0], progress=False)["runs"][0]
-    first = shipped[EXPERIMENT1]["robustness"]["runs"][0]
-    assert (first["variant"], first["seed"], first["correction_kept"]) == (0, 0, run["correction_kept"])
+    first = shipped["robustness"]["runs"][0]
+    assert (first["variant"], first["seed"], first["settings"]) == (0, 0, json.loads(json.dumps(run["settings"])))
     for case, rmse in run["rmse"].items():
         for kind, value in rmse.items():
-            assert value == pytest.approx(first["rmse"][case][kind], abs=5e-5), (case, kind)  # the report's 0.0001
+            assert value == pytest.approx(first["rmse"][case][kind], abs=FIT_SPREAD_BAR), (case, kind)
+    # every RMSE the identification page renders (to 4 decimals) is further than the spread from a rounding boundary
+    stated = [v for row in t1["rmse"].values() for v in row.values()] + [
+        v for r in shipped["hidden_ablation"].values() for v in r.values()]
+    for value in stated:
+        assert abs((value * 1e4) % 1.0 - 0.5) > FIT_SPREAD_BAR * 1e4, value
 
 
 def test_the_shipped_studies_tables_are_what_the_sweeps_give_now(tmp_path):

@@ -38,6 +38,7 @@ def test_package_data_covers_the_c_sources_the_shipped_resources_and_the_sweep_f
     resources = [ROOT / "fmu_src" / r for entry in MODELS.values() for r in entry.resources]
     assert resources and all(path.is_file() for path in resources)
     needed = [p for p in ROOT.glob("fmu_src/**/*.[ch]")] + resources + [ROOT / "build_tools/cosim/native_master.c",
+                                                                        ROOT / "build_tools/bench/alloc_counter.c",
                                                                         *ROOT.glob("examples/*.toml")]
     for path in needed:
         package = next(p for p in sorted(CONFIG["packages"], key=len, reverse=True)
@@ -52,9 +53,8 @@ def test_the_docs_script_and_the_docs_recorded_runs_are_not_installed():
     assert CONFIG["include-package-data"] is False  # else every file MANIFEST.in names inside a package ships
     assert not any((ROOT / "docs").is_relative_to(_folder(p)) for p in CONFIG["packages"])
     package = "grindfmu.build_tools"
-    recorded = [p for p in (ROOT / "build_tools" / "data").iterdir()
-                if p.suffix in (".json", ".csv") and p.name != "drnn_pi.json"]
+    recorded = [p for p in (ROOT / "build_tools" / "data").iterdir() if p.suffix in (".json", ".csv")]
     assert len(recorded) >= 4
     for path in recorded:
         rel = path.relative_to(_folder(package))
-        assert not any(rel.match(pattern) for pattern in CONFIG["package-data"][package]), path
+        assert not any(rel.match(pattern) for pattern in CONFIG["package-data"].get(package, ())), path

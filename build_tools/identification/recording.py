@@ -107,6 +107,8 @@ TRAIN_RATE_MAX = 3200.0  #: highest peak rate of a training segment [N/s]
 TRAIN_RATE_POWER = 0.5  #: fast segments: peak rate = low + (high - low) * U**power, U uniform on [0, 1]
 TRAIN_ALTERNATE = True  #: alternate slow and fast segments
 TRAIN_FAST_LO = 0.5  #: fast segments: least peak rate, as a fraction of the range from low to high [-]
+TRAIN_ENVELOPE = True  #: each round's upper-half fast segment spans the whole range, one sine (see train_force)
+TRAIN_ENVELOPE_LO = 0.75  #: those segments' least peak rate, as TRAIN_FAST_LO [-]
 TRAIN_SLOW_F = 1.0  #: slow segments: mean frequency log-uniform in [TRAIN_F_LO, this] [Hz]
 TRAIN_SPREAD = 3.0  #: frequency ratio between the components of a segment [-]
 TRAIN_SEGMENT = (1.0, 2.5)  #: segment length range of the training signal [s]
@@ -158,9 +160,17 @@ def train_force(t: np.ndarray, seed: int = 0) -> np.ndarray:
     0.1-1 Hz, and *fast* ones, whose peak rate is drawn (biased upward,
     ``U**0.5``) up to the least of 3200 N/s and what 6 Hz allows at that
     amplitude, so that together they fill the force-rate plane of the operating
-    range, slow minor loops as well as large fast swings. All frequencies lie in
-    0.1-6 Hz. It contains neither a chirp nor Case 2's frequencies: everything
-    is drawn at random.
+    range, slow minor loops as well as large fast swings. In each round of four
+    segments the fast one of the upper amplitude half is an *envelope* segment:
+    one sine over the whole training range, -55...140 N, at a peak rate in the
+    top quarter of what it may have (up to 3200 N/s), so every record holds the
+    cylinder's whole range at the valve's speeds (without them the 30 s record
+    of seed 0 held nothing as fast as a fifth of the paper's chirp, and the
+    choice of settings rested on an extrapolation no validation fold sees).
+    The recorded force falls short of the target's extremes at those speeds,
+    so a case may still reach a little beyond the record's range;
+    ``grindfmu identify`` says so. All frequencies lie in 0.1-6 Hz. It contains neither a chirp nor Case
+    2's frequencies: everything is drawn at random.
 
     Parameters
     ----------
@@ -193,11 +203,16 @@ def train_force(t: np.ndarray, seed: int = 0) -> np.ndarray:
         half = halves.pop(0)
         b = a + rng.uniform(*TRAIN_SEGMENT)
         n_comp = int(rng.integers(TRAIN_COMPONENTS[0], TRAIN_COMPONENTS[1] + 1))
+        envelope = TRAIN_ENVELOPE and half == 1 and not slow
+        if envelope:
+            n_comp = 1
         ratios = np.exp(rng.uniform(0.0, math.log(TRAIN_SPREAD), n_comp))
         phases = rng.uniform(0.0, 2.0 * np.pi, n_comp)
         gains = rng.uniform(0.3, 1.0, n_comp)
         amp = TRAIN_AMPLITUDE[0] + (TRAIN_AMPLITUDE[1] - TRAIN_AMPLITUDE[0]) * 0.5 * (half + rng.uniform())
         mean = rng.uniform(TRAIN_F_MIN + amp, TRAIN_F_MAX - amp)
+        if envelope:
+            amp, mean = 0.5 * (TRAIN_F_MAX - TRAIN_F_MIN), 0.5 * (TRAIN_F_MAX + TRAIN_F_MIN)
         # peak rate drawn uniformly up to what the band allows at this amplitude, so the
         # segments fill the (force, rate) plane of the operating range
         rate_max = min(TRAIN_RATE_MAX, 2.0 * np.pi * TRAIN_F_HI * amp)
@@ -207,7 +222,8 @@ def train_force(t: np.ndarray, seed: int = 0) -> np.ndarray:
             # slow segment: gain-weighted mean frequency log-uniform in the slow band
             f_eff = math.exp(math.log(TRAIN_F_LO) + u * math.log(TRAIN_SLOW_F / TRAIN_F_LO))
         else:
-            rate_pk = rate_lo + (rate_max - rate_lo) * (TRAIN_FAST_LO + (1.0 - TRAIN_FAST_LO) * u ** TRAIN_RATE_POWER)
+            low = TRAIN_ENVELOPE_LO if envelope else TRAIN_FAST_LO
+            rate_pk = rate_lo + (rate_max - rate_lo) * (low + (1.0 - low) * u ** TRAIN_RATE_POWER)
             f_eff = rate_pk / (2.0 * np.pi * amp)  # gain-weighted mean frequency [Hz]
         slow = not slow if TRAIN_ALTERNATE else False
         freqs = np.clip(f_eff * ratios / (gains @ ratios / gains.sum()), TRAIN_F_LO, TRAIN_F_HI)
@@ -319,7 +335,7 @@ def record(signal: str, *, seed: int = 0, duration: float | None = None,
         Sample period and communication step of the plant [s].
     plant : mapping, optional
         Plant parameters by FMI name that differ from the defaults (a
-        ``--plant-params`` file, :func:`build_tools.experiments.plant_variants.plant_variant`);
+        ``--plant-params`` file, :func:`build_tools.cosim.variants.plant_variant`);
         the contact is always the load cell.
     scale : bool
         Scale the target from the design cylinder's force range to this one's
