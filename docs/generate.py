@@ -47,6 +47,7 @@ STUDY_RESULTS = {name: DATA / f"{name.removesuffix('.toml')}_results.csv"
                  for name in ("sweep_robustness.toml", "sweep_gain_map.toml")}
 #: the last line of ``grindfmu bench --sweep --json``, one recorded run
 BENCH_SWEEP = DATA / "bench_sweep.json"
+COMMISSIONING = DATA / "commissioning.json"
 FIGURE = DOCS / "step.png"  #: the README's figure: ``grindfmu run --case step``'s PNG
 #: the goal of the force trim's max abs force error on cases 3 and 4 without sensor noise [N]
 TRIM_GOAL_N = 2.0
@@ -296,6 +297,12 @@ def findings_notes(summary: dict[str, dict]) -> str:
         f"  is less exact on this cylinder's fast chirp ({off:.2f} N without the trim, {on:.2f} N with it) than",
         "  one tuned on it, and no trim gain, lead or filter of the tuning grid does better within the bound",
         "  on the voltage's total variation."]) + "\n"
+
+
+def commissioning_table() -> str:
+    """Self-commissioning against the shipped planner and an offline fit, from the recorded comparison."""
+    from grindfmu.build_tools.report.commissioning_report import table
+    return table(json.loads(COMMISSIONING.read_text(encoding="utf-8")))
 
 
 def cases_table() -> str:
@@ -993,6 +1000,7 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "findings": lambda: experiment2_findings(recorded()),
     "findings-notes": lambda: findings_notes(recorded()),
     "cases": cases_table,
+    "commissioning": commissioning_table,
     "classic-psmc": lambda: classic_psmc(recorded()),
     "valve-sensitivity": valve_sensitivity,
     "identification": lambda: identification_findings(recorded()),

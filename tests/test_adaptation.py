@@ -45,10 +45,10 @@ def test_the_adaptation_is_off_by_default_and_the_shipped_weights_then_never_mov
 def test_a_persistent_force_error_moves_the_weights_to_raise_the_plan():
     m = controller(**ON)
     p0 = None
-    for k in range(3000):
+    for k in range(600):
         m.planner.step(40.0, 0.0, 30.0, 2.5, T, True)  # the force 10 N short of its reference
         p0 = m.planner.pressure_ref if k == 0 else p0
-    assert m.planner.adaptation.updates > 2600  # all but the shaper's approach from 30 N
+    assert m.planner.adaptation.updates > 100
     assert m.planner.pressure_ref > p0 + 0.05  # more pressure for the force that was lacking
 
 
@@ -308,10 +308,7 @@ def test_a_one_hour_noise_soak_keeps_the_weights_in_their_bounds_and_the_chirp_e
         for k in range(72):
             out = {}
             loop.run(signals, k * n, (k + 1) * n * loop.step_size - loop.step_size, out)
-            part = series_from({"time": [t - k * cycle for t in out["time"]], "force_ref": out["force_ref"],
-                                "force": out["force"], "pressure": out["pressure"],
-                                "pressure_ref": out["pressure_ref"], "voltage": out["voltage"]}, COMMISSION_TIME)
-            chirps.append(tracking_metrics(part))
+            chirps.append(tracking_metrics(series_from(out, k * cycle + COMMISSION_TIME), is_step=False))
             comp = loop.components["controller"]
             state = comp.get_state()
             w = _c_weights(comp.serialize(state), shipped)

@@ -40,14 +40,14 @@ PLANNERS = ("shipped", "adapted", "offline fit")
 
 
 def offline_fit(plant: dict, path: Path, *, seed: int = 0) -> Path:
-    """``record --signal train`` on ``plant`` and ``identify --model drnn-pi`` on it, saved to ``path`` (reused)."""
+    """``record --signal train --seed SEED`` on ``plant`` and ``identify --model drnn-pi`` on it, saved to ``path``
+    (reused if it is there)."""
     from grindfmu.build_tools.identification.recording import record
     from grindfmu.build_tools.identification.search import search_model
     if not path.exists():
         data = record("train", seed=seed, plant=plant)
         period = float(data["time"][1] - data["time"][0])
-        fit = search_model("drnn-pi", data["cylinder_force"], data["pressure"], sample_period=period, seed=seed,
-                           progress=False)
+        fit = search_model("drnn-pi", data["cylinder_force"], data["pressure"], sample_period=period, progress=False)
         path.parent.mkdir(parents=True, exist_ok=True)
         fit.model.save(path)
     return path

@@ -71,6 +71,8 @@ class GrindingController(SpecSlave):
             planner = self._planner
             r[_PRESSURE_REF] = planner.pressure_ref
             r[_CYLINDER_FORCE_REF] = planner.cylinder_force_ref
+            if planner.adaptation.fault:  # the warning, then the checked path until reset
+                self.warn_once("adaptation", f"t = {self.call[0]!r}: {planner.adaptation.warning}")
             return OK
         return self._checked_step(force_ref, pressure, angle, force)
 
