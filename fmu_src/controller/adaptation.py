@@ -38,7 +38,8 @@ contact (measured force above ``adaptation_min_force``), the valve is not satura
 last voltage strictly inside ``[u_min, u_max]``), the reference shaper passes the reference
 as it comes (while it limits the rate the force trails by the shaper's lag, which is no
 error of the inverse: learning from it made the chirp 36 % worse in RMS on the design
-cylinder) and the paired plan was not clamped to ``[p_min, p_max]``. The leakage runs on every sample the adaptation is not frozen.
+cylinder) and the paired plan was not clamped to ``[p_min, p_max]``. The leakage runs on
+every sample the adaptation is not frozen.
 
 **Bad data freezes it.** The force measurement is invalid when it is not finite, when it
 jumps by more than :data:`FORCE_JUMP` in one sample with the tool in contact before and after
