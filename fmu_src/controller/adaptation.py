@@ -5,23 +5,25 @@ The inverse :math:`H^{-1}` is linear in its output layer, :math:`p = \theta^T \p
 :meth:`~fmu_src.controller.hysteresis.HysteresisModel.linear_weights`) and the regressor
 :math:`\phi = [v, y_1 \dots y_n, 1]` (the planned cylinder force and the play outputs). With
 ``planner_adaptation`` on, every planner sample moves :math:`\theta` by a normalized gradient
-step on the pressure the last plan lacked, before it plans:
+step on the pressure a past plan lacked, before it plans:
 
 .. math::
 
     e_{F,k} &= \epsilon_k - \mathrm{clamp}(\epsilon_k, -\delta, \delta),\qquad
-    e_{p,k} = (p_k - \hat p_{k-1}) + e_{F,k} / (A \cdot 10^5) \\
-    x &= [v/s, y_1/s \dots y_n/s, 1],\qquad
-    \tilde\theta_k = \tilde\theta_{k-1} + \frac{T \gamma\, e_{p,k}}{1 + x^T x}\, x
+    e_{p,k} = e_{F,k} / (A \cdot 10^5),\qquad x = [v_{k-d}/s,\ y_{1,k-d}/s \dots y_{n,k-d}/s,\ 1] \\
+    \tilde\theta_k &= \tilde\theta_{k-1} + \frac{T \gamma\, e_{p,k}}{1 + x^T x}\, x
         - T \sigma (\tilde\theta_{k-1} - \tilde\theta_0)
 
 then projected onto the box :math:`|\theta_i - \theta_{0,i}| \le \beta/(A\cdot 10^5)` for the
 gains and :math:`\beta (p_{max} - p_{min})` for the offset. Here :math:`\epsilon_k` is the
 force trim's low-passed error between the shaped reference and the measured contact force
-[N], :math:`\delta` the dead zone (``adaptation_deadzone``: the sensor's noise and the seal's
-stiction teach nothing), :math:`p_k` the measured pressure, :math:`\hat p_{k-1}` the last plan
-before its clamp, :math:`A` the planner's piston area (the static line's slope turns the force
-the plan lacked into pressure), :math:`s` = :data:`FORCE_SCALE`,
+[N] (the cylinder force the plan lacked: the planned cylinder force is the reference's, less
+the known weight and friction), :math:`\delta` the dead zone (``adaptation_deadzone``: the
+sensor's noise and the seal's stiction teach nothing), :math:`A` the planner's piston area
+(the static line's slope turns the force the plan lacked into pressure), :math:`x` the
+regressor of the plan made :math:`d = \mathrm{round}(\tau_{ff}/T)` samples before (``lead_time``
+:math:`\tau_{ff}`: the plan, with its lead, is meant to produce the force one lead later; at
+most :data:`MAX_DELAY`), :math:`s` = :data:`FORCE_SCALE`,
 :math:`\tilde\theta = [s w_0, s w_1 \dots s w_n, b]` the scaled weights (so that every entry
 of :math:`x` is of order one), :math:`\gamma` the gain (``adaptation_gain``), :math:`\sigma`
 the leakage toward the shipped weights :math:`\theta_0` (``adaptation_leakage``) and
@@ -37,9 +39,14 @@ was 5.10, 4.91, 4.84 and 12.4 N (40 1/s went unstable on seed 103).
 contact (measured force above ``adaptation_min_force``), the valve is not saturated (the
 last voltage strictly inside ``[u_min, u_max]``), the reference shaper passes the reference
 as it comes (while it limits the rate the force trails by the shaper's lag, which is no
-error of the inverse: learning from it made the chirp 36 % worse in RMS on the design
-cylinder) and the paired plan was not clamped to ``[p_min, p_max]``. The leakage runs on
-every sample the adaptation is not frozen.
+error of the inverse: learning from it too raised the design cylinder's chirp RMS after
+commissioning from 1.37 to 1.87 N, at a gain of 5 1/s) and the paired plan was not clamped
+to ``[p_min, p_max]``. The leakage runs on every sample the adaptation is not frozen. The
+measured pressure serves the guards (the stuck sensor below): the pressure tracks its
+reference within about 0.01 bar, so the force error holds what the plan lacked (a first law
+that added the pressure's tracking error and paired the error with the plan of the sample
+before made the chirp after the drive worse on variant 0, 9.7 N max against 8.2 N with the
+adaptation off).
 
 **Bad data freezes it.** The force measurement is invalid when it is not finite, when it
 jumps by more than :data:`FORCE_JUMP` in one sample with the tool in contact before and after

@@ -99,6 +99,10 @@ proportional part saturates smoothly at :math:`K_{p,trim} b`. The trim's output 
 comes, :math:`s_k = r_k` and :math:`F_{plan,k} = r_k + F_{lead,k}`, and leaves the trim off
 (:math:`F_{trim} = 0`): the paper's planner, open loop in force. The start below is the same.
 
+**Adaptation** (``planner_adaptation = true``): before it plans, every sample moves the
+inverse's linear output layer by :class:`~fmu_src.controller.adaptation.Adaptation` (its
+module gives the law, its guards and its faults); off, the inverse is the model as given.
+
 Start (:meth:`ForcePlanner.start`, at the first sample): every memory as if the plant had
 rested at its measured force :math:`F_0` and pressure :math:`p_0` forever: both followers
 at :math:`F_0` with zero rate, the lead's previous reference at :math:`F_0`, the guide
