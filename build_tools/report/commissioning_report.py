@@ -92,7 +92,7 @@ def convergence(plant: dict) -> dict[str, np.ndarray]:
 
 def plot_convergence(runs: dict[str, dict[str, np.ndarray]], path: Path) -> Path:
     """Weight offsets from the shipped ones and the force error over the commissioning runs."""
-    fig, axes = subplots(2, len(runs), figsize=(5.5 * len(runs), 5.5), sharex=True, squeeze=False)
+    fig, axes = subplots(2, len(runs), figsize=(6.5 * len(runs), 5.5), sharex=True, squeeze=False)
     for k, (name, r) in enumerate(runs.items()):
         top, bottom = axes[0][k], axes[1][k]
         t, w = r["time"], r["weights"]
@@ -103,10 +103,11 @@ def plot_convergence(runs: dict[str, dict[str, np.ndarray]], path: Path) -> Path
         top.legend(loc="best", fontsize=8)
         window = max(1, int(round(0.5 / (t[1] - t[0]))))
         rms = np.sqrt(np.convolve(r["error"] ** 2, np.ones(window) / window, mode="same"))
-        bottom.plot(t, np.abs(r["error"]), lw=0.4, color="0.7", label="|force error|")
+        bottom.plot(t, np.abs(r["error"]), lw=0.4, color="0.7", label="|reference - force|")
         bottom.plot(t, rms, lw=1.2, label="0.5 s RMS")
         bottom.axvline(COMMISSION_TIME, color="k", lw=0.8, ls="--")
-        bottom.set(xlabel="time [s]", ylabel="N", ylim=(0, 20), title="force error (chirp after the dashed line)")
+        bottom.set(xlabel="time [s]", ylabel="N", ylim=(0, 20),
+                   title="reference - force (peaks: the shaper's lag; - - chirp)")
         bottom.legend(loc="upper right", fontsize=8)
     return save_png(fig, path)
 
