@@ -79,8 +79,8 @@ SNAPSHOT_SAMPLES = 1000
 
 FAULT_NONE, FAULT_NOT_FINITE, FAULT_JUMP, FAULT_STUCK = 0, 1, 2, 3
 #: what the warning says for each fault
-FAULT_TEXT = {FAULT_NOT_FINITE: "is not finite", FAULT_JUMP: "jumped by more than 10 N in one sample",
-              FAULT_STUCK: "is stuck while the pressure moved by more than 0.5 bar"}
+FAULT_TEXT = {FAULT_NOT_FINITE: "is not finite", FAULT_JUMP: f"jumped by more than {FORCE_JUMP:g} N in one sample",
+              FAULT_STUCK: f"is stuck while the pressure moved by more than {STUCK_PRESSURE:g} bar"}
 
 
 class Adaptation:

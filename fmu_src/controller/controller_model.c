@@ -208,8 +208,9 @@ static int inverse_rest_at(Inverse *inv, double v0, double y0, char *why, size_t
 /* ============================================================ adaptation.py */
 
 enum { FAULT_NONE = 0, FAULT_NOT_FINITE = 1, FAULT_JUMP = 2, FAULT_STUCK = 3 };
-static const char *const FAULT_TEXT[] = {"", "is not finite", "jumped by more than 10 N in one sample",
-                                         "is stuck while the pressure moved by more than 0.5 bar"};
+/* adaptation.FAULT_TEXT, formats of the fault's threshold (extra arguments are ignored) */
+static const char *const FAULT_TEXT[] = {"", "is not finite", "jumped by more than %g N in one sample",
+                                         "is stuck while the pressure moved by more than %g bar"};
 
 /* len(linear_weights()): w0, the PI weights, the bias */
 static int n_weights(const Inverse *inv) { return n_operators(inv) + 2; }
@@ -692,8 +693,11 @@ FW_INTERNAL FwStatus model_do_step(ModelInstance *comp, double current_time, dou
     VALUE_R(comp, pressure_ref) = m->pressure_ref;
     VALUE_R(comp, cylinder_force_ref) = m->cylinder_force_ref;
     if (m->adaptation.fault) {  /* the slave's warning, once until reset */
+        char fault[128];
+        double threshold = m->adaptation.fault == FAULT_JUMP ? ADAPT_FORCE_JUMP : ADAPT_STUCK_PRESSURE;
+        snprintf(fault, sizeof fault, FAULT_TEXT[m->adaptation.fault], threshold);
         fw_warn_once(comp, WARN_ADAPTATION, "t = %s: the measured force %s: the planner's adaptation is frozen until "
-                     "reset, with the last good weights", fw_repr(current_time, t), FAULT_TEXT[m->adaptation.fault]);
+                     "reset, with the last good weights", fw_repr(current_time, t), fault);
     }
     return FW_OK;
 }
