@@ -47,6 +47,7 @@ STUDY_RESULTS = {name: DATA / f"{name.removesuffix('.toml')}_results.csv"
                  for name in ("sweep_robustness.toml", "sweep_gain_map.toml")}
 #: the last line of ``grindfmu bench --sweep --json``, one recorded run
 BENCH_SWEEP = DATA / "bench_sweep.json"
+COMMISSIONING = DATA / "commissioning.json"
 FIGURE = DOCS / "step.png"  #: the README's figure: ``grindfmu run --case step``'s PNG
 #: the goal of the force trim's max abs force error on cases 3 and 4 without sensor noise [N]
 TRIM_GOAL_N = 2.0
@@ -298,11 +299,17 @@ def findings_notes(summary: dict[str, dict]) -> str:
         "  on the voltage's total variation."]) + "\n"
 
 
+def commissioning_table() -> str:
+    """Self-commissioning against the shipped planner and an offline fit, from the recorded comparison."""
+    from grindfmu.build_tools.report.commissioning_report import table
+    return table(json.loads(COMMISSIONING.read_text(encoding="utf-8")))
+
+
 def cases_table() -> str:
-    """The cases of Experiment 2, from ``build_tools/experiments/cases.py``."""
-    from grindfmu.build_tools.experiments.cases import CASES
+    """The cases of Experiment 2 and the commissioning drive, from ``build_tools/experiments/cases.py``."""
+    from grindfmu.build_tools.experiments.cases import RUN_CASES
     lines = ["| case | what it is | stop time | disturbance windows |", "|---|---|---|---|"]
-    for c in CASES.values():
+    for c in RUN_CASES.values():
         windows = ", ".join(f"{a:g}–{b:g} s" for a, b in c.disturbances)
         lines.append(f"| `{c.name}` | {c.title.replace('->', '→').replace(' deg', '°')} | {c.stop_time:g} s | "
                      f"{windows} |")
@@ -885,6 +892,16 @@ def _retries() -> int:
 
 
 #: value name -> its text, for the names that are not a start value (``controller.X``, ``plant.X``)
+def _adaptation():
+    from grindfmu.fmu_src.controller import adaptation
+    return adaptation
+
+
+def _cases():
+    from grindfmu.build_tools.experiments import cases
+    return cases
+
+
 VALUES: dict[str, Callable[[], str]] = {
     "valve.omega_n": lambda: f"{math.sqrt(_plant('c')):g}",
     "valve.zeta": lambda: f"{_plant('b') / (2 * math.sqrt(_plant('c'))):g}",
@@ -892,6 +909,13 @@ VALUES: dict[str, Callable[[], str]] = {
     "plant.start_pressure": lambda: f"{start_pressure():.3f}",
     "plant.substeps": lambda: f"{1e-3 / _plant('internal_step'):g}",
     "planner.turnover": lambda: _num(2 * start_values()["controller"]["friction_band"]),
+    "adaptation.force_jump": lambda: _num(_adaptation().FORCE_JUMP),
+    "adaptation.stuck_pressure": lambda: _num(_adaptation().STUCK_PRESSURE),
+    "adaptation.snapshot": lambda: str(_adaptation().SNAPSHOT_SAMPLES),
+    "adaptation.scale": lambda: _num(_adaptation().FORCE_SCALE),
+    "commission.drive": lambda: _num(_cases().COMMISSION_TIME),
+    "commission.range": lambda: "–".join(_num(x) for x in _cases().COMMISSION_RANGE),
+    "commission.total": lambda: _num(_cases().COMMISSION.stop_time),
     "tracker.smooth_rate": lambda: f"{math.ceil(smooth_reference_rate()):d}",
     "metrics.settling_pct": lambda: _num(_metrics("SETTLING_BAND") * 100),
     "metrics.final_pct": lambda: _num(_metrics("FINAL_FRACTION") * 100),
@@ -976,6 +1000,7 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "findings": lambda: experiment2_findings(recorded()),
     "findings-notes": lambda: findings_notes(recorded()),
     "cases": cases_table,
+    "commissioning": commissioning_table,
     "classic-psmc": lambda: classic_psmc(recorded()),
     "valve-sensitivity": valve_sensitivity,
     "identification": lambda: identification_findings(recorded()),
