@@ -32,23 +32,23 @@ __attribute__((visibility("default"))) unsigned long long grindfmu_allocations(v
     return __atomic_load_n(&allocations, __ATOMIC_RELAXED);
 }
 
-void *malloc(size_t size) { count(); return __libc_malloc(size); }
+static void *counted_malloc(size_t size) { count(); return __libc_malloc(size); }
 
-void *calloc(size_t n, size_t size) { count(); return __libc_calloc(n, size); }
+static void *counted_calloc(size_t n, size_t size) { count(); return __libc_calloc(n, size); }
 
-void *realloc(void *p, size_t size) { count(); return __libc_realloc(p, size); }
+static void *counted_realloc(void *p, size_t size) { count(); return __libc_realloc(p, size); }
 
-void *reallocarray(void *p, size_t n, size_t size) {
+static void *counted_reallocarray(void *p, size_t n, size_t size) {
     if (size != 0 && n > (size_t)-1 / size) { errno = ENOMEM; return NULL; }
     count();
     return __libc_realloc(p, n * size);
 }
 
-void *memalign(size_t alignment, size_t size) { count(); return __libc_memalign(alignment, size); }
+static void *counted_memalign(size_t alignment, size_t size) { count(); return __libc_memalign(alignment, size); }
 
-void *aligned_alloc(size_t alignment, size_t size) { count(); return __libc_memalign(alignment, size); }
+static void *counted_aligned_alloc(size_t alignment, size_t size) { count(); return __libc_memalign(alignment, size); }
 
-int posix_memalign(void **out, size_t alignment, size_t size) {
+static int counted_posix_memalign(void **out, size_t alignment, size_t size) {
     void *p;
     count();
     p = __libc_memalign(alignment, size);
@@ -57,20 +57,33 @@ int posix_memalign(void **out, size_t alignment, size_t size) {
     return 0;
 }
 
-void *valloc(size_t size) { count(); return __libc_valloc(size); }
+static void *counted_valloc(size_t size) { count(); return __libc_valloc(size); }
 
-void *pvalloc(size_t size) { count(); return __libc_pvalloc(size); }
+static void *counted_pvalloc(size_t size) { count(); return __libc_pvalloc(size); }
 
-char *strdup(const char *s) {
+static char *counted_strdup(const char *s) {
     size_t n = strlen(s) + 1;
-    char *p = malloc(n);
+    char *p = counted_malloc(n);
     if (p != NULL) memcpy(p, s, n);
     return p;
 }
 
-char *strndup(const char *s, size_t limit) {
+static char *counted_strndup(const char *s, size_t limit) {
     size_t n = strnlen(s, limit);
-    char *p = malloc(n + 1);
+    char *p = counted_malloc(n + 1);
     if (p != NULL) { memcpy(p, s, n); p[n] = '\0'; }
     return p;
 }
+
+/* the C library's names, given to the counting functions (the loader binds the process's calls to these) */
+void *malloc(size_t) __attribute__((alias("counted_malloc")));
+void *calloc(size_t, size_t) __attribute__((alias("counted_calloc")));
+void *realloc(void *, size_t) __attribute__((alias("counted_realloc")));
+void *reallocarray(void *, size_t, size_t) __attribute__((alias("counted_reallocarray")));
+void *memalign(size_t, size_t) __attribute__((alias("counted_memalign")));
+void *aligned_alloc(size_t, size_t) __attribute__((alias("counted_aligned_alloc")));
+int posix_memalign(void **, size_t, size_t) __attribute__((alias("counted_posix_memalign")));
+void *valloc(size_t) __attribute__((alias("counted_valloc")));
+void *pvalloc(size_t) __attribute__((alias("counted_pvalloc")));
+char *strdup(const char *) __attribute__((alias("counted_strdup")));
+char *strndup(const char *, size_t) __attribute__((alias("counted_strndup")));
