@@ -18,7 +18,10 @@ Comments, strings and preprocessor lines other than the bodies of ``#define`` ar
 ``run`` orders the mutants by a hash of ``SEED`` and each mutant's key (its line's text, its place in the line,
 the operator and the replacement: an edit elsewhere in the file moves no other mutant in or out of the sample),
 and takes them in that order until ``SAMPLE`` of them compile (``gcc -fsyntax-only`` with the FMUs' flags
-against the generated headers of a built FMU; the others are counted as stillborn). Each is written over the
+against the generated headers of a built FMU; the others are counted as stillborn) and are in this build (a
+mutant whose preprocessed source, ``gcc -E``, is the original's is in code this platform does not compile, such
+as an ``#ifdef _WIN32`` branch: no test here can see it, so it is skipped and counted apart, and a record of it
+from an earlier run is dropped from ``OUT.jsonl``). Each is written over the
 module in ``fmu_src/runtime``, and ``python -m pytest PYTEST ARGUMENTS`` runs: its session fixtures build the
 FMUs from that source with the documented gcc command (``build_tools.export``). A test that fails, a crash or
 a timeout kills the mutant. The original file is put back after every mutant, and the results go to
@@ -249,23 +252,34 @@ def sample_order(all_mutants: list[Mutant], seed: int) -> list[Mutant]:
 
 
 # ------------------------------------------------------------------ running
-def compiles(source: str, name: str, headers: Path) -> bool:
-    """Whether a mutated module compiles with the FMUs' flags against a built FMU's ``sources/``."""
+def _gcc(source: str, name: str, headers: Path, mode: str) -> subprocess.CompletedProcess:
+    """gcc with the FMUs' language flags in ``mode`` (``-fsyntax-only``, ``-E``) on ``source`` against a built
+    FMU's ``sources/``."""
     from grindfmu.build_tools.export.sources import CFLAGS
     with tempfile.TemporaryDirectory(prefix="grindfmu_mutant_") as tmp:
         path = Path(tmp) / name
         path.write_text(source)
         flags = [f for f in CFLAGS if f.startswith("-std") or f.startswith("-f")]
-        result = subprocess.run(["gcc", *flags, "-fsyntax-only", "-I", str(headers), str(path)],
-                                capture_output=True, text=True)
-    return result.returncode == 0
+        return subprocess.run(["gcc", *flags, mode, "-P", "-I", str(headers), str(path)], capture_output=True,
+                              text=True)
+
+
+def compiles(source: str, name: str, headers: Path) -> bool:
+    """Whether a mutated module compiles with the FMUs' flags against a built FMU's ``sources/``."""
+    return _gcc(source, name, headers, "-fsyntax-only").returncode == 0
+
+
+def preprocessed(source: str, name: str, headers: Path) -> str:
+    """The translation unit this platform's build compiles from ``source`` (``gcc -E``, no line markers)."""
+    return _gcc(source, name, headers, "-E").stdout
 
 
 def headers_for(name: str, folder: Path) -> Path:
     """The generated sources of an FMU that compiles ``name``: its ``sources/`` folder, unzipped."""
     from grindfmu.build_tools.export.fmus import build_all
     runtime = "python" if name == "backend_python.c" else "c"
-    fmu = build_all(folder, runtime=runtime, fmi_version=3 if name == "fmi3_functions.c" else 2)["controller"]
+    fmu = build_all(folder, runtime=runtime, fmi_version=3 if name == "fmi3_functions.c" else 2,
+                    platforms="host")["controller"]
     with zipfile.ZipFile(fmu) as z:
         z.extractall(folder / "unzipped")
     return folder / "unzipped" / "sources"
@@ -317,13 +331,19 @@ def run(module: str, out: Path, sample: int, seed: int, pytest_args: list[str], 
         if outcome != "survived":
             sys.exit(f"the unmutated {module} fails its tests:\n{tail}")
         print(f"{module}: the tests pass unmutated in {baseline:.0f} s", flush=True)
-        kept = stillborn = 0
+        kept = stillborn = absent = 0
+        built = preprocessed(original, module, headers)
         for m in sample_order(mutants(original), seed):
             if sample and kept >= sample:
                 break
             mutated = m.apply(original)
             if not compiles(mutated, module, headers):
                 stillborn += 1
+                continue
+            if preprocessed(mutated, module, headers) == built:  # in code this platform does not compile
+                absent += 1
+                if done.pop(m.key, None) is not None:
+                    out.write_text("".join(json.dumps(r) + "\n" for r in done.values()))
                 continue
             kept += 1
             if m.key in done:
@@ -337,10 +357,12 @@ def run(module: str, out: Path, sample: int, seed: int, pytest_args: list[str], 
                                                 n=0))
             record = {**asdict(m), "module": module, "outcome": outcome, "seconds": round(seconds, 1),
                       "diff": diff, "tail": tail if outcome == "survived" else ""}
+            done[m.key] = record
             with out.open("a") as f:
                 f.write(json.dumps(record) + "\n")
             print(f"[{kept}/{sample or '-'}] {m.id}: {outcome} ({seconds:.0f} s)", flush=True)
-        print(f"{module}: {kept} mutants run, {stillborn} stillborn (did not compile) skipped", flush=True)
+        print(f"{module}: {kept} mutants run, {stillborn} stillborn (did not compile) and {absent} not in this "
+              f"build (the same preprocessed source) skipped", flush=True)
 
 
 def report(paths: list[Path]) -> str:
