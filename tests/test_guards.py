@@ -544,6 +544,27 @@ def test_fmi2_instantiation_takes_every_local_resource_uri_and_refuses_a_missing
     assert _fmi2_instantiate(c, b"long", long, planner=True) != python
 
 
+def test_fmi2_a_uri_of_the_root_folder_is_the_root_and_never_the_working_directory(fmus, slaves, tmp_path,
+                                                                                   monkeypatch):
+    """file:///, file:/ and file://localhost/ name the folder /: the slash that is left is the root, not a trailing
+    one to strip (that would leave the path "", and the Python runtime would read its resources from the host's
+    working directory). The working directory here holds the planner file; the root does not."""
+    c = make(slaves, fmus["controller"])
+    assert not (Path("/") / SHIPPED.name).exists()
+    (tmp_path / SHIPPED.name).write_bytes((Path(c.unzipdir) / "resources" / SHIPPED.name).read_bytes())
+    monkeypatch.chdir(tmp_path)
+    assert _fmi2_instantiate(c, b"here", b"file:" + str(tmp_path).encode(), planner=True)  # the file is good
+    for uri in (b"file:///", b"file:/", b"file://localhost/"):
+        assert not _fmi2_instantiate(c, b"root", uri, planner=True), uri
+        assert f"resource {SHIPPED.name!r}: No such file or directory" in c.messages[-1][1], uri
+    # a folder of a one-letter name, with and without trailing slashes: only the slashes are stripped (its parent
+    # holds no planner file)
+    (tmp_path / "links").mkdir()
+    (tmp_path / "links" / "r").symlink_to(Path(c.unzipdir) / "resources", target_is_directory=True)
+    for tail in ("", "/", "//"):
+        assert _fmi2_instantiate(c, b"r", f"file:{tmp_path}/links/r{tail}".encode(), planner=True), tail
+
+
 def test_the_instance_memory_comes_from_the_host_and_goes_back_to_it_at_free(runtime_fmus):
     libc = ctypes.CDLL(None)
     libc.calloc.restype, libc.calloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t, ctypes.c_size_t]
