@@ -778,6 +778,9 @@ def _corruptions(blob: bytes, f: dict, python: bool):
     for k, flag in enumerate(("started", "failed", "params_changed")):
         yield flag, patch(blob, f["flags"] + 4 * k, (2).to_bytes(4, "little")), "a flag is neither 0 nor 1"
     yield "failure", patch(blob, f["failure"], b"x" * 1024), "the failure message is not terminated"
+    for key in ("string", "active string"):  # the last Boolean of each store is the int before its first String
+        yield f"Boolean before the {key}", patch(blob, f[key] - 4, (2).to_bytes(4, "little")), \
+            "a Boolean value is neither 0 nor 1"
     for key in ("string", "active string"):
         yield key, patch(blob, f[key], b"y" * 256), "a String value is not terminated"
 

@@ -802,6 +802,9 @@ static const char *snapshot_problem(const Snapshot *s) {
         || (s->params_changed != 0 && s->params_changed != 1))
         return "a flag is neither 0 nor 1";
     if (!terminated_within(s->failure, sizeof s->failure)) return "the failure message is not terminated";
+    for (k = 0; k < N_BOOLEANS_ALLOC; k++)  /* fmi2GetBoolean would hand the host any other int */
+        if ((s->values.b[k] != 0 && s->values.b[k] != 1) || (s->active.b[k] != 0 && s->active.b[k] != 1))
+            return "a Boolean value is neither 0 nor 1";
     for (k = 0; k < N_STRINGS; k++)
         if (!terminated_within(s->values.s[k], MAX_STRING_LENGTH) || !terminated_within(s->active.s[k], MAX_STRING_LENGTH))
             return "a String value is not terminated";
