@@ -24,6 +24,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import fmi3LogMessageCallback
 
 from grindfmu.build_tools.cosim.instance import FmuInstance
+from grindfmu.build_tools.export.c_fmu import build_c_fmu
 from grindfmu.fmu_src.controller.planner_files import SHIPPED
 from grindfmu.fmu_src.controller.trackers import TRACKERS
 from grindfmu.fmu_src.registry import MODELS
@@ -212,6 +213,17 @@ def test_a_boolean_is_stored_as_0_or_1_whatever_true_the_host_passes(runtime_fmu
         out = (ctypes.c_int * 1)(7)
         assert raw(c, "fmi2GetBoolean", vr, one, out) == OK and out[0] == stored
         assert c.call("reset") == OK
+
+
+def test_a_string_start_value_is_the_value_after_instantiation_and_after_reset(tmp_path, slaves):
+    """A controller built with planner_model = the shipped planner's file (the C twin: the framework's start values
+    are the same code in both runtimes; its build takes about 3 s of CPU)."""
+    c = make(slaves, build_c_fmu("controller", tmp_path, start_values={"planner_model": SHIPPED.name},
+                                 platforms="host"))
+    for _ in range(2):  # as instantiated, then after a reset from another value
+        assert c.enter_initialization() == OK and c.get("planner_model") == SHIPPED.name.encode()
+        assert c.set(planner_model="") == OK and c.get("planner_model") == b""
+        assert c.reset() == OK
 
 
 def _strings_too_long_or_null_are_refused(c, setter, *count):
