@@ -174,17 +174,19 @@ def test_fmi3_getters_of_types_without_variables_name_the_variable_and_zero_the_
     assert s.start() == OK
     first = MODELS[model].spec.variables[0]  # a Float64 input of both FMUs
     vr, one = refs(0, 0), ctypes.c_size_t(2)
+    # the host's arrays are the two values in the middle of four: the ends (5 and 9) are not the FMU's to write
+    middle = lambda array: ctypes.byref(array, ctypes.sizeof(array) // 4)  # noqa: E731
     for type_name, ctype in FMI3_ABSENT.items():
-        out = (ctype * 2)(7, 7)
-        assert raw(s, f"fmi3Get{type_name}", vr, one, out, one) == ERROR
-        assert list(out) == [0, 0], type_name
+        out = (ctype * 4)(5, 7, 7, 5)
+        assert raw(s, f"fmi3Get{type_name}", vr, one, middle(out), one) == ERROR
+        assert list(out) == [5, 0, 0, 5], type_name
         assert last(s) == (f"fmi3Get{type_name}: variable {first.name} (value reference 0) is a Float64, "
                            f"not a{'n' if type_name[0] in 'AEIO' else ''} {type_name} variable")
         assert raw(s, f"fmi3Set{type_name}", vr, one, out, one) == ERROR
         assert raw(s, f"fmi3Get{type_name}", vr, ctypes.c_size_t(0), out, ctypes.c_size_t(0)) == OK  # none asked
-    sizes, values = (ctypes.c_size_t * 2)(3, 3), (ctypes.c_void_p * 2)(1, 1)
-    assert raw(s, "fmi3GetBinary", vr, one, sizes, values, one) == ERROR
-    assert list(sizes) == [0, 0] and list(values) == [None, None]
+    sizes, values = (ctypes.c_size_t * 4)(9, 3, 3, 9), (ctypes.c_void_p * 4)(9, 1, 1, 9)
+    assert raw(s, "fmi3GetBinary", vr, one, middle(sizes), middle(values), one) == ERROR
+    assert list(sizes) == [9, 0, 0, 9] and list(values) == [9, None, None, 9]
     assert "is a Float64, not a Binary variable" in last(s)
     assert raw(s, "fmi3SetBinary", vr, one, sizes, values, one) == ERROR
 
@@ -600,7 +602,8 @@ def test_the_instance_memory_comes_from_the_host_and_goes_back_to_it_at_free(run
         c.free()
 
 
-def test_fmi3_instantiation_refuses_event_mode_intermediate_variables_and_a_wrong_token(runtime_fmus3, slaves):
+def test_fmi3_instantiation_refuses_event_mode_intermediate_variables_and_a_wrong_token(runtime_fmus3, slaves,
+                                                                                        tmp_path):
     c = make(slaves, runtime_fmus3["controller"])
     messages, environment = [], ctypes.c_int(42)
     log = fmi3LogMessageCallback(lambda env, status, category, message: messages.append(
@@ -632,6 +635,9 @@ def test_fmi3_instantiation_refuses_event_mode_intermediate_variables_and_a_wron
             lib.fmi3FreeInstance(handle)
     for resources in (path, path + b"//", path[:-1]):  # the folder, with or without trailing separators
         assert instantiate(path=resources, planner=True), resources
+    (tmp_path / "r").symlink_to(Path(c.unzipdir) / "resources", target_is_directory=True)
+    for tail in (b"", b"/", b"//"):  # a folder of a one-letter name: only the separators are stripped
+        assert instantiate(path=str(tmp_path / "r").encode() + tail, planner=True), tail
     assert instantiate(path=path + b"x" * 5000, planner=True) != python  # beyond 4 kB: cut, never overrun
     assert instantiate(path=path + b"../", planner=True) != python  # the FMU's folder: no planner there
     for kwargs, why in (({"event_mode": True}, "this FMU has no event mode (hasEventMode is false), so eventModeUsed "
