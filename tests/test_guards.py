@@ -676,10 +676,11 @@ def test_the_pool_of_fmu_states_is_bounded_and_foreign_or_freed_states_are_refus
     assert c.set_state(inside) == ERROR and "is not a state of this instance" in last(c)
     # one past the pool's end, where a 17th state would start (the bytes there are the next field's: a restore
     # copies the current values into it, force_ref = 40.1 among them, so they are not zero)
-    first, stride = min(s.value for s in states), sorted(s.value for s in states)[1] - min(s.value for s in states)
+    addresses = sorted(s.value for s in states)
     c.set(force_ref=40.1)
     assert c.set_state(states[0]) == OK
-    assert c.set_state(ctypes.c_void_p(first + 16 * stride)) == ERROR and "is not a state of this instance" in last(c)
+    one_past = addresses[0] + 16 * (addresses[1] - addresses[0])
+    assert c.set_state(ctypes.c_void_p(one_past)) == ERROR and "is not a state of this instance" in last(c)
     freed = ctypes.c_void_p(states[3].value)
     assert c.free_state(states[3]) == OK and states[3].value is None
     assert c.set_state(freed) == ERROR and "is not a state of this instance" in last(c)  # freed: no longer one
