@@ -97,6 +97,9 @@ def test_after_the_host_finalized_its_python_every_call_is_an_error_and_terminat
     assert "freed" in result.stdout.splitlines()
     for function in ("fmi2DoStep", "fmi2SetReal", "fmi2GetReal", "fmi2GetFMUstate", "fmi2Reset"):
         assert f"{function}: {FINALIZED}" in result.stderr, function
+    # two new instances, each refused (the first refusal must not keep the runtime's load lock: a hang)
+    assert result.stdout.splitlines()[-2:] == ["instantiate refused"] * 2
+    assert result.stderr.count(f"GrindingController cannot be instantiated: {FINALIZED}") == 2 * 2  # logger, stderr
 
 
 def test_a_host_that_starts_a_new_interpreter_instantiates_in_it_and_the_old_instance_stays_refused(

@@ -4,7 +4,8 @@
  *
  *     embedded_python_host FMU_DIR MODE
  *
- * MODE: finalize   - Py_FinalizeEx, then every FMI call on the instance, then fmi2FreeInstance
+ * MODE: finalize   - Py_FinalizeEx, then every FMI call on the instance, then fmi2FreeInstance, then two
+ *                    instantiations
  *       atexit     - the same calls from a C atexit handler, after Py_FinalizeEx and the end of main
  *       py_exit    - Py_Exit(0) (finalize, then exit()), the calls from the atexit handler
  *       never_free - Py_FinalizeEx and the end of main, without ever freeing the instance
@@ -22,6 +23,7 @@ static Ports ports;
 static void calls_after_finalization(void) {
     double voltage = -1.0, pressure = 1.0;
     fmi2FMUstate state = NULL;
+    int k;
     printf("doStep %d\n", (int)fmu.do_step(fmu.instance, 0.05, 1e-3, fmi2True));
     printf("setReal %d\n", (int)fmu.set_real(fmu.instance, &ports.pressure, 1, &pressure));
     printf("getReal %d\n", (int)fmu.get_real(fmu.instance, &ports.voltage, 1, &voltage));
@@ -30,6 +32,12 @@ static void calls_after_finalization(void) {
     printf("terminate %d\n", (int)fmu.terminate(fmu.instance));
     fmu.free_instance(fmu.instance);
     printf("freed\n");
+    for (k = 0; k < 2; k++) {  /* a new instance is refused, and again: the refusal leaves nothing locked */
+        fmi2Component late = fmu.instantiate("late", fmi2CoSimulation, fmu.guid, fmu.resources, &CALLBACKS,
+                                             fmi2False, fmi2False);
+        printf("instantiate %s\n", late == NULL ? "refused" : "made");
+        if (late != NULL) fmu.free_instance(late);
+    }
     fflush(stdout);
 }
 
