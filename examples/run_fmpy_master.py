@@ -8,7 +8,9 @@ the controller reads the plant's pressure and force at t_k and steps, then the p
 reads the new voltage and steps to t_k+1 (Gauss-Seidel). ``build_tools.cosim.master``
 does the same in full (every output recorded, every status checked).
 
-Run it with ``python examples/run_fmpy_master.py``; it builds the FMUs on first use.
+Run it with ``python -m grindfmu.examples.run_fmpy_master`` (it ships in the wheel; from a checkout
+``python examples/run_fmpy_master.py`` also works); it builds the FMUs on first use. The FMUs run at
+their start values, the recommended configuration (the shipped dRNN-PI planner and the force trim).
 """
 from __future__ import annotations
 
@@ -29,8 +31,8 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, stop_time
     show_plot : bool
         Plot force, pressure and voltage with matplotlib.
     fmu_dir : path, optional
-        Prebuilt FMUs (``grindfmu build --out DIR``), run as they are. Default: grindfmu's
-        cache, where they are built when missing or stale.
+        Prebuilt FMUs (``grindfmu build --out DIR``, either runtime, FMI 2 or 3), run as they
+        are. Default: grindfmu's cache, where they are built when missing or stale.
     stop_time, step : float
         Simulated time and communication step [s].
 
@@ -40,7 +42,7 @@ def main(show_plot: bool = True, *, fmu_dir: str | Path | None = None, stop_time
         ``final_force_N``, ``max_pressure_bar`` and ``series`` (``time``, ``force``,
         ``pressure``, ``voltage`` lists, one row per step from t = 0).
     """
-    fmus = fmus_for(fmu_dir)
+    fmus = fmus_for(fmu_dir, runtime=None)
     controller = FmuInstance(fmus["controller"], "controller")
     plant = FmuInstance(fmus["plant"], "plant")
     try:

@@ -182,17 +182,30 @@ def test_the_smooth_cases_references_stay_below_the_stated_rate_well_inside_the_
 def test_a_more_sensitive_valve_makes_the_pressure_overshoot_more():
     runs = gen.quick_runs()
     from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
-    design = run_case("step", "psmc", SimulationSettings(engine="python")).metrics["pressure_overshoot_pct"]
+    design = run_case("step", "psmc", SimulationSettings(engine="python"), paper=True).metrics["pressure_overshoot_pct"]
     over = [runs[f"valve {k}"].metrics["pressure_overshoot_pct"] for k in gen.SENSITIVE_VALVES]
     assert design < over[0] < over[1]
 
 
-def test_with_the_force_trim_the_step_ends_at_its_reference_however_the_reference_arrives():
-    """The claim of docs/other-tools.md under its table of reference shapes."""
+def test_at_the_start_values_the_step_ends_within_the_trim_s_dead_band_however_the_reference_arrives():
+    """The claims of docs/other-tools.md under its table of reference shapes: at the start values every way settles
+    within the dead band; in the paper's configuration a step ends alike whichever sample it arrives on."""
     from grindfmu.build_tools.experiments.cases import STEP_FORCE
-    ends = [force for (config, _), force in gen.reference_runs().items() if config == "trim"]
+    runs = gen.reference_runs()
+    ends = [force for (config, _), force in runs.items() if config == "fmu"]
     assert len(ends) == len(gen.REFERENCE_SHAPES)
-    assert max(ends) - min(ends) < 0.01 and abs(sum(ends) / len(ends) - STEP_FORCE) < 0.01
+    dead = gen.start_values()["controller"]["force_trim_deadband"]
+    assert max(abs(f - STEP_FORCE) for f in ends) <= 1.2 * dead
+    # open loop in force, a step that arrives one sample later runs the same course one sample later (its end at
+    # 2 s differs by the last millisecond's drift, micronewtons); a ramp ends higher by more than a newton
+    from grindfmu.build_tools.experiments.cases import Case
+    from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
+    late, held = (run_case(Case(name, name, 2.0, gen.REFERENCE_SHAPES[name]), settings=SimulationSettings(
+        engine="python"), controller_values=gen.paper_start_values()["controller"]).series["force"]
+        for name in ("step at t > 0", "40 N from t = 0"))
+    assert late[0] == held[0] and late[1:] == pytest.approx(held[:-1], rel=1e-12, abs=1e-12)
+    assert late[-1] == runs[("paper", "step at t > 0")] and held[-1] == runs[("paper", "40 N from t = 0")]
+    assert runs[("paper", "0.2 s ramp from t = 0")] > held[-1] + 1.0
 
 
 def test_the_robustness_study_draws_every_parameter_within_the_stated_tolerance_of_its_default():
@@ -217,7 +230,7 @@ def test_a_sweep_sends_about_the_stated_number_of_batches_per_worker_within_the_
 
 # --------------------------------------------------------------------------- the pages' code
 
-def test_the_fmpy_master_of_the_docs_gives_the_series_of_grindfmu_run_with_the_force_trim(fmus, tmp_path):
+def test_the_fmpy_master_of_the_docs_gives_the_series_of_grindfmu_run_at_the_start_values(fmus, tmp_path):
     """Run the page's FMU2Slave script on freshly built FMUs: its end force is the fmpy master's, bit for bit."""
     from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
     page = (ROOT / "docs" / "other-tools.md").read_text(encoding="utf-8")
@@ -227,7 +240,7 @@ def test_the_fmpy_master_of_the_docs_gives_the_series_of_grindfmu_run_with_the_f
     namespace = {"__name__": "docs_fmpy_master"}
     exec(compile(code.replace('FMU_DIR = "out/fmus"', f"FMU_DIR = {str(folder)!r}"), "other-tools.md", "exec"),
          namespace)
-    reference = run_case("step", "psmc", SimulationSettings(engine="python"), force_trim=True)
+    reference = run_case("step", settings=SimulationSettings(engine="python"))
     assert namespace["force"] == reference.series["force"][-1]
     assert abs(namespace["force"] - 40.0) < 0.5
 
@@ -248,7 +261,7 @@ def test_the_findings_are_what_the_cases_give_now_at_the_precision_they_are_stat
     )
     shipped = json.loads(gen.FINDINGS.read_text(encoding="utf-8"))
     cited = {"psmc", "pid", "pd", "psmc + trim", "psmc + noise", "psmc + trim + noise", "pid + noise", "pd + noise",
-             "psmc no angle", "variant 0", "variant 0 + trim",  # the variants 1 to 7 are taken as shipped
+             "psmc no angle", "variant 0", "variant 0 + trim",  # the variants 1 to 7: the next test
              "classic_psmc"}  # the model page's figures of the classic PSMC
     settings = SimulationSettings(engine="python")
     plants = [plant_variant(0, spread=ROBUST_SPREAD, properties=ROBUST_PROPERTIES)]
@@ -264,6 +277,31 @@ def test_the_findings_are_what_the_cases_give_now_at_the_precision_they_are_stat
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("k", range(1, 8))
+def test_every_plant_variant_the_findings_take_their_maxima_from_gives_the_shipped_metrics_now(k):
+    """The variants' sentence of the findings states maxima over the 8 variants (the pressure overshoot, the RMS
+    ratio, the trim's chirp error): variant 0 is rerun above, each other one here, every metric to 1e-9."""
+    from grindfmu.build_tools.cosim.variants import plant_variant
+    from grindfmu.build_tools.experiments.run import SimulationSettings, run_case
+    from grindfmu.build_tools.report.experiments_report import (
+        ROBUST_PROPERTIES,
+        ROBUST_SPREAD,
+        experiment_jobs,
+        summary,
+    )
+    shipped = json.loads(gen.FINDINGS.read_text(encoding="utf-8"))
+    plants = [{}] * k + [plant_variant(k, spread=ROBUST_SPREAD, properties=ROBUST_PROPERTIES)]
+    jobs = [(key, kwargs) for key, kwargs in experiment_jobs(plants) if key[1].startswith(f"variant {k}")]
+    assert len(jobs) == 4
+    fresh = summary({key: run_case(kwargs.pop("case"), kwargs.pop("tracker"), SimulationSettings(engine="python"),
+                                   **kwargs) for key, kwargs in jobs})
+    for key, metrics in fresh.items():
+        for name, value in metrics.items():
+            assert value == pytest.approx(shipped[key][name], rel=1e-9, abs=1e-12) if value is not None \
+                else shipped[key][name] is None, (key, name)
+
+
+@pytest.mark.slow
 def test_table1_is_what_the_fits_give_now_within_the_spread_measured_across_machines():
     """Refit Table 1 on the design cylinder and one run of its robustness table (variant 0, seed 0): the search
     chooses the same settings, and every RMSE agrees with the shipped one within FIT_SPREAD_BAR, the largest spread
@@ -272,8 +310,7 @@ def test_table1_is_what_the_fits_give_now_within_the_spread_measured_across_mach
     the last assertion rules out for every figure it renders. The fit times are a measurement of the recorded run,
     not tested; the other 15 robustness runs are taken as shipped (they are the same fitter on other records)."""
     from grindfmu.build_tools.identification.table1 import FIT_SPREAD_BAR, table1
-    from grindfmu.build_tools.report.experiments_report import EXPERIMENT1
-    from grindfmu.build_tools.report.identification_report import robustness
+    from grindfmu.build_tools.report.identification_report import EXPERIMENT1, robustness
     shipped = json.loads(gen.FINDINGS.read_text(encoding="utf-8"))[EXPERIMENT1]
     t1 = shipped["table1"]
     fresh = table1(seed=0, progress=False)

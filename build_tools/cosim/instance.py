@@ -16,6 +16,7 @@ every call.
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
 import sys
 from collections.abc import Mapping, Sequence
@@ -90,8 +91,16 @@ class FmuInstance:
         self._own_dir = unzipdir is None
         self.unzipdir = extract(str(self.path)) if unzipdir is None else str(unzipdir)
         cls = FMU3Slave if self.fmi_version == 3 else FMU2Slave
-        self.fmu = cls(guid=self.description.guid, unzipDirectory=self.unzipdir,
-                       modelIdentifier=self.description.coSimulation.modelIdentifier, instanceName=name)
+        cwd = os.getcwd()
+        try:
+            self.fmu = cls(guid=self.description.guid, unzipDirectory=self.unzipdir,
+                           modelIdentifier=self.description.coSimulation.modelIdentifier, instanceName=name)
+        except Exception as exc:  # fmpy raises a bare Exception when the binary does not load
+            os.chdir(cwd)  # fmpy loads from the binary's folder and does not come back when that fails
+            self._remove_dir()
+            why = " ".join(str(exc).replace(str(self.unzipdir).rstrip("/") + "/", "").split())
+            raise SimulationError(f"{name}: cannot load the binary of {self.path.name}: {why} "
+                                  "(grindfmu validate checks the binaries)") from None
         try:
             if self.fmi_version == 2:
                 #: the FMI 2.0 callbacks given to the FMU (kept alive with the instance)
@@ -195,8 +204,10 @@ class FmuInstance:
         return status if status > WARNING else max(status, self.exit_initialization())
 
     def step(self, t: float = 0.0, h: float | None = None) -> int:
-        """One ``doStep`` from ``t`` over ``h``: by default the step of the FMU's default experiment."""
-        return self.call("doStep", t, self.default_step if h is None else h)
+        """One ``doStep`` from ``t`` over ``h``: by default the step of the FMU's default experiment; its status."""
+        result = self.call("doStep", t, self.default_step if h is None else h)
+        # fmpy's FMI 3.0 doStep returns its output arguments (eventHandlingNeeded, ...) and raises on an error
+        return OK if isinstance(result, tuple) else result
 
     @property
     def default_step(self) -> float:

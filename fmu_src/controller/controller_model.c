@@ -1,10 +1,13 @@
 /* controller_model.c: the GrindingController C twin, equation for equation.
  *
  * planner (fmu_src/controller/planner.py):
- *     F_p,ref = F_ref - m g cos(angle) + f_hat + trim  (cos(angle) = 1 with angle_compensation off),   p_ref = clamp(H^-1(F_p,ref), p_min, p_max)
+ *     F_p,ref = F_plan - m g cos(angle) + f_hat + trim  (cos(angle) = 1 with angle_compensation off),   p_ref = clamp(H^-1(F_p,ref), p_min, p_max)
  * with H^-1 the static line (F + F_0)/(A 1e5) or the baked PI / RBF-PI / dRNN-PI model;
- * with the guide friction in the direction of the planned motion, a lead on the force
- * reference and the optional force trim (a PI on the low-passed measured force);
+ * the reference shaped by two followers of bounded rate and acceleration (the shaped
+ * reference, and the planned force F_plan with the lead), the guide friction in the
+ * direction of the shaped reference, and the force trim (a PI on the low-passed error
+ * between the shaped reference and the measured force); every memory starts from the
+ * plant's measured force and pressure;
  * tracker (fmu_src/controller/trackers.py): the 2-DOF PSMC (default), PID, PD or the classic PSMC;
  * FMI behaviour (fmu_src/controller/slave.py): a step of n T runs n samples with the
  * inputs held; a bad step is refused with the voltage held.
@@ -23,7 +26,7 @@
 #define PI_RAD 3.141592653589793        /* math.pi */
 #define MAX_SAMPLES_PER_STEP 1e15       /* a longer step is refused instead of run for ages */
 
-enum { WARN_FORCE_REF = 0, WARN_PRESSURE = 1 };
+enum { WARN_FORCE_REF = 0, WARN_PRESSURE = 1, WARN_ADAPTATION = 2 };
 
 /* Python's max(a, b) and min(a, b): the first argument unless the second is strictly beyond it */
 static double py_max(double a, double b) { return b > a ? b : a; }
@@ -94,12 +97,10 @@ static int inverse_step(Inverse *inv, double v, double *out, char *why, size_t s
     int i, j;
     if (!inv->started && !inverse_reset(inv, v, why, size)) return 0;
     if (inv->kind == INVERSE_STATIC || PLANNER_MODEL == PLANNER_PI) {
-        double w0 = inv->kind == INVERSE_STATIC ? inv->w0 : PLANNER_W0;
-        double bias = inv->kind == INVERSE_STATIC ? inv->bias : PLANNER_BIAS;
         inv->v_prev = v;
         update_plays(inv, v);
-        for (i = 0; i < n_operators(inv); i++) acc += PLANNER_WEIGHTS[i] * inv->y[i];
-        *out = w0 * v + acc + bias;
+        for (i = 0; i < n_operators(inv); i++) acc += inv->pi_w[i] * inv->y[i];
+        *out = inv->w0 * v + acc + inv->bias;
     } else if (PLANNER_MODEL == PLANNER_RBF_PI) {
         double rate = (v - inv->v_prev) / PLANNER_SAMPLE_PERIOD;
         inv->v_prev = v;
@@ -111,9 +112,9 @@ static int inverse_step(Inverse *inv, double v, double *out, char *why, size_t s
         for (i = 0; i < PLANNER_N; i++) {
             double s = 0.0;
             for (j = 0; j < PLANNER_J; j++) s += PLANNER_RBF_W[i][j] * inv->phi[j];
-            acc += (s + PLANNER_C[i]) * inv->y[i];
+            acc += (s + inv->pi_w[i]) * inv->y[i];
         }
-        *out = PLANNER_W0 * v + acc + PLANNER_BIAS;
+        *out = inv->w0 * v + acc + inv->bias;
     } else {  /* PLANNER_DRNN_PI: the RBF-PI's rate weights (PLANNER_RBF_W = V) plus the recurrent correction */
         double rate = (v - inv->v_prev) / PLANNER_SAMPLE_PERIOD;
         double x0 = (v - PLANNER_INPUT_OFFSET) / PLANNER_INPUT_SCALE;
@@ -131,11 +132,191 @@ static int inverse_step(Inverse *inv, double v, double *out, char *why, size_t s
             double s = 0.0;
             for (j = 0; j < PLANNER_J; j++) s += PLANNER_RBF_W[i][j] * inv->phi[j];
             for (j = 0; j < PLANNER_M; j++) s += PLANNER_W[i][j] * inv->h[j];
-            acc += (s + PLANNER_B_G[i]) * inv->y[i];
+            acc += (s + inv->pi_w[i]) * inv->y[i];
         }
-        *out = PLANNER_W0 * v + acc + PLANNER_BIAS;
+        *out = inv->w0 * v + acc + inv->bias;
     }
     return 1;
+}
+
+/* HysteresisModel.rest_at: the output at rest at v0 with the play memory of a last reversal at v0 + d */
+static double rest_output(const Inverse *rest, double v0, double d) {
+    Inverse probe = *rest;
+    double out = 0.0;
+    char unused[128];
+    int i;
+    for (i = 0; i < n_operators(&probe); i++) {
+        double r = PLANNER_THRESHOLDS[i];
+        probe.y[i] = v0 + (d > r ? r : d < -r ? -r : d);
+    }
+    inverse_step(&probe, v0, &out, unused, sizeof unused);  /* started: it cannot fail */
+    return out;
+}
+
+/* HysteresisModel.rest_at: rest at v0 with the play memory whose output is nearest y0; 0 (why set) if not finite */
+static int inverse_rest_at(Inverse *inv, double v0, double y0, char *why, size_t size) {
+    Inverse rest;
+    double at_zero, closest = 0.0, closest_miss, crossing = 0.0, best, side;
+    int has_crossing = 0, i, s;
+    char a[REPR_LENGTH];
+    if (!inverse_reset(inv, v0, why, size)) return 0;
+    v0 = inv->v_prev;
+    if (y0 - y0 != 0.0) {
+        snprintf(why, size, "input y0 = %s is not finite", fw_repr(y0, a));
+        return 0;
+    }
+    rest = *inv;
+    at_zero = rest_output(&rest, v0, 0.0);
+    closest_miss = fabs(at_zero - y0);
+    for (s = 0; s < 2; s++) {
+        double d0 = 0.0, y_0 = at_zero, r0 = 0.0;
+        side = s == 0 ? 1.0 : -1.0;
+        while (closest_miss > 0.0) {  /* walk the corners of this side outward */
+            double r1 = -1.0, d1, y_1, miss;
+            for (i = 0; i < n_operators(inv); i++) {  /* the next larger threshold */
+                double r = PLANNER_THRESHOLDS[i];
+                if (r > r0 && (r1 < 0.0 || r < r1)) r1 = r;
+            }
+            if (r1 < 0.0) break;
+            d1 = side * r1;
+            y_1 = rest_output(&rest, v0, d1);
+            if ((y_0 - y0) * (y_1 - y0) <= 0.0) {
+                double d = d0 + (y0 - y_0) * (d1 - d0) / (y_1 - y_0);
+                if (!has_crossing || fabs(d) < fabs(crossing)) crossing = d;
+                has_crossing = 1;
+                break;
+            }
+            miss = fabs(y_1 - y0);
+            if (miss < closest_miss) {
+                closest = d1;
+                closest_miss = miss;
+            }
+            d0 = d1;
+            y_0 = y_1;
+            r0 = r1;
+        }
+    }
+    best = has_crossing ? crossing : closest;
+    *inv = rest;
+    for (i = 0; i < n_operators(inv); i++) {
+        double r = PLANNER_THRESHOLDS[i];
+        inv->y[i] = v0 + (best > r ? r : best < -r ? -r : best);
+    }
+    return 1;
+}
+
+/* ============================================================ adaptation.py */
+
+enum { FAULT_NONE = 0, FAULT_NOT_FINITE = 1, FAULT_JUMP = 2, FAULT_STUCK = 3 };
+/* adaptation.FAULT_TEXT, formats of the fault's threshold (extra arguments are ignored) */
+static const char *const FAULT_TEXT[] = {"", "is not finite", "jumped by more than %g N in one sample",
+                                         "is stuck while the pressure moved by more than %g bar"};
+
+/* len(linear_weights()): w0, the PI weights, the bias */
+static int n_weights(const Inverse *inv) { return n_operators(inv) + 2; }
+
+/* HysteresisModel.set_linear_weights */
+static void set_linear_weights(Inverse *inv, const double *w) {
+    int i, n = n_operators(inv);
+    inv->w0 = w[0];
+    for (i = 0; i < n; i++) inv->pi_w[i] = w[1 + i];
+    inv->bias = w[n + 1];
+}
+
+/* Adaptation.reset: the shipped weights, no fault, no plan yet */
+static void adaptation_reset(Adaptation *a, Inverse *inv) {
+    int L = n_weights(inv);
+    memcpy(a->weights, a->shipped, L * sizeof(double));
+    memcpy(a->good, a->shipped, L * sizeof(double));
+    memcpy(a->good_prev, a->shipped, L * sizeof(double));
+    set_linear_weights(inv, a->weights);
+    memset(a->history, 0, sizeof a->history);
+    a->head = a->filled = 0;
+    a->force_prev = a->pressure_prev = NAN;
+    a->pressure_moved = 0.0;
+    a->fault = FAULT_NONE;
+    a->samples = a->updates = 0;
+}
+
+/* Adaptation.remember: the regressor and the unclamped plan of the sample just planned */
+static void adaptation_remember(Adaptation *a, const Inverse *inv, double planned) {
+    int i, n = n_operators(inv);
+    double *row = a->history[a->head];
+    row[0] = inv->v_prev;
+    for (i = 0; i < n; i++) row[1 + i] = inv->y[i];
+    row[n + 1] = 1.0;
+    row[n + 2] = planned;
+    a->head = (a->head + 1) % (int)ADAPT_MAX_DELAY;
+    a->filled = a->filled + 1 < (int)ADAPT_MAX_DELAY ? a->filled + 1 : (int)ADAPT_MAX_DELAY;
+}
+
+/* Adaptation._check: the fault the force measurement shows now */
+static int adaptation_check(Adaptation *a, double force, double pressure, double contact) {
+    double prev = a->force_prev;
+    if (!(force - force == 0.0 && pressure - pressure == 0.0)) return FAULT_NOT_FINITE;
+    if (prev == prev) {
+        if (fabs(force - prev) > ADAPT_FORCE_JUMP && force > contact && prev > contact) return FAULT_JUMP;
+        if (force == prev && force > contact) {
+            a->pressure_moved += fabs(pressure - a->pressure_prev);
+            if (a->pressure_moved > ADAPT_STUCK_PRESSURE) return FAULT_STUCK;
+        } else {
+            a->pressure_moved = 0.0;
+        }
+    }
+    return FAULT_NONE;
+}
+
+/* Adaptation.update: one sample of the law, before the planner plans */
+static void adaptation_update(ModelInstance *comp, double force, double pressure, double error, int valve_free,
+                             double T) {
+    ModelData *m = &comp->d.model;
+    Adaptation *a = &m->adaptation;
+    Inverse *inv = &m->inverse;
+    int fault, i, L = n_weights(inv), delay, n = n_operators(inv);
+    double *w = a->weights, *w0 = a->shipped, *reg = NULL;
+    double dead = PARAM_R(comp, adaptation_deadzone), e_force, k_force, leak, bound, bias_bound, wi;
+    double p_min = PARAM_R(comp, p_min), p_max = PARAM_R(comp, p_max);
+    if (a->fault) return;
+    fault = adaptation_check(a, force, pressure, PARAM_R(comp, adaptation_min_force));
+    a->force_prev = force;
+    a->pressure_prev = pressure;
+    if (fault) {
+        a->fault = fault;
+        memcpy(a->weights, a->good_prev, L * sizeof(double));
+        set_linear_weights(inv, a->weights);
+        return;
+    }
+    delay = (int)nearbyint(PARAM_R(comp, lead_time) / T);  /* Python's round(): half to even */
+    delay = delay < 1 ? 1 : delay > (int)ADAPT_MAX_DELAY ? (int)ADAPT_MAX_DELAY : delay;
+    if (delay <= a->filled)
+        reg = a->history[((a->head - delay) % (int)ADAPT_MAX_DELAY + (int)ADAPT_MAX_DELAY) % (int)ADAPT_MAX_DELAY];
+    e_force = error - py_min(py_max(error, -dead), dead);
+    k_force = 1.0 / (PARAM_R(comp, area) * BAR);
+    if (reg != NULL && e_force != 0.0 && valve_free && force > PARAM_R(comp, adaptation_min_force)
+        && p_min < reg[n + 2] && reg[n + 2] < p_max) {
+        double e_p = k_force * e_force, s = ADAPT_FORCE_SCALE, norm = 1.0, g;
+        for (i = 0; i < L - 1; i++) norm += (reg[i] / s) * (reg[i] / s);
+        g = T * PARAM_R(comp, adaptation_gain) * e_p / norm;
+        for (i = 0; i < L - 1; i++) w[i] += g * reg[i] / (s * s);
+        w[L - 1] += g;
+        a->updates += 1;
+    }
+    leak = T * PARAM_R(comp, adaptation_leakage);
+    bound = PARAM_R(comp, adaptation_bound) * k_force;
+    for (i = 0; i < L - 1; i++) {
+        wi = w[i] - leak * (w[i] - w0[i]);
+        w[i] = py_min(py_max(wi, w0[i] - bound), w0[i] + bound);
+    }
+    bias_bound = PARAM_R(comp, adaptation_bound) * (p_max - p_min);
+    wi = w[L - 1] - leak * (w[L - 1] - w0[L - 1]);
+    w[L - 1] = py_min(py_max(wi, w0[L - 1] - bias_bound), w0[L - 1] + bias_bound);
+    set_linear_weights(inv, w);
+    a->samples += 1;
+    if (a->samples >= (int)ADAPT_SNAPSHOT_SAMPLES) {
+        a->samples = 0;
+        memcpy(a->good_prev, a->good, L * sizeof(double));
+        memcpy(a->good, w, L * sizeof(double));
+    }
 }
 
 /* ============================================================ planner.py */
@@ -146,43 +327,97 @@ static double play(double v, double y_prev, double r) {
     return y < lo ? lo : y;
 }
 
-/* ForcePlanner.step: the desired pressure [bar]; 0 (why set) if the inverse refuses its input */
-static int planner_step(ModelInstance *comp, double force_ref, double angle, double force, double T,
-                        char *why, size_t size) {
-    ModelData *m = &comp->d.model;
-    double p, lead, direction, c, band, error, x, cos_angle;
-    if (!m->planner_started) {
-        double x0 = py_min(py_max((force_ref - force) / PARAM_R(comp, friction_band), -1.0), 1.0);
-        m->force_filtered = m->force_filtered2 = force;
-        m->force_ref_prev = force_ref;
-        m->direction_play = force_ref - PARAM_R(comp, friction_band) * x0;
-        m->planner_started = 1;
+/* ForcePlanner.cylinder_force_for: force_ref - mass g cos(angle) + friction_estimate, mass = m0 + m_l;
+ * cos(angle) is 1 with the angle compensation off */
+static double cylinder_force_for(const ModelInstance *comp, double force_ref, double angle) {
+    double cos_angle = PARAM_B(comp, angle_compensation) ? cos(angle) : 1.0;
+    return force_ref - (PARAM_R(comp, m0) + PARAM_R(comp, m_l)) * PARAM_R(comp, g) * cos_angle
+           + PARAM_R(comp, friction_estimate);
+}
+
+/* planner.CREEP: the least speed of the shaper's approach, as a fraction of its rate bound */
+#define CREEP 1e-3
+
+/* planner.follow: one sample of the reference shaper */
+static void follow(double target, double target_prev, double rate, double *shaped, double *shaped_rate,
+                   double rate_limit, double time_constant, double T) {
+    double behind = target_prev - *shaped;
+    double a = rate_limit * T / time_constant;
+    double creep = CREEP * rate_limit;
+    double feedforward, approach, wanted, v;
+    if (fabs(behind) <= creep * T && -rate_limit <= rate && rate <= rate_limit && -a <= rate - *shaped_rate
+        && rate - *shaped_rate <= a) {
+        *shaped = target;
+        *shaped_rate = rate;
+        return;
     }
-    lead = py_min(py_max(PARAM_R(comp, lead_time) * (force_ref - m->force_ref_prev) / T, -PARAM_R(comp, lead_limit)),
-                  PARAM_R(comp, lead_limit));
+    feedforward = py_min(py_max(rate, -rate_limit), rate_limit);
+    approach = behind / (time_constant + T);
+    if (fabs(approach) < creep) /* the last stretch at the creep speed, never past the reference */
+        approach = copysign(py_min(creep, fabs(behind) / T), behind);
+    wanted = py_min(py_max(feedforward + approach, -rate_limit), rate_limit);
+    v = *shaped_rate + py_min(py_max(wanted - *shaped_rate, -a), a);
+    *shaped = *shaped + T * v;
+    *shaped_rate = v;
+}
+
+/* ForcePlanner.start: every memory from the plant's measured force and pressure; 0 (why set) if not finite */
+static int planner_start(ModelInstance *comp, double angle, double force, double pressure, char *why, size_t size) {
+    ModelData *m = &comp->d.model;
+    m->shaped = m->planned = m->target_prev = m->force_ref_prev = m->direction_play = force;
+    m->shaped_rate = m->planned_rate = 0.0;
+    m->error_filtered = m->error_filtered2 = m->trim = m->integral = 0.0;
+    if (!inverse_rest_at(&m->inverse, cylinder_force_for(comp, force, angle), pressure, why, size)) return 0;
+    m->planner_started = 1;
+    return 1;
+}
+
+/* ForcePlanner.step: the desired pressure [bar]; 0 (why set) if the inverse refuses its input */
+static int planner_step(ModelInstance *comp, double force_ref, double angle, double force, double pressure, double T,
+                        int valve_free, char *why, size_t size) {
+    ModelData *m = &comp->d.model;
+    double p, rate, lead, target, direction, c, x;
+    if (!m->planner_started && !planner_start(comp, angle, force, pressure, why, size)) return 0;
+    rate = (force_ref - m->force_ref_prev) / T;
+    lead = py_min(py_max(PARAM_R(comp, lead_time) * rate, -PARAM_R(comp, lead_limit)), PARAM_R(comp, lead_limit));
+    target = force_ref + lead;
+    if (PARAM_B(comp, paper_configuration)) {  /* the reference as it comes */
+        m->shaped = force_ref;
+        m->shaped_rate = rate;
+        m->planned = target;
+        m->planned_rate = rate;
+    } else {
+        double R = PARAM_R(comp, force_rate_limit), tau = PARAM_R(comp, force_time_constant);
+        follow(force_ref, m->force_ref_prev, rate, &m->shaped, &m->shaped_rate, R, tau, T);
+        follow(target, m->target_prev, rate, &m->planned, &m->planned_rate, R, tau, T);
+    }
     m->force_ref_prev = force_ref;
-    m->direction_play = play(force_ref, m->direction_play, PARAM_R(comp, friction_band));
-    x = (force_ref - m->direction_play) / PARAM_R(comp, friction_band);
+    m->target_prev = target;
+    m->direction_play = play(m->shaped, m->direction_play, PARAM_R(comp, friction_band));
+    x = (m->shaped - m->direction_play) / PARAM_R(comp, friction_band);
     direction = x * (1.5 - 0.5 * x * x);  /* smoothstep: the turn-over starts and ends at zero rate */
     c = T / (PARAM_R(comp, force_filter_time) + T);
-    m->force_filtered += c * (force - m->force_filtered);
-    m->force_filtered2 += c * (m->force_filtered - m->force_filtered2);
-    band = PARAM_R(comp, force_trim_band);
-    error = force_ref - m->force_filtered2;
-    x = error / band;
-    if (PARAM_R(comp, force_trim_gain) > 0.0) {
-        double weight = 1.0 / ((1.0 + x * x) * (1.0 + x * x));
-        double integral = m->integral + T * PARAM_R(comp, force_trim_gain) * weight * error;
-        m->integral = py_min(py_max(integral, -PARAM_R(comp, trim_limit)), PARAM_R(comp, trim_limit));
+    m->error_filtered += c * (m->shaped - force - m->error_filtered);
+    m->error_filtered2 += c * (m->error_filtered - m->error_filtered2);
+    if (PARAM_B(comp, planner_adaptation))  /* the plan is what it is meant to be only while the shaper passes the reference */
+        adaptation_update(comp, force, pressure, m->error_filtered2, valve_free && m->shaped == force_ref, T);
+    if (!PARAM_B(comp, paper_configuration)) {
+        double error = m->error_filtered2, band = PARAM_R(comp, force_trim_band);
+        double dead = PARAM_R(comp, force_trim_deadband);
+        x = error / band;
+        if (PARAM_R(comp, force_trim_gain) > 0.0 && fabs(error) > dead && error * (force_ref - m->shaped) <= 0.0) {
+            double weight = (1.0 - (dead / error) * (dead / error)) / ((1.0 + x * x) * (1.0 + x * x));
+            double integral = m->integral + T * PARAM_R(comp, force_trim_gain) * weight * error;
+            m->integral = py_min(py_max(integral, -PARAM_R(comp, trim_limit)), PARAM_R(comp, trim_limit));
+        }
+        m->trim = m->integral + PARAM_R(comp, force_trim_kp) * band * tanh(x);
+    } else {
+        m->trim = 0.0;
     }
-    m->trim = m->integral + PARAM_R(comp, force_trim_kp) * band * tanh(x);
-    /* cylinder_force_for: force_ref - mass g cos(angle) + friction_estimate, mass = m0 + m_l;
-     * cos(angle) is 1 with the angle compensation off */
-    cos_angle = PARAM_B(comp, angle_compensation) ? cos(angle) : 1.0;
-    m->cylinder_force_ref = force_ref - (PARAM_R(comp, m0) + PARAM_R(comp, m_l)) * PARAM_R(comp, g) * cos_angle
-                            + PARAM_R(comp, friction_estimate) + PARAM_R(comp, guide_friction) * direction
-                            + lead + m->trim;
+    m->cylinder_force_ref = cylinder_force_for(comp, m->planned, angle) + PARAM_R(comp, guide_friction) * direction
+                            + m->trim;
     if (!inverse_step(&m->inverse, m->cylinder_force_ref, &p, why, size)) return 0;
+    adaptation_remember(&m->adaptation, &m->inverse, p);
     m->pressure_ref = py_min(py_max(p, PARAM_R(comp, p_min)), PARAM_R(comp, p_max));
     return 1;
 }
@@ -364,13 +599,21 @@ FW_INTERNAL int model_start(ModelInstance *comp, char *why, size_t size) {
     memset(m, 0, sizeof *m);
     m->inverse.kind = kind;
     if (kind == INVERSE_STATIC) {  /* static_inverse(area, f_0) */
-        m->inverse.w0 = 1.0 / (PARAM_R(comp, area) * BAR);
-        m->inverse.bias = PARAM_R(comp, f_0) / (PARAM_R(comp, area) * BAR);
+        m->adaptation.shipped[0] = 1.0 / (PARAM_R(comp, area) * BAR);
+        m->adaptation.shipped[1] = PARAM_R(comp, f_0) / (PARAM_R(comp, area) * BAR);
+    } else {  /* the baked model's linear_weights() */
+        int i;
+        m->adaptation.shipped[0] = PLANNER_W0;
+        for (i = 0; i < PLANNER_N; i++)
+            m->adaptation.shipped[1 + i] = PLANNER_MODEL == PLANNER_PI ? PLANNER_WEIGHTS[i]
+                                           : PLANNER_MODEL == PLANNER_RBF_PI ? PLANNER_C[i] : PLANNER_B_G[i];
+        m->adaptation.shipped[PLANNER_N + 1] = PLANNER_BIAS;
     }
+    adaptation_reset(&m->adaptation, &m->inverse);
     /* _initial_outputs: the plan for the current inputs, then the planner as it was */
     saved = *m;
     if (!planner_step(comp, VALUE_R(comp, force_ref), VALUE_R(comp, angle), VALUE_R(comp, force),
-                      PARAM_R(comp, T), why, size))
+                      VALUE_R(comp, pressure), PARAM_R(comp, T), 1, why, size))
         return 1;
     VALUE_R(comp, pressure_ref) = m->pressure_ref;
     VALUE_R(comp, cylinder_force_ref) = m->cylinder_force_ref;
@@ -436,7 +679,8 @@ FW_INTERNAL FwStatus model_do_step(ModelInstance *comp, double current_time, dou
     force = VALUE_R(comp, force);
     for (k = 0.0; k < n; k += 1.0) {
         /* GrindingControllerModel.step */
-        if (!planner_step(comp, force_ref, angle, force, period, why, sizeof why)) {
+        if (!planner_step(comp, force_ref, angle, force, pressure, period,
+                          PARAM_R(comp, u_min) < m->voltage && m->voltage < PARAM_R(comp, u_max), why, sizeof why)) {
             char message[MESSAGE_LENGTH];
             snprintf(message, sizeof message, "doStep at t = %s failed: ValueError: %s", fw_repr(current_time, t), why);
             fw_fail(comp, message);
@@ -448,5 +692,12 @@ FW_INTERNAL FwStatus model_do_step(ModelInstance *comp, double current_time, dou
     VALUE_R(comp, voltage) = voltage;
     VALUE_R(comp, pressure_ref) = m->pressure_ref;
     VALUE_R(comp, cylinder_force_ref) = m->cylinder_force_ref;
+    if (m->adaptation.fault) {  /* the slave's warning, once until reset */
+        char fault[128];
+        double threshold = m->adaptation.fault == FAULT_JUMP ? ADAPT_FORCE_JUMP : ADAPT_STUCK_PRESSURE;
+        snprintf(fault, sizeof fault, FAULT_TEXT[m->adaptation.fault], threshold);
+        fw_warn_once(comp, WARN_ADAPTATION, "t = %s: the measured force %s: the planner's adaptation is frozen until "
+                     "reset, with the last good weights", fw_repr(current_time, t), fault);
+    }
     return FW_OK;
 }

@@ -219,6 +219,25 @@ class HysteresisModel(_Sampled):
 
     name = "model"
     thresholds: tuple[float, ...]
+    #: the field of the rate-independent operator weights, the "PI weights"
+    pi_field = "weights"
+
+    # ------------------------------------------------------------------ the linear output layer
+    def linear_weights(self) -> list[float]:
+        """``[w0, w_1 ... w_n, bias]``: the weights the output is linear in whatever the state
+        (the PI weights are :attr:`pi_field`) [bar/N, bar/N ..., bar].
+
+        Their regressor after a :meth:`step` on ``v`` is ``[v, y_1 ... y_n, 1]`` (the input and the
+        play outputs, :attr:`v_prev` and :attr:`y`); :class:`~fmu_src.controller.adaptation.Adaptation`
+        moves them online.
+        """
+        return [self.w0, *getattr(self, self.pi_field), self.bias]
+
+    def set_linear_weights(self, weights: Sequence[float]) -> None:
+        """Set ``[w0, w_1 ... w_n, bias]`` (as :meth:`linear_weights` gives them), unchecked."""
+        self.w0 = weights[0]
+        setattr(self, self.pi_field, tuple(weights[1:-1]))
+        self.bias = weights[-1]
 
     def _init_state(self) -> None:
         self.y = [0.0] * len(self.thresholds)
@@ -233,6 +252,64 @@ class HysteresisModel(_Sampled):
             y[i] = v0
         self.v_prev = v0
         self.started = True
+
+    def rest_at(self, v0: float, y0: float) -> float:
+        r"""Rest at input ``v0`` [N] with the play memory whose output is nearest ``y0`` [bar].
+
+        The memory is one of the family the input leaves behind when it comes to rest at
+        ``v0`` from a last reversal at :math:`v_0 + d`: :math:`y_i = v_0 + \mathrm{clamp}(d,
+        -r_i, r_i)` (``d = 0`` is :meth:`reset`; ``d > 0`` the descending branch, ``d < 0``
+        the ascending one). The output at rest is piecewise linear in ``d``, with corners at
+        the thresholds; the chosen ``d`` is the one of least :math:`|d|` whose output is
+        ``y0``, found on the corners on each side of 0 in turn (the descending side first),
+        or, if no ``d`` gives ``y0``, the corner whose output is nearest it (the least
+        :math:`|d|` of those). The rate is 0, and the dRNN's hidden state is at rest.
+
+        Returns
+        -------
+        float
+            The chosen ``d`` [N].
+        """
+        self.reset(v0)
+        v0 = self.v_prev
+        rest = self.get_state()
+        target = _number("y0", y0, "input")
+
+        def output(d: float) -> float:
+            self.set_state(rest)
+            y = self.y
+            for i, r in enumerate(self.thresholds):
+                y[i] = v0 + (r if d > r else -r if d < -r else d)
+            return self.step(v0)
+
+        at_zero = output(0.0)
+        crossing, closest, closest_miss = None, 0.0, abs(at_zero - target)
+        for side in (1.0, -1.0):
+            d0, y_0, r0 = 0.0, at_zero, 0.0
+            while closest_miss > 0.0:  # walk the corners of this side outward
+                r1 = -1.0  # the next larger threshold
+                for r in self.thresholds:
+                    if r > r0 and (r1 < 0.0 or r < r1):
+                        r1 = r
+                if r1 < 0.0:
+                    break
+                d1 = side * r1
+                y_1 = output(d1)
+                if (y_0 - target) * (y_1 - target) <= 0.0:
+                    d = d0 + (target - y_0) * (d1 - d0) / (y_1 - y_0)
+                    if crossing is None or abs(d) < abs(crossing):
+                        crossing = d
+                    break
+                miss = abs(y_1 - target)
+                if miss < closest_miss:
+                    closest, closest_miss = d1, miss
+                d0, y_0, r0 = d1, y_1, r1
+        best_d = closest if crossing is None else crossing
+        self.set_state(rest)
+        y = self.y
+        for i, r in enumerate(self.thresholds):
+            y[i] = v0 + (r if best_d > r else -r if best_d < -r else best_d)
+        return best_d
 
     def _update_plays(self, v: float) -> list[float]:
         """Advance every play operator to input ``v`` in place; returns the outputs [N]."""
@@ -428,6 +505,7 @@ class RBFPIModel(HysteresisModel):
     """
 
     name = "rbf-pi"
+    pi_field = "c"
 
     w0: float
     thresholds: Sequence[float]
@@ -545,6 +623,7 @@ class DRNNPIModel(HysteresisModel):
     """
 
     name = "drnn-pi"
+    pi_field = "b_g"
 
     w0: float
     thresholds: Sequence[float]
@@ -704,6 +783,13 @@ def _rest_unit(a: float, alpha: float, beta: float) -> float:
 _CLASSES = {cls.name: cls for cls in (PIModel, RBFPIModel, DRNNPIModel)}
 
 
+def json_kind(value: Any) -> str:
+    """What a decoded JSON value is, as JSON names it (``an array``, ``a number``, ...)."""
+    kinds = ((bool, "true or false"), (list, "an array"), (str, "a string"), ((int, float), "a number"))
+    return next((name for kind, name in kinds if isinstance(value, kind)), "null" if value is None else
+                type(value).__name__)
+
+
 def load_model(path_or_dict: str | os.PathLike | Mapping) -> HysteresisModel:
     """The model saved in a JSON file, or described by a dict from ``to_dict``.
 
@@ -725,6 +811,8 @@ def load_model(path_or_dict: str | os.PathLike | Mapping) -> HysteresisModel:
     """
     if isinstance(path_or_dict, Mapping):
         d = path_or_dict
+    elif not isinstance(path_or_dict, (str, os.PathLike)):
+        raise ValueError(f"hysteresis model must be a JSON object, got {json_kind(path_or_dict)}")
     else:
         path = os.fspath(path_or_dict)
         with open(path, encoding="utf-8") as fh:
@@ -733,7 +821,7 @@ def load_model(path_or_dict: str | os.PathLike | Mapping) -> HysteresisModel:
             except ValueError as exc:
                 raise ValueError(f"hysteresis model file {path}: not valid JSON ({exc})") from None
     if not isinstance(d, Mapping):
-        raise ValueError(f"hysteresis model must be a JSON object, got {type(d).__name__}")
+        raise ValueError(f"hysteresis model must be a JSON object, got {json_kind(d)}")
     if "model" not in d:
         raise ValueError("hysteresis model: missing key 'model' (one of " + ", ".join(MODELS) + ")")
     name = d["model"]

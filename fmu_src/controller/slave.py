@@ -40,7 +40,7 @@ class GrindingController(SpecSlave):
         """Outputs before the first step: the plan for the current inputs and the holding voltage."""
         m, r = self.model, self.r
         saved = m.planner.get_state()
-        m.planner.step(r[_FORCE_REF], r[_ANGLE], r[_FORCE], m.period)
+        m.planner.step(r[_FORCE_REF], r[_ANGLE], r[_FORCE], r[_PRESSURE], m.period)
         r[_PRESSURE_REF], r[_CYLINDER_FORCE_REF] = m.pressure_ref, m.cylinder_force_ref
         m.planner.set_state(saved)
         p = m.tracker.params
@@ -71,6 +71,8 @@ class GrindingController(SpecSlave):
             planner = self._planner
             r[_PRESSURE_REF] = planner.pressure_ref
             r[_CYLINDER_FORCE_REF] = planner.cylinder_force_ref
+            if planner.adaptation.fault:  # the warning, then the checked path until reset
+                self.warn_once("adaptation", f"t = {self.call[0]!r}: {planner.adaptation.warning}")
             return OK
         return self._checked_step(force_ref, pressure, angle, force)
 
@@ -94,6 +96,8 @@ class GrindingController(SpecSlave):
         planner = self._planner
         r[_PRESSURE_REF] = planner.pressure_ref
         r[_CYLINDER_FORCE_REF] = planner.cylinder_force_ref
+        if planner.adaptation.fault:  # once until reset
+            self.warn_once("adaptation", f"t = {t!r}: {planner.adaptation.warning}")
         return OK
 
     def _why_refused(self, h: float, angle: float) -> str:
