@@ -792,7 +792,7 @@ def _corruptions(blob: bytes, f: dict, python: bool):
     yield "magic", patch(blob, 0, b"GRINDFMV"), "it is not a serialized grindfmu state"
     yield "version", patch(blob, 8, (3).to_bytes(4, "little")), "it has another version or layout"
     yield "payload", patch(blob, 12, (f["payload"] + 8).to_bytes(4, "little")), "it has another version or layout"
-    yield "GUID", patch(blob, 16 + 1, b"0"), "it was made by an FMU with another GUID"
+    yield "GUID", patch(blob, 17, b"0" if blob[17:18] != b"0" else b"1"), "it was made by an FMU with another GUID"
     other = b"0" if blob[64:65] != b"0" else b"1"  # a digit of the build digest, changed whatever it is
     yield "build", patch(blob, 64, other), "it was made by another build of this FMU"
     yield "checksum", body + bytes([blob[-8] ^ 1]) + blob[-7:], "its checksum does not match (corrupt)"
