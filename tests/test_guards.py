@@ -24,6 +24,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import fmi3LogMessageCallback
 
 from grindfmu.build_tools.cosim.instance import FmuInstance
+from grindfmu.build_tools.export.c_fmu import build_c_fmu
 from grindfmu.fmu_src.controller.planner_files import SHIPPED
 from grindfmu.fmu_src.controller.trackers import TRACKERS
 from grindfmu.fmu_src.registry import MODELS
@@ -173,17 +174,19 @@ def test_fmi3_getters_of_types_without_variables_name_the_variable_and_zero_the_
     assert s.start() == OK
     first = MODELS[model].spec.variables[0]  # a Float64 input of both FMUs
     vr, one = refs(0, 0), ctypes.c_size_t(2)
+    # the host's arrays are the two values in the middle of four: the ends (5 and 9) are not the FMU's to write
+    middle = lambda array: ctypes.byref(array, ctypes.sizeof(array) // 4)  # noqa: E731
     for type_name, ctype in FMI3_ABSENT.items():
-        out = (ctype * 2)(7, 7)
-        assert raw(s, f"fmi3Get{type_name}", vr, one, out, one) == ERROR
-        assert list(out) == [0, 0], type_name
+        out = (ctype * 4)(5, 7, 7, 5)
+        assert raw(s, f"fmi3Get{type_name}", vr, one, middle(out), one) == ERROR
+        assert list(out) == [5, 0, 0, 5], type_name
         assert last(s) == (f"fmi3Get{type_name}: variable {first.name} (value reference 0) is a Float64, "
                            f"not a{'n' if type_name[0] in 'AEIO' else ''} {type_name} variable")
         assert raw(s, f"fmi3Set{type_name}", vr, one, out, one) == ERROR
         assert raw(s, f"fmi3Get{type_name}", vr, ctypes.c_size_t(0), out, ctypes.c_size_t(0)) == OK  # none asked
-    sizes, values = (ctypes.c_size_t * 2)(3, 3), (ctypes.c_void_p * 2)(1, 1)
-    assert raw(s, "fmi3GetBinary", vr, one, sizes, values, one) == ERROR
-    assert list(sizes) == [0, 0] and list(values) == [None, None]
+    sizes, values = (ctypes.c_size_t * 4)(9, 3, 3, 9), (ctypes.c_void_p * 4)(9, 1, 1, 9)
+    assert raw(s, "fmi3GetBinary", vr, one, middle(sizes), middle(values), one) == ERROR
+    assert list(sizes) == [9, 0, 0, 9] and list(values) == [9, None, None, 9]
     assert "is a Float64, not a Binary variable" in last(s)
     assert raw(s, "fmi3SetBinary", vr, one, sizes, values, one) == ERROR
 
@@ -212,6 +215,17 @@ def test_a_boolean_is_stored_as_0_or_1_whatever_true_the_host_passes(runtime_fmu
         out = (ctypes.c_int * 1)(7)
         assert raw(c, "fmi2GetBoolean", vr, one, out) == OK and out[0] == stored
         assert c.call("reset") == OK
+
+
+def test_a_string_start_value_is_the_value_after_instantiation_and_after_reset(tmp_path, slaves):
+    """A controller built with planner_model = the shipped planner's file (the C twin: the framework's start values
+    are the same code in both runtimes; its build takes about 3 s of CPU)."""
+    c = make(slaves, build_c_fmu("controller", tmp_path, start_values={"planner_model": SHIPPED.name},
+                                 platforms="host"))
+    for _ in range(2):  # as instantiated, then after a reset from another value
+        assert c.enter_initialization() == OK and c.get("planner_model") == SHIPPED.name.encode()
+        assert c.set(planner_model="") == OK and c.get("planner_model") == b""
+        assert c.reset() == OK
 
 
 def _strings_too_long_or_null_are_refused(c, setter, *count):
@@ -544,6 +558,27 @@ def test_fmi2_instantiation_takes_every_local_resource_uri_and_refuses_a_missing
     assert _fmi2_instantiate(c, b"long", long, planner=True) != python
 
 
+def test_fmi2_a_uri_of_the_root_folder_is_the_root_and_never_the_working_directory(fmus, slaves, tmp_path,
+                                                                                   monkeypatch):
+    """file:///, file:/ and file://localhost/ name the folder /: the slash that is left is the root, not a trailing
+    one to strip (that would leave the path "", and the Python runtime would read its resources from the host's
+    working directory). The working directory here holds the planner file; the root does not."""
+    c = make(slaves, fmus["controller"])
+    assert not (Path("/") / SHIPPED.name).exists()
+    (tmp_path / SHIPPED.name).write_bytes((Path(c.unzipdir) / "resources" / SHIPPED.name).read_bytes())
+    monkeypatch.chdir(tmp_path)
+    assert _fmi2_instantiate(c, b"here", b"file:" + str(tmp_path).encode(), planner=True)  # the file is good
+    for uri in (b"file:///", b"file:/", b"file://localhost/"):
+        assert not _fmi2_instantiate(c, b"root", uri, planner=True), uri
+        assert f"resource {SHIPPED.name!r}: No such file or directory" in c.messages[-1][1], uri
+    # a folder of a one-letter name, with and without trailing slashes: only the slashes are stripped (its parent
+    # holds no planner file)
+    (tmp_path / "links").mkdir()
+    (tmp_path / "links" / "r").symlink_to(Path(c.unzipdir) / "resources", target_is_directory=True)
+    for tail in ("", "/", "//"):
+        assert _fmi2_instantiate(c, b"r", f"file:{tmp_path}/links/r{tail}".encode(), planner=True), tail
+
+
 def test_the_instance_memory_comes_from_the_host_and_goes_back_to_it_at_free(runtime_fmus):
     libc = ctypes.CDLL(None)
     libc.calloc.restype, libc.calloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t, ctypes.c_size_t]
@@ -567,7 +602,8 @@ def test_the_instance_memory_comes_from_the_host_and_goes_back_to_it_at_free(run
         c.free()
 
 
-def test_fmi3_instantiation_refuses_event_mode_intermediate_variables_and_a_wrong_token(runtime_fmus3, slaves):
+def test_fmi3_instantiation_refuses_event_mode_intermediate_variables_and_a_wrong_token(runtime_fmus3, slaves,
+                                                                                        tmp_path):
     c = make(slaves, runtime_fmus3["controller"])
     messages, environment = [], ctypes.c_int(42)
     log = fmi3LogMessageCallback(lambda env, status, category, message: messages.append(
@@ -599,6 +635,9 @@ def test_fmi3_instantiation_refuses_event_mode_intermediate_variables_and_a_wron
             lib.fmi3FreeInstance(handle)
     for resources in (path, path + b"//", path[:-1]):  # the folder, with or without trailing separators
         assert instantiate(path=resources, planner=True), resources
+    (tmp_path / "r").symlink_to(Path(c.unzipdir) / "resources", target_is_directory=True)
+    for tail in (b"", b"/", b"//"):  # a folder of a one-letter name: only the separators are stripped
+        assert instantiate(path=str(tmp_path / "r").encode() + tail, planner=True), tail
     assert instantiate(path=path + b"x" * 5000, planner=True) != python  # beyond 4 kB: cut, never overrun
     assert instantiate(path=path + b"../", planner=True) != python  # the FMU's folder: no planner there
     for kwargs, why in (({"event_mode": True}, "this FMU has no event mode (hasEventMode is false), so eventModeUsed "
@@ -635,6 +674,13 @@ def test_the_pool_of_fmu_states_is_bounded_and_foreign_or_freed_states_are_refus
     assert last(c) == "fmi2SerializedFMUstateSize: argument FMUstate is not a state of this instance"
     inside = ctypes.c_void_p(states[5].value + 8)  # inside the pool, but not where a state starts
     assert c.set_state(inside) == ERROR and "is not a state of this instance" in last(c)
+    # one past the pool's end, where a 17th state would start (the bytes there are the next field's: a restore
+    # copies the current values into it, force_ref = 40.1 among them, so they are not zero)
+    addresses = sorted(s.value for s in states)
+    c.set(force_ref=40.1)
+    assert c.set_state(states[0]) == OK
+    one_past = addresses[0] + 16 * (addresses[1] - addresses[0])
+    assert c.set_state(ctypes.c_void_p(one_past)) == ERROR and "is not a state of this instance" in last(c)
     freed = ctypes.c_void_p(states[3].value)
     assert c.free_state(states[3]) == OK and states[3].value is None
     assert c.set_state(freed) == ERROR and "is not a state of this instance" in last(c)  # freed: no longer one
@@ -746,8 +792,9 @@ def _corruptions(blob: bytes, f: dict, python: bool):
     yield "magic", patch(blob, 0, b"GRINDFMV"), "it is not a serialized grindfmu state"
     yield "version", patch(blob, 8, (3).to_bytes(4, "little")), "it has another version or layout"
     yield "payload", patch(blob, 12, (f["payload"] + 8).to_bytes(4, "little")), "it has another version or layout"
-    yield "GUID", patch(blob, 16 + 1, b"0"), "it was made by an FMU with another GUID"
-    yield "build", patch(blob, 64, b"f"), "it was made by another build of this FMU"
+    yield "GUID", patch(blob, 17, b"0" if blob[17:18] != b"0" else b"1"), "it was made by an FMU with another GUID"
+    other = b"0" if blob[64:65] != b"0" else b"1"  # a digit of the build digest, changed whatever it is
+    yield "build", patch(blob, 64, other), "it was made by another build of this FMU"
     yield "checksum", body + bytes([blob[-8] ^ 1]) + blob[-7:], "its checksum does not match (corrupt)"
     yield "shorter", sealed(body[:f["fixed"] - 9]), "it is shorter than a serialized state of this FMU"
     yield "one byte more", sealed(body + b"!"), "its size does not match the size it records (truncated?)"
@@ -758,6 +805,9 @@ def _corruptions(blob: bytes, f: dict, python: bool):
     for k, flag in enumerate(("started", "failed", "params_changed")):
         yield flag, patch(blob, f["flags"] + 4 * k, (2).to_bytes(4, "little")), "a flag is neither 0 nor 1"
     yield "failure", patch(blob, f["failure"], b"x" * 1024), "the failure message is not terminated"
+    for key in ("string", "active string"):  # the last Boolean of each store is the int before its first String
+        yield f"Boolean before the {key}", patch(blob, f[key] - 4, (2).to_bytes(4, "little")), \
+            "a Boolean value is neither 0 nor 1"
     for key in ("string", "active string"):
         yield key, patch(blob, f[key], b"y" * 256), "a String value is not terminated"
 
