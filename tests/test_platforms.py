@@ -333,6 +333,18 @@ def windows_python(tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="on Windows the Python twin's maths is the Windows Python's C library (ucrt), "
+                   "the C twin's zig's mingw-w64: the dRNN-PI planner's exp and tanh differ in the last bits between "
+                   "them (measured on the step case), so the series agree to 1e-9 N (the test below), not bit for bit")
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_python_backed_and_c_win64_fmus_give_the_same_series_bit_for_bit(
+        masters, python_dlls, c_twins, windows_python, version, tmp_path):
+    env = {**native.BARE_ENVIRONMENT, "GRINDFMU_PYTHON_LIBRARY": str(windows_python / "python3.dll")}
+    python = _series(masters["x86_64-windows"], python_dlls[version], "step", tmp_path / "py", "x86_64-windows", env)
+    assert python == _series(masters["x86_64-windows"], c_twins[version], "step", tmp_path / "c", "x86_64-windows")
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_the_python_backed_win64_fmus_run_under_wine_with_a_windows_python_as_the_c_twins_do(
         masters, python_dlls, c_twins, windows_python, version, tmp_path):
